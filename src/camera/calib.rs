@@ -1,0 +1,214 @@
+//! Readers for fisheye calibration files: OpenCV FileStorage YAML
+//! (`%YAML:1.0`, `!!opencv-matrix`), ROS `camera_info` YAML with
+//! `distortion_model: equidistant`, and Kalibr camchains (`pinhole` +
+//! `equidistant`). Every missing or malformed field is an error that names the
+//! file and the field; a calibration in another lens model is refused rather
+//! than misread as Kannala–Brandt.
+
+use super::kb::KannalaBrandt;
+use super::yaml::{self, Yaml};
+use crate::error::Error;
+use std::path::Path;
+
+/// The default camera (Blackfly S + Senko fisheye), as shipped in
+/// `assets/cameras/blackfly_senko.yaml`.
+pub const DEFAULT_CAMERA_YAML: &str = include_str!("../../assets/cameras/blackfly_senko.yaml");
+
+/// The default camera of `DESIGN.md`.
+pub fn default_camera() -> KannalaBrandt {
+    parse_camera(DEFAULT_CAMERA_YAML, Path::new("assets/cameras/blackfly_senko.yaml")).expect("the bundled camera file is valid (tested)")
+}
+
+/// Reads a calibration file in any of the supported formats.
+pub fn load_camera(path: &Path) -> Result<KannalaBrandt, Error> {
+    let text = crate::io::read_text(path)?;
+    parse_camera(&text, path)
+}
+
+/// Parses calibration text; `file` names it in errors.
+pub fn parse_camera(text: &str, file: &Path) -> Result<KannalaBrandt, Error> {
+    let doc = yaml::parse(text).map_err(|e| Error::Syntax {
+        file: file.to_path_buf(),
+        line: e.line,
+        reason: e.reason,
+    })?;
+    let Yaml::Map(entries) = &doc else {
+        return Err(Error::field(file, "(top level)", "expected a mapping of calibration fields"));
+    };
+    let reader = Reader { file };
+    if let Some((name, cam)) = entries.iter().find(|(k, v)| k.starts_with("cam") && v.get("camera_model").is_some()) {
+        return reader.kalibr(cam, name);
+    }
+    if doc.get("camera_matrix").is_some() || doc.get("K").is_some() {
+        return reader.opencv_or_ros(&doc);
+    }
+    Err(Error::field(
+        file,
+        "camera_matrix",
+        "missing: expected an OpenCV FileStorage or ROS camera_info file (camera_matrix, distortion_coefficients, image_width, image_height) or a Kalibr camchain (cam0: camera_model, intrinsics, distortion_model, distortion_coeffs, resolution)",
+    ))
+}
+
+struct Reader<'a> {
+    file: &'a Path,
+}
+
+const FISHEYE_NAMES: [&str; 6] = ["equidistant", "fisheye", "kannala_brandt", "kannala-brandt", "kannalabrandt", "kb4"];
+
+impl Reader<'_> {
+    fn err(&self, field: &str, reason: impl Into<String>) -> Error {
+        Error::field(self.file, field, reason)
+    }
+
+    fn required<'y>(&self, doc: &'y Yaml, key: &str, path: &str) -> Result<&'y Yaml, Error> {
+        match doc.get(key) {
+            Some(Yaml::Null) | None => Err(self.err(path, "missing")),
+            Some(v) => Ok(v),
+        }
+    }
+
+    fn number(&self, v: &Yaml, field: &str) -> Result<f64, Error> {
+        v.as_f64().ok_or_else(|| self.err(field, format!("expected a number, found {}", describe(v))))
+    }
+
+    fn numbers(&self, v: &Yaml, field: &str) -> Result<Vec<f64>, Error> {
+        let items = v.as_seq().ok_or_else(|| self.err(field, format!("expected a list of numbers, found {}", describe(v))))?;
+        let mut out = Vec::with_capacity(items.len());
+        for (i, item) in items.iter().enumerate() {
+            match item {
+                // Kalibr and some writers nest rows.
+                Yaml::Seq(_) => out.extend(self.numbers(item, &format!("{field}[{i}]"))?),
+                _ => out.push(self.number(item, &format!("{field}[{i}]"))?),
+            }
+        }
+        Ok(out)
+    }
+
+    fn dimension(&self, v: &Yaml, field: &str) -> Result<u32, Error> {
+        let x = self.number(v, field)?;
+        if x >= 1.0 && x <= 1e6 && x.fract() == 0.0 {
+            Ok(x as u32)
+        } else {
+            Err(self.err(field, format!("{x} is not a positive whole number of pixels")))
+        }
+    }
+
+    /// A matrix given as `{rows, cols, data}` (OpenCV, ROS) or as a list.
+    fn matrix(&self, doc: &Yaml, key: &str) -> Result<Vec<f64>, Error> {
+        let v = self.required(doc, key, key)?;
+        match v {
+            Yaml::Map(_) => {
+                let data = self.numbers(self.required(v, "data", &format!("{key}.data"))?, &format!("{key}.data"))?;
+                if let (Some(r), Some(c)) = (v.get("rows"), v.get("cols")) {
+                    let rows = self.number(r, &format!("{key}.rows"))?;
+                    let cols = self.number(c, &format!("{key}.cols"))?;
+                    if (rows * cols) as usize != data.len() {
+                        return Err(self.err(&format!("{key}.data"), format!("has {} values but rows x cols = {rows} x {cols}", data.len())));
+                    }
+                }
+                Ok(data)
+            }
+            _ => self.numbers(v, key),
+        }
+    }
+
+    fn build(&self, fx: f64, fy: f64, cx: f64, cy: f64, k: [f64; 4], size: (u32, u32), prefix: &str) -> Result<KannalaBrandt, Error> {
+        KannalaBrandt::new(fx, fy, cx, cy, k, size.0, size.1).map_err(|e| self.rename(e, prefix))
+    }
+
+    fn rename(&self, e: Error, prefix: &str) -> Error {
+        match e {
+            Error::Value { name, value, reason } => self.err(&format!("{prefix}{name}"), format!("{value}: {reason}")),
+            other => other,
+        }
+    }
+
+    fn max_field(&self, cam: KannalaBrandt, doc: &Yaml, prefix: &str) -> Result<KannalaBrandt, Error> {
+        match doc.get("max_field_angle_deg") {
+            None | Some(Yaml::Null) => Ok(cam),
+            Some(v) => {
+                let field = format!("{prefix}max_field_angle_deg");
+                let deg = self.number(v, &field)?;
+                cam.with_max_theta(deg.to_radians()).map_err(|e| match e {
+                    Error::Value { reason, .. } => self.err(&field, format!("{deg}°: {reason}")),
+                    other => other,
+                })
+            }
+        }
+    }
+
+    fn opencv_or_ros(&self, doc: &Yaml) -> Result<KannalaBrandt, Error> {
+        let kkey = if doc.get("camera_matrix").is_some() { "camera_matrix" } else { "K" };
+        let dkey = if doc.get("distortion_coefficients").is_some() || doc.get("D").is_none() { "distortion_coefficients" } else { "D" };
+        // The lens model must be stated: four coefficients alone could be
+        // the pinhole model's k1, k2, p1, p2.
+        match doc.get("distortion_model").and_then(Yaml::as_str) {
+            Some(m) if FISHEYE_NAMES.contains(&m.to_ascii_lowercase().as_str()) => {}
+            Some(m) => {
+                return Err(self.err("distortion_model", format!("`{m}` is not the fisheye (Kannala–Brandt) model; tidemark needs `equidistant` or `fisheye`")));
+            }
+            None => {
+                let flagged = doc.get("fisheye_model").and_then(Yaml::as_f64) == Some(1.0);
+                if !flagged {
+                    return Err(self.err(
+                        "distortion_model",
+                        "missing: the file does not say it is a fisheye calibration; add `distortion_model: fisheye` (or `equidistant`) if its coefficients are Kannala–Brandt k1..k4",
+                    ));
+                }
+            }
+        }
+        let kmat = self.matrix(doc, kkey)?;
+        if kmat.len() != 9 {
+            return Err(self.err(kkey, format!("expected a 3x3 matrix, found {} values", kmat.len())));
+        }
+        if kmat[1].abs() > 1e-9 * kmat[0].abs() {
+            return Err(self.err(kkey, format!("skew {} is not supported", kmat[1])));
+        }
+        if kmat[3] != 0.0 || kmat[6] != 0.0 || kmat[7] != 0.0 || kmat[8] != 1.0 {
+            return Err(self.err(kkey, "is not an intrinsic matrix [fx 0 cx; 0 fy cy; 0 0 1]"));
+        }
+        let d = self.matrix(doc, dkey)?;
+        if d.len() != 4 {
+            return Err(self.err(dkey, format!("the fisheye model has 4 coefficients k1..k4, found {}", d.len())));
+        }
+        let width = self.dimension(self.required(doc, "image_width", "image_width")?, "image_width")?;
+        let height = self.dimension(self.required(doc, "image_height", "image_height")?, "image_height")?;
+        let cam = self.build(kmat[0], kmat[4], kmat[2], kmat[5], [d[0], d[1], d[2], d[3]], (width, height), &format!("{kkey}."))?;
+        self.max_field(cam, doc, "")
+    }
+
+    fn kalibr(&self, cam: &Yaml, name: &str) -> Result<KannalaBrandt, Error> {
+        let f = |k: &str| format!("{name}.{k}");
+        let model = self.required(cam, "camera_model", &f("camera_model"))?.as_str().unwrap_or("");
+        if model != "pinhole" {
+            return Err(self.err(&f("camera_model"), format!("`{model}` is not supported; tidemark reads `pinhole` with `equidistant` distortion")));
+        }
+        let dist = self.required(cam, "distortion_model", &f("distortion_model"))?.as_str().unwrap_or("");
+        if dist != "equidistant" {
+            return Err(self.err(&f("distortion_model"), format!("`{dist}` is not the fisheye (Kannala–Brandt) model; tidemark needs `equidistant`")));
+        }
+        let intr = self.numbers(self.required(cam, "intrinsics", &f("intrinsics"))?, &f("intrinsics"))?;
+        if intr.len() != 4 {
+            return Err(self.err(&f("intrinsics"), format!("expected [fu, fv, pu, pv], found {} values", intr.len())));
+        }
+        let d = self.numbers(self.required(cam, "distortion_coeffs", &f("distortion_coeffs"))?, &f("distortion_coeffs"))?;
+        if d.len() != 4 {
+            return Err(self.err(&f("distortion_coeffs"), format!("the equidistant model has 4 coefficients, found {}", d.len())));
+        }
+        let res = self.required(cam, "resolution", &f("resolution"))?;
+        let items = res.as_seq().filter(|s| s.len() == 2).ok_or_else(|| self.err(&f("resolution"), "expected [width, height]"))?;
+        let width = self.dimension(&items[0], &f("resolution[0]"))?;
+        let height = self.dimension(&items[1], &f("resolution[1]"))?;
+        let camera = self.build(intr[0], intr[1], intr[2], intr[3], [d[0], d[1], d[2], d[3]], (width, height), &f("intrinsics."))?;
+        self.max_field(camera, cam, &f(""))
+    }
+}
+
+fn describe(v: &Yaml) -> String {
+    match v {
+        Yaml::Scalar(s) => format!("`{s}`"),
+        Yaml::Seq(_) => "a list".into(),
+        Yaml::Map(_) => "a mapping".into(),
+        Yaml::Null => "nothing".into(),
+    }
+}

@@ -1,0 +1,10 @@
+//! The fisheye camera: the Kannala–Brandt model (OpenCV's `fisheye` module
+//! convention) with projection, unprojection to bearings and the analytic
+//! Jacobian, and readers for the calibration files people have.
+
+mod calib;
+mod kb;
+mod yaml;
+
+pub use calib::{default_camera, load_camera, parse_camera, DEFAULT_CAMERA_YAML};
+pub use kb::KannalaBrandt;

@@ -1,0 +1,6 @@
+//! Square fiducial markers: the pose of a marker of known side from its four
+//! corner bearings, with the pose covariance that corner pixel noise implies.
+
+mod pose;
+
+pub use pose::{marker_corners, pose_covariance, solve_square, solve_square_bearings, MarkerPose, PoseError, PoseSolution};

@@ -1,0 +1,161 @@
+//! The Kannala–Brandt camera against the model's formula written out here,
+//! its own inverse, finite differences, and the calibration readers on files
+//! in the formats OpenCV, ROS and Kalibr write.
+
+use nalgebra::{Vector2, Vector3};
+use std::path::Path;
+use tidemark::camera::{default_camera, load_camera, parse_camera, KannalaBrandt};
+
+fn cam() -> KannalaBrandt {
+    default_camera()
+}
+
+/// A direction at angle `theta` off the axis and azimuth `phi`.
+fn dir(theta: f64, phi: f64) -> Vector3<f64> {
+    Vector3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos())
+}
+
+#[test]
+fn default_camera_matches_the_design_defaults() {
+    let c = cam();
+    assert_eq!((c.fx, c.fy, c.cx, c.cy), (394.21, 393.43, 722.66, 536.60));
+    assert_eq!(c.k, [-0.000133, 0.007506, -0.000986, -0.000111]);
+    assert_eq!((c.width, c.height), (1440, 1080));
+    assert!((c.max_theta.to_degrees() - 105.0).abs() < 1e-9);
+}
+
+#[test]
+fn projection_matches_the_formula_written_out() {
+    let c = cam();
+    for &(x, y, z) in &[(0.3, -0.2, 1.0), (1.5, 1.5, 0.25), (-0.7, 0.1, -0.1), (0.0, 0.4, 2.0)] {
+        let p = Vector3::new(x, y, z);
+        let r: f64 = (x * x + y * y as f64).sqrt();
+        let th = r.atan2(z);
+        let thd = th + c.k[0] * th.powi(3) + c.k[1] * th.powi(5) + c.k[2] * th.powi(7) + c.k[3] * th.powi(9);
+        let u = c.fx * thd * x / r + c.cx;
+        let v = c.fy * thd * y / r + c.cy;
+        let px = c.project(&p).expect("inside the field");
+        assert!((px.x - u).abs() < 1e-9 && (px.y - v).abs() < 1e-9, "{px:?} vs ({u}, {v})");
+    }
+    // On the axis: the principal point.
+    let px = c.project(&Vector3::new(0.0, 0.0, 3.0)).unwrap();
+    assert!((px - Vector2::new(c.cx, c.cy)).norm() < 1e-12);
+    // Beyond the valid field, or behind on the axis: no projection.
+    assert!(c.project(&dir(106f64.to_radians(), 0.3)).is_none());
+    assert!(c.project(&Vector3::new(0.0, 0.0, -1.0)).is_none());
+}
+
+#[test]
+fn round_trip_over_the_whole_valid_field() {
+    let c = cam();
+    let mut worst: f64 = 0.0;
+    let n = 200;
+    for i in 0..=n {
+        let theta = c.max_theta * i as f64 / n as f64;
+        for j in 0..24 {
+            let phi = j as f64 * std::f64::consts::TAU / 24.0 + 0.01;
+            let d = dir(theta, phi);
+            let px = c.project(&(d * 1.7)).expect("inside the field");
+            let back = c.unproject(&px).expect("unprojects");
+            worst = worst.max(back.cross(&d).norm().atan2(back.dot(&d)));
+        }
+    }
+    assert!(worst < 1e-9, "worst round-trip angle {worst:e} rad");
+    // And pixel → bearing → pixel over the sensor's image of the field.
+    for u in (0..1440).step_by(37) {
+        for v in (0..1080).step_by(41) {
+            let px = Vector2::new(u as f64 + 0.25, v as f64 + 0.75);
+            if let Some(b) = c.unproject(&px) {
+                let again = c.project(&b).unwrap();
+                assert!((again - px).norm() < 1e-7, "{px:?} → {again:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn unproject_is_valid_beyond_ninety_degrees() {
+    let c = cam();
+    let d = dir(100f64.to_radians(), 0.2);
+    assert!(d.z < 0.0);
+    let b = c.unproject(&c.project(&d).unwrap()).unwrap();
+    assert!((b - d).norm() < 1e-12);
+    // A pixel whose angle is past the valid field does not unproject.
+    let far = Vector2::new(c.cx + c.fx * c.distort(c.max_theta) * 1.01, c.cy);
+    assert!(c.unproject(&far).is_none());
+}
+
+#[test]
+fn jacobian_matches_finite_differences() {
+    let c = cam();
+    let h = 1e-6;
+    for &(theta, phi, dist) in &[(0.0, 0.0, 1.0), (1e-9, 0.3, 1.0), (0.3, 1.0, 0.8), (1.2, -2.0, 1.5), (1.7, 2.5, 0.6), (1.8, 0.1, 2.0)] {
+        let p = dir(theta, phi) * dist;
+        let (_, jac) = c.project_with_jacobian(&p).unwrap();
+        for k in 0..3 {
+            let mut a = p;
+            let mut b = p;
+            a[k] += h;
+            b[k] -= h;
+            let fd = (c.project(&a).unwrap() - c.project(&b).unwrap()) / (2.0 * h);
+            for r in 0..2 {
+                let err = (jac[(r, k)] - fd[r]).abs();
+                assert!(err < 1e-5 * (1.0 + fd[r].abs()), "θ={theta} ∂{r}/∂{k}: {} vs {}", jac[(r, k)], fd[r]);
+            }
+        }
+    }
+}
+
+fn assets(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cameras").join(name)
+}
+
+#[test]
+fn the_three_formats_read_the_same_camera() {
+    let opencv = load_camera(&assets("blackfly_senko.yaml")).unwrap();
+    let ros = load_camera(&assets("blackfly_senko_ros.yaml")).unwrap();
+    let kalibr = load_camera(&assets("blackfly_senko_kalibr.yaml")).unwrap();
+    for c in [&ros, &kalibr] {
+        assert!((c.fx - opencv.fx).abs() < 1e-9 && (c.fy - opencv.fy).abs() < 1e-9);
+        assert!((c.cx - opencv.cx).abs() < 1e-9 && (c.cy - opencv.cy).abs() < 1e-9);
+        for i in 0..4 {
+            assert!((c.k[i] - opencv.k[i]).abs() < 1e-12);
+        }
+        assert_eq!((c.width, c.height), (1440, 1080));
+        // Without the tidemark key the field is derived: up to the sensor's
+        // farthest corner, well past 90°.
+        assert!(c.max_theta > 100f64.to_radians(), "{}", c.max_theta.to_degrees());
+    }
+}
+
+fn error_of(text: &str) -> String {
+    parse_camera(text, Path::new("cam.yaml")).unwrap_err().to_string()
+}
+
+#[test]
+fn bad_calibration_files_name_file_and_field() {
+    let ros = std::fs::read_to_string(assets("blackfly_senko_ros.yaml")).unwrap();
+    let e = error_of(&ros.replace("distortion_model: equidistant", "distortion_model: plumb_bob"));
+    assert!(e.contains("cam.yaml") && e.contains("distortion_model") && e.contains("plumb_bob"), "{e}");
+    let e = error_of(&ros.replace("image_width: 1440\n", ""));
+    assert!(e.contains("cam.yaml: field `image_width`: missing"), "{e}");
+    let e = error_of(&ros.replace("[-0.000133, 0.007506, -0.000986, -0.000111]", "[-0.000133, 0.007506, -0.000986, -0.000111, 0.1]"));
+    assert!(e.contains("distortion_coefficients"), "{e}");
+    let e = error_of(&ros.replace("394.21, 0, 722.66", "oops, 0, 722.66"));
+    assert!(e.contains("camera_matrix.data[0]") && e.contains("oops"), "{e}");
+    let e = error_of(&ros.replace("394.21, 0, 722.66", "-394.21, 0, 722.66"));
+    assert!(e.contains("camera_matrix.fx"), "{e}");
+    let e = error_of(&ros.replace("distortion_model: equidistant\n", ""));
+    assert!(e.contains("distortion_model") && e.contains("missing"), "{e}");
+    let kalibr = std::fs::read_to_string(assets("blackfly_senko_kalibr.yaml")).unwrap();
+    let e = error_of(&kalibr.replace("distortion_model: equidistant", "distortion_model: radtan"));
+    assert!(e.contains("cam0.distortion_model") && e.contains("radtan"), "{e}");
+    let e = error_of(&kalibr.replace("  intrinsics: [394.21, 393.43, 722.66, 536.6]\n", ""));
+    assert!(e.contains("cam0.intrinsics") && e.contains("missing"), "{e}");
+    let e = error_of("data: [1, 2\n");
+    assert!(e.contains("cam.yaml: line 1"), "{e}");
+    let e = error_of("hello: world\n");
+    assert!(e.contains("camera_matrix"), "{e}");
+    let e = load_camera(Path::new("/nonexistent/cam.yaml")).unwrap_err().to_string();
+    assert!(e.contains("/nonexistent/cam.yaml"), "{e}");
+}
