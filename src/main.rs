@@ -1,1 +1,191 @@
-fn main(){}
+//! The `tidemark` command line.
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use tidemark::camera::{default_camera, load_camera};
+use tidemark::error::Error;
+use tidemark::io::write_atomic;
+use tidemark::uncertainty::{calibrate, eigenvector_svg, validate, CalibrationConfig, NoiseModel, Validation};
+
+#[derive(Parser)]
+#[command(name = "tidemark", version, about = "A digital twin of autonomous underwater assembly with reconfigurable visual fiducials")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// The fiducial noise model: calibrate it by simulation, validate it.
+    #[command(subcommand)]
+    Noise(NoiseCommand),
+}
+
+#[derive(Subcommand)]
+enum NoiseCommand {
+    /// Simulate marker readings over the paper's grid of relative positions
+    /// and fit the largest-eigenvalue predictor; writes the model as JSON.
+    Calibrate(CalibrateArgs),
+    /// Check a model on the held-out positions against fresh simulations.
+    Validate(ValidateArgs),
+}
+
+#[derive(Args)]
+struct CalibrateArgs {
+    /// Calibration file (OpenCV, ROS camera_info or Kalibr YAML); default:
+    /// the bundled Blackfly S + Senko fisheye.
+    #[arg(long)]
+    camera: Option<PathBuf>,
+    /// Marker side in metres, between the outer corners of the black border.
+    #[arg(long, default_value_t = 0.1143)]
+    marker_size: f64,
+    /// Corner noise, pixels (standard deviation per coordinate).
+    #[arg(long, default_value_t = 0.5)]
+    pixel_noise: f64,
+    /// Noisy draws per relative position.
+    #[arg(long, default_value_t = 500)]
+    samples: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Upper bound of the two small eigenvalues, m².
+    #[arg(long, default_value_t = 1e-4)]
+    lambda_i: f64,
+    /// Acceptance radius of the foundation, m.
+    #[arg(long, default_value_t = 0.02)]
+    alpha: f64,
+    /// Where to write the model (JSON).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct ValidateArgs {
+    /// Model file; default: the bundled assets/noise_model.json.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Draws per held-out position; default: the model's own.
+    #[arg(long)]
+    samples: Option<usize>,
+    /// Seed of the held-out draws; default: the model's own (which
+    /// reproduces the figures recorded at calibration).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Also draw the paper's Fig. 3(b) to this SVG file.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+fn progress(total: u64, what: &str) -> ProgressBar {
+    let bar = ProgressBar::new(total);
+    bar.set_style(ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} positions, {eta} left").expect("valid template").progress_chars("=> "));
+    bar.set_message(what.to_string());
+    bar
+}
+
+fn run_calibrate(args: &CalibrateArgs) -> Result<()> {
+    let camera = match &args.camera {
+        Some(path) => load_camera(path)?,
+        None => default_camera(),
+    };
+    let mut config = CalibrationConfig::paper(camera);
+    config.marker_size = args.marker_size;
+    config.pixel_noise = args.pixel_noise;
+    config.samples = args.samples;
+    config.seed = args.seed;
+    config.lambda_i = args.lambda_i;
+    config.alpha = args.alpha;
+    check_output(&args.out, "--out")?;
+    let bar = progress((config.training.len() + config.test.len()) as u64, "calibrating");
+    let model = calibrate(&config, &|n| bar.inc(n))?;
+    bar.finish_and_clear();
+    write_atomic(&args.out, model.to_json().as_bytes())?;
+    print_validation(&model, &model.validation, args.out.to_string_lossy().as_ref());
+    Ok(())
+}
+
+/// Refuses an output path whose folder does not exist before any work.
+fn check_output(path: &Path, flag: &str) -> Result<(), Error> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if !dir.is_dir() {
+        return Err(Error::value(flag, path.display(), "its folder does not exist"));
+    }
+    if path.is_dir() {
+        return Err(Error::value(flag, path.display(), "is a folder, not a file"));
+    }
+    Ok(())
+}
+
+fn run_validate(args: &ValidateArgs) -> Result<()> {
+    let (model, name) = match &args.model {
+        Some(path) => (NoiseModel::load(path)?, path.to_string_lossy().into_owned()),
+        None => (NoiseModel::default_model(), "assets/noise_model.json (bundled)".to_string()),
+    };
+    if let Some(plot) = &args.plot {
+        check_output(plot, "--plot")?;
+        if plot.extension().and_then(|e| e.to_str()) != Some("svg") {
+            return Err(Error::value("--plot", plot.display(), "only .svg output is supported").into());
+        }
+    }
+    let samples = args.samples.unwrap_or(model.samples);
+    let seed = args.seed.unwrap_or(model.seed);
+    let bar = progress(model.test.len() as u64, "validating");
+    let (validation, cases) = validate(&model, samples, seed, &|n| bar.inc(n))?;
+    bar.finish_and_clear();
+    if let Some(plot) = &args.plot {
+        write_atomic(plot, eigenvector_svg(&cases).as_bytes())?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&validation).context("serializing the validation")?);
+    } else {
+        print_validation(&model, &validation, &name);
+    }
+    Ok(())
+}
+
+fn print_validation(model: &NoiseModel, v: &Validation, name: &str) {
+    let pct = |x: f64| format!("{:.1}%", 100.0 * x);
+    println!("noise model      {name}");
+    println!(
+        "                 camera {}x{} fx {:.2}, marker {} m, pixel noise {} px, λ_i {:e} m², α {} m",
+        model.camera.width, model.camera.height, model.camera.fx, model.marker_size, model.pixel_noise, model.lambda_i, model.alpha
+    );
+    println!("held-out cases   {} × {} draws (seed {})", v.cases, v.samples, v.seed);
+    println!("conservative     {} of cases have C*(predicted) ≤ C*(measured)   (paper: 98.3%)", pct(v.conservative_fraction));
+    println!("largest shortfall {:.2} points of C* where not                    (paper: at most 3.4%)", 100.0 * v.max_shortfall);
+    println!("λ* ratio         predicted / measured: median {:.3}, 95th percentile {:.3}", v.median_lambda_ratio, v.p95_lambda_ratio);
+    println!("eigenvector      angle to r: median {:.2}°, 95th percentile {:.2}°   (paper: within 4° on hardware)", v.median_eigvec_angle_deg, v.p95_eigvec_angle_deg);
+    println!("eigenvalues      measured λ1/λ2: median {:.1}                      (paper: about an order of magnitude)", v.median_eigenvalue_ratio);
+    println!("λ_i bound        {} of cases have measured λ2 ≤ λ_i", pct(v.lambda_i_bound_fraction));
+    println!(
+        "exact sphere     {} of cases have C*(predicted) ≤ P(inside α | measured Σ), median margin {:.3}",
+        pct(v.exact_conservative_fraction),
+        v.median_exact_margin
+    );
+    let w = &v.two_worst;
+    println!(
+        "two worst fused  predicted C* {} vs measured {}                 (paper: 59% vs 99%)",
+        pct(w.predicted_fused_certainty),
+        pct(w.measured_fused_certainty)
+    );
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Noise(NoiseCommand::Calibrate(args)) => run_calibrate(args),
+        Command::Noise(NoiseCommand::Validate(args)) => run_validate(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -148,8 +148,11 @@ impl Corners<'_> {
             };
             let delta: Vector6<f64> = -chol.solve(&g);
             let w = Vector3::new(delta[0], delta[1], delta[2]);
+            let dt = Vector3::new(delta[3], delta[4], delta[5]);
+            // A step at the level of rounding: converged.
+            let negligible = w.norm() < 1e-13 && dt.norm() < 1e-13 * t.norm().max(1e-3);
             let nr = Rotation3::new(w) * r;
-            let nt = t + Vector3::new(delta[3], delta[4], delta[5]);
+            let nt = t + dt;
             let mut njac = SMatrix::<f64, 8, 6>::zeros();
             match self.residuals(&nr, &nt, Some(&mut njac)) {
                 Some(nres) if nres.norm_squared() <= cost => {
@@ -160,11 +163,11 @@ impl Corners<'_> {
                     jac = njac;
                     cost = res.norm_squared();
                     lambda = (lambda * 0.1).max(1e-12);
-                    let small_step = w.norm() < 1e-15 && delta.fixed_rows::<3>(3).norm() < 1e-15 * t.norm();
-                    if small_step || improvement <= 1e-30 * cost.max(1e-300) {
+                    if negligible || improvement <= 1e-10 * cost {
                         break;
                     }
                 }
+                Some(nres) if negligible || nres.norm_squared() <= cost * (1.0 + 1e-10) => break,
                 _ => {
                     lambda *= 10.0;
                     if lambda > 1e8 {
