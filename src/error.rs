@@ -33,7 +33,11 @@ pub enum Error {
 }
 
 impl Error {
-    pub fn field(file: impl Into<PathBuf>, field: impl Into<String>, reason: impl Into<String>) -> Self {
+    pub fn field(
+        file: impl Into<PathBuf>,
+        field: impl Into<String>,
+        reason: impl Into<String>,
+    ) -> Self {
         Error::Field {
             file: file.into(),
             field: field.into(),
@@ -62,6 +66,10 @@ pub fn require_positive(name: &str, value: f64) -> Result<f64, Error> {
     if value.is_finite() && value > 0.0 {
         Ok(value)
     } else {
-        Err(Error::value(name, value, "must be a finite number greater than zero"))
+        Err(Error::value(
+            name,
+            value,
+            "must be a finite number greater than zero",
+        ))
     }
 }

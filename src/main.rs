@@ -8,10 +8,16 @@ use std::process::ExitCode;
 use tidemark::camera::{default_camera, load_camera};
 use tidemark::error::Error;
 use tidemark::io::write_atomic;
-use tidemark::uncertainty::{calibrate, eigenvector_svg, validate, CalibrationConfig, NoiseModel, Validation};
+use tidemark::uncertainty::{
+    CalibrationConfig, NoiseModel, Validation, calibrate, eigenvector_svg, validate,
+};
 
 #[derive(Parser)]
-#[command(name = "tidemark", version, about = "A digital twin of autonomous underwater assembly with reconfigurable visual fiducials")]
+#[command(
+    name = "tidemark",
+    version,
+    about = "A digital twin of autonomous underwater assembly with reconfigurable visual fiducials"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -40,10 +46,10 @@ struct CalibrateArgs {
     #[arg(long)]
     camera: Option<PathBuf>,
     /// Marker side in metres, between the outer corners of the black border.
-    #[arg(long, default_value_t = 0.1143)]
+    #[arg(long, default_value_t = 0.1143, allow_negative_numbers = true)]
     marker_size: f64,
     /// Corner noise, pixels (standard deviation per coordinate).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
     pixel_noise: f64,
     /// Noisy draws per relative position.
     #[arg(long, default_value_t = 500)]
@@ -51,10 +57,10 @@ struct CalibrateArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Upper bound of the two small eigenvalues, m².
-    #[arg(long, default_value_t = 1e-4)]
+    #[arg(long, default_value_t = 1e-4, allow_negative_numbers = true)]
     lambda_i: f64,
     /// Acceptance radius of the foundation, m.
-    #[arg(long, default_value_t = 0.02)]
+    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
     alpha: f64,
     /// Where to write the model (JSON).
     #[arg(long)]
@@ -83,7 +89,11 @@ struct ValidateArgs {
 
 fn progress(total: u64, what: &str) -> ProgressBar {
     let bar = ProgressBar::new(total);
-    bar.set_style(ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} positions, {eta} left").expect("valid template").progress_chars("=> "));
+    bar.set_style(
+        ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} positions, {eta} left")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
     bar.set_message(what.to_string());
     bar
 }
@@ -101,22 +111,40 @@ fn run_calibrate(args: &CalibrateArgs) -> Result<()> {
     config.lambda_i = args.lambda_i;
     config.alpha = args.alpha;
     check_output(&args.out, "--out")?;
-    let bar = progress((config.training.len() + config.test.len()) as u64, "calibrating");
+    let bar = progress(
+        (config.training.len() + config.test.len()) as u64,
+        "calibrating",
+    );
     let model = calibrate(&config, &|n| bar.inc(n))?;
     bar.finish_and_clear();
     write_atomic(&args.out, model.to_json().as_bytes())?;
-    print_validation(&model, &model.validation, args.out.to_string_lossy().as_ref());
+    print_validation(
+        &model,
+        &model.validation,
+        args.out.to_string_lossy().as_ref(),
+    );
     Ok(())
 }
 
 /// Refuses an output path whose folder does not exist before any work.
 fn check_output(path: &Path, flag: &str) -> Result<(), Error> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     if !dir.is_dir() {
-        return Err(Error::value(flag, path.display(), "its folder does not exist"));
+        return Err(Error::value(
+            flag,
+            path.display(),
+            "its folder does not exist",
+        ));
     }
     if path.is_dir() {
-        return Err(Error::value(flag, path.display(), "is a folder, not a file"));
+        return Err(Error::value(
+            flag,
+            path.display(),
+            "is a folder, not a file",
+        ));
     }
     Ok(())
 }
@@ -124,12 +152,17 @@ fn check_output(path: &Path, flag: &str) -> Result<(), Error> {
 fn run_validate(args: &ValidateArgs) -> Result<()> {
     let (model, name) = match &args.model {
         Some(path) => (NoiseModel::load(path)?, path.to_string_lossy().into_owned()),
-        None => (NoiseModel::default_model(), "assets/noise_model.json (bundled)".to_string()),
+        None => (
+            NoiseModel::default_model(),
+            "assets/noise_model.json (bundled)".to_string(),
+        ),
     };
     if let Some(plot) = &args.plot {
         check_output(plot, "--plot")?;
         if plot.extension().and_then(|e| e.to_str()) != Some("svg") {
-            return Err(Error::value("--plot", plot.display(), "only .svg output is supported").into());
+            return Err(
+                Error::value("--plot", plot.display(), "only .svg output is supported").into(),
+            );
         }
     }
     let samples = args.samples.unwrap_or(model.samples);
@@ -141,7 +174,10 @@ fn run_validate(args: &ValidateArgs) -> Result<()> {
         write_atomic(plot, eigenvector_svg(&cases).as_bytes())?;
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&validation).context("serializing the validation")?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&validation).context("serializing the validation")?
+        );
     } else {
         print_validation(&model, &validation, &name);
     }
@@ -153,15 +189,42 @@ fn print_validation(model: &NoiseModel, v: &Validation, name: &str) {
     println!("noise model      {name}");
     println!(
         "                 camera {}x{} fx {:.2}, marker {} m, pixel noise {} px, λ_i {:e} m², α {} m",
-        model.camera.width, model.camera.height, model.camera.fx, model.marker_size, model.pixel_noise, model.lambda_i, model.alpha
+        model.camera.width,
+        model.camera.height,
+        model.camera.fx,
+        model.marker_size,
+        model.pixel_noise,
+        model.lambda_i,
+        model.alpha
     );
-    println!("held-out cases   {} × {} draws (seed {})", v.cases, v.samples, v.seed);
-    println!("conservative     {} of cases have C*(predicted) ≤ C*(measured)   (paper: 98.3%)", pct(v.conservative_fraction));
-    println!("largest shortfall {:.2} points of C* where not                    (paper: at most 3.4%)", 100.0 * v.max_shortfall);
-    println!("λ* ratio         predicted / measured: median {:.3}, 95th percentile {:.3}", v.median_lambda_ratio, v.p95_lambda_ratio);
-    println!("eigenvector      angle to r: median {:.2}°, 95th percentile {:.2}°   (paper: within 4° on hardware)", v.median_eigvec_angle_deg, v.p95_eigvec_angle_deg);
-    println!("eigenvalues      measured λ1/λ2: median {:.1}                      (paper: about an order of magnitude)", v.median_eigenvalue_ratio);
-    println!("λ_i bound        {} of cases have measured λ2 ≤ λ_i", pct(v.lambda_i_bound_fraction));
+    println!(
+        "held-out cases   {} × {} draws (seed {})",
+        v.cases, v.samples, v.seed
+    );
+    println!(
+        "conservative     {} of cases have C*(predicted) ≤ C*(measured)   (paper: 98.3%)",
+        pct(v.conservative_fraction)
+    );
+    println!(
+        "largest shortfall {:.2} points of C* where not                    (paper: at most 3.4%)",
+        100.0 * v.max_shortfall
+    );
+    println!(
+        "λ* ratio         predicted / measured: median {:.3}, 95th percentile {:.3}",
+        v.median_lambda_ratio, v.p95_lambda_ratio
+    );
+    println!(
+        "eigenvector      angle to r: median {:.2}°, 95th percentile {:.2}°   (paper: within 4° on hardware)",
+        v.median_eigvec_angle_deg, v.p95_eigvec_angle_deg
+    );
+    println!(
+        "eigenvalues      measured λ1/λ2: median {:.1}                      (paper: about an order of magnitude)",
+        v.median_eigenvalue_ratio
+    );
+    println!(
+        "λ_i bound        {} of cases have measured λ2 ≤ λ_i",
+        pct(v.lambda_i_bound_fraction)
+    );
     println!(
         "exact sphere     {} of cases have C*(predicted) ≤ P(inside α | measured Σ), median margin {:.3}",
         pct(v.exact_conservative_fraction),

@@ -4,7 +4,7 @@
 
 use nalgebra::{Vector2, Vector3};
 use std::path::Path;
-use tidemark::camera::{default_camera, load_camera, parse_camera, KannalaBrandt};
+use tidemark::camera::{KannalaBrandt, default_camera, load_camera, parse_camera};
 
 fn cam() -> KannalaBrandt {
     default_camera()
@@ -12,7 +12,11 @@ fn cam() -> KannalaBrandt {
 
 /// A direction at angle `theta` off the axis and azimuth `phi`.
 fn dir(theta: f64, phi: f64) -> Vector3<f64> {
-    Vector3::new(theta.sin() * phi.cos(), theta.sin() * phi.sin(), theta.cos())
+    Vector3::new(
+        theta.sin() * phi.cos(),
+        theta.sin() * phi.sin(),
+        theta.cos(),
+    )
 }
 
 #[test]
@@ -27,15 +31,27 @@ fn default_camera_matches_the_design_defaults() {
 #[test]
 fn projection_matches_the_formula_written_out() {
     let c = cam();
-    for &(x, y, z) in &[(0.3, -0.2, 1.0), (1.5, 1.5, 0.25), (-0.7, 0.1, -0.1), (0.0, 0.4, 2.0)] {
+    for &(x, y, z) in &[
+        (0.3f64, -0.2f64, 1.0f64),
+        (1.5, 1.5, 0.25),
+        (-0.7, 0.1, -0.1),
+        (0.0, 0.4, 2.0),
+    ] {
         let p = Vector3::new(x, y, z);
-        let r: f64 = (x * x + y * y as f64).sqrt();
+        let r: f64 = (x * x + y * y).sqrt();
         let th = r.atan2(z);
-        let thd = th + c.k[0] * th.powi(3) + c.k[1] * th.powi(5) + c.k[2] * th.powi(7) + c.k[3] * th.powi(9);
+        let thd = th
+            + c.k[0] * th.powi(3)
+            + c.k[1] * th.powi(5)
+            + c.k[2] * th.powi(7)
+            + c.k[3] * th.powi(9);
         let u = c.fx * thd * x / r + c.cx;
         let v = c.fy * thd * y / r + c.cy;
         let px = c.project(&p).expect("inside the field");
-        assert!((px.x - u).abs() < 1e-9 && (px.y - v).abs() < 1e-9, "{px:?} vs ({u}, {v})");
+        assert!(
+            (px.x - u).abs() < 1e-9 && (px.y - v).abs() < 1e-9,
+            "{px:?} vs ({u}, {v})"
+        );
     }
     // On the axis: the principal point.
     let px = c.project(&Vector3::new(0.0, 0.0, 3.0)).unwrap();
@@ -89,7 +105,14 @@ fn unproject_is_valid_beyond_ninety_degrees() {
 fn jacobian_matches_finite_differences() {
     let c = cam();
     let h = 1e-6;
-    for &(theta, phi, dist) in &[(0.0, 0.0, 1.0), (1e-9, 0.3, 1.0), (0.3, 1.0, 0.8), (1.2, -2.0, 1.5), (1.7, 2.5, 0.6), (1.8, 0.1, 2.0)] {
+    for &(theta, phi, dist) in &[
+        (0.0, 0.0, 1.0),
+        (1e-9, 0.3, 1.0),
+        (0.3, 1.0, 0.8),
+        (1.2, -2.0, 1.5),
+        (1.7, 2.5, 0.6),
+        (1.8, 0.1, 2.0),
+    ] {
         let p = dir(theta, phi) * dist;
         let (_, jac) = c.project_with_jacobian(&p).unwrap();
         for k in 0..3 {
@@ -100,14 +123,21 @@ fn jacobian_matches_finite_differences() {
             let fd = (c.project(&a).unwrap() - c.project(&b).unwrap()) / (2.0 * h);
             for r in 0..2 {
                 let err = (jac[(r, k)] - fd[r]).abs();
-                assert!(err < 1e-5 * (1.0 + fd[r].abs()), "θ={theta} ∂{r}/∂{k}: {} vs {}", jac[(r, k)], fd[r]);
+                assert!(
+                    err < 1e-5 * (1.0 + fd[r].abs()),
+                    "θ={theta} ∂{r}/∂{k}: {} vs {}",
+                    jac[(r, k)],
+                    fd[r]
+                );
             }
         }
     }
 }
 
 fn assets(name: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cameras").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("assets/cameras")
+        .join(name)
 }
 
 #[test]
@@ -124,38 +154,67 @@ fn the_three_formats_read_the_same_camera() {
         assert_eq!((c.width, c.height), (1440, 1080));
         // Without the tidemark key the field is derived: up to the sensor's
         // farthest corner, well past 90°.
-        assert!(c.max_theta > 100f64.to_radians(), "{}", c.max_theta.to_degrees());
+        assert!(
+            c.max_theta > 100f64.to_radians(),
+            "{}",
+            c.max_theta.to_degrees()
+        );
     }
 }
 
 fn error_of(text: &str) -> String {
-    parse_camera(text, Path::new("cam.yaml")).unwrap_err().to_string()
+    parse_camera(text, Path::new("cam.yaml"))
+        .unwrap_err()
+        .to_string()
 }
 
 #[test]
 fn bad_calibration_files_name_file_and_field() {
     let ros = std::fs::read_to_string(assets("blackfly_senko_ros.yaml")).unwrap();
-    let e = error_of(&ros.replace("distortion_model: equidistant", "distortion_model: plumb_bob"));
-    assert!(e.contains("cam.yaml") && e.contains("distortion_model") && e.contains("plumb_bob"), "{e}");
+    let e = error_of(&ros.replace(
+        "distortion_model: equidistant",
+        "distortion_model: plumb_bob",
+    ));
+    assert!(
+        e.contains("cam.yaml") && e.contains("distortion_model") && e.contains("plumb_bob"),
+        "{e}"
+    );
     let e = error_of(&ros.replace("image_width: 1440\n", ""));
     assert!(e.contains("cam.yaml: field `image_width`: missing"), "{e}");
-    let e = error_of(&ros.replace("[-0.000133, 0.007506, -0.000986, -0.000111]", "[-0.000133, 0.007506, -0.000986, -0.000111, 0.1]"));
+    let e = error_of(&ros.replace(
+        "[-0.000133, 0.007506, -0.000986, -0.000111]",
+        "[-0.000133, 0.007506, -0.000986, -0.000111, 0.1]",
+    ));
     assert!(e.contains("distortion_coefficients"), "{e}");
     let e = error_of(&ros.replace("394.21, 0, 722.66", "oops, 0, 722.66"));
-    assert!(e.contains("camera_matrix.data[0]") && e.contains("oops"), "{e}");
+    assert!(
+        e.contains("camera_matrix.data[0]") && e.contains("oops"),
+        "{e}"
+    );
     let e = error_of(&ros.replace("394.21, 0, 722.66", "-394.21, 0, 722.66"));
     assert!(e.contains("camera_matrix.fx"), "{e}");
     let e = error_of(&ros.replace("distortion_model: equidistant\n", ""));
-    assert!(e.contains("distortion_model") && e.contains("missing"), "{e}");
+    assert!(
+        e.contains("distortion_model") && e.contains("missing"),
+        "{e}"
+    );
     let kalibr = std::fs::read_to_string(assets("blackfly_senko_kalibr.yaml")).unwrap();
     let e = error_of(&kalibr.replace("distortion_model: equidistant", "distortion_model: radtan"));
-    assert!(e.contains("cam0.distortion_model") && e.contains("radtan"), "{e}");
+    assert!(
+        e.contains("cam0.distortion_model") && e.contains("radtan"),
+        "{e}"
+    );
     let e = error_of(&kalibr.replace("  intrinsics: [394.21, 393.43, 722.66, 536.6]\n", ""));
-    assert!(e.contains("cam0.intrinsics") && e.contains("missing"), "{e}");
+    assert!(
+        e.contains("cam0.intrinsics") && e.contains("missing"),
+        "{e}"
+    );
     let e = error_of("data: [1, 2\n");
     assert!(e.contains("cam.yaml: line 1"), "{e}");
     let e = error_of("hello: world\n");
     assert!(e.contains("camera_matrix"), "{e}");
-    let e = load_camera(Path::new("/nonexistent/cam.yaml")).unwrap_err().to_string();
+    let e = load_camera(Path::new("/nonexistent/cam.yaml"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("/nonexistent/cam.yaml"), "{e}");
 }

@@ -6,10 +6,11 @@ use nalgebra::{Matrix3, Vector3};
 use std::path::Path;
 use tidemark::camera::default_camera;
 use tidemark::fiducial::{marker_corners, solve_square};
-use tidemark::rng::{gaussian, stream, uniform, SimRng};
+use tidemark::rng::{SimRng, gaussian, stream, uniform};
 use tidemark::uncertainty::{
-    calibrate, certainty, certainty_from_lambda, erf, floor_marker_rotation, fuse, fuse_covariances, largest_eigenvalue, one_d, predict_covariance, sphere_probability,
-    validate, CalibrationConfig, Grid, NoiseModel, NoiseSimulator, Reading,
+    CalibrationConfig, Grid, NoiseModel, NoiseSimulator, Reading, calibrate, certainty,
+    certainty_from_lambda, erf, floor_marker_rotation, fuse, fuse_covariances, largest_eigenvalue,
+    one_d, predict_covariance, sphere_probability, validate,
 };
 
 fn random_spd(rng: &mut SimRng, scale: f64) -> Matrix3<f64> {
@@ -27,16 +28,32 @@ fn fusion_is_the_information_weighted_mean_in_any_order() {
         })
         .collect();
     // Independent expectation: Σ = (Σ Σ_i⁻¹)⁻¹, x = Σ Σ Σ_i⁻¹ x_i.
-    let info: Matrix3<f64> = readings.iter().map(|r| r.covariance.try_inverse().unwrap()).sum();
+    let info: Matrix3<f64> = readings
+        .iter()
+        .map(|r| r.covariance.try_inverse().unwrap())
+        .sum();
     let sigma = info.try_inverse().unwrap();
-    let x = sigma * readings.iter().map(|r| r.covariance.try_inverse().unwrap() * r.position).sum::<Vector3<f64>>();
-    let orders: [[usize; 5]; 4] = [[0, 1, 2, 3, 4], [4, 3, 2, 1, 0], [2, 0, 4, 1, 3], [1, 4, 0, 3, 2]];
+    let x = sigma
+        * readings
+            .iter()
+            .map(|r| r.covariance.try_inverse().unwrap() * r.position)
+            .sum::<Vector3<f64>>();
+    let orders: [[usize; 5]; 4] = [
+        [0, 1, 2, 3, 4],
+        [4, 3, 2, 1, 0],
+        [2, 0, 4, 1, 3],
+        [1, 4, 0, 3, 2],
+    ];
     for order in orders {
         let permuted: Vec<Reading> = order.iter().map(|&i| readings[i]).collect();
         let f = fuse(&permuted).unwrap();
-        assert!((f.covariance - sigma).norm() < 1e-12 * sigma.norm(), "{order:?}");
+        assert!(
+            (f.covariance - sigma).norm() < 1e-12 * sigma.norm(),
+            "{order:?}"
+        );
         assert!((f.position - x).norm() < 1e-10, "{order:?}");
-        let c = fuse_covariances(&permuted.iter().map(|r| r.covariance).collect::<Vec<_>>()).unwrap();
+        let c =
+            fuse_covariances(&permuted.iter().map(|r| r.covariance).collect::<Vec<_>>()).unwrap();
         assert!((c - sigma).norm() < 1e-12 * sigma.norm());
     }
     assert!(fuse(&[]).is_err());
@@ -79,15 +96,22 @@ fn sphere_probability_matches_closed_forms() {
     // Isotropic: the χ₃ distribution, P = erf(a/√2) − √(2/π) a e^{−a²/2}.
     for sd in [0.005, 0.01, 0.02, 0.05] {
         let a: f64 = alpha / sd;
-        let expected = erf(a / 2f64.sqrt()) - (2.0 / std::f64::consts::PI).sqrt() * a * (-a * a / 2.0).exp();
+        let expected =
+            erf(a / 2f64.sqrt()) - (2.0 / std::f64::consts::PI).sqrt() * a * (-a * a / 2.0).exp();
         let p = sphere_probability(&Matrix3::from_diagonal_element(sd * sd), alpha);
         assert!((p - expected).abs() < 1e-10, "sd {sd}: {p} vs {expected}");
     }
     // All the spread on one axis: P = erf(α / (σ√2)).
-    let p = sphere_probability(&Matrix3::from_diagonal(&Vector3::new(0.0, 1.5e-4, 0.0)), alpha);
+    let p = sphere_probability(
+        &Matrix3::from_diagonal(&Vector3::new(0.0, 1.5e-4, 0.0)),
+        alpha,
+    );
     assert!((p - erf(alpha / (1.5e-4f64.sqrt() * 2f64.sqrt()))).abs() < 1e-10);
     // Two axes: P = 1 − exp(−α²/(2σ²)) (Rayleigh).
-    let p = sphere_probability(&Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 0.0)), alpha);
+    let p = sphere_probability(
+        &Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 0.0)),
+        alpha,
+    );
     assert!((p - (1.0 - (-alpha * alpha / 2e-4f64).exp())).abs() < 1e-10);
 }
 
@@ -100,11 +124,19 @@ fn sphere_probability_matches_monte_carlo() {
     let sigma = rot * sigma * rot.transpose();
     let l = sigma.cholesky().unwrap().l();
     let n = 400_000;
-    let inside = (0..n).filter(|_| (l * Vector3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng))).norm() <= alpha).count();
+    let inside = (0..n)
+        .filter(|_| {
+            (l * Vector3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng))).norm()
+                <= alpha
+        })
+        .count();
     let mc = inside as f64 / n as f64;
     let exact = sphere_probability(&sigma, alpha);
     let se = (mc * (1.0 - mc) / n as f64).sqrt();
-    assert!((mc - exact).abs() < 4.0 * se, "exact {exact} vs Monte Carlo {mc} ± {se}");
+    assert!(
+        (mc - exact).abs() < 4.0 * se,
+        "exact {exact} vs Monte Carlo {mc} ± {se}"
+    );
 }
 
 #[test]
@@ -113,7 +145,11 @@ fn c_star_is_conservative_for_the_papers_covariances_but_not_isotropic_ones() {
     let beta = |r: &Vector3<f64>| 2e-4 * r.norm_squared();
     let mut rng = stream(9, 0);
     for _ in 0..200 {
-        let r = Vector3::new(3.0 * uniform(&mut rng) - 1.5, 3.0 * uniform(&mut rng) - 1.5, 0.25 + 1.75 * uniform(&mut rng));
+        let r = Vector3::new(
+            3.0 * uniform(&mut rng) - 1.5,
+            3.0 * uniform(&mut rng) - 1.5,
+            0.25 + 1.75 * uniform(&mut rng),
+        );
         // λ* well above λ_i, as the paper's model has it.
         let s = predict_covariance(&r, &beta, 1e-5);
         assert!(certainty(&s, alpha) <= sphere_probability(&s, alpha));
@@ -131,22 +167,49 @@ fn simulated_noise_matches_first_order_propagation_and_points_along_r() {
         marker_size: 0.1143,
         pixel_noise: 0.5,
     };
-    for (k, r) in [Vector3::new(0.2, -0.1, 0.8), Vector3::new(1.2, 0.9, 0.6), Vector3::new(-0.6, 1.1, 1.6)].iter().enumerate() {
+    for (k, r) in [
+        Vector3::new(0.2, -0.1, 0.8),
+        Vector3::new(1.2, 0.9, 0.6),
+        Vector3::new(-0.6, 1.1, 1.6),
+    ]
+    .iter()
+    .enumerate()
+    {
         let mut rng = stream(21, k as u64);
         let stats = sim.simulate(r, 4000, &mut rng).unwrap();
         // The propagated covariance of the same solve, from the clean corners.
         let rot = floor_marker_rotation();
-        let px: [nalgebra::Vector2<f64>; 4] = std::array::from_fn(|i| camera.project(&(rot * marker_corners(0.1143)[i] + r)).unwrap());
-        let predicted = solve_square(&camera, &px, 0.1143, 0.5).unwrap().covariance.fixed_view::<3, 3>(3, 3).into_owned();
+        let px: [nalgebra::Vector2<f64>; 4] = std::array::from_fn(|i| {
+            camera
+                .project(&(rot * marker_corners(0.1143)[i] + r))
+                .unwrap()
+        });
+        let predicted = solve_square(&camera, &px, 0.1143, 0.5)
+            .unwrap()
+            .covariance
+            .fixed_view::<3, 3>(3, 3)
+            .into_owned();
         let lp = largest_eigenvalue(&predicted);
         let lm = stats.eigenvalues[0];
-        assert!((lm / lp - 1.0).abs() < 0.12, "{r:?}: measured λ* {lm:e}, propagated {lp:e}");
-        let angle = stats.largest_eigenvector.dot(&r.normalize()).abs().acos().to_degrees();
+        assert!(
+            (lm / lp - 1.0).abs() < 0.12,
+            "{r:?}: measured λ* {lm:e}, propagated {lp:e}"
+        );
+        let angle = stats
+            .largest_eigenvector
+            .dot(&r.normalize())
+            .abs()
+            .acos()
+            .to_degrees();
         assert!(angle < 3.0, "{r:?}: eigenvector {angle}° from r");
         // The other two are far smaller: the distribution is a needle along r.
         assert!(stats.eigenvalues[1] < 0.1 * lm);
         let bias = (stats.mean - r).norm();
-        assert!(bias < 0.2 * lm.sqrt(), "{r:?}: bias {bias:e} against a spread of {:e}", lm.sqrt());
+        assert!(
+            bias < 0.2 * lm.sqrt(),
+            "{r:?}: bias {bias:e} against a spread of {:e}",
+            lm.sqrt()
+        );
     }
 }
 
@@ -172,7 +235,10 @@ fn a_small_calibration_is_conservative_and_reproducible() {
     let v = &model.validation;
     assert_eq!(v.cases, 320);
     assert!(v.conservative_fraction >= 0.95, "{v:?}");
-    assert!(v.median_lambda_ratio > 1.0 && v.median_lambda_ratio < 2.5, "{v:?}");
+    assert!(
+        v.median_lambda_ratio > 1.0 && v.median_lambda_ratio < 2.5,
+        "{v:?}"
+    );
     assert!(v.median_eigvec_angle_deg < 2.0);
     // Validating with the model's seed reproduces the recorded figures; a
     // JSON round trip changes nothing.
@@ -181,7 +247,10 @@ fn a_small_calibration_is_conservative_and_reproducible() {
     let (v2, _) = validate(&again, config.samples, config.seed, &|_| {}).unwrap();
     assert_eq!(&v2, v);
     // The same seed gives the same model, byte for byte.
-    assert_eq!(calibrate(&config, &|_| {}).unwrap().to_json(), model.to_json());
+    assert_eq!(
+        calibrate(&config, &|_| {}).unwrap().to_json(),
+        model.to_json()
+    );
 }
 
 #[test]
@@ -190,12 +259,23 @@ fn the_shipped_model_meets_its_figures() {
     let v = &model.validation;
     assert_eq!(v.cases, 5184);
     assert_eq!((model.training.len(), model.test.len()), (6250, 5184));
-    assert!(v.conservative_fraction >= 0.983, "{}", v.conservative_fraction);
+    assert!(
+        v.conservative_fraction >= 0.983,
+        "{}",
+        v.conservative_fraction
+    );
     assert!(v.median_lambda_ratio < 2.0);
     assert_eq!(model.camera, default_camera());
     // Spot checks against fresh simulations with another seed.
     let sim = model.simulator();
-    for (k, r) in [Vector3::new(0.0, 0.0, 1.0), Vector3::new(0.9, -0.4, 1.4), Vector3::new(-1.3, 1.2, 0.5)].iter().enumerate() {
+    for (k, r) in [
+        Vector3::new(0.0, 0.0, 1.0),
+        Vector3::new(0.9, -0.4, 1.4),
+        Vector3::new(-1.3, 1.2, 0.5),
+    ]
+    .iter()
+    .enumerate()
+    {
         let stats = sim.simulate(r, 3000, &mut stream(99, k as u64)).unwrap();
         let predicted = model.predict(r).unwrap();
         let ratio = largest_eigenvalue(&predicted) / stats.eigenvalues[0];
@@ -208,12 +288,29 @@ fn the_shipped_model_meets_its_figures() {
 fn bad_model_files_are_refused_with_file_and_field() {
     let text = NoiseModel::default_model().to_json();
     let file = Path::new("model.json");
-    let e = NoiseModel::from_json(&text.replacen("\"version\": 1", "\"version\": 7", 1), file).unwrap_err().to_string();
-    assert!(e.contains("model.json") && e.contains("`version`") && e.contains('7'), "{e}");
-    let e = NoiseModel::from_json(&text.replacen("tidemark-noise-model", "something-else", 1), file).unwrap_err().to_string();
+    let e = NoiseModel::from_json(&text.replacen("\"version\": 1", "\"version\": 7", 1), file)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("model.json") && e.contains("`version`") && e.contains('7'),
+        "{e}"
+    );
+    let e = NoiseModel::from_json(
+        &text.replacen("tidemark-noise-model", "something-else", 1),
+        file,
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("`format`"), "{e}");
-    let e = NoiseModel::from_json("{ not json", file).unwrap_err().to_string();
+    let e = NoiseModel::from_json("{ not json", file)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("model.json: line 1"), "{e}");
-    let e = NoiseModel::from_json(&text.replacen("\"marker_size\": 0.1143", "\"marker_size\": -0.1", 1), file).unwrap_err().to_string();
+    let e = NoiseModel::from_json(
+        &text.replacen("\"marker_size\": 0.1143", "\"marker_size\": -0.1", 1),
+        file,
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("marker_size"), "{e}");
 }

@@ -16,7 +16,11 @@ pub const DEFAULT_CAMERA_YAML: &str = include_str!("../../assets/cameras/blackfl
 
 /// The default camera of `DESIGN.md`.
 pub fn default_camera() -> KannalaBrandt {
-    parse_camera(DEFAULT_CAMERA_YAML, Path::new("assets/cameras/blackfly_senko.yaml")).expect("the bundled camera file is valid (tested)")
+    parse_camera(
+        DEFAULT_CAMERA_YAML,
+        Path::new("assets/cameras/blackfly_senko.yaml"),
+    )
+    .expect("the bundled camera file is valid (tested)")
 }
 
 /// Reads a calibration file in any of the supported formats.
@@ -33,10 +37,17 @@ pub fn parse_camera(text: &str, file: &Path) -> Result<KannalaBrandt, Error> {
         reason: e.reason,
     })?;
     let Yaml::Map(entries) = &doc else {
-        return Err(Error::field(file, "(top level)", "expected a mapping of calibration fields"));
+        return Err(Error::field(
+            file,
+            "(top level)",
+            "expected a mapping of calibration fields",
+        ));
     };
     let reader = Reader { file };
-    if let Some((name, cam)) = entries.iter().find(|(k, v)| k.starts_with("cam") && v.get("camera_model").is_some()) {
+    if let Some((name, cam)) = entries
+        .iter()
+        .find(|(k, v)| k.starts_with("cam") && v.get("camera_model").is_some())
+    {
         return reader.kalibr(cam, name);
     }
     if doc.get("camera_matrix").is_some() || doc.get("K").is_some() {
@@ -53,7 +64,14 @@ struct Reader<'a> {
     file: &'a Path,
 }
 
-const FISHEYE_NAMES: [&str; 6] = ["equidistant", "fisheye", "kannala_brandt", "kannala-brandt", "kannalabrandt", "kb4"];
+const FISHEYE_NAMES: [&str; 6] = [
+    "equidistant",
+    "fisheye",
+    "kannala_brandt",
+    "kannala-brandt",
+    "kannalabrandt",
+    "kb4",
+];
 
 impl Reader<'_> {
     fn err(&self, field: &str, reason: impl Into<String>) -> Error {
@@ -68,11 +86,17 @@ impl Reader<'_> {
     }
 
     fn number(&self, v: &Yaml, field: &str) -> Result<f64, Error> {
-        v.as_f64().ok_or_else(|| self.err(field, format!("expected a number, found {}", describe(v))))
+        v.as_f64()
+            .ok_or_else(|| self.err(field, format!("expected a number, found {}", describe(v))))
     }
 
     fn numbers(&self, v: &Yaml, field: &str) -> Result<Vec<f64>, Error> {
-        let items = v.as_seq().ok_or_else(|| self.err(field, format!("expected a list of numbers, found {}", describe(v))))?;
+        let items = v.as_seq().ok_or_else(|| {
+            self.err(
+                field,
+                format!("expected a list of numbers, found {}", describe(v)),
+            )
+        })?;
         let mut out = Vec::with_capacity(items.len());
         for (i, item) in items.iter().enumerate() {
             match item {
@@ -86,10 +110,13 @@ impl Reader<'_> {
 
     fn dimension(&self, v: &Yaml, field: &str) -> Result<u32, Error> {
         let x = self.number(v, field)?;
-        if x >= 1.0 && x <= 1e6 && x.fract() == 0.0 {
+        if (1.0..=1e6).contains(&x) && x.fract() == 0.0 {
             Ok(x as u32)
         } else {
-            Err(self.err(field, format!("{x} is not a positive whole number of pixels")))
+            Err(self.err(
+                field,
+                format!("{x} is not a positive whole number of pixels"),
+            ))
         }
     }
 
@@ -98,12 +125,21 @@ impl Reader<'_> {
         let v = self.required(doc, key, key)?;
         match v {
             Yaml::Map(_) => {
-                let data = self.numbers(self.required(v, "data", &format!("{key}.data"))?, &format!("{key}.data"))?;
+                let data = self.numbers(
+                    self.required(v, "data", &format!("{key}.data"))?,
+                    &format!("{key}.data"),
+                )?;
                 if let (Some(r), Some(c)) = (v.get("rows"), v.get("cols")) {
                     let rows = self.number(r, &format!("{key}.rows"))?;
                     let cols = self.number(c, &format!("{key}.cols"))?;
                     if (rows * cols) as usize != data.len() {
-                        return Err(self.err(&format!("{key}.data"), format!("has {} values but rows x cols = {rows} x {cols}", data.len())));
+                        return Err(self.err(
+                            &format!("{key}.data"),
+                            format!(
+                                "has {} values but rows x cols = {rows} x {cols}",
+                                data.len()
+                            ),
+                        ));
                     }
                 }
                 Ok(data)
@@ -112,18 +148,35 @@ impl Reader<'_> {
         }
     }
 
-    fn build(&self, fx: f64, fy: f64, cx: f64, cy: f64, k: [f64; 4], size: (u32, u32), prefix: &str) -> Result<KannalaBrandt, Error> {
+    /// A camera from [fx, fy, cx, cy], k1..k4 and (width, height).
+    fn build(
+        &self,
+        intrinsics: [f64; 4],
+        k: [f64; 4],
+        size: (u32, u32),
+        prefix: &str,
+    ) -> Result<KannalaBrandt, Error> {
+        let [fx, fy, cx, cy] = intrinsics;
         KannalaBrandt::new(fx, fy, cx, cy, k, size.0, size.1).map_err(|e| self.rename(e, prefix))
     }
 
     fn rename(&self, e: Error, prefix: &str) -> Error {
         match e {
-            Error::Value { name, value, reason } => self.err(&format!("{prefix}{name}"), format!("{value}: {reason}")),
+            Error::Value {
+                name,
+                value,
+                reason,
+            } => self.err(&format!("{prefix}{name}"), format!("{value}: {reason}")),
             other => other,
         }
     }
 
-    fn max_field(&self, cam: KannalaBrandt, doc: &Yaml, prefix: &str) -> Result<KannalaBrandt, Error> {
+    fn max_field(
+        &self,
+        cam: KannalaBrandt,
+        doc: &Yaml,
+        prefix: &str,
+    ) -> Result<KannalaBrandt, Error> {
         match doc.get("max_field_angle_deg") {
             None | Some(Yaml::Null) => Ok(cam),
             Some(v) => {
@@ -138,8 +191,16 @@ impl Reader<'_> {
     }
 
     fn opencv_or_ros(&self, doc: &Yaml) -> Result<KannalaBrandt, Error> {
-        let kkey = if doc.get("camera_matrix").is_some() { "camera_matrix" } else { "K" };
-        let dkey = if doc.get("distortion_coefficients").is_some() || doc.get("D").is_none() { "distortion_coefficients" } else { "D" };
+        let kkey = if doc.get("camera_matrix").is_some() {
+            "camera_matrix"
+        } else {
+            "K"
+        };
+        let dkey = if doc.get("distortion_coefficients").is_some() || doc.get("D").is_none() {
+            "distortion_coefficients"
+        } else {
+            "D"
+        };
         // The lens model must be stated: four coefficients alone could be
         // the pinhole model's k1, k2, p1, p2.
         match doc.get("distortion_model").and_then(Yaml::as_str) {
@@ -159,7 +220,10 @@ impl Reader<'_> {
         }
         let kmat = self.matrix(doc, kkey)?;
         if kmat.len() != 9 {
-            return Err(self.err(kkey, format!("expected a 3x3 matrix, found {} values", kmat.len())));
+            return Err(self.err(
+                kkey,
+                format!("expected a 3x3 matrix, found {} values", kmat.len()),
+            ));
         }
         if kmat[1].abs() > 1e-9 * kmat[0].abs() {
             return Err(self.err(kkey, format!("skew {} is not supported", kmat[1])));
@@ -169,37 +233,83 @@ impl Reader<'_> {
         }
         let d = self.matrix(doc, dkey)?;
         if d.len() != 4 {
-            return Err(self.err(dkey, format!("the fisheye model has 4 coefficients k1..k4, found {}", d.len())));
+            return Err(self.err(
+                dkey,
+                format!(
+                    "the fisheye model has 4 coefficients k1..k4, found {}",
+                    d.len()
+                ),
+            ));
         }
-        let width = self.dimension(self.required(doc, "image_width", "image_width")?, "image_width")?;
-        let height = self.dimension(self.required(doc, "image_height", "image_height")?, "image_height")?;
-        let cam = self.build(kmat[0], kmat[4], kmat[2], kmat[5], [d[0], d[1], d[2], d[3]], (width, height), &format!("{kkey}."))?;
+        let width = self.dimension(
+            self.required(doc, "image_width", "image_width")?,
+            "image_width",
+        )?;
+        let height = self.dimension(
+            self.required(doc, "image_height", "image_height")?,
+            "image_height",
+        )?;
+        let cam = self.build(
+            [kmat[0], kmat[4], kmat[2], kmat[5]],
+            [d[0], d[1], d[2], d[3]],
+            (width, height),
+            &format!("{kkey}."),
+        )?;
         self.max_field(cam, doc, "")
     }
 
     fn kalibr(&self, cam: &Yaml, name: &str) -> Result<KannalaBrandt, Error> {
         let f = |k: &str| format!("{name}.{k}");
-        let model = self.required(cam, "camera_model", &f("camera_model"))?.as_str().unwrap_or("");
+        let model = self
+            .required(cam, "camera_model", &f("camera_model"))?
+            .as_str()
+            .unwrap_or("");
         if model != "pinhole" {
             return Err(self.err(&f("camera_model"), format!("`{model}` is not supported; tidemark reads `pinhole` with `equidistant` distortion")));
         }
-        let dist = self.required(cam, "distortion_model", &f("distortion_model"))?.as_str().unwrap_or("");
+        let dist = self
+            .required(cam, "distortion_model", &f("distortion_model"))?
+            .as_str()
+            .unwrap_or("");
         if dist != "equidistant" {
             return Err(self.err(&f("distortion_model"), format!("`{dist}` is not the fisheye (Kannala–Brandt) model; tidemark needs `equidistant`")));
         }
-        let intr = self.numbers(self.required(cam, "intrinsics", &f("intrinsics"))?, &f("intrinsics"))?;
+        let intr = self.numbers(
+            self.required(cam, "intrinsics", &f("intrinsics"))?,
+            &f("intrinsics"),
+        )?;
         if intr.len() != 4 {
-            return Err(self.err(&f("intrinsics"), format!("expected [fu, fv, pu, pv], found {} values", intr.len())));
+            return Err(self.err(
+                &f("intrinsics"),
+                format!("expected [fu, fv, pu, pv], found {} values", intr.len()),
+            ));
         }
-        let d = self.numbers(self.required(cam, "distortion_coeffs", &f("distortion_coeffs"))?, &f("distortion_coeffs"))?;
+        let d = self.numbers(
+            self.required(cam, "distortion_coeffs", &f("distortion_coeffs"))?,
+            &f("distortion_coeffs"),
+        )?;
         if d.len() != 4 {
-            return Err(self.err(&f("distortion_coeffs"), format!("the equidistant model has 4 coefficients, found {}", d.len())));
+            return Err(self.err(
+                &f("distortion_coeffs"),
+                format!(
+                    "the equidistant model has 4 coefficients, found {}",
+                    d.len()
+                ),
+            ));
         }
         let res = self.required(cam, "resolution", &f("resolution"))?;
-        let items = res.as_seq().filter(|s| s.len() == 2).ok_or_else(|| self.err(&f("resolution"), "expected [width, height]"))?;
+        let items = res
+            .as_seq()
+            .filter(|s| s.len() == 2)
+            .ok_or_else(|| self.err(&f("resolution"), "expected [width, height]"))?;
         let width = self.dimension(&items[0], &f("resolution[0]"))?;
         let height = self.dimension(&items[1], &f("resolution[1]"))?;
-        let camera = self.build(intr[0], intr[1], intr[2], intr[3], [d[0], d[1], d[2], d[3]], (width, height), &f("intrinsics."))?;
+        let camera = self.build(
+            [intr[0], intr[1], intr[2], intr[3]],
+            [d[0], d[1], d[2], d[3]],
+            (width, height),
+            &f("intrinsics."),
+        )?;
         self.max_field(camera, cam, &f(""))
     }
 }

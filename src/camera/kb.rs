@@ -30,7 +30,15 @@ impl KannalaBrandt {
     /// A camera whose valid field is as wide as the model allows: up to the
     /// first angle where θ_d stops growing, or up to the angle that reaches
     /// the sensor's farthest corner, whichever comes first.
-    pub fn new(fx: f64, fy: f64, cx: f64, cy: f64, k: [f64; 4], width: u32, height: u32) -> Result<Self, Error> {
+    pub fn new(
+        fx: f64,
+        fy: f64,
+        cx: f64,
+        cy: f64,
+        k: [f64; 4],
+        width: u32,
+        height: u32,
+    ) -> Result<Self, Error> {
         let mut cam = KannalaBrandt {
             fx,
             fy,
@@ -54,7 +62,9 @@ impl KannalaBrandt {
             return Err(Error::value(
                 "max_theta",
                 max_theta,
-                format!("must be in (0, {limit:.4}] rad, where the lens model stops being monotonic"),
+                format!(
+                    "must be in (0, {limit:.4}] rad, where the lens model stops being monotonic"
+                ),
             ));
         }
         self.max_theta = max_theta;
@@ -73,13 +83,25 @@ impl KannalaBrandt {
             }
         }
         if self.k.iter().any(|c| !c.is_finite()) {
-            return Err(Error::value("k", format!("{:?}", self.k), "coefficients must be finite"));
+            return Err(Error::value(
+                "k",
+                format!("{:?}", self.k),
+                "coefficients must be finite",
+            ));
         }
         if self.width == 0 || self.height == 0 {
-            return Err(Error::value("size", format!("{}x{}", self.width, self.height), "must be positive"));
+            return Err(Error::value(
+                "size",
+                format!("{}x{}", self.width, self.height),
+                "must be positive",
+            ));
         }
         if !(self.max_theta > 0.0 && self.max_theta <= std::f64::consts::PI) {
-            return Err(Error::value("max_theta", self.max_theta, "must be in (0, π]"));
+            return Err(Error::value(
+                "max_theta",
+                self.max_theta,
+                "must be in (0, π]",
+            ));
         }
         Ok(())
     }
@@ -128,10 +150,17 @@ impl KannalaBrandt {
     fn derived_max_theta(&self) -> f64 {
         let limit = self.monotonic_limit();
         // The farthest sensor corner, in normalized distorted radius.
-        let corners = [(0.0, 0.0), (self.width as f64, 0.0), (0.0, self.height as f64), (self.width as f64, self.height as f64)];
+        let corners = [
+            (0.0, 0.0),
+            (self.width as f64, 0.0),
+            (0.0, self.height as f64),
+            (self.width as f64, self.height as f64),
+        ];
         let reach = corners
             .iter()
-            .map(|&(u, v)| (((u - self.cx) / self.fx).powi(2) + ((v - self.cy) / self.fy).powi(2)).sqrt())
+            .map(|&(u, v)| {
+                (((u - self.cx) / self.fx).powi(2) + ((v - self.cy) / self.fy).powi(2)).sqrt()
+            })
             .fold(0.0, f64::max);
         if self.distort(limit) <= reach {
             limit
@@ -146,7 +175,7 @@ impl KannalaBrandt {
     }
 
     fn undistort_theta_within(&self, theta_d: f64, max_theta: f64) -> Option<f64> {
-        if !(theta_d >= 0.0) || !theta_d.is_finite() {
+        if theta_d.is_nan() || theta_d < 0.0 || theta_d.is_infinite() {
             return None;
         }
         let top = self.distort(max_theta);
@@ -166,7 +195,7 @@ impl KannalaBrandt {
             }
             let d = self.distort_derivative(theta);
             let mut next = theta - f / d;
-            if !(next > lo && next < hi) || !next.is_finite() {
+            if !(next > lo && next < hi && next.is_finite()) {
                 next = 0.5 * (lo + hi);
             }
             let step = (next - theta).abs();
@@ -185,17 +214,27 @@ impl KannalaBrandt {
     pub fn project(&self, p: &Vector3<f64>) -> Option<Vector2<f64>> {
         let r = (p.x * p.x + p.y * p.y).sqrt();
         let theta = r.atan2(p.z);
-        if !(theta <= self.max_theta) || (r == 0.0 && p.z <= 0.0) {
+        if theta.is_nan() || theta > self.max_theta || (r == 0.0 && p.z <= 0.0) {
             return None;
         }
         let theta_d = self.distort(theta);
         // θ_d / r → 1 / Z as r → 0.
-        let s = if r > 1e-12 * p.z.abs() { theta_d / r } else { 1.0 / p.z };
-        Some(Vector2::new(self.fx * s * p.x + self.cx, self.fy * s * p.y + self.cy))
+        let s = if r > 1e-12 * p.z.abs() {
+            theta_d / r
+        } else {
+            1.0 / p.z
+        };
+        Some(Vector2::new(
+            self.fx * s * p.x + self.cx,
+            self.fy * s * p.y + self.cy,
+        ))
     }
 
     /// The projection and its Jacobian ∂(u, v)/∂(X, Y, Z).
-    pub fn project_with_jacobian(&self, p: &Vector3<f64>) -> Option<(Vector2<f64>, Matrix2x3<f64>)> {
+    pub fn project_with_jacobian(
+        &self,
+        p: &Vector3<f64>,
+    ) -> Option<(Vector2<f64>, Matrix2x3<f64>)> {
         let px = self.project(p)?;
         let (x, y, z) = (p.x, p.y, p.z);
         let r2 = x * x + y * y;
@@ -220,7 +259,14 @@ impl KannalaBrandt {
             )
         } else {
             // On the axis the model is a pinhole to first order.
-            Matrix2x3::new(self.fx / z, 0.0, -self.fx * x / (z * z), 0.0, self.fy / z, -self.fy * y / (z * z))
+            Matrix2x3::new(
+                self.fx / z,
+                0.0,
+                -self.fx * x / (z * z),
+                0.0,
+                self.fy / z,
+                -self.fy * y / (z * z),
+            )
         };
         Some((px, jac))
     }

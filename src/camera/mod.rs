@@ -6,5 +6,5 @@ mod calib;
 mod kb;
 mod yaml;
 
-pub use calib::{default_camera, load_camera, parse_camera, DEFAULT_CAMERA_YAML};
+pub use calib::{DEFAULT_CAMERA_YAML, default_camera, load_camera, parse_camera};
 pub use kb::KannalaBrandt;

@@ -226,7 +226,9 @@ fn split_key(text: &str) -> Option<(String, String)> {
 
 fn unquote(s: &str) -> String {
     let s = s.trim();
-    if s.len() >= 2 && ((s.starts_with('"') && s.ends_with('"')) || (s.starts_with('\'') && s.ends_with('\''))) {
+    if s.len() >= 2
+        && ((s.starts_with('"') && s.ends_with('"')) || (s.starts_with('\'') && s.ends_with('\'')))
+    {
         s[1..s.len() - 1].to_string()
     } else {
         s.to_string()
@@ -249,7 +251,12 @@ fn parse_map(lines: &mut [Line], idx: &mut usize, indent: usize) -> Result<Yaml,
     let mut entries: Vec<(String, Yaml)> = Vec::new();
     while *idx < lines.len() && lines[*idx].indent == indent && !is_seq_item(&lines[*idx].text) {
         let number = lines[*idx].number;
-        let (key, value) = split_key(&lines[*idx].text).ok_or_else(|| err(number, format!("expected `key: value`, found `{}`", lines[*idx].text)))?;
+        let (key, value) = split_key(&lines[*idx].text).ok_or_else(|| {
+            err(
+                number,
+                format!("expected `key: value`, found `{}`", lines[*idx].text),
+            )
+        })?;
         if entries.iter().any(|(k, _)| *k == key) {
             return Err(err(number, format!("duplicate key `{key}`")));
         }
@@ -259,7 +266,10 @@ fn parse_map(lines: &mut [Line], idx: &mut usize, indent: usize) -> Result<Yaml,
             if *idx < lines.len() && lines[*idx].indent > indent {
                 let inner = lines[*idx].indent;
                 parse_block(lines, idx, inner)?
-            } else if *idx < lines.len() && lines[*idx].indent == indent && is_seq_item(&lines[*idx].text) {
+            } else if *idx < lines.len()
+                && lines[*idx].indent == indent
+                && is_seq_item(&lines[*idx].text)
+            {
                 // "key:" followed by "- item" at the same indentation.
                 parse_seq(lines, idx, indent)?
             } else {
@@ -333,20 +343,31 @@ fn parse_flow(chars: &[char], pos: &mut usize, line: usize) -> Result<Yaml, Yaml
         } else {
             let start = *pos;
             let mut quote: Option<char> = None;
+            let mut depth = 0;
             while *pos < chars.len() {
                 let c = chars[*pos];
                 match quote {
                     Some(q) if c == q => quote = None,
                     Some(_) => {}
                     None if c == '\'' || c == '"' => quote = Some(c),
-                    None if c == ',' || c == close => break,
+                    None if c == '[' || c == '{' => depth += 1,
+                    None if depth > 0 && (c == ']' || c == '}') => depth -= 1,
+                    None if depth == 0 && (c == ',' || c == close) => break,
                     None => {}
                 }
                 *pos += 1;
             }
             let text: String = chars[start..*pos].iter().collect();
             if open == '{' {
-                let (k, v) = split_key(text.trim()).ok_or_else(|| err(line, format!("expected `key: value` in a flow mapping, found `{}`", text.trim())))?;
+                let (k, v) = split_key(text.trim()).ok_or_else(|| {
+                    err(
+                        line,
+                        format!(
+                            "expected `key: value` in a flow mapping, found `{}`",
+                            text.trim()
+                        ),
+                    )
+                })?;
                 entries.push((k, parse_inline(&v, line)?));
                 Yaml::Null
             } else {
@@ -361,7 +382,11 @@ fn parse_flow(chars: &[char], pos: &mut usize, line: usize) -> Result<Yaml, Yaml
             *pos += 1;
         }
     }
-    Ok(if open == '[' { Yaml::Seq(items) } else { Yaml::Map(entries) })
+    Ok(if open == '[' {
+        Yaml::Seq(items)
+    } else {
+        Yaml::Map(entries)
+    })
 }
 
 #[cfg(test)]
@@ -375,12 +400,28 @@ mod tests {
         assert_eq!(y.get("a").unwrap().as_f64(), Some(1.0));
         let b = y.get("b").unwrap();
         assert_eq!(b.get("rows").unwrap().as_f64(), Some(3.0));
-        let data: Vec<f64> = b.get("data").unwrap().as_seq().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let data: Vec<f64> = b
+            .get("data")
+            .unwrap()
+            .as_seq()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
         assert_eq!(data, vec![1.0, 2.0, 3.0]);
         let c = y.get("c").unwrap().as_seq().unwrap();
         assert_eq!(c.len(), 2);
         assert_eq!(c[1].get("y").unwrap().as_str(), Some("r"));
-        assert_eq!(y.get("d").unwrap().get("q").unwrap().as_seq().unwrap().len(), 2);
+        assert_eq!(
+            y.get("d")
+                .unwrap()
+                .get("q")
+                .unwrap()
+                .as_seq()
+                .unwrap()
+                .len(),
+            2
+        );
     }
 
     #[test]

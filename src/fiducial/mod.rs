@@ -3,4 +3,7 @@
 
 mod pose;
 
-pub use pose::{marker_corners, pose_covariance, solve_square, solve_square_bearings, MarkerPose, PoseError, PoseSolution};
+pub use pose::{
+    MarkerPose, PoseError, PoseSolution, marker_corners, pose_covariance, solve_square,
+    solve_square_bearings,
+};

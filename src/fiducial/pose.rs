@@ -12,12 +12,20 @@
 //! bottom-right, bottom-left.
 
 use crate::camera::KannalaBrandt;
-use nalgebra::{Matrix2, Matrix2x3, Matrix3, Matrix6, Rotation3, SMatrix, SVector, UnitQuaternion, Vector2, Vector3, Vector6};
+use nalgebra::{
+    Matrix2, Matrix2x3, Matrix3, Matrix6, Rotation3, SMatrix, SVector, UnitQuaternion, Vector2,
+    Vector3, Vector6,
+};
 
 /// The marker's corners in its own frame (metres), in the dictionary order.
 pub fn marker_corners(side: f64) -> [Vector3<f64>; 4] {
     let h = 0.5 * side;
-    [Vector3::new(-h, h, 0.0), Vector3::new(h, h, 0.0), Vector3::new(h, -h, 0.0), Vector3::new(-h, -h, 0.0)]
+    [
+        Vector3::new(-h, h, 0.0),
+        Vector3::new(h, h, 0.0),
+        Vector3::new(h, -h, 0.0),
+        Vector3::new(-h, -h, 0.0),
+    ]
 }
 
 /// One pose hypothesis: `camera_from_marker`.
@@ -60,7 +68,13 @@ fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 
 /// An orthonormal basis of the plane perpendicular to a unit vector.
 fn tangent_basis(b: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let a = if b.x.abs() < 0.6 { Vector3::x() } else if b.y.abs() < 0.6 { Vector3::y() } else { Vector3::z() };
+    let a = if b.x.abs() < 0.6 {
+        Vector3::x()
+    } else if b.y.abs() < 0.6 {
+        Vector3::y()
+    } else {
+        Vector3::z()
+    };
     let e1 = b.cross(&a).normalize();
     let e2 = b.cross(&e1);
     (e1, e2)
@@ -68,11 +82,16 @@ fn tangent_basis(b: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
 
 /// A rotation taking the unit vector `from` onto +z.
 fn rotation_to_z(from: &Vector3<f64>) -> Rotation3<f64> {
-    Rotation3::rotation_between(from, &Vector3::z()).unwrap_or_else(|| Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI))
+    Rotation3::rotation_between(from, &Vector3::z())
+        .unwrap_or_else(|| Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI))
 }
 
 /// Translation minimising Σ‖b_i × (R X_i + t)‖² for a fixed rotation.
-fn best_translation(rotation: &Rotation3<f64>, bearings: &[Vector3<f64>; 4], model: &[Vector3<f64>; 4]) -> Option<Vector3<f64>> {
+fn best_translation(
+    rotation: &Rotation3<f64>,
+    bearings: &[Vector3<f64>; 4],
+    model: &[Vector3<f64>; 4],
+) -> Option<Vector3<f64>> {
     let mut a = Matrix3::zeros();
     let mut rhs = Vector3::zeros();
     for (b, x) in bearings.iter().zip(model) {
@@ -92,7 +111,12 @@ struct Corners<'a> {
 impl Corners<'_> {
     /// Residuals (tangent-plane angles at each observed bearing) and, when
     /// asked, their Jacobian with respect to (ω, t).
-    fn residuals(&self, r: &Rotation3<f64>, t: &Vector3<f64>, jac: Option<&mut SMatrix<f64, 8, 6>>) -> Option<SVector<f64, 8>> {
+    fn residuals(
+        &self,
+        r: &Rotation3<f64>,
+        t: &Vector3<f64>,
+        jac: Option<&mut SMatrix<f64, 8, 6>>,
+    ) -> Option<SVector<f64, 8>> {
         let mut res = SVector::<f64, 8>::zeros();
         let mut jac = jac;
         for i in 0..4 {
@@ -185,7 +209,10 @@ impl Corners<'_> {
 }
 
 /// The two closed-form planar poses (both solutions of the ambiguity).
-fn planar_candidates(bearings: &[Vector3<f64>; 4], side: f64) -> Result<[Rotation3<f64>; 2], PoseError> {
+fn planar_candidates(
+    bearings: &[Vector3<f64>; 4],
+    side: f64,
+) -> Result<[Rotation3<f64>; 2], PoseError> {
     let mean = (bearings[0] + bearings[1] + bearings[2] + bearings[3]).normalize();
     let q = rotation_to_z(&mean); // virtual_from_camera
     let unit = marker_corners(1.0);
@@ -217,7 +244,12 @@ fn planar_candidates(bearings: &[Vector3<f64>; 4], side: f64) -> Result<[Rotatio
     let h = a.lu().solve(&rhs).ok_or(PoseError::Degenerate)?;
     // Image of the model origin and the homography's Jacobian there, per metre.
     let v = Vector2::new(h[2], h[5]);
-    let jac = Matrix2::new(h[0] - h[6] * h[2], h[1] - h[7] * h[2], h[3] - h[6] * h[5], h[4] - h[7] * h[5]) / side;
+    let jac = Matrix2::new(
+        h[0] - h[6] * h[2],
+        h[1] - h[7] * h[2],
+        h[3] - h[6] * h[5],
+        h[4] - h[7] * h[5],
+    ) / side;
     // Rotate so that the origin's ray is the axis: there the Jacobian is the
     // top-left block of the rotation divided by the distance.
     let rv = rotation_to_z(&Vector3::new(v.x, v.y, 1.0).normalize());
@@ -230,7 +262,7 @@ fn planar_candidates(bearings: &[Vector3<f64>; 4], side: f64) -> Result<[Rotatio
     ) / (m[(2, 2)] * m[(2, 2)]);
     let jr = d.try_inverse().ok_or(PoseError::Degenerate)? * jac;
     let gamma = jr.singular_values().max();
-    if !(gamma > 0.0) || !gamma.is_finite() {
+    if !gamma.is_finite() || gamma <= 0.0 {
         return Err(PoseError::Degenerate);
     }
     let ab = jr / gamma;
@@ -254,14 +286,22 @@ fn planar_candidates(bearings: &[Vector3<f64>; 4], side: f64) -> Result<[Rotatio
 
 /// Solves the pose from four unit bearings; returns the best pose and the
 /// alternative of the planar ambiguity (when distinct).
-pub fn solve_square_bearings(bearings: &[Vector3<f64>; 4], side: f64) -> Result<(MarkerPose, Option<MarkerPose>), PoseError> {
-    if !(side > 0.0) || !side.is_finite() {
+pub fn solve_square_bearings(
+    bearings: &[Vector3<f64>; 4],
+    side: f64,
+) -> Result<(MarkerPose, Option<MarkerPose>), PoseError> {
+    if !side.is_finite() || side <= 0.0 {
         return Err(PoseError::BadSide(side));
     }
     let candidates = planar_candidates(bearings, side)?;
     let corners = Corners {
         bearings,
-        bases: [tangent_basis(&bearings[0]), tangent_basis(&bearings[1]), tangent_basis(&bearings[2]), tangent_basis(&bearings[3])],
+        bases: [
+            tangent_basis(&bearings[0]),
+            tangent_basis(&bearings[1]),
+            tangent_basis(&bearings[2]),
+            tangent_basis(&bearings[3]),
+        ],
         model: marker_corners(side),
     };
     let mut poses: Vec<MarkerPose> = candidates
@@ -275,7 +315,9 @@ pub fn solve_square_bearings(bearings: &[Vector3<f64>; 4], side: f64) -> Result<
     let mut it = poses.into_iter();
     let best = it.next().ok_or(PoseError::Degenerate)?;
     let alternative = it.next().filter(|alt| {
-        let same_r = UnitQuaternion::from_rotation_matrix(&best.rotation.rotation_to(&alt.rotation)).angle() < 1e-9;
+        let same_r =
+            UnitQuaternion::from_rotation_matrix(&best.rotation.rotation_to(&alt.rotation)).angle()
+                < 1e-9;
         let same_t = (best.translation - alt.translation).norm() < 1e-9 * best.translation.norm();
         !(same_r && same_t)
     });
@@ -285,7 +327,12 @@ pub fn solve_square_bearings(bearings: &[Vector3<f64>; 4], side: f64) -> Result<
 /// Solves the pose of a square marker of side `side` (m) from its four corner
 /// pixels in the distorted image, and propagates corner noise of
 /// `pixel_sigma` pixels to the pose covariance.
-pub fn solve_square(camera: &KannalaBrandt, corners: &[Vector2<f64>; 4], side: f64, pixel_sigma: f64) -> Result<PoseSolution, PoseError> {
+pub fn solve_square(
+    camera: &KannalaBrandt,
+    corners: &[Vector2<f64>; 4],
+    side: f64,
+    pixel_sigma: f64,
+) -> Result<PoseSolution, PoseError> {
     let mut bearings = [Vector3::zeros(); 4];
     for (i, px) in corners.iter().enumerate() {
         bearings[i] = camera.unproject(px).ok_or(PoseError::OutsideField(i))?;
@@ -303,19 +350,39 @@ pub fn solve_square(camera: &KannalaBrandt, corners: &[Vector2<f64>; 4], side: f
 /// independent Gaussian pixel noise σ on each corner coordinate:
 /// Cov = H⁻¹ (Jᵀ W J) H⁻¹ with H = JᵀJ, where W is the covariance of the
 /// tangent-plane residuals that the pixel noise induces through the lens.
-pub fn pose_covariance(camera: &KannalaBrandt, pose: &MarkerPose, bearings: &[Vector3<f64>; 4], side: f64, pixel_sigma: f64) -> Result<Matrix6<f64>, PoseError> {
+pub fn pose_covariance(
+    camera: &KannalaBrandt,
+    pose: &MarkerPose,
+    bearings: &[Vector3<f64>; 4],
+    side: f64,
+    pixel_sigma: f64,
+) -> Result<Matrix6<f64>, PoseError> {
     let corners = Corners {
         bearings,
-        bases: [tangent_basis(&bearings[0]), tangent_basis(&bearings[1]), tangent_basis(&bearings[2]), tangent_basis(&bearings[3])],
+        bases: [
+            tangent_basis(&bearings[0]),
+            tangent_basis(&bearings[1]),
+            tangent_basis(&bearings[2]),
+            tangent_basis(&bearings[3]),
+        ],
         model: marker_corners(side),
     };
     let mut jac = SMatrix::<f64, 8, 6>::zeros();
-    corners.residuals(&pose.rotation, &pose.translation, Some(&mut jac)).ok_or(PoseError::Degenerate)?;
+    corners
+        .residuals(&pose.rotation, &pose.translation, Some(&mut jac))
+        .ok_or(PoseError::Degenerate)?;
     let mut w = SMatrix::<f64, 8, 8>::zeros();
-    for i in 0..4 {
-        let (_, p): (Vector2<f64>, Matrix2x3<f64>) = camera.project_with_jacobian(&bearings[i]).ok_or(PoseError::OutsideField(i))?;
+    for (i, bearing) in bearings.iter().enumerate() {
+        let (_, p): (Vector2<f64>, Matrix2x3<f64>) = camera
+            .project_with_jacobian(bearing)
+            .ok_or(PoseError::OutsideField(i))?;
         let (e1, e2) = &corners.bases[i];
-        let pe = Matrix2::new(p.row(0).dot(&e1.transpose()), p.row(0).dot(&e2.transpose()), p.row(1).dot(&e1.transpose()), p.row(1).dot(&e2.transpose()));
+        let pe = Matrix2::new(
+            p.row(0).dot(&e1.transpose()),
+            p.row(0).dot(&e2.transpose()),
+            p.row(1).dot(&e1.transpose()),
+            p.row(1).dot(&e2.transpose()),
+        );
         let l = pe.try_inverse().ok_or(PoseError::Degenerate)?;
         let block = l * l.transpose() * (pixel_sigma * pixel_sigma);
         w.fixed_view_mut::<2, 2>(2 * i, 2 * i).copy_from(&block);

@@ -144,14 +144,20 @@ fn disk_probability(rho2: f64, l2: f64, l3: f64) -> f64 {
     }
     let term = |phi: f64| {
         let g = l2 * phi.cos().powi(2) + l3 * phi.sin().powi(2);
-        if g <= 0.0 { 1.0 } else { 1.0 - (-rho2 / (2.0 * g)).exp() }
+        if g <= 0.0 {
+            1.0
+        } else {
+            1.0 - (-rho2 / (2.0 * g)).exp()
+        }
     };
     let mut n = 16;
     let mut sum: f64 = (0..n).map(|j| term(PI * j as f64 / n as f64)).sum();
     let mut prev = sum / n as f64;
     while n < 1 << 16 {
         // Add the midpoints of the current grid.
-        sum += (0..n).map(|j| term(PI * (j as f64 + 0.5) / n as f64)).sum::<f64>();
+        sum += (0..n)
+            .map(|j| term(PI * (j as f64 + 0.5) / n as f64))
+            .sum::<f64>();
         n *= 2;
         let est = sum / n as f64;
         if (est - prev).abs() < 1e-14 {

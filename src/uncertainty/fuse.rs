@@ -37,10 +37,16 @@ fn fold(mut readings: impl Iterator<Item = Reading>) -> Result<Reading, FuseErro
     let first = readings.next().ok_or(FuseError::Empty)?;
     let (mut x, mut s) = (first.position, first.covariance);
     for (i, r) in readings.enumerate() {
-        let k = s * (s + r.covariance).try_inverse().ok_or(FuseError::Singular(i + 1))?;
+        let k = s
+            * (s + r.covariance)
+                .try_inverse()
+                .ok_or(FuseError::Singular(i + 1))?;
         x += k * (r.position - x);
         s -= k * s;
         s = (s + s.transpose()) * 0.5;
     }
-    Ok(Reading { position: x, covariance: s })
+    Ok(Reading {
+        position: x,
+        covariance: s,
+    })
 }

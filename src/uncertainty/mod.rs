@@ -12,10 +12,16 @@ mod predict;
 mod simulate;
 mod spline;
 
-pub use certainty::{certainty, certainty_from_lambda, erf, largest_eigenvalue, sphere_probability, symmetric_eigenvalues};
-pub use fuse::{fuse, fuse_covariances, FuseError, Reading};
-pub use model::{calibrate, validate, CalibrationConfig, Case, Grid, Predictor, TwoWorst, NoiseModel, Validation, DEFAULT_NOISE_MODEL_JSON, MODEL_FORMAT, MODEL_VERSION};
+pub use certainty::{
+    certainty, certainty_from_lambda, erf, largest_eigenvalue, sphere_probability,
+    symmetric_eigenvalues,
+};
+pub use fuse::{FuseError, Reading, fuse, fuse_covariances};
+pub use model::{
+    CalibrationConfig, Case, DEFAULT_NOISE_MODEL_JSON, Grid, MODEL_FORMAT, MODEL_VERSION,
+    NoiseModel, Predictor, TwoWorst, Validation, calibrate, validate,
+};
 pub use plot::eigenvector_svg;
-pub use predict::{predict_covariance, EigenvaluePredictor};
-pub use simulate::{floor_marker_rotation, NoiseSimulator, NoiseStats, SimulateError};
+pub use predict::{EigenvaluePredictor, predict_covariance};
+pub use simulate::{NoiseSimulator, NoiseStats, SimulateError, floor_marker_rotation};
 pub use spline::TensorSpline;

@@ -5,11 +5,11 @@
 
 use super::certainty::{certainty_from_lambda, sphere_probability};
 use super::fuse::fuse_covariances;
-use super::predict::{predict_covariance, EigenvaluePredictor};
+use super::predict::{EigenvaluePredictor, predict_covariance};
 use super::simulate::{NoiseSimulator, NoiseStats, SimulateError};
 use super::spline::TensorSpline;
 use crate::camera::KannalaBrandt;
-use crate::error::{require_positive, Error};
+use crate::error::{Error, require_positive};
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -60,7 +60,11 @@ impl Grid {
         for k in 0..nz {
             for j in 0..ny {
                 for i in 0..nx {
-                    out.push(Vector3::new(self.coord(0, i), self.coord(1, j), self.coord(2, k)));
+                    out.push(Vector3::new(
+                        self.coord(0, i),
+                        self.coord(1, j),
+                        self.coord(2, k),
+                    ));
                 }
             }
         }
@@ -131,7 +135,11 @@ impl CalibrationConfig {
         require_positive("--lambda-i", self.lambda_i)?;
         require_positive("--alpha", self.alpha)?;
         if self.samples < 10 {
-            return Err(Error::value("--samples", self.samples, "must be at least 10 to estimate a covariance"));
+            return Err(Error::value(
+                "--samples",
+                self.samples,
+                "must be at least 10 to estimate a covariance",
+            ));
         }
         Ok(())
     }
@@ -237,7 +245,11 @@ pub struct Case {
 impl NoiseModel {
     /// The shipped default model.
     pub fn default_model() -> NoiseModel {
-        NoiseModel::from_json(DEFAULT_NOISE_MODEL_JSON, Path::new("assets/noise_model.json")).expect("the bundled noise model is valid (tested)")
+        NoiseModel::from_json(
+            DEFAULT_NOISE_MODEL_JSON,
+            Path::new("assets/noise_model.json"),
+        )
+        .expect("the bundled noise model is valid (tested)")
     }
 
     /// Reads a model file, refusing other formats and versions.
@@ -254,8 +266,20 @@ impl NoiseModel {
         })?;
         match value.get("format").and_then(|v| v.as_str()) {
             Some(MODEL_FORMAT) => {}
-            Some(other) => return Err(Error::field(file, "format", format!("`{other}` is not a tidemark noise model"))),
-            None => return Err(Error::field(file, "format", format!("missing: expected \"{MODEL_FORMAT}\""))),
+            Some(other) => {
+                return Err(Error::field(
+                    file,
+                    "format",
+                    format!("`{other}` is not a tidemark noise model"),
+                ));
+            }
+            None => {
+                return Err(Error::field(
+                    file,
+                    "format",
+                    format!("missing: expected \"{MODEL_FORMAT}\""),
+                ));
+            }
         }
         match value.get("version").and_then(|v| v.as_u64()) {
             Some(v) if v == MODEL_VERSION as u64 => {}
@@ -263,18 +287,36 @@ impl NoiseModel {
                 return Err(Error::field(
                     file,
                     "version",
-                    format!("{v}: this build reads version {MODEL_VERSION}; recalibrate with `tidemark noise calibrate`"),
+                    format!(
+                        "{v}: this build reads version {MODEL_VERSION}; recalibrate with `tidemark noise calibrate`"
+                    ),
                 ));
             }
             None => return Err(Error::field(file, "version", "missing")),
         }
-        let model: NoiseModel = serde_json::from_value(value).map_err(|e| Error::field(file, "(model)", e.to_string()))?;
-        model.camera.validate().map_err(|e| Error::field(file, "camera", e.to_string()))?;
+        let model: NoiseModel = serde_json::from_value(value)
+            .map_err(|e| Error::field(file, "(model)", e.to_string()))?;
+        model
+            .camera
+            .validate()
+            .map_err(|e| Error::field(file, "camera", e.to_string()))?;
         let s = &model.predictor.log_spline;
-        if s.counts.iter().any(|&c| c < 4) || s.coefficients.len() != s.counts.iter().product::<usize>() || s.coefficients.iter().any(|c| !c.is_finite()) {
-            return Err(Error::field(file, "predictor.log_spline", "coefficient count does not match `counts` (each at least 4), or a coefficient is not finite"));
+        if s.counts.iter().any(|&c| c < 4)
+            || s.coefficients.len() != s.counts.iter().product::<usize>()
+            || s.coefficients.iter().any(|c| !c.is_finite())
+        {
+            return Err(Error::field(
+                file,
+                "predictor.log_spline",
+                "coefficient count does not match `counts` (each at least 4), or a coefficient is not finite",
+            ));
         }
-        for (name, v) in [("marker_size", model.marker_size), ("pixel_noise", model.pixel_noise), ("lambda_i", model.lambda_i), ("alpha", model.alpha)] {
+        for (name, v) in [
+            ("marker_size", model.marker_size),
+            ("pixel_noise", model.pixel_noise),
+            ("lambda_i", model.lambda_i),
+            ("alpha", model.alpha),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::field(file, name, format!("{v}: must be positive")));
             }
@@ -290,7 +332,8 @@ impl NoiseModel {
     /// Σ(r) by Algorithm 2, or `None` outside the calibrated field (where the
     /// model has no evidence and a reading should not be trusted).
     pub fn predict(&self, r: &Vector3<f64>) -> Option<Matrix3<f64>> {
-        self.in_field(r).then(|| predict_covariance(r, self, self.lambda_i))
+        self.in_field(r)
+            .then(|| predict_covariance(r, self, self.lambda_i))
     }
 
     /// The simulator this model was calibrated with.
@@ -310,7 +353,14 @@ impl NoiseModel {
 /// Stream numbers keep training and held-out draws independent.
 const TEST_STREAM_BASE: u64 = 1 << 40;
 
-fn simulate_grid(sim: &NoiseSimulator<'_>, points: &[Vector3<f64>], samples: usize, seed: u64, stream_base: u64, progress: &(dyn Fn(u64) + Sync)) -> Result<Vec<NoiseStats>, SimulateError> {
+fn simulate_grid(
+    sim: &NoiseSimulator<'_>,
+    points: &[Vector3<f64>],
+    samples: usize,
+    seed: u64,
+    stream_base: u64,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Vec<NoiseStats>, SimulateError> {
     points
         .par_iter()
         .enumerate()
@@ -345,7 +395,10 @@ fn sorted(mut v: Vec<f64>) -> Vec<f64> {
 /// Runs the simulator over the training grid, fits β and validates it on the
 /// held-out grid. `progress` is told of each position done (training and
 /// held-out together: `config.training.len() + config.test.len()`).
-pub fn calibrate(config: &CalibrationConfig, progress: &(dyn Fn(u64) + Sync)) -> Result<NoiseModel, Error> {
+pub fn calibrate(
+    config: &CalibrationConfig,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<NoiseModel, Error> {
     config.check()?;
     let sim = NoiseSimulator {
         camera: &config.camera,
@@ -353,11 +406,36 @@ pub fn calibrate(config: &CalibrationConfig, progress: &(dyn Fn(u64) + Sync)) ->
         pixel_noise: config.pixel_noise,
     };
     let points = config.training.points();
-    let stats = simulate_grid(&sim, &points, config.samples, config.seed, 0, progress).map_err(sim_error)?;
-    let logs: Vec<f64> = stats.iter().map(|s| s.eigenvalues[0].max(1e-300).ln() - config.distance_exponent * s.position.norm().ln()).collect();
-    let spline = TensorSpline::fit(&points, &logs, config.training.lo, config.training.hi, config.spline_counts, config.smoothing)
-        .ok_or_else(|| Error::value("--smoothing", config.smoothing, "the spline fit is singular"))?;
-    let residuals = sorted(points.iter().zip(&logs).map(|(p, y)| y - spline.eval(p)).collect());
+    let stats = simulate_grid(&sim, &points, config.samples, config.seed, 0, progress)
+        .map_err(sim_error)?;
+    let logs: Vec<f64> = stats
+        .iter()
+        .map(|s| {
+            s.eigenvalues[0].max(1e-300).ln() - config.distance_exponent * s.position.norm().ln()
+        })
+        .collect();
+    let spline = TensorSpline::fit(
+        &points,
+        &logs,
+        config.training.lo,
+        config.training.hi,
+        config.spline_counts,
+        config.smoothing,
+    )
+    .ok_or_else(|| {
+        Error::value(
+            "--smoothing",
+            config.smoothing,
+            "the spline fit is singular",
+        )
+    })?;
+    let residuals = sorted(
+        points
+            .iter()
+            .zip(&logs)
+            .map(|(p, y)| y - spline.eval(p))
+            .collect(),
+    );
     let log_margin = quantile(&residuals, config.margin_quantile).max(0.0);
     let mut model = NoiseModel {
         format: MODEL_FORMAT.into(),
@@ -413,23 +491,39 @@ fn placeholder_validation() -> Validation {
 /// Simulates the held-out grid afresh and compares the model's predictions
 /// with what is measured there. With the model's own seed and sample count
 /// it reproduces the figures recorded at calibration.
-pub fn validate(model: &NoiseModel, samples: usize, seed: u64, progress: &(dyn Fn(u64) + Sync)) -> Result<(Validation, Vec<Case>), Error> {
+pub fn validate(
+    model: &NoiseModel,
+    samples: usize,
+    seed: u64,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<(Validation, Vec<Case>), Error> {
     if samples < 10 {
-        return Err(Error::value("--samples", samples, "must be at least 10 to estimate a covariance"));
+        return Err(Error::value(
+            "--samples",
+            samples,
+            "must be at least 10 to estimate a covariance",
+        ));
     }
     let sim = model.simulator();
     let points = model.test.points();
-    let stats = simulate_grid(&sim, &points, samples, seed, TEST_STREAM_BASE, progress).map_err(sim_error)?;
+    let stats = simulate_grid(&sim, &points, samples, seed, TEST_STREAM_BASE, progress)
+        .map_err(sim_error)?;
     let cases: Vec<Case> = stats
         .into_iter()
         .map(|s| {
             let predicted = predict_covariance(&s.position, model, model.lambda_i);
-            Case { stats: s, predicted }
+            Case {
+                stats: s,
+                predicted,
+            }
         })
         .collect();
     let alpha = model.alpha;
     let n = cases.len();
-    let exact: Vec<f64> = cases.par_iter().map(|c| sphere_probability(&c.stats.covariance, alpha)).collect();
+    let exact: Vec<f64> = cases
+        .par_iter()
+        .map(|c| sphere_probability(&c.stats.covariance, alpha))
+        .collect();
     let mut conservative = 0;
     let mut max_shortfall: f64 = 0.0;
     let mut ratios = Vec::with_capacity(n);
@@ -468,7 +562,10 @@ pub fn validate(model: &NoiseModel, samples: usize, seed: u64, progress: &(dyn F
     excess.sort_by(|a, b| b.0.total_cmp(&a.0));
     let worst = [excess[0].1, excess[1.min(n - 1)].1];
     let predicted_pair = [cases[worst[0]].predicted, cases[worst[1]].predicted];
-    let measured_pair = [cases[worst[0]].stats.covariance, cases[worst[1]].stats.covariance];
+    let measured_pair = [
+        cases[worst[0]].stats.covariance,
+        cases[worst[1]].stats.covariance,
+    ];
     let fused_certainty = |pair: &[Matrix3<f64>; 2]| {
         fuse_covariances(pair)
             .map(|s| certainty_from_lambda(super::certainty::largest_eigenvalue(&s), alpha))
@@ -479,8 +576,14 @@ pub fn validate(model: &NoiseModel, samples: usize, seed: u64, progress: &(dyn F
             let p = cases[k].stats.position;
             [p.x, p.y, p.z]
         }),
-        predicted_certainty: worst.map(|k| certainty_from_lambda(super::certainty::largest_eigenvalue(&cases[k].predicted), alpha)),
-        measured_certainty: worst.map(|k| certainty_from_lambda(cases[k].stats.eigenvalues[0], alpha)),
+        predicted_certainty: worst.map(|k| {
+            certainty_from_lambda(
+                super::certainty::largest_eigenvalue(&cases[k].predicted),
+                alpha,
+            )
+        }),
+        measured_certainty: worst
+            .map(|k| certainty_from_lambda(cases[k].stats.eigenvalues[0], alpha)),
         predicted_fused_certainty: fused_certainty(&predicted_pair),
         measured_fused_certainty: fused_certainty(&measured_pair),
     };

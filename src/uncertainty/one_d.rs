@@ -11,7 +11,12 @@ pub fn fuse(variances: &[f64]) -> Option<f64> {
 /// The largest distance d ∈ [0, max] from a beacon at which
 /// `certainty(sigma(d)) ≥ required`, for a variance that grows with d and a
 /// certainty that falls with the variance (bisection to 1e-12).
-pub fn coverage_radius(sigma: impl Fn(f64) -> f64, certainty: impl Fn(f64) -> f64, required: f64, max: f64) -> f64 {
+pub fn coverage_radius(
+    sigma: impl Fn(f64) -> f64,
+    certainty: impl Fn(f64) -> f64,
+    required: f64,
+    max: f64,
+) -> f64 {
     let ok = |d: f64| certainty(sigma(d)) >= required;
     if !ok(0.0) {
         return 0.0;

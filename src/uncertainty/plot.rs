@@ -15,7 +15,13 @@ struct Panel {
 }
 
 fn nearest_layer(values: impl Iterator<Item = f64>, target: f64) -> f64 {
-    values.fold(f64::NAN, |best, v| if best.is_nan() || (v - target).abs() < (best - target).abs() { v } else { best })
+    values.fold(f64::NAN, |best, v| {
+        if best.is_nan() || (v - target).abs() < (best - target).abs() {
+            v
+        } else {
+            best
+        }
+    })
 }
 
 /// Draws the two views of the held-out cases.
@@ -54,7 +60,10 @@ pub fn eigenvector_svg(cases: &[Case]) -> String {
     let width = 2.0 * pw + 3.0 * margin;
     let height = ph + 2.0 * margin + 30.0;
     let mut svg = String::new();
-    let _ = writeln!(svg, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" viewBox="0 0 {width} {height}" font-family="sans-serif" font-size="13">"#);
+    let _ = writeln!(
+        svg,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" viewBox="0 0 {width} {height}" font-family="sans-serif" font-size="13">"#
+    );
     let _ = writeln!(svg, r#"<rect width="100%" height="100%" fill="white"/>"#);
     let _ = writeln!(
         svg,
@@ -68,10 +77,25 @@ pub fn eigenvector_svg(cases: &[Case]) -> String {
         let sy = ph / (y1 - y0);
         let s = sx.min(sy);
         let map = |a: f64, b: f64| (ox + (a - x0) * s, oy + (b - y0) * s);
-        let _ = writeln!(svg, r#"<rect x="{ox}" y="{oy}" width="{}" height="{}" fill="none" stroke="grey"/>"#, (x1 - x0) * s, (y1 - y0) * s);
-        let _ = writeln!(svg, r#"<text x="{ox}" y="{}">{}</text>"#, oy - 6.0, panel.title);
+        let _ = writeln!(
+            svg,
+            r#"<rect x="{ox}" y="{oy}" width="{}" height="{}" fill="none" stroke="grey"/>"#,
+            (x1 - x0) * s,
+            (y1 - y0) * s
+        );
+        let _ = writeln!(
+            svg,
+            r#"<text x="{ox}" y="{}">{}</text>"#,
+            oy - 6.0,
+            panel.title
+        );
         let (cx, cy) = map(0.0, 0.0);
-        let _ = writeln!(svg, r#"<path d="M{} {cy}h12M{cx} {}v12" stroke="black" stroke-width="2"/>"#, cx - 6.0, cy - 6.0);
+        let _ = writeln!(
+            svg,
+            r#"<path d="M{} {cy}h12M{cx} {}v12" stroke="black" stroke-width="2"/>"#,
+            cx - 6.0,
+            cy - 6.0
+        );
         let len = 0.09;
         for (r, v) in &panel.cases {
             let (a, b) = panel.axes;
@@ -81,9 +105,15 @@ pub fn eigenvector_svg(cases: &[Case]) -> String {
             let meas = -v;
             for (dir, colour) in [(pred, "rgb(31,95,208)"), (meas, "rgb(208,48,31)")] {
                 let (qx, qy) = map(r[a] + len * dir[a], r[b] + len * dir[b]);
-                let _ = writeln!(svg, r#"<line x1="{px:.2}" y1="{py:.2}" x2="{qx:.2}" y2="{qy:.2}" stroke="{colour}" stroke-width="1.6"/>"#);
+                let _ = writeln!(
+                    svg,
+                    r#"<line x1="{px:.2}" y1="{py:.2}" x2="{qx:.2}" y2="{qy:.2}" stroke="{colour}" stroke-width="1.6"/>"#
+                );
             }
-            let _ = writeln!(svg, r#"<circle cx="{px:.2}" cy="{py:.2}" r="1.8" fill="dimgrey"/>"#);
+            let _ = writeln!(
+                svg,
+                r#"<circle cx="{px:.2}" cy="{py:.2}" r="1.8" fill="dimgrey"/>"#
+            );
         }
     }
     svg.push_str("</svg>\n");

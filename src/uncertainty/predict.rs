@@ -18,7 +18,11 @@ impl<F: Fn(&Vector3<f64>) -> f64> EigenvaluePredictor for F {
 /// this is λ_i I + (λ* − λ_i) v1 v1ᵀ whatever v2, v3 are chosen, which is
 /// what is computed (no eigenvector completion or inverse needed).
 #[inline]
-pub fn predict_covariance<B: EigenvaluePredictor + ?Sized>(r: &Vector3<f64>, beta: &B, lambda_i: f64) -> Matrix3<f64> {
+pub fn predict_covariance<B: EigenvaluePredictor + ?Sized>(
+    r: &Vector3<f64>,
+    beta: &B,
+    lambda_i: f64,
+) -> Matrix3<f64> {
     let lambda_star = beta.largest_eigenvalue(r);
     let n = r.norm();
     let v = if n > 0.0 { r / n } else { Vector3::z() };

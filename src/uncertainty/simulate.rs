@@ -5,7 +5,7 @@
 
 use crate::camera::KannalaBrandt;
 use crate::fiducial::{marker_corners, solve_square_bearings};
-use crate::rng::{gaussian, SimRng};
+use crate::rng::{SimRng, gaussian};
 use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
 
 /// `camera_from_marker` of a marker lying face-up on the floor under a
@@ -47,25 +47,40 @@ pub enum SimulateError {
     #[error("a marker at ({0:.3}, {1:.3}, {2:.3}) m is outside the camera's valid field")]
     OutOfField(f64, f64, f64),
     #[error("only {solved} of {draws} noisy draws at ({x:.3}, {y:.3}, {z:.3}) m gave a pose")]
-    TooFewSolves { solved: usize, draws: usize, x: f64, y: f64, z: f64 },
+    TooFewSolves {
+        solved: usize,
+        draws: usize,
+        x: f64,
+        y: f64,
+        z: f64,
+    },
 }
 
 impl NoiseSimulator<'_> {
     /// Draws `samples` noisy observations of a floor marker at `r` and
     /// measures the distribution of its solved position.
-    pub fn simulate(&self, r: &Vector3<f64>, samples: usize, rng: &mut SimRng) -> Result<NoiseStats, SimulateError> {
+    pub fn simulate(
+        &self,
+        r: &Vector3<f64>,
+        samples: usize,
+        rng: &mut SimRng,
+    ) -> Result<NoiseStats, SimulateError> {
         let rot = floor_marker_rotation();
         let model = marker_corners(self.marker_size);
         let mut clean = [Vector2::zeros(); 4];
         for (i, c) in model.iter().enumerate() {
-            clean[i] = self.camera.project(&(rot * c + r)).ok_or(SimulateError::OutOfField(r.x, r.y, r.z))?;
+            clean[i] = self
+                .camera
+                .project(&(rot * c + r))
+                .ok_or(SimulateError::OutOfField(r.x, r.y, r.z))?;
         }
         let mut positions = Vec::with_capacity(samples);
         let mut failed = 0;
         'draw: for _ in 0..samples {
             let mut bearings = [Vector3::zeros(); 4];
             for i in 0..4 {
-                let noisy = clean[i] + Vector2::new(gaussian(rng), gaussian(rng)) * self.pixel_noise;
+                let noisy =
+                    clean[i] + Vector2::new(gaussian(rng), gaussian(rng)) * self.pixel_noise;
                 match self.camera.unproject(&noisy) {
                     Some(b) => bearings[i] = b,
                     None => {

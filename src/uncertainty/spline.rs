@@ -24,7 +24,12 @@ fn weights(u: f64) -> [f64; 4] {
     let u2 = u * u;
     let u3 = u2 * u;
     let v = 1.0 - u;
-    [v * v * v / 6.0, (3.0 * u3 - 6.0 * u2 + 4.0) / 6.0, (-3.0 * u3 + 3.0 * u2 + 3.0 * u + 1.0) / 6.0, u3 / 6.0]
+    [
+        v * v * v / 6.0,
+        (3.0 * u3 - 6.0 * u2 + 4.0) / 6.0,
+        (-3.0 * u3 + 3.0 * u2 + 3.0 * u + 1.0) / 6.0,
+        u3 / 6.0,
+    ]
 }
 
 impl TensorSpline {
@@ -54,7 +59,8 @@ impl TensorSpline {
             for (b, wyb) in wy.iter().enumerate() {
                 let row = ((iz + c) * ny + iy + b) * nx + ix;
                 let coeffs = &self.coefficients[row..row + 4];
-                let inner = coeffs[0] * wx[0] + coeffs[1] * wx[1] + coeffs[2] * wx[2] + coeffs[3] * wx[3];
+                let inner =
+                    coeffs[0] * wx[0] + coeffs[1] * wx[1] + coeffs[2] * wx[2] + coeffs[3] * wx[3];
                 sum += wzc * wyb * inner;
             }
         }
@@ -64,7 +70,14 @@ impl TensorSpline {
     /// Fits values at points by least squares with a second-difference
     /// penalty of weight `smoothing` (relative to the data's mean weight) on
     /// each axis. Returns `None` if the system is singular.
-    pub fn fit(points: &[Vector3<f64>], values: &[f64], lo: [f64; 3], hi: [f64; 3], counts: [usize; 3], smoothing: f64) -> Option<TensorSpline> {
+    pub fn fit(
+        points: &[Vector3<f64>],
+        values: &[f64],
+        lo: [f64; 3],
+        hi: [f64; 3],
+        counts: [usize; 3],
+        smoothing: f64,
+    ) -> Option<TensorSpline> {
         assert_eq!(points.len(), values.len());
         assert!(counts.iter().all(|&c| c >= 4));
         let mut spline = TensorSpline {
@@ -83,15 +96,10 @@ impl TensorSpline {
             let (ix, wx) = spline.axis(0, p.x);
             let (iy, wy) = spline.axis(1, p.y);
             let (iz, wz) = spline.axis(2, p.z);
-            let mut k = 0;
-            for c in 0..4 {
-                for b in 0..4 {
-                    for a in 0..4 {
-                        idx[k] = ((iz + c) * ny + iy + b) * nx + ix + a;
-                        w[k] = wx[a] * wy[b] * wz[c];
-                        k += 1;
-                    }
-                }
+            for k in 0..64 {
+                let (a, b, c) = (k % 4, (k / 4) % 4, k / 16);
+                idx[k] = ((iz + c) * ny + iy + b) * nx + ix + a;
+                w[k] = wx[a] * wy[b] * wz[c];
             }
             for i in 0..64 {
                 rhs[idx[i]] += w[i] * v;
@@ -141,19 +149,41 @@ mod tests {
         // Cubic B-splines span the cubics: the fit of a cubic is exact, and
         // the second-difference penalty is zero on linear coefficient
         // sequences, so use no penalty here.
-        let f = |p: &Vector3<f64>| 1.0 + 0.5 * p.x - p.y * p.y + 0.25 * p.x * p.y * p.z + 0.1 * p.z.powi(3);
+        let f = |p: &Vector3<f64>| {
+            1.0 + 0.5 * p.x - p.y * p.y + 0.25 * p.x * p.y * p.z + 0.1 * p.z.powi(3)
+        };
         let mut pts = Vec::new();
         for i in 0..12 {
             for j in 0..12 {
                 for k in 0..9 {
-                    pts.push(Vector3::new(-1.0 + 2.0 * i as f64 / 11.0, -1.0 + 2.0 * j as f64 / 11.0, 0.5 * k as f64 / 8.0));
+                    pts.push(Vector3::new(
+                        -1.0 + 2.0 * i as f64 / 11.0,
+                        -1.0 + 2.0 * j as f64 / 11.0,
+                        0.5 * k as f64 / 8.0,
+                    ));
                 }
             }
         }
         let vals: Vec<f64> = pts.iter().map(f).collect();
-        let s = TensorSpline::fit(&pts, &vals, [-1.0, -1.0, 0.0], [1.0, 1.0, 0.5], [7, 7, 5], 0.0).unwrap();
-        for p in [Vector3::new(0.13, -0.77, 0.31), Vector3::new(-0.99, 0.5, 0.01)] {
-            assert!((s.eval(&p) - f(&p)).abs() < 1e-9, "{} vs {}", s.eval(&p), f(&p));
+        let s = TensorSpline::fit(
+            &pts,
+            &vals,
+            [-1.0, -1.0, 0.0],
+            [1.0, 1.0, 0.5],
+            [7, 7, 5],
+            0.0,
+        )
+        .unwrap();
+        for p in [
+            Vector3::new(0.13, -0.77, 0.31),
+            Vector3::new(-0.99, 0.5, 0.01),
+        ] {
+            assert!(
+                (s.eval(&p) - f(&p)).abs() < 1e-9,
+                "{} vs {}",
+                s.eval(&p),
+                f(&p)
+            );
         }
     }
 }

@@ -1,0 +1,183 @@
+//! The `tidemark` binary as a user runs it: figures out, bad input refused
+//! with exit code 2, a one-line message naming the value or file, and
+//! nothing written.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn tidemark(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tidemark"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("tidemark-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn assert_refused(o: &Output, needles: &[&str]) {
+    let err = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    for n in needles {
+        assert!(err.contains(n), "`{n}` missing from: {err}");
+    }
+    assert!(!err.contains("panicked"));
+}
+
+#[test]
+fn validate_prints_the_papers_figures_as_json() {
+    let dir = scratch("validate");
+    let plot = dir.join("fig3b.svg");
+    let o = tidemark(&[
+        "noise",
+        "validate",
+        "--samples",
+        "40",
+        "--json",
+        "--plot",
+        plot.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    assert_eq!(v["cases"], 5184);
+    assert_eq!(v["samples"], 40);
+    // With only 40 draws the measured covariances scatter by about ±22%, so
+    // fewer cases come out conservative than with the model's 500.
+    let conservative = v["conservative_fraction"].as_f64().unwrap();
+    assert!(conservative > 0.75 && conservative <= 1.0, "{conservative}");
+    let angle = v["median_eigvec_angle_deg"].as_f64().unwrap();
+    assert!(angle > 0.0 && angle < 4.0, "{angle}");
+    for key in [
+        "max_shortfall",
+        "median_lambda_ratio",
+        "median_eigenvalue_ratio",
+        "two_worst",
+    ] {
+        assert!(v.get(key).is_some(), "{key}");
+    }
+    let svg = std::fs::read_to_string(&plot).unwrap();
+    assert!(svg.starts_with("<svg") && svg.matches("<line").count() > 100);
+}
+
+#[test]
+fn calibrate_writes_a_model_that_validates() {
+    let dir = scratch("calibrate");
+    let out = dir.join("model.json");
+    let o = tidemark(&[
+        "noise",
+        "calibrate",
+        "--samples",
+        "12",
+        "--seed",
+        "4",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("conservative"), "{text}");
+    let o = tidemark(&[
+        "noise",
+        "validate",
+        "--model",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let model: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    // The model's own seed reproduces the figures it recorded.
+    assert_eq!(v, model["validation"]);
+    // No temporary file is left beside it.
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+}
+
+#[test]
+fn bad_values_are_refused_and_nothing_is_written() {
+    let dir = scratch("bad-values");
+    let out = dir.join("model.json");
+    let o = tidemark(&[
+        "noise",
+        "calibrate",
+        "--marker-size",
+        "-0.1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["--marker-size", "-0.1"]);
+    let o = tidemark(&[
+        "noise",
+        "calibrate",
+        "--pixel-noise",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["--pixel-noise", "0"]);
+    assert!(!out.exists());
+    let o = tidemark(&["noise", "calibrate", "--out", "/nonexistent-dir/model.json"]);
+    assert_refused(&o, &["/nonexistent-dir/model.json"]);
+}
+
+#[test]
+fn a_camera_without_the_fisheye_model_is_refused() {
+    let dir = scratch("camera");
+    let cam = dir.join("pinhole.yaml");
+    let ros = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cameras/blackfly_senko_ros.yaml"),
+    )
+    .unwrap();
+    std::fs::write(&cam, ros.replace("equidistant", "plumb_bob")).unwrap();
+    let out = dir.join("model.json");
+    let o = tidemark(&[
+        "noise",
+        "calibrate",
+        "--camera",
+        cam.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["pinhole.yaml", "distortion_model", "plumb_bob"]);
+    assert!(!out.exists());
+    let o = tidemark(&[
+        "noise",
+        "calibrate",
+        "--camera",
+        dir.join("missing.yaml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["missing.yaml"]);
+}
+
+#[test]
+fn a_model_from_another_version_is_refused() {
+    let dir = scratch("version");
+    let model = dir.join("old.json");
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/noise_model.json"),
+    )
+    .unwrap();
+    std::fs::write(&model, text.replacen("\"version\": 1", "\"version\": 0", 1)).unwrap();
+    let plot = dir.join("plot.svg");
+    let o = tidemark(&[
+        "noise",
+        "validate",
+        "--model",
+        model.to_str().unwrap(),
+        "--plot",
+        plot.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["old.json", "version"]);
+    assert!(!plot.exists());
+}
