@@ -67,7 +67,7 @@ pub fn eigenvector_svg(cases: &[Case]) -> String {
     let _ = writeln!(svg, r#"<rect width="100%" height="100%" fill="white"/>"#);
     let _ = writeln!(
         svg,
-        r#"<text x="{margin}" y="22">Largest eigenvector: predicted along r (blue) and measured (red); camera at the black cross</text>"#
+        r#"<text x="{margin}" y="22">Largest eigenvector at each held-out marker position: predicted along r (wide, blue) and measured (thin, red); camera at the black cross</text>"#
     );
     for (k, panel) in panels.iter().enumerate() {
         let ox = margin + k as f64 * (pw + margin);
@@ -103,11 +103,16 @@ pub fn eigenvector_svg(cases: &[Case]) -> String {
             // Both arrows point from the marker towards the camera.
             let pred = -r.normalize();
             let meas = -v;
-            for (dir, colour) in [(pred, "rgb(31,95,208)"), (meas, "rgb(208,48,31)")] {
+            // Predicted wide and pale underneath, measured thin on top, so
+            // that both show where they agree.
+            for (dir, colour, width) in [
+                (pred, "rgb(120,160,235)", 4.0),
+                (meas, "rgb(200,30,20)", 1.2),
+            ] {
                 let (qx, qy) = map(r[a] + len * dir[a], r[b] + len * dir[b]);
                 let _ = writeln!(
                     svg,
-                    r#"<line x1="{px:.2}" y1="{py:.2}" x2="{qx:.2}" y2="{qy:.2}" stroke="{colour}" stroke-width="1.6"/>"#
+                    r#"<line x1="{px:.2}" y1="{py:.2}" x2="{qx:.2}" y2="{qy:.2}" stroke="{colour}" stroke-width="{width}" stroke-linecap="round"/>"#
                 );
             }
             let _ = writeln!(
