@@ -108,7 +108,15 @@ struct Corners<'a> {
     model: [Vector3<f64>; 4],
 }
 
-impl Corners<'_> {
+impl<'a> Corners<'a> {
+    fn new(bearings: &'a [Vector3<f64>; 4], side: f64) -> Self {
+        Corners {
+            bearings,
+            bases: bearings.each_ref().map(tangent_basis),
+            model: marker_corners(side),
+        }
+    }
+
     /// Residuals (tangent-plane angles at each observed bearing) and, when
     /// asked, their Jacobian with respect to (ω, t).
     fn residuals(
@@ -294,16 +302,7 @@ pub fn solve_square_bearings(
         return Err(PoseError::BadSide(side));
     }
     let candidates = planar_candidates(bearings, side)?;
-    let corners = Corners {
-        bearings,
-        bases: [
-            tangent_basis(&bearings[0]),
-            tangent_basis(&bearings[1]),
-            tangent_basis(&bearings[2]),
-            tangent_basis(&bearings[3]),
-        ],
-        model: marker_corners(side),
-    };
+    let corners = Corners::new(bearings, side);
     let mut poses: Vec<MarkerPose> = candidates
         .iter()
         .filter_map(|r| {
@@ -357,16 +356,7 @@ pub fn pose_covariance(
     side: f64,
     pixel_sigma: f64,
 ) -> Result<Matrix6<f64>, PoseError> {
-    let corners = Corners {
-        bearings,
-        bases: [
-            tangent_basis(&bearings[0]),
-            tangent_basis(&bearings[1]),
-            tangent_basis(&bearings[2]),
-            tangent_basis(&bearings[3]),
-        ],
-        model: marker_corners(side),
-    };
+    let corners = Corners::new(bearings, side);
     let mut jac = SMatrix::<f64, 8, 6>::zeros();
     corners
         .residuals(&pose.rotation, &pose.translation, Some(&mut jac))
