@@ -8,6 +8,8 @@ use std::process::ExitCode;
 use tidemark::camera::{default_camera, load_camera};
 use tidemark::error::Error;
 use tidemark::io::write_atomic;
+use tidemark::planning::{check, plan, Check, Plan};
+use tidemark::scene::Scene;
 use tidemark::uncertainty::{
     CalibrationConfig, NoiseModel, Validation, calibrate, eigenvector_svg, validate,
 };
@@ -28,6 +30,39 @@ enum Command {
     /// The fiducial noise model: calibrate it by simulation, validate it.
     #[command(subcommand)]
     Noise(NoiseCommand),
+    /// Plan a scene's structure with Algorithm 3 and check the plan.
+    Plan(PlanArgs),
+    /// Check any plan file against a scene: certainty step by step.
+    Check(CheckArgs),
+}
+
+#[derive(Args)]
+struct PlanArgs {
+    /// Scene file (RON).
+    scene: PathBuf,
+    /// Cluster radius r, m; default: the scene's.
+    #[arg(long, allow_negative_numbers = true)]
+    radius: Option<f64>,
+    /// Write the plan as JSON here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Plan at each of these radii and print the paper's Table I.
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    sweep_radius: Vec<f64>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct CheckArgs {
+    /// Scene file (RON).
+    scene: PathBuf,
+    /// Plan file (JSON).
+    plan: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand)]
@@ -184,6 +219,114 @@ fn run_validate(args: &ValidateArgs) -> Result<()> {
     Ok(())
 }
 
+fn print_check(scene: &Scene, radius: Option<f64>, c: &Check) {
+    println!("scene            {} ({}): {} slots in {} layers, {} markers", scene.name, scene.file.display(), scene.slots.len(), scene.layer_count(), scene.markers.len());
+    let r = radius.map(|r| format!("radius {r} m: ")).unwrap_or_default();
+    println!("plan             {r}{} steps ({} blocks, {} marker moves)", c.actions, c.blocks, c.marker_moves);
+    println!("predicted        P(success) {:.4}; two markers in view at {:.1}% of steps", c.p_success, 100.0 * c.two_in_view);
+    if let Some(w) = c.worst.map(|i| &c.steps[i]) {
+        println!(
+            "worst step       action {} ({:?} at ({}, {}, {})): C* {:.4} with {} marker(s) in view",
+            w.action, w.kind, w.cell[0], w.cell[1], w.cell[2], w.certainty, w.visible.len()
+        );
+    }
+    if c.feasible() {
+        println!("feasible         yes");
+    } else {
+        println!("feasible         no: {} problem(s)", c.problems.len());
+        for p in c.problems.iter().take(10) {
+            println!("                 {p}");
+        }
+        if c.problems.len() > 10 {
+            println!("                 … and {} more", c.problems.len() - 10);
+        }
+    }
+}
+
+#[derive(serde::Serialize)]
+struct CheckReport<'a> {
+    scene: &'a str,
+    radius: Option<f64>,
+    steps: usize,
+    blocks: usize,
+    marker_moves: usize,
+    p_success: f64,
+    two_in_view: f64,
+    worst_step: Option<&'a tidemark::planning::StepCheck>,
+    feasible: bool,
+    problems: &'a [String],
+}
+
+fn report<'a>(scene: &'a Scene, radius: Option<f64>, c: &'a Check) -> CheckReport<'a> {
+    CheckReport {
+        scene: &scene.name,
+        radius,
+        steps: c.actions,
+        blocks: c.blocks,
+        marker_moves: c.marker_moves,
+        p_success: c.p_success,
+        two_in_view: c.two_in_view,
+        worst_step: c.worst.map(|i| &c.steps[i]),
+        feasible: c.feasible(),
+        problems: &c.problems,
+    }
+}
+
+fn run_plan(args: &PlanArgs) -> Result<ExitCode> {
+    let scene = Scene::load(&args.scene)?;
+    if let Some(out) = &args.out {
+        check_output(out, "--out")?;
+    }
+    if !args.sweep_radius.is_empty() {
+        let mut rows = Vec::new();
+        for &r in &args.sweep_radius {
+            let row = match plan(&scene, r) {
+                Ok(p) => {
+                    let c = check(&scene, &p);
+                    serde_json::json!({"radius": r, "p_success": c.p_success, "steps": c.actions, "marker_moves": c.marker_moves, "feasible": c.feasible(), "problem": c.problems.first()})
+                }
+                Err(e) => serde_json::json!({"radius": r, "p_success": 0.0, "steps": null, "feasible": false, "problem": e.to_string()}),
+            };
+            rows.push(row);
+        }
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&rows)?);
+        } else {
+            println!("{:>8}  {:>14}  {:>8}  {}", "r", "P(success)", "# steps", "note");
+            for row in &rows {
+                let steps = row["steps"].as_u64().map(|s| s.to_string()).unwrap_or_else(|| "-".into());
+                let note = row["problem"].as_str().unwrap_or("");
+                println!("{:>8}  {:>14.4}  {:>8}  {}", row["radius"], row["p_success"].as_f64().unwrap_or(0.0), steps, note);
+            }
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let radius = args.radius.unwrap_or(scene.cluster_radius);
+    let p = plan(&scene, radius)?;
+    let c = check(&scene, &p);
+    if let Some(out) = &args.out {
+        write_atomic(out, p.to_json().as_bytes())?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report(&scene, Some(radius), &c))?);
+    } else {
+        print_check(&scene, Some(radius), &c);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_check(args: &CheckArgs) -> Result<ExitCode> {
+    let scene = Scene::load(&args.scene)?;
+    let p = Plan::load(&args.plan, &scene)?;
+    let c = check(&scene, &p);
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report(&scene, None, &c))?);
+    } else {
+        print_check(&scene, None, &c);
+    }
+    Ok(if c.feasible() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}
+
 fn print_validation(model: &NoiseModel, v: &Validation, name: &str) {
     let pct = |x: f64| format!("{:.1}%", 100.0 * x);
     println!("noise model      {name}");
@@ -241,11 +384,13 @@ fn print_validation(model: &NoiseModel, v: &Validation, name: &str) {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
-        Command::Noise(NoiseCommand::Calibrate(args)) => run_calibrate(args),
-        Command::Noise(NoiseCommand::Validate(args)) => run_validate(args),
+        Command::Noise(NoiseCommand::Calibrate(args)) => run_calibrate(args).map(|()| ExitCode::SUCCESS),
+        Command::Noise(NoiseCommand::Validate(args)) => run_validate(args).map(|()| ExitCode::SUCCESS),
+        Command::Plan(args) => run_plan(args),
+        Command::Check(args) => run_check(args),
     };
     match result {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(2)

@@ -1,0 +1,195 @@
+//! Blocks and marker plates as parry3d boxes in a dense grid, with a 3-D DDA
+//! broad phase (Amanatides & Woo, "A fast voxel traversal algorithm for ray
+//! tracing", Eurographics 1987): a segment visits only the grid cells it
+//! crosses and is tested with parry3d against the boxes in them.
+
+use nalgebra::Vector3;
+use parry3d::bounding_volume::Aabb;
+use parry3d::math::Vector;
+use parry3d::query::{Ray, RayCast};
+
+/// What occupies a cell.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Occluder {
+    Empty,
+    Block,
+    Plate,
+}
+
+/// The occluding geometry on a grid of cells (i, j, k): cell (i, j, k) spans
+/// x ∈ [(i − ½)p, (i + ½)p], y likewise, z ∈ [kL, (k + 1)L].
+#[derive(Clone, Debug)]
+pub struct Occluders {
+    pitch: f64,
+    layer: f64,
+    /// Footprint of a block and of a plate (fractions of the pitch) and the
+    /// plate's height (m).
+    block_fill: f64,
+    plate_side: f64,
+    plate_height: f64,
+    min: [i32; 3],
+    dims: [i32; 3],
+    cells: Vec<Occluder>,
+}
+
+fn vec(v: &Vector3<f64>) -> Vector {
+    Vector::new(v.x as f32, v.y as f32, v.z as f32)
+}
+
+impl Occluders {
+    /// An empty grid covering columns `min..=max` (i, j) and `layers` layers
+    /// (plus one above them for plates on the top layer).
+    pub fn new(pitch: f64, layer: f64, min: [i32; 2], max: [i32; 2], layers: usize, plate_side: f64, plate_height: f64) -> Self {
+        let dims = [max[0] - min[0] + 1, max[1] - min[1] + 1, layers as i32 + 1];
+        Occluders {
+            pitch,
+            layer,
+            // Blocks leave a small gap to their neighbours.
+            block_fill: 0.98,
+            plate_side: plate_side.min(pitch),
+            plate_height: plate_height.min(layer),
+            min: [min[0], min[1], 0],
+            dims,
+            cells: vec![Occluder::Empty; (dims[0] * dims[1] * dims[2]) as usize],
+        }
+    }
+
+    fn index(&self, c: [i32; 3]) -> Option<usize> {
+        let l = [c[0] - self.min[0], c[1] - self.min[1], c[2] - self.min[2]];
+        if (0..3).all(|a| l[a] >= 0 && l[a] < self.dims[a]) {
+            Some(((l[2] * self.dims[1] + l[1]) * self.dims[0] + l[0]) as usize)
+        } else {
+            None
+        }
+    }
+
+    /// Sets a cell; cells outside the grid are ignored (nothing occludes
+    /// there).
+    pub fn set(&mut self, c: [i32; 3], what: Occluder) {
+        if let Some(i) = self.index(c) {
+            self.cells[i] = what;
+        }
+    }
+
+    pub fn get(&self, c: [i32; 3]) -> Occluder {
+        self.index(c).map(|i| self.cells[i]).unwrap_or(Occluder::Empty)
+    }
+
+    fn aabb(&self, c: [i32; 3], what: Occluder) -> Option<Aabb> {
+        let (x, y, z0) = (c[0] as f64 * self.pitch, c[1] as f64 * self.pitch, c[2] as f64 * self.layer);
+        let (half, top) = match what {
+            Occluder::Empty => return None,
+            Occluder::Block => (0.5 * self.pitch * self.block_fill, z0 + self.layer),
+            Occluder::Plate => (0.5 * self.plate_side, z0 + self.plate_height),
+        };
+        Some(Aabb::new(vec(&Vector3::new(x - half, y - half, z0)), vec(&Vector3::new(x + half, y + half, top))))
+    }
+
+    /// Whether the open segment from `from` to `to` passes through a block
+    /// or plate, ignoring the cell `ignore` (the target's own plate). The
+    /// last `end_clearance` metres before `to` are not tested, so a point
+    /// on a surface does not hide itself.
+    pub fn blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>, ignore: Option<[i32; 3]>, end_clearance: f64) -> bool {
+        let d = to - from;
+        let len = d.norm();
+        if len <= end_clearance {
+            return false;
+        }
+        let dir = d / len;
+        let max_t = len - end_clearance;
+        // Clip the segment to the grid's box.
+        let lo = [
+            (self.min[0] as f64 - 0.5) * self.pitch,
+            (self.min[1] as f64 - 0.5) * self.pitch,
+            0.0,
+        ];
+        let hi = [
+            (self.min[0] + self.dims[0]) as f64 * self.pitch - 0.5 * self.pitch,
+            (self.min[1] + self.dims[1]) as f64 * self.pitch - 0.5 * self.pitch,
+            self.dims[2] as f64 * self.layer,
+        ];
+        let (mut t0, mut t1) = (0.0f64, max_t);
+        for a in 0..3 {
+            if dir[a].abs() < 1e-15 {
+                if from[a] < lo[a] || from[a] > hi[a] {
+                    return false;
+                }
+            } else {
+                let (ta, tb) = ((lo[a] - from[a]) / dir[a], (hi[a] - from[a]) / dir[a]);
+                t0 = t0.max(ta.min(tb));
+                t1 = t1.min(ta.max(tb));
+            }
+        }
+        if t0 > t1 {
+            return false;
+        }
+        let ray = Ray::new(vec(from), vec(&dir));
+        // Grid coordinates: cell i covers [i − ½, i + ½) in x/p, k covers
+        // [k, k + 1) in z/L.
+        let scale = [self.pitch, self.pitch, self.layer];
+        let offset = [0.5, 0.5, 0.0];
+        let start = from + dir * (t0 + 1e-9);
+        let mut cell = [0i32; 3];
+        let mut step = [0i32; 3];
+        let mut t_max = [f64::INFINITY; 3];
+        let mut t_delta = [f64::INFINITY; 3];
+        for a in 0..3 {
+            let g = start[a] / scale[a] + offset[a];
+            cell[a] = g.floor() as i32;
+            if dir[a] > 1e-15 {
+                step[a] = 1;
+                t_max[a] = t0 + ((cell[a] + 1) as f64 - g) * scale[a] / dir[a];
+                t_delta[a] = scale[a] / dir[a];
+            } else if dir[a] < -1e-15 {
+                step[a] = -1;
+                t_max[a] = t0 + (g - cell[a] as f64) * scale[a] / -dir[a];
+                t_delta[a] = scale[a] / -dir[a];
+            }
+        }
+        let mut t = t0;
+        while t <= t1 {
+            if Some(cell) != ignore {
+                let what = self.get(cell);
+                if let Some(aabb) = self.aabb(cell, what) {
+                    if aabb.intersects_local_ray(&ray, max_t as f32) {
+                        return true;
+                    }
+                }
+            }
+            // Next cell along the ray.
+            let a = if t_max[0] < t_max[1] {
+                if t_max[0] < t_max[2] { 0 } else { 2 }
+            } else if t_max[1] < t_max[2] {
+                1
+            } else {
+                2
+            };
+            t = t_max[a];
+            cell[a] += step[a];
+            t_max[a] += t_delta[a];
+        }
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_block_between_hides_and_one_beside_does_not() {
+        let mut o = Occluders::new(1.0, 1.0, [-5, -5], [5, 5], 3, 0.5, 0.1);
+        o.set([0, 0, 0], Occluder::Block);
+        let above = Vector3::new(0.0, 0.0, 5.0);
+        // Straight down through the block to the foundation under it.
+        assert!(o.blocked(&above, &Vector3::new(0.0, 0.0, 0.0), None, 1e-6));
+        // To a point beside it.
+        assert!(!o.blocked(&above, &Vector3::new(2.0, 0.0, 0.0), None, 1e-6));
+        // Grazing from far away to a point just behind the block.
+        assert!(o.blocked(&Vector3::new(-4.0, 0.0, 0.5), &Vector3::new(3.0, 0.0, 0.5), None, 1e-6));
+        // Ignoring the block's own cell.
+        assert!(!o.blocked(&above, &Vector3::new(0.0, 0.0, 0.0), Some([0, 0, 0]), 1e-6));
+        // A point on top of the block is not hidden by the block itself.
+        assert!(!o.blocked(&above, &Vector3::new(0.1, 0.1, 1.0), None, 1e-4));
+    }
+}

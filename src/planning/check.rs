@@ -1,0 +1,195 @@
+//! The plan checker (§VI.D): replays a plan over the growing structure and,
+//! for every action, takes the vehicle pose it is executed from, the
+//! markers the camera sees there, their fused Σ and C*; the plan's
+//! predicted P(success) is the product over steps (pickup and drop both
+//! count for a move). Infeasible steps are flagged with the reason.
+
+use super::world::{View, World};
+use super::{Action, Plan};
+use crate::scene::{Cell, Scene};
+use serde::Serialize;
+use std::collections::HashSet;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepKind {
+    PlaceBlock,
+    Pickup,
+    Drop,
+}
+
+/// One checked step (a move gives two: pickup and drop).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StepCheck {
+    /// Index of the action in the plan.
+    pub action: usize,
+    pub kind: StepKind,
+    /// The cell worked on.
+    pub cell: Cell,
+    /// The camera position the step is executed from (world, m).
+    pub camera: [f64; 3],
+    /// Markers in view (scene indices).
+    pub visible: Vec<usize>,
+    /// C* of the fused prediction.
+    pub certainty: f64,
+    /// The step's probability of success (C*, or 0 when infeasible).
+    pub probability: f64,
+    /// Why the step cannot be carried out, if it cannot.
+    pub infeasible: Option<String>,
+}
+
+/// The checker's verdict on a plan.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Check {
+    pub steps: Vec<StepCheck>,
+    pub actions: usize,
+    pub blocks: usize,
+    pub marker_moves: usize,
+    /// Product of the steps' probabilities.
+    pub p_success: f64,
+    /// The step with the lowest probability.
+    pub worst: Option<usize>,
+    /// Share of steps with at least two markers in view.
+    pub two_in_view: f64,
+    /// Slots the plan leaves empty.
+    pub missing_slots: Vec<Cell>,
+    /// Infeasible steps and end-of-plan problems, in order.
+    pub problems: Vec<String>,
+}
+
+impl Check {
+    pub fn feasible(&self) -> bool {
+        self.problems.is_empty()
+    }
+}
+
+/// What a step needs: how many markers in view, and for a move, coverage.
+struct Need {
+    in_view: usize,
+    coverage: bool,
+}
+
+fn step(action: usize, kind: StepKind, cell: Cell, camera: nalgebra::Vector3<f64>, view: View, required: f64, mut infeasible: Option<String>, need: Need) -> StepCheck {
+    if infeasible.is_none() && view.visible.len() < need.in_view {
+        infeasible = Some(format!("{} marker(s) in view; {} are needed", view.visible.len(), need.in_view));
+    }
+    if infeasible.is_none() && need.coverage && view.certainty < required {
+        infeasible = Some(format!("no coverage for the move: C* {:.4} < {required}", view.certainty));
+    }
+    StepCheck {
+        action,
+        kind,
+        cell,
+        camera: [camera.x, camera.y, camera.z],
+        probability: if infeasible.is_some() { 0.0 } else { view.certainty },
+        certainty: view.certainty,
+        visible: view.visible,
+        infeasible,
+    }
+}
+
+/// Replays `plan` on `scene`. Markers and slots the scene lacks must have
+/// been refused when the plan was read ([`Plan::from_json`]).
+pub fn check(scene: &Scene, plan: &Plan) -> Check {
+    let mut world = World::new(scene);
+    let slots: HashSet<Cell> = scene.slots.iter().copied().collect();
+    let mut steps = Vec::new();
+    let required = scene.certainty;
+    // Two markers in view at all times (the paper); while one is carried,
+    // as many of the others as there are, up to two.
+    let place_need = || Need { in_view: 2, coverage: false };
+    let move_need = || Need {
+        in_view: 2.min(scene.markers.len() - 1),
+        coverage: true,
+    };
+    for (n, action) in plan.actions.iter().enumerate() {
+        match action {
+            Action::PlaceBlock { slot } => {
+                let camera = world.camera_for_slot(slot);
+                let view = world.view(&camera, None);
+                let problem = if !slots.contains(slot) {
+                    Some("not a slot of the structure".to_string())
+                } else if world.placed.contains(slot) {
+                    Some("the slot already holds a block".into())
+                } else if let Some(mk) = world.marker_at(slot) {
+                    Some(format!("marker {mk} stands in the slot"))
+                } else if slot[2] > 0 && !world.placed.contains(&[slot[0], slot[1], slot[2] - 1]) {
+                    Some("unsupported: no block below".into())
+                } else {
+                    None
+                };
+                let ok = problem.is_none();
+                steps.push(step(n, StepKind::PlaceBlock, *slot, camera, view, required, problem, place_need()));
+                if ok {
+                    world.place(*slot);
+                }
+            }
+            Action::MoveMarker { marker, from, to } => {
+                let mk = *marker;
+                let at = world.markers.get(mk).copied().flatten();
+                let camera = world.camera_for_marker(from);
+                let view = world.view(&camera, Some(mk));
+                let problem = (at != Some(*from)).then(|| match at {
+                    Some(c) => format!("marker {mk} is at ({}, {}, {}), not at `from`", c[0], c[1], c[2]),
+                    None => format!("marker {mk} is not in the scene"),
+                });
+                let ok_pickup = problem.is_none();
+                steps.push(step(n, StepKind::Pickup, *from, camera, view, required, problem, move_need()));
+                if !ok_pickup {
+                    continue;
+                }
+                world.lift(mk);
+                let camera = world.camera_for_marker(to);
+                let view = world.view(&camera, Some(mk));
+                let problem = if !scene.on_foundation(to[0], to[1]) {
+                    Some("off the foundation".to_string())
+                } else if world.placed.contains(to) {
+                    Some("a block is there".into())
+                } else if let Some(other) = world.marker_at(to) {
+                    Some(format!("marker {other} is there"))
+                } else if world.height(to[0], to[1]) != to[2] {
+                    Some(format!("a marker rests on the top of its column (layer {}), not at layer {}", world.height(to[0], to[1]), to[2]))
+                } else {
+                    None
+                };
+                let ok = problem.is_none();
+                steps.push(step(n, StepKind::Drop, *to, camera, view, required, problem, move_need()));
+                world.drop_marker(mk, if ok { *to } else { *from });
+            }
+        }
+    }
+    let mut problems: Vec<String> = steps
+        .iter()
+        .filter_map(|s| s.infeasible.as_ref().map(|why| format!("action {} ({:?} at ({}, {}, {})): {why}", s.action, s.kind, s.cell[0], s.cell[1], s.cell[2])))
+        .collect();
+    let missing_slots: Vec<Cell> = scene.slots.iter().copied().filter(|s| !world.placed.contains(s)).collect();
+    if !missing_slots.is_empty() {
+        problems.push(format!("{} slot(s) left empty, the first ({}, {}, {})", missing_slots.len(), missing_slots[0][0], missing_slots[0][1], missing_slots[0][2]));
+    }
+    for (mk, c) in world.markers.iter().enumerate() {
+        if let Some(c) = c {
+            // A marker walled in: every neighbouring column is higher than
+            // where it rests, so it cannot be seen from the side to be
+            // lifted out, and it blocks nothing but can never be moved on.
+            let walled = [(1, 0), (-1, 0), (0, 1), (0, -1)].iter().all(|(di, dj)| world.height(c[0] + di, c[1] + dj) > c[2]);
+            if walled && world.view(&world.camera_for_marker(c), Some(mk)).visible.len() < move_need().in_view {
+                problems.push(format!("marker {mk} is left stranded at ({}, {}, {}): walled in, with no coverage to lift it out", c[0], c[1], c[2]));
+            }
+        }
+    }
+    let p_success = steps.iter().map(|s| s.probability).product();
+    let worst = steps.iter().enumerate().min_by(|a, b| a.1.probability.total_cmp(&b.1.probability)).map(|(i, _)| i);
+    let two = steps.iter().filter(|s| s.visible.len() >= 2).count();
+    let blocks = plan.actions.iter().filter(|a| matches!(a, Action::PlaceBlock { .. })).count();
+    Check {
+        actions: plan.actions.len(),
+        blocks,
+        marker_moves: plan.actions.len() - blocks,
+        two_in_view: if steps.is_empty() { 1.0 } else { two as f64 / steps.len() as f64 },
+        p_success: if problems.is_empty() { p_success } else { 0.0 },
+        worst,
+        missing_slots,
+        problems,
+        steps,
+    }
+}

@@ -1,0 +1,264 @@
+//! CLUSTERUNTILRADIUS and EXTRACTCENTERS: k-means on a layer's slots with k
+//! the smallest (by binary search) whose clusters all fit within r, then
+//! repaired so that every cluster holds at least m slots.
+//!
+//! The paper calls r a marker's coverage radius and asks for clusters "of
+//! width at most r". Its Table I plans 1.2 m blocks at r = 1.0, which only
+//! admits clusters of three or more slots if r bounds the distance from a
+//! cluster's centre to its slots; so that is the size bounded here
+//! ([`spread`]).
+
+use crate::rng::{stream, uniform};
+use nalgebra::Vector2;
+
+/// The size of a cluster: the largest distance from its centroid to one of
+/// its points.
+pub fn spread(points: &[Vector2<f64>]) -> f64 {
+    if points.is_empty() {
+        return 0.0;
+    }
+    let c = points.iter().sum::<Vector2<f64>>() / points.len() as f64;
+    points.iter().map(|p| (p - c).norm()).fold(0.0, f64::max)
+}
+
+fn centroid(points: &[Vector2<f64>], members: &[usize]) -> Vector2<f64> {
+    members.iter().map(|&i| points[i]).sum::<Vector2<f64>>() / members.len().max(1) as f64
+}
+
+/// Lloyd's k-means from a seeded k-means++ start; returns the members of
+/// each non-empty cluster.
+pub fn kmeans(points: &[Vector2<f64>], k: usize, seed: u64) -> Vec<Vec<usize>> {
+    let n = points.len();
+    let k = k.clamp(1, n);
+    let mut rng = stream(seed, k as u64);
+    let mut centres = vec![points[(uniform(&mut rng) * n as f64) as usize % n]];
+    let mut d2: Vec<f64> = points.iter().map(|p| (p - centres[0]).norm_squared()).collect();
+    while centres.len() < k {
+        let total: f64 = d2.iter().sum();
+        let next = if total <= 0.0 {
+            d2.iter().position(|_| true).unwrap_or(0)
+        } else {
+            let mut target = uniform(&mut rng) * total;
+            let mut pick = n - 1;
+            for (i, &d) in d2.iter().enumerate() {
+                if target < d {
+                    pick = i;
+                    break;
+                }
+                target -= d;
+            }
+            pick
+        };
+        centres.push(points[next]);
+        for (i, p) in points.iter().enumerate() {
+            d2[i] = d2[i].min((p - points[next]).norm_squared());
+        }
+    }
+    let mut assign = vec![usize::MAX; n];
+    for _ in 0..100 {
+        let mut changed = false;
+        for (i, p) in points.iter().enumerate() {
+            let best = (0..centres.len()).min_by(|&a, &b| (p - centres[a]).norm_squared().total_cmp(&(p - centres[b]).norm_squared())).unwrap_or(0);
+            if assign[i] != best {
+                assign[i] = best;
+                changed = true;
+            }
+        }
+        let mut members = vec![Vec::new(); centres.len()];
+        for (i, &c) in assign.iter().enumerate() {
+            members[c].push(i);
+        }
+        for (c, m) in members.iter().enumerate() {
+            if !m.is_empty() {
+                centres[c] = centroid(points, m);
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    let mut members = vec![Vec::new(); centres.len()];
+    for (i, &c) in assign.iter().enumerate() {
+        members[c].push(i);
+    }
+    members.retain(|m| !m.is_empty());
+    members
+}
+
+/// Makes every cluster hold at least `m` slots while keeping spreads ≤ r:
+/// an undersized cluster takes the nearest slot a bigger neighbour can
+/// spare, or else merges with the nearest cluster it fits with, or else is
+/// dissolved into the clusters its members fit. `None` if that fails.
+fn repair(points: &[Vector2<f64>], mut clusters: Vec<Vec<usize>>, r: f64, m: usize) -> Option<Vec<Vec<usize>>> {
+    let pts = |c: &[usize]| c.iter().map(|&i| points[i]).collect::<Vec<_>>();
+    let fits = |c: &[usize], extra: &[usize]| {
+        let mut all = pts(c);
+        all.extend(extra.iter().map(|&i| points[i]));
+        spread(&all) <= r
+    };
+    for _ in 0..4 * points.len() + 4 {
+        // The smallest undersized cluster first.
+        let Some(small) = (0..clusters.len()).filter(|&c| clusters[c].len() < m).min_by_key(|&c| clusters[c].len()) else {
+            return Some(clusters);
+        };
+        let centre = centroid(points, &clusters[small]);
+        // (a) Steal the nearest slot a cluster with more than m can spare.
+        let mut candidates: Vec<(f64, usize, usize)> = Vec::new();
+        for (ci, c) in clusters.iter().enumerate() {
+            if ci != small && c.len() > m {
+                for (pos, &p) in c.iter().enumerate() {
+                    candidates.push(((points[p] - centre).norm(), ci, pos));
+                }
+            }
+        }
+        candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+        if let Some(&(_, ci, pos)) = candidates.iter().find(|&&(_, ci, pos)| fits(&clusters[small], &[clusters[ci][pos]])) {
+            let p = clusters[ci].remove(pos);
+            clusters[small].push(p);
+            continue;
+        }
+        // (b) Merge with the nearest cluster it fits with.
+        let mut others: Vec<(f64, usize)> = (0..clusters.len()).filter(|&c| c != small).map(|c| ((centroid(points, &clusters[c]) - centre).norm(), c)).collect();
+        others.sort_by(|a, b| a.0.total_cmp(&b.0));
+        if let Some(&(_, ci)) = others.iter().find(|&&(_, ci)| fits(&clusters[ci], &clusters[small])) {
+            let members = clusters[small].clone();
+            clusters[ci].extend(members);
+            clusters.remove(small);
+            continue;
+        }
+        // (c) Dissolve it into the clusters its members fit.
+        let members = clusters.remove(small);
+        for p in members {
+            let target = (0..clusters.len())
+                .filter(|&c| fits(&clusters[c], &[p]))
+                .min_by(|&a, &b| (centroid(points, &clusters[a]) - points[p]).norm().total_cmp(&(centroid(points, &clusters[b]) - points[p]).norm()))?;
+            clusters[target].push(p);
+        }
+    }
+    None
+}
+
+/// CLUSTERUNTILRADIUS(l, r): the smallest k whose k-means clusters all have
+/// spread ≤ r (binary search over k, a few seeded restarts each), repaired
+/// so each has at least m slots; larger k are tried if the repair fails.
+/// Deterministic for a given seed. `None` when no clustering satisfies both.
+pub fn cluster_until_radius(points: &[Vector2<f64>], r: f64, m: usize, seed: u64) -> Option<Vec<Vec<usize>>> {
+    let n = points.len();
+    if n == 0 {
+        return Some(Vec::new());
+    }
+    if n < m {
+        return None;
+    }
+    const RESTARTS: u64 = 4;
+    let fitting = |k: usize| -> Vec<Vec<Vec<usize>>> {
+        (0..RESTARTS)
+            .map(|s| kmeans(points, k, seed.wrapping_mul(31).wrapping_add(s)))
+            .filter(|c| c.iter().all(|c| spread(&c.iter().map(|&i| points[i]).collect::<Vec<_>>()) <= r))
+            .collect()
+    };
+    // Spread ≤ r holds for k = n (single points); find the smallest k.
+    let (mut lo, mut hi) = (1usize, n);
+    while lo < hi {
+        let mid = (lo + hi) / 2;
+        if fitting(mid).is_empty() {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
+    for k in lo..=n {
+        for candidate in fitting(k) {
+            if let Some(repaired) = repair(points, candidate, r, m) {
+                return Some(repaired);
+            }
+        }
+        if k > lo + 8 {
+            break;
+        }
+    }
+    // k-means rarely tiles a regular grid exactly; grow compact clusters
+    // from the corner instead before giving up.
+    repair(points, grow(points, r), r, m)
+}
+
+/// Greedy region growing: from the lowest-left free slot, add the free slot
+/// nearest the cluster's centroid while the spread stays ≤ r.
+fn grow(points: &[Vector2<f64>], r: f64) -> Vec<Vec<usize>> {
+    let mut order: Vec<usize> = (0..points.len()).collect();
+    order.sort_by(|&a, &b| (points[a].x + points[a].y).total_cmp(&(points[b].x + points[b].y)).then(a.cmp(&b)));
+    let mut free = vec![true; points.len()];
+    let mut clusters = Vec::new();
+    for &seed in &order {
+        if !free[seed] {
+            continue;
+        }
+        free[seed] = false;
+        let mut members = vec![seed];
+        loop {
+            let c = centroid(points, &members);
+            let next = (0..points.len())
+                .filter(|&i| free[i])
+                .filter(|&i| {
+                    let mut all: Vec<Vector2<f64>> = members.iter().map(|&j| points[j]).collect();
+                    all.push(points[i]);
+                    spread(&all) <= r
+                })
+                .min_by(|&a, &b| (points[a] - c).norm().total_cmp(&(points[b] - c).norm()).then(a.cmp(&b)));
+            match next {
+                Some(i) => {
+                    free[i] = false;
+                    members.push(i);
+                }
+                None => break,
+            }
+        }
+        clusters.push(members);
+    }
+    clusters
+}
+
+/// EXTRACTCENTERS: the centroid of each cluster.
+pub fn centers(points: &[Vector2<f64>], clusters: &[Vec<usize>]) -> Vec<Vector2<f64>> {
+    clusters.iter().map(|c| centroid(points, c)).collect()
+}
+
+/// The m mutually farthest members of a cluster: the farthest pair, then
+/// greedily the member farthest from those chosen (max-min).
+pub fn farthest_members(points: &[Vector2<f64>], members: &[usize], m: usize) -> Vec<usize> {
+    let mut chosen: Vec<usize> = Vec::new();
+    if members.is_empty() {
+        return chosen;
+    }
+    let (mut a, mut b, mut best) = (members[0], members[0], -1.0);
+    for (i, &p) in members.iter().enumerate() {
+        for &q in &members[i + 1..] {
+            let d = (points[p] - points[q]).norm();
+            if d > best {
+                best = d;
+                a = p;
+                b = q;
+            }
+        }
+    }
+    chosen.push(a);
+    if m > 1 && b != a {
+        chosen.push(b);
+    }
+    while chosen.len() < m.min(members.len()) {
+        let next = members
+            .iter()
+            .filter(|p| !chosen.contains(p))
+            .max_by(|&&p, &&q| {
+                let dp = chosen.iter().map(|&c| (points[p] - points[c]).norm()).fold(f64::INFINITY, f64::min);
+                let dq = chosen.iter().map(|&c| (points[q] - points[c]).norm()).fold(f64::INFINITY, f64::min);
+                dp.total_cmp(&dq)
+            })
+            .copied();
+        match next {
+            Some(p) => chosen.push(p),
+            None => break,
+        }
+    }
+    chosen
+}

@@ -1,0 +1,193 @@
+//! The structure as it grows, and what the camera sees of the markers from a
+//! vehicle pose: the markers in view (inside the lens's field, on the
+//! sensor, inside the calibrated noise field, not occluded), each one's
+//! predicted Σ (Algorithm 2), the fused Σ (Algorithm 1) and C* (Eq. 1).
+//! Planner and checker both judge coverage through this one place.
+
+use crate::physics::{Occluder, Occluders};
+use crate::scene::{Cell, Scene};
+use crate::uncertainty::{certainty_from_lambda, fuse_covariances, largest_eigenvalue, predict_covariance, EigenvaluePredictor, NoiseModel};
+use nalgebra::{Matrix3, Vector3};
+use std::collections::HashSet;
+
+/// The noise model for markers of another size: a marker k times larger
+/// seen from k times farther gives the same image, so its position error is
+/// k times larger: λ*(r) = k² β(r / k), λ_i → k² λ_i.
+pub struct ScaledNoise<'a> {
+    pub model: &'a NoiseModel,
+    pub scale: f64,
+}
+
+impl EigenvaluePredictor for ScaledNoise<'_> {
+    fn largest_eigenvalue(&self, r: &Vector3<f64>) -> f64 {
+        self.scale * self.scale * self.model.largest_eigenvalue(&(r / self.scale))
+    }
+}
+
+impl ScaledNoise<'_> {
+    pub fn in_field(&self, r: &Vector3<f64>) -> bool {
+        self.model.in_field(&(r / self.scale))
+    }
+
+    pub fn lambda_i(&self) -> f64 {
+        self.scale * self.scale * self.model.lambda_i
+    }
+}
+
+/// What the camera makes of the markers from one pose.
+#[derive(Clone, Debug, PartialEq)]
+pub struct View {
+    /// Indices of the markers in view.
+    pub visible: Vec<usize>,
+    /// C* of the fused covariance (0 with no marker in view).
+    pub certainty: f64,
+    /// The fused covariance in the camera frame, if any marker is in view.
+    pub fused: Option<Matrix3<f64>>,
+}
+
+/// The build: which slots hold blocks, where each marker rests (`None` while
+/// carried), and the occluding geometry.
+#[derive(Clone, Debug)]
+pub struct World<'a> {
+    pub scene: &'a Scene,
+    pub placed: HashSet<Cell>,
+    pub markers: Vec<Option<Cell>>,
+    occluders: Occluders,
+    heights: std::collections::HashMap<(i32, i32), i32>,
+    slots: HashSet<Cell>,
+}
+
+/// `camera_from_world` rotation of the downward camera (yaw 0): camera x
+/// along world x, camera y along world −y, camera z (the view) down.
+fn camera_from_world(v: &Vector3<f64>) -> Vector3<f64> {
+    Vector3::new(v.x, -v.y, -v.z)
+}
+
+impl<'a> World<'a> {
+    /// The empty foundation with the markers at their starts.
+    pub fn new(scene: &'a Scene) -> Self {
+        let layers = scene.layer_count() + 1;
+        let side = scene.marker_size * 1.15;
+        let mut occluders = Occluders::new(scene.grid.pitch, scene.grid.layer, scene.foundation_min, scene.foundation_max, layers, side, scene.plate_height);
+        for m in &scene.markers {
+            occluders.set(m.start, Occluder::Plate);
+        }
+        World {
+            scene,
+            placed: HashSet::new(),
+            markers: scene.markers.iter().map(|m| Some(m.start)).collect(),
+            occluders,
+            heights: Default::default(),
+            slots: scene.slots.iter().copied().collect(),
+        }
+    }
+
+    /// Number of blocks in a column.
+    pub fn height(&self, i: i32, j: i32) -> i32 {
+        self.heights.get(&(i, j)).copied().unwrap_or(0)
+    }
+
+    pub fn place(&mut self, c: Cell) {
+        self.placed.insert(c);
+        self.occluders.set(c, Occluder::Block);
+        let h = self.heights.entry((c[0], c[1])).or_insert(0);
+        *h = (*h).max(c[2] + 1);
+    }
+
+    /// Picks marker `m` up (it no longer occludes or localizes).
+    pub fn lift(&mut self, m: usize) {
+        if let Some(c) = self.markers[m].take() {
+            self.occluders.set(c, Occluder::Empty);
+        }
+    }
+
+    pub fn drop_marker(&mut self, m: usize, c: Cell) {
+        self.markers[m] = Some(c);
+        self.occluders.set(c, Occluder::Plate);
+    }
+
+    /// Whether a cell is one of the structure's slots.
+    pub fn is_slot(&self, c: &Cell) -> bool {
+        self.slots.contains(c)
+    }
+
+    pub fn marker_at(&self, c: &Cell) -> Option<usize> {
+        self.markers.iter().position(|m| m.as_ref() == Some(c))
+    }
+
+    /// Whether a marker may rest in cell `c`: on the foundation, on the
+    /// top of its column (the foundation or a placed block under it), and
+    /// free of blocks and markers.
+    pub fn can_rest(&self, c: &Cell) -> bool {
+        self.scene.on_foundation(c[0], c[1]) && self.height(c[0], c[1]) == c[2] && self.marker_at(c).is_none()
+    }
+
+    /// The camera's position when the vehicle works on a point: straight
+    /// above it at the scene's working altitude.
+    pub fn camera_above(&self, target: &Vector3<f64>) -> Vector3<f64> {
+        target + Vector3::new(0.0, 0.0, self.scene.altitude)
+    }
+
+    /// The camera position for placing a block in a slot (above its top).
+    pub fn camera_for_slot(&self, c: &Cell) -> Vector3<f64> {
+        let top = self.scene.slot_center(c) + Vector3::new(0.0, 0.0, 0.5 * self.scene.grid.layer);
+        self.camera_above(&top)
+    }
+
+    /// The camera position for handling a marker resting in cell `c`.
+    pub fn camera_for_marker(&self, c: &Cell) -> Vector3<f64> {
+        self.camera_above(&self.scene.marker_face(c))
+    }
+
+    /// Whether the camera at `camera` sees marker `m` well enough to use it,
+    /// and if so its relative position in the camera frame.
+    pub fn sees(&self, camera: &Vector3<f64>, m: usize) -> Option<Vector3<f64>> {
+        let cell = self.markers[m]?;
+        let scene = self.scene;
+        let face = scene.marker_face(&cell);
+        let noise = self.noise();
+        let r = camera_from_world(&(face - camera));
+        if !noise.in_field(&r) {
+            return None;
+        }
+        let h = 0.5 * scene.marker_size;
+        for (dx, dy) in [(-h, h), (h, h), (h, -h), (-h, -h)] {
+            let corner = face + Vector3::new(dx, dy, 0.0);
+            let px = scene.camera.project(&camera_from_world(&(corner - camera)))?;
+            if !scene.camera.contains(&px) {
+                return None;
+            }
+            if self.occluders.blocked(camera, &corner, Some(cell), 1e-4) {
+                return None;
+            }
+        }
+        Some(r)
+    }
+
+    pub fn noise(&self) -> ScaledNoise<'_> {
+        ScaledNoise {
+            model: &self.scene.noise,
+            scale: self.scene.marker_size / self.scene.noise.marker_size,
+        }
+    }
+
+    /// The markers in view from `camera` (all but `exclude`), their fused
+    /// covariance and its certainty.
+    pub fn view(&self, camera: &Vector3<f64>, exclude: Option<usize>) -> View {
+        let noise = self.noise();
+        let mut visible = Vec::new();
+        let mut covs = Vec::new();
+        for m in 0..self.markers.len() {
+            if Some(m) == exclude {
+                continue;
+            }
+            if let Some(r) = self.sees(camera, m) {
+                visible.push(m);
+                covs.push(predict_covariance(&r, &noise, noise.lambda_i()));
+            }
+        }
+        let fused = fuse_covariances(&covs).ok();
+        let certainty = fused.map(|s| certainty_from_lambda(largest_eigenvalue(&s), self.scene.acceptance)).unwrap_or(0.0);
+        View { visible, certainty, fused }
+    }
+}

@@ -1,0 +1,364 @@
+//! Scenes: one RON file describing the structure, the foundation, the
+//! markers, the camera and noise model, the certainty the plan must keep,
+//! the vehicle and the water. Every field but the structure has a default,
+//! so a short scene stays short. Loading validates it and resolves it into
+//! a [`Scene`].
+
+mod params;
+mod structure;
+
+pub use params::{VehicleParams, WaterParams};
+pub use structure::{read_authors_json, Cell, Structure, StructureSpec};
+
+use crate::camera::{default_camera, load_camera, KannalaBrandt};
+use crate::error::Error;
+use crate::uncertainty::NoiseModel;
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+/// Marker families tidemark knows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Family {
+    /// ArUco "original" (5×5 bits, 1024 ids): the authors' markers.
+    ArucoOriginal,
+    /// AprilTag 36h11 (587 ids).
+    AprilTag36h11,
+}
+
+impl Family {
+    pub fn id_count(self) -> u32 {
+        match self {
+            Family::ArucoOriginal => 1024,
+            Family::AprilTag36h11 => 587,
+        }
+    }
+}
+
+/// The foundation grid.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GridSpec {
+    /// Slot pitch, m (DESIGN.md: 0.205 for the authors' cement blocks).
+    pub pitch: f64,
+    /// Height of one block layer, m (DESIGN.md: 0.230).
+    pub layer: f64,
+}
+
+impl Default for GridSpec {
+    fn default() -> Self {
+        GridSpec { pitch: 0.205, layer: 0.230 }
+    }
+}
+
+/// The foundation plate: the cells it covers, as a margin around the
+/// structure's footprint or explicit inclusive corners.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FoundationSpec {
+    /// Cells of foundation around the structure's footprint.
+    pub margin: u32,
+    /// Explicit corners (i, j), inclusive; override `margin`.
+    pub min: Option<(i32, i32)>,
+    pub max: Option<(i32, i32)>,
+}
+
+impl Default for FoundationSpec {
+    fn default() -> Self {
+        FoundationSpec { margin: 2, min: None, max: None }
+    }
+}
+
+/// The markers: where they start (cells on the foundation), their family,
+/// ids and size.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MarkerSpec {
+    /// Start cells (i, j, k); k = 0 is on the foundation. Empty: take them
+    /// from the structure file (the authors' `localization` entries).
+    pub start: Vec<(i32, i32, i32)>,
+    pub family: Family,
+    /// Ids, one per marker; default 0, 1, 2, …
+    pub ids: Vec<u32>,
+    /// Side of the marker, m, between the outer corners of its black border.
+    pub size: f64,
+    /// Height of the marker face above what the plate rests on, m.
+    pub plate_height: f64,
+}
+
+impl Default for MarkerSpec {
+    fn default() -> Self {
+        MarkerSpec {
+            start: Vec::new(),
+            family: Family::ArucoOriginal,
+            ids: Vec::new(),
+            size: 0.1143,
+            // The face stands 2 cm above the tops of the blocks of its own
+            // layer (0.230 m), so its neighbours do not hide it.
+            plate_height: 0.25,
+        }
+    }
+}
+
+fn default_seed() -> u64 {
+    1
+}
+fn default_certainty() -> f64 {
+    // The authors' runtime asked for C* ≥ 0.92 before acting (DESIGN.md).
+    0.92
+}
+fn default_radius() -> f64 {
+    1.0
+}
+fn default_altitude() -> f64 {
+    1.0
+}
+
+/// A scene file as written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    #[serde(default)]
+    pub name: Option<String>,
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    pub structure: StructureSpec,
+    #[serde(default)]
+    pub grid: GridSpec,
+    #[serde(default)]
+    pub foundation: FoundationSpec,
+    #[serde(default)]
+    pub markers: MarkerSpec,
+    /// Calibration file, relative to the scene file; default: the bundled
+    /// Blackfly S + Senko fisheye.
+    #[serde(default)]
+    pub camera: Option<String>,
+    /// Noise model file, relative to the scene file; default: the bundled
+    /// `assets/noise_model.json`.
+    #[serde(default)]
+    pub noise_model: Option<String>,
+    /// C* every step must reach (default 0.92).
+    #[serde(default = "default_certainty")]
+    pub certainty: f64,
+    /// The foundation's acceptance radius α, m; default: the noise model's.
+    #[serde(default)]
+    pub acceptance: Option<f64>,
+    /// Cluster radius r of Algorithm 3, m (default 1.0).
+    #[serde(default = "default_radius")]
+    pub cluster_radius: f64,
+    /// Height of the camera above the top of what it works on, m.
+    #[serde(default = "default_altitude")]
+    pub altitude: f64,
+    #[serde(default)]
+    pub vehicle: VehicleParams,
+    #[serde(default)]
+    pub water: WaterParams,
+}
+
+/// A marker of the scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MarkerDef {
+    pub id: u32,
+    pub start: Cell,
+}
+
+/// A validated scene.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub name: String,
+    pub file: PathBuf,
+    pub seed: u64,
+    pub grid: GridSpec,
+    /// The structure's slots, sorted by layer, then j, then i.
+    pub slots: Vec<Cell>,
+    /// Foundation cells, inclusive corners (i, j).
+    pub foundation_min: [i32; 2],
+    pub foundation_max: [i32; 2],
+    pub markers: Vec<MarkerDef>,
+    pub family: Family,
+    pub marker_size: f64,
+    pub plate_height: f64,
+    pub camera: KannalaBrandt,
+    pub noise: NoiseModel,
+    pub certainty: f64,
+    pub acceptance: f64,
+    pub cluster_radius: f64,
+    pub altitude: f64,
+    pub vehicle: VehicleParams,
+    pub water: WaterParams,
+}
+
+impl Scene {
+    /// Reads and validates a scene file.
+    pub fn load(path: &Path) -> Result<Scene, Error> {
+        let text = crate::io::read_text(path)?;
+        Scene::parse(&text, path)
+    }
+
+    /// Parses and validates scene text; `path` names it and anchors the
+    /// relative paths inside it.
+    pub fn parse(text: &str, path: &Path) -> Result<Scene, Error> {
+        let options = ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
+        let file: SceneFile = options.from_str(text).map_err(|e| Error::Syntax {
+            file: path.to_path_buf(),
+            line: e.span.start.line,
+            reason: format!("column {}: {}", e.span.start.col, e.code),
+        })?;
+        Scene::from_file(file, path)
+    }
+
+    /// Resolves and validates a parsed scene file.
+    pub fn from_file(file: SceneFile, path: &Path) -> Result<Scene, Error> {
+        let err = |field: &str, reason: String| Error::field(path, field, reason);
+        let positive = |field: &str, v: f64| -> Result<f64, Error> {
+            if v.is_finite() && v > 0.0 { Ok(v) } else { Err(err(field, format!("{v}: must be a positive number"))) }
+        };
+        positive("grid.pitch", file.grid.pitch)?;
+        positive("grid.layer", file.grid.layer)?;
+        positive("markers.size", file.markers.size)?;
+        positive("markers.plate_height", file.markers.plate_height)?;
+        positive("cluster_radius", file.cluster_radius)?;
+        positive("altitude", file.altitude)?;
+        if !(file.certainty > 0.0 && file.certainty < 1.0) {
+            return Err(err("certainty", format!("{}: must lie strictly between 0 and 1", file.certainty)));
+        }
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let camera = match &file.camera {
+            Some(rel) => load_camera(&dir.join(rel))?,
+            None => default_camera(),
+        };
+        let noise = match &file.noise_model {
+            Some(rel) => NoiseModel::load(&dir.join(rel))?,
+            None => NoiseModel::default_model(),
+        };
+        let acceptance = positive("acceptance", file.acceptance.unwrap_or(noise.alpha))?;
+        let structure = file.structure.resolve(path)?;
+        let mut grid = file.grid.clone();
+        if let Some(p) = structure.pitch {
+            grid.pitch = p;
+        }
+        let mut slots = structure.slots;
+        if slots.is_empty() {
+            return Err(err("structure", "has no slots".into()));
+        }
+        let mut seen = HashSet::new();
+        for s in &slots {
+            if s[2] < 0 {
+                return Err(err("structure", format!("slot ({}, {}, {}) lies below the foundation (layer < 0)", s[0], s[1], s[2])));
+            }
+            if !seen.insert(*s) {
+                return Err(err("structure", format!("duplicate slot ({}, {}, {})", s[0], s[1], s[2])));
+            }
+        }
+        for s in &slots {
+            if s[2] > 0 && !seen.contains(&[s[0], s[1], s[2] - 1]) {
+                return Err(err("structure", format!("the block at ({}, {}, {}) has no block below it to stand on", s[0], s[1], s[2])));
+            }
+        }
+        slots.sort_by_key(|s| (s[2], s[1], s[0]));
+        // The foundation.
+        let (mut lo, mut hi) = ([i32::MAX; 2], [i32::MIN; 2]);
+        for s in &slots {
+            for a in 0..2 {
+                lo[a] = lo[a].min(s[a]);
+                hi[a] = hi[a].max(s[a]);
+            }
+        }
+        let margin = file.foundation.margin as i32;
+        let foundation_min = file.foundation.min.map(|(i, j)| [i, j]).unwrap_or([lo[0] - margin, lo[1] - margin]);
+        let foundation_max = file.foundation.max.map(|(i, j)| [i, j]).unwrap_or([hi[0] + margin, hi[1] + margin]);
+        if foundation_min[0] > lo[0] || foundation_min[1] > lo[1] || foundation_max[0] < hi[0] || foundation_max[1] < hi[1] {
+            return Err(err("foundation", "does not cover the structure's footprint".into()));
+        }
+        // Markers.
+        let starts: Vec<Cell> = if file.markers.start.is_empty() {
+            structure.marker_starts.clone()
+        } else {
+            file.markers.start.iter().map(|&(i, j, k)| [i, j, k]).collect()
+        };
+        if starts.len() < 2 {
+            return Err(err(
+                "markers.start",
+                format!("{} marker(s): the plan keeps two markers in view, so a scene needs at least two", starts.len()),
+            ));
+        }
+        let ids: Vec<u32> = if file.markers.ids.is_empty() { (0..starts.len() as u32).collect() } else { file.markers.ids.clone() };
+        if ids.len() != starts.len() {
+            return Err(err("markers.ids", format!("{} ids for {} markers", ids.len(), starts.len())));
+        }
+        let family = file.markers.family;
+        let mut id_seen = HashSet::new();
+        for &id in &ids {
+            if id >= family.id_count() {
+                return Err(err("markers.ids", format!("id {id} is not in {family:?} (ids 0..{})", family.id_count())));
+            }
+            if !id_seen.insert(id) {
+                return Err(err("markers.ids", format!("id {id} is used twice")));
+            }
+        }
+        let mut start_seen = HashSet::new();
+        for s in &starts {
+            if s[2] != 0 {
+                return Err(err("markers.start", format!("({}, {}, {}): markers start on the foundation (k = 0)", s[0], s[1], s[2])));
+            }
+            if s[0] < foundation_min[0] || s[0] > foundation_max[0] || s[1] < foundation_min[1] || s[1] > foundation_max[1] {
+                return Err(err("markers.start", format!("({}, {}, 0) is off the foundation", s[0], s[1])));
+            }
+            if !start_seen.insert(*s) {
+                return Err(err("markers.start", format!("two markers start at ({}, {}, 0)", s[0], s[1])));
+            }
+        }
+        // Every layer must hold all the markers at once.
+        let top = slots.iter().map(|s| s[2]).max().unwrap_or(0);
+        for k in 0..=top {
+            let n = slots.iter().filter(|s| s[2] == k).count();
+            if n < starts.len() {
+                return Err(err("structure", format!("layer {} has {n} slot(s), fewer than the {} markers", k + 1, starts.len())));
+            }
+        }
+        let markers = starts.into_iter().zip(ids).map(|(start, id)| MarkerDef { id, start }).collect();
+        Ok(Scene {
+            name: file.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
+            file: path.to_path_buf(),
+            seed: file.seed,
+            grid,
+            slots,
+            foundation_min,
+            foundation_max,
+            markers,
+            family,
+            marker_size: file.markers.size,
+            plate_height: file.markers.plate_height,
+            camera,
+            noise,
+            certainty: file.certainty,
+            acceptance,
+            cluster_radius: file.cluster_radius,
+            altitude: file.altitude,
+            vehicle: file.vehicle,
+            water: file.water,
+        })
+    }
+
+    /// World position of a slot's centre (foundation top at z = 0).
+    pub fn slot_center(&self, c: &Cell) -> Vector3<f64> {
+        Vector3::new(c[0] as f64 * self.grid.pitch, c[1] as f64 * self.grid.pitch, (c[2] as f64 + 0.5) * self.grid.layer)
+    }
+
+    /// World position of the face centre of a marker resting in cell `c`
+    /// (on the foundation for k = 0, else on top of the block below).
+    pub fn marker_face(&self, c: &Cell) -> Vector3<f64> {
+        Vector3::new(c[0] as f64 * self.grid.pitch, c[1] as f64 * self.grid.pitch, c[2] as f64 * self.grid.layer + self.plate_height)
+    }
+
+    /// Whether a column lies on the foundation.
+    pub fn on_foundation(&self, i: i32, j: i32) -> bool {
+        i >= self.foundation_min[0] && i <= self.foundation_max[0] && j >= self.foundation_min[1] && j <= self.foundation_max[1]
+    }
+
+    /// Number of layers.
+    pub fn layer_count(&self) -> usize {
+        self.slots.last().map(|s| s[2] as usize + 1).unwrap_or(0)
+    }
+}
