@@ -11,11 +11,11 @@ pub mod error;
 pub mod io;
 pub mod rng;
 
-pub mod scene;
 pub mod camera;
 pub mod fiducial;
-pub mod uncertainty;
-pub mod planning;
 pub mod physics;
+pub mod planning;
+pub mod scene;
+pub mod uncertainty;
 
 pub use error::Error;

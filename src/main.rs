@@ -8,7 +8,7 @@ use std::process::ExitCode;
 use tidemark::camera::{default_camera, load_camera};
 use tidemark::error::Error;
 use tidemark::io::write_atomic;
-use tidemark::planning::{check, plan, Check, Plan};
+use tidemark::planning::{Check, Plan, check, plan};
 use tidemark::scene::Scene;
 use tidemark::uncertainty::{
     CalibrationConfig, NoiseModel, Validation, calibrate, eigenvector_svg, validate,
@@ -220,14 +220,36 @@ fn run_validate(args: &ValidateArgs) -> Result<()> {
 }
 
 fn print_check(scene: &Scene, radius: Option<f64>, c: &Check) {
-    println!("scene            {} ({}): {} slots in {} layers, {} markers", scene.name, scene.file.display(), scene.slots.len(), scene.layer_count(), scene.markers.len());
-    let r = radius.map(|r| format!("radius {r} m: ")).unwrap_or_default();
-    println!("plan             {r}{} steps ({} blocks, {} marker moves)", c.actions, c.blocks, c.marker_moves);
-    println!("predicted        P(success) {:.4}; two markers in view at {:.1}% of steps", c.p_success, 100.0 * c.two_in_view);
+    println!(
+        "scene            {} ({}): {} slots in {} layers, {} markers",
+        scene.name,
+        scene.file.display(),
+        scene.slots.len(),
+        scene.layer_count(),
+        scene.markers.len()
+    );
+    let r = radius
+        .map(|r| format!("radius {r} m: "))
+        .unwrap_or_default();
+    println!(
+        "plan             {r}{} steps ({} blocks, {} marker moves)",
+        c.actions, c.blocks, c.marker_moves
+    );
+    println!(
+        "predicted        P(success) {:.4}; two markers in view at {:.1}% of steps",
+        c.p_success,
+        100.0 * c.two_in_view
+    );
     if let Some(w) = c.worst.map(|i| &c.steps[i]) {
         println!(
             "worst step       action {} ({:?} at ({}, {}, {})): C* {:.4} with {} marker(s) in view",
-            w.action, w.kind, w.cell[0], w.cell[1], w.cell[2], w.certainty, w.visible.len()
+            w.action,
+            w.kind,
+            w.cell[0],
+            w.cell[1],
+            w.cell[2],
+            w.certainty,
+            w.visible.len()
         );
     }
     if c.feasible() {
@@ -285,18 +307,29 @@ fn run_plan(args: &PlanArgs) -> Result<ExitCode> {
                     let c = check(&scene, &p);
                     serde_json::json!({"radius": r, "p_success": c.p_success, "steps": c.actions, "marker_moves": c.marker_moves, "feasible": c.feasible(), "problem": c.problems.first()})
                 }
-                Err(e) => serde_json::json!({"radius": r, "p_success": 0.0, "steps": null, "feasible": false, "problem": e.to_string()}),
+                Err(e) => {
+                    serde_json::json!({"radius": r, "p_success": 0.0, "steps": null, "feasible": false, "problem": e.to_string()})
+                }
             };
             rows.push(row);
         }
         if args.json {
             println!("{}", serde_json::to_string_pretty(&rows)?);
         } else {
-            println!("{:>8}  {:>14}  {:>8}  {}", "r", "P(success)", "# steps", "note");
+            println!("{:>8}  {:>14}  {:>8}  note", "r", "P(success)", "# steps");
             for row in &rows {
-                let steps = row["steps"].as_u64().map(|s| s.to_string()).unwrap_or_else(|| "-".into());
+                let steps = row["steps"]
+                    .as_u64()
+                    .map(|s| s.to_string())
+                    .unwrap_or_else(|| "-".into());
                 let note = row["problem"].as_str().unwrap_or("");
-                println!("{:>8}  {:>14.4}  {:>8}  {}", row["radius"], row["p_success"].as_f64().unwrap_or(0.0), steps, note);
+                println!(
+                    "{:>8}  {:>14.4}  {:>8}  {}",
+                    row["radius"],
+                    row["p_success"].as_f64().unwrap_or(0.0),
+                    steps,
+                    note
+                );
             }
         }
         return Ok(ExitCode::SUCCESS);
@@ -308,7 +341,10 @@ fn run_plan(args: &PlanArgs) -> Result<ExitCode> {
         write_atomic(out, p.to_json().as_bytes())?;
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report(&scene, Some(radius), &c))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report(&scene, Some(radius), &c))?
+        );
     } else {
         print_check(&scene, Some(radius), &c);
     }
@@ -320,11 +356,18 @@ fn run_check(args: &CheckArgs) -> Result<ExitCode> {
     let p = Plan::load(&args.plan, &scene)?;
     let c = check(&scene, &p);
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report(&scene, None, &c))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report(&scene, None, &c))?
+        );
     } else {
         print_check(&scene, None, &c);
     }
-    Ok(if c.feasible() { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if c.feasible() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 fn print_validation(model: &NoiseModel, v: &Validation, name: &str) {
@@ -384,8 +427,12 @@ fn print_validation(model: &NoiseModel, v: &Validation, name: &str) {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
-        Command::Noise(NoiseCommand::Calibrate(args)) => run_calibrate(args).map(|()| ExitCode::SUCCESS),
-        Command::Noise(NoiseCommand::Validate(args)) => run_validate(args).map(|()| ExitCode::SUCCESS),
+        Command::Noise(NoiseCommand::Calibrate(args)) => {
+            run_calibrate(args).map(|()| ExitCode::SUCCESS)
+        }
+        Command::Noise(NoiseCommand::Validate(args)) => {
+            run_validate(args).map(|()| ExitCode::SUCCESS)
+        }
         Command::Plan(args) => run_plan(args),
         Command::Check(args) => run_check(args),
     };

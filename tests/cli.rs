@@ -181,3 +181,93 @@ fn a_model_from_another_version_is_refused() {
     assert_refused(&o, &["old.json", "version"]);
     assert!(!plot.exists());
 }
+
+fn scene(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes")
+        .join(name)
+        .to_string_lossy()
+        .into_owned()
+}
+
+#[test]
+fn plan_writes_a_plan_that_check_accepts() {
+    let dir = scratch("plan");
+    let out = dir.join("wall.plan.json");
+    let o = tidemark(&["plan", &scene("wall.ron"), "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("P(success)") && text.contains("worst step"),
+        "{text}"
+    );
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let actions = plan["actions"].as_array().unwrap();
+    assert_eq!(
+        actions
+            .iter()
+            .filter(|a| a["kind"] == "place_block")
+            .count(),
+        20
+    );
+    assert!(
+        actions
+            .iter()
+            .any(|a| a["kind"] == "move_marker" && a["from"].is_array() && a["to"].is_array())
+    );
+    assert_eq!(plan["summary"]["blocks"], 20);
+    let o = tidemark(&["check", &scene("wall.ron"), out.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["feasible"], true);
+    assert!(v["p_success"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn check_exits_non_zero_on_an_infeasible_plan_and_two_on_a_bad_one() {
+    let dir = scratch("check");
+    let bad = dir.join("twice.json");
+    std::fs::write(&bad, r#"{"actions": [{"kind": "place_block", "slot": [0, 0, 0]}, {"kind": "place_block", "slot": [0, 0, 0]}]}"#).unwrap();
+    let o = tidemark(&["check", &scene("wall.ron"), bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("already holds a block"));
+    let wrong = dir.join("wrong.json");
+    std::fs::write(&wrong, r#"{"actions": [{"kind": "move_marker", "marker": 9, "from": [0, 0, 0], "to": [1, 0, 0]}]}"#).unwrap();
+    let o = tidemark(&["check", &scene("wall.ron"), wrong.to_str().unwrap()]);
+    assert_refused(&o, &["wrong.json", "actions[0].marker"]);
+    let broken = dir.join("broken.ron");
+    std::fs::write(
+        &broken,
+        "(structure: Wall(length: 4, height: 1), markers: (start: [(0, 0, 0)]), oops: 1)",
+    )
+    .unwrap();
+    let out = dir.join("p.json");
+    let o = tidemark(&[
+        "plan",
+        broken.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["broken.ron", "line 1", "oops"]);
+    assert!(!out.exists());
+}
+
+#[test]
+fn the_radius_sweep_prints_table_one() {
+    let o = tidemark(&[
+        "plan",
+        &scene("wall.ron"),
+        "--sweep-radius",
+        "0.3,0.5,0.8",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 3);
+    assert_eq!(rows[0]["radius"], 0.3);
+    // r = 0.3 m cannot hold four 0.205 m slots of a wall in one cluster.
+    assert_eq!(rows[0]["feasible"], false);
+    assert!(rows[1]["steps"].as_u64().unwrap() >= 20);
+}

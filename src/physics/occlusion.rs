@@ -39,7 +39,15 @@ fn vec(v: &Vector3<f64>) -> Vector {
 impl Occluders {
     /// An empty grid covering columns `min..=max` (i, j) and `layers` layers
     /// (plus one above them for plates on the top layer).
-    pub fn new(pitch: f64, layer: f64, min: [i32; 2], max: [i32; 2], layers: usize, plate_side: f64, plate_height: f64) -> Self {
+    pub fn new(
+        pitch: f64,
+        layer: f64,
+        min: [i32; 2],
+        max: [i32; 2],
+        layers: usize,
+        plate_side: f64,
+        plate_height: f64,
+    ) -> Self {
         let dims = [max[0] - min[0] + 1, max[1] - min[1] + 1, layers as i32 + 1];
         Occluders {
             pitch,
@@ -72,24 +80,39 @@ impl Occluders {
     }
 
     pub fn get(&self, c: [i32; 3]) -> Occluder {
-        self.index(c).map(|i| self.cells[i]).unwrap_or(Occluder::Empty)
+        self.index(c)
+            .map(|i| self.cells[i])
+            .unwrap_or(Occluder::Empty)
     }
 
     fn aabb(&self, c: [i32; 3], what: Occluder) -> Option<Aabb> {
-        let (x, y, z0) = (c[0] as f64 * self.pitch, c[1] as f64 * self.pitch, c[2] as f64 * self.layer);
+        let (x, y, z0) = (
+            c[0] as f64 * self.pitch,
+            c[1] as f64 * self.pitch,
+            c[2] as f64 * self.layer,
+        );
         let (half, top) = match what {
             Occluder::Empty => return None,
             Occluder::Block => (0.5 * self.pitch * self.block_fill, z0 + self.layer),
             Occluder::Plate => (0.5 * self.plate_side, z0 + self.plate_height),
         };
-        Some(Aabb::new(vec(&Vector3::new(x - half, y - half, z0)), vec(&Vector3::new(x + half, y + half, top))))
+        Some(Aabb::new(
+            vec(&Vector3::new(x - half, y - half, z0)),
+            vec(&Vector3::new(x + half, y + half, top)),
+        ))
     }
 
     /// Whether the open segment from `from` to `to` passes through a block
     /// or plate, ignoring the cell `ignore` (the target's own plate). The
     /// last `end_clearance` metres before `to` are not tested, so a point
     /// on a surface does not hide itself.
-    pub fn blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>, ignore: Option<[i32; 3]>, end_clearance: f64) -> bool {
+    pub fn blocked(
+        &self,
+        from: &Vector3<f64>,
+        to: &Vector3<f64>,
+        ignore: Option<[i32; 3]>,
+        end_clearance: f64,
+    ) -> bool {
         let d = to - from;
         let len = d.norm();
         if len <= end_clearance {
@@ -150,10 +173,11 @@ impl Occluders {
         while t <= t1 {
             if Some(cell) != ignore {
                 let what = self.get(cell);
-                if let Some(aabb) = self.aabb(cell, what) {
-                    if aabb.intersects_local_ray(&ray, max_t as f32) {
-                        return true;
-                    }
+                if self
+                    .aabb(cell, what)
+                    .is_some_and(|aabb| aabb.intersects_local_ray(&ray, max_t as f32))
+                {
+                    return true;
                 }
             }
             // Next cell along the ray.
@@ -186,7 +210,12 @@ mod tests {
         // To a point beside it.
         assert!(!o.blocked(&above, &Vector3::new(2.0, 0.0, 0.0), None, 1e-6));
         // Grazing from far away to a point just behind the block.
-        assert!(o.blocked(&Vector3::new(-4.0, 0.0, 0.5), &Vector3::new(3.0, 0.0, 0.5), None, 1e-6));
+        assert!(o.blocked(
+            &Vector3::new(-4.0, 0.0, 0.5),
+            &Vector3::new(3.0, 0.0, 0.5),
+            None,
+            1e-6
+        ));
         // Ignoring the block's own cell.
         assert!(!o.blocked(&above, &Vector3::new(0.0, 0.0, 0.0), Some([0, 0, 0]), 1e-6));
         // A point on top of the block is not hidden by the block itself.

@@ -66,22 +66,45 @@ impl Check {
 /// What a step needs: how many markers in view, and for a move, coverage.
 struct Need {
     in_view: usize,
-    coverage: bool,
+    /// The certainty a move's pickup and drop must reach.
+    coverage: Option<f64>,
 }
 
-fn step(action: usize, kind: StepKind, cell: Cell, camera: nalgebra::Vector3<f64>, view: View, required: f64, mut infeasible: Option<String>, need: Need) -> StepCheck {
+fn step(
+    action: usize,
+    kind: StepKind,
+    cell: Cell,
+    camera: nalgebra::Vector3<f64>,
+    view: View,
+    mut infeasible: Option<String>,
+    need: Need,
+) -> StepCheck {
     if infeasible.is_none() && view.visible.len() < need.in_view {
-        infeasible = Some(format!("{} marker(s) in view; {} are needed", view.visible.len(), need.in_view));
+        infeasible = Some(format!(
+            "{} marker(s) in view; {} are needed",
+            view.visible.len(),
+            need.in_view
+        ));
     }
-    if infeasible.is_none() && need.coverage && view.certainty < required {
-        infeasible = Some(format!("no coverage for the move: C* {:.4} < {required}", view.certainty));
+    if let Some(required) = need
+        .coverage
+        .filter(|&r| infeasible.is_none() && view.certainty < r)
+    {
+        infeasible = Some(format!(
+            "no coverage for the move: C* {:.4} < {required}",
+            view.certainty
+        ));
     }
     StepCheck {
         action,
         kind,
         cell,
         camera: [camera.x, camera.y, camera.z],
-        probability: if infeasible.is_some() { 0.0 } else { view.certainty },
+        probability: if infeasible.is_some() {
+            0.0
+        } else {
+            view.certainty
+        },
         certainty: view.certainty,
         visible: view.visible,
         infeasible,
@@ -97,10 +120,13 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
     let required = scene.certainty;
     // Two markers in view at all times (the paper); while one is carried,
     // as many of the others as there are, up to two.
-    let place_need = || Need { in_view: 2, coverage: false };
+    let place_need = || Need {
+        in_view: 2,
+        coverage: None,
+    };
     let move_need = || Need {
         in_view: 2.min(scene.markers.len() - 1),
-        coverage: true,
+        coverage: Some(required),
     };
     for (n, action) in plan.actions.iter().enumerate() {
         match action {
@@ -119,7 +145,15 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
                     None
                 };
                 let ok = problem.is_none();
-                steps.push(step(n, StepKind::PlaceBlock, *slot, camera, view, required, problem, place_need()));
+                steps.push(step(
+                    n,
+                    StepKind::PlaceBlock,
+                    *slot,
+                    camera,
+                    view,
+                    problem,
+                    place_need(),
+                ));
                 if ok {
                     world.place(*slot);
                 }
@@ -130,11 +164,22 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
                 let camera = world.camera_for_marker(from);
                 let view = world.view(&camera, Some(mk));
                 let problem = (at != Some(*from)).then(|| match at {
-                    Some(c) => format!("marker {mk} is at ({}, {}, {}), not at `from`", c[0], c[1], c[2]),
+                    Some(c) => format!(
+                        "marker {mk} is at ({}, {}, {}), not at `from`",
+                        c[0], c[1], c[2]
+                    ),
                     None => format!("marker {mk} is not in the scene"),
                 });
                 let ok_pickup = problem.is_none();
-                steps.push(step(n, StepKind::Pickup, *from, camera, view, required, problem, move_need()));
+                steps.push(step(
+                    n,
+                    StepKind::Pickup,
+                    *from,
+                    camera,
+                    view,
+                    problem,
+                    move_need(),
+                ));
                 if !ok_pickup {
                     continue;
                 }
@@ -148,44 +193,94 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
                 } else if let Some(other) = world.marker_at(to) {
                     Some(format!("marker {other} is there"))
                 } else if world.height(to[0], to[1]) != to[2] {
-                    Some(format!("a marker rests on the top of its column (layer {}), not at layer {}", world.height(to[0], to[1]), to[2]))
+                    Some(format!(
+                        "a marker rests on the top of its column (layer {}), not at layer {}",
+                        world.height(to[0], to[1]),
+                        to[2]
+                    ))
                 } else {
                     None
                 };
                 let ok = problem.is_none();
-                steps.push(step(n, StepKind::Drop, *to, camera, view, required, problem, move_need()));
+                steps.push(step(
+                    n,
+                    StepKind::Drop,
+                    *to,
+                    camera,
+                    view,
+                    problem,
+                    move_need(),
+                ));
                 world.drop_marker(mk, if ok { *to } else { *from });
             }
         }
     }
     let mut problems: Vec<String> = steps
         .iter()
-        .filter_map(|s| s.infeasible.as_ref().map(|why| format!("action {} ({:?} at ({}, {}, {})): {why}", s.action, s.kind, s.cell[0], s.cell[1], s.cell[2])))
+        .filter_map(|s| {
+            s.infeasible.as_ref().map(|why| {
+                format!(
+                    "action {} ({:?} at ({}, {}, {})): {why}",
+                    s.action, s.kind, s.cell[0], s.cell[1], s.cell[2]
+                )
+            })
+        })
         .collect();
-    let missing_slots: Vec<Cell> = scene.slots.iter().copied().filter(|s| !world.placed.contains(s)).collect();
+    let missing_slots: Vec<Cell> = scene
+        .slots
+        .iter()
+        .copied()
+        .filter(|s| !world.placed.contains(s))
+        .collect();
     if !missing_slots.is_empty() {
-        problems.push(format!("{} slot(s) left empty, the first ({}, {}, {})", missing_slots.len(), missing_slots[0][0], missing_slots[0][1], missing_slots[0][2]));
+        problems.push(format!(
+            "{} slot(s) left empty, the first ({}, {}, {})",
+            missing_slots.len(),
+            missing_slots[0][0],
+            missing_slots[0][1],
+            missing_slots[0][2]
+        ));
     }
     for (mk, c) in world.markers.iter().enumerate() {
         if let Some(c) = c {
             // A marker walled in: every neighbouring column is higher than
             // where it rests, so it cannot be seen from the side to be
             // lifted out, and it blocks nothing but can never be moved on.
-            let walled = [(1, 0), (-1, 0), (0, 1), (0, -1)].iter().all(|(di, dj)| world.height(c[0] + di, c[1] + dj) > c[2]);
-            if walled && world.view(&world.camera_for_marker(c), Some(mk)).visible.len() < move_need().in_view {
+            let walled = [(1, 0), (-1, 0), (0, 1), (0, -1)]
+                .iter()
+                .all(|(di, dj)| world.height(c[0] + di, c[1] + dj) > c[2]);
+            if walled
+                && world
+                    .view(&world.camera_for_marker(c), Some(mk))
+                    .visible
+                    .len()
+                    < move_need().in_view
+            {
                 problems.push(format!("marker {mk} is left stranded at ({}, {}, {}): walled in, with no coverage to lift it out", c[0], c[1], c[2]));
             }
         }
     }
     let p_success = steps.iter().map(|s| s.probability).product();
-    let worst = steps.iter().enumerate().min_by(|a, b| a.1.probability.total_cmp(&b.1.probability)).map(|(i, _)| i);
+    let worst = steps
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.probability.total_cmp(&b.1.probability))
+        .map(|(i, _)| i);
     let two = steps.iter().filter(|s| s.visible.len() >= 2).count();
-    let blocks = plan.actions.iter().filter(|a| matches!(a, Action::PlaceBlock { .. })).count();
+    let blocks = plan
+        .actions
+        .iter()
+        .filter(|a| matches!(a, Action::PlaceBlock { .. }))
+        .count();
     Check {
         actions: plan.actions.len(),
         blocks,
         marker_moves: plan.actions.len() - blocks,
-        two_in_view: if steps.is_empty() { 1.0 } else { two as f64 / steps.len() as f64 },
+        two_in_view: if steps.is_empty() {
+            1.0
+        } else {
+            two as f64 / steps.len() as f64
+        },
         p_success: if problems.is_empty() { p_success } else { 0.0 },
         worst,
         missing_slots,

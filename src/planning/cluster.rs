@@ -32,7 +32,10 @@ pub fn kmeans(points: &[Vector2<f64>], k: usize, seed: u64) -> Vec<Vec<usize>> {
     let k = k.clamp(1, n);
     let mut rng = stream(seed, k as u64);
     let mut centres = vec![points[(uniform(&mut rng) * n as f64) as usize % n]];
-    let mut d2: Vec<f64> = points.iter().map(|p| (p - centres[0]).norm_squared()).collect();
+    let mut d2: Vec<f64> = points
+        .iter()
+        .map(|p| (p - centres[0]).norm_squared())
+        .collect();
     while centres.len() < k {
         let total: f64 = d2.iter().sum();
         let next = if total <= 0.0 {
@@ -58,7 +61,13 @@ pub fn kmeans(points: &[Vector2<f64>], k: usize, seed: u64) -> Vec<Vec<usize>> {
     for _ in 0..100 {
         let mut changed = false;
         for (i, p) in points.iter().enumerate() {
-            let best = (0..centres.len()).min_by(|&a, &b| (p - centres[a]).norm_squared().total_cmp(&(p - centres[b]).norm_squared())).unwrap_or(0);
+            let best = (0..centres.len())
+                .min_by(|&a, &b| {
+                    (p - centres[a])
+                        .norm_squared()
+                        .total_cmp(&(p - centres[b]).norm_squared())
+                })
+                .unwrap_or(0);
             if assign[i] != best {
                 assign[i] = best;
                 changed = true;
@@ -89,7 +98,12 @@ pub fn kmeans(points: &[Vector2<f64>], k: usize, seed: u64) -> Vec<Vec<usize>> {
 /// an undersized cluster takes the nearest slot a bigger neighbour can
 /// spare, or else merges with the nearest cluster it fits with, or else is
 /// dissolved into the clusters its members fit. `None` if that fails.
-fn repair(points: &[Vector2<f64>], mut clusters: Vec<Vec<usize>>, r: f64, m: usize) -> Option<Vec<Vec<usize>>> {
+fn repair(
+    points: &[Vector2<f64>],
+    mut clusters: Vec<Vec<usize>>,
+    r: f64,
+    m: usize,
+) -> Option<Vec<Vec<usize>>> {
     let pts = |c: &[usize]| c.iter().map(|&i| points[i]).collect::<Vec<_>>();
     let fits = |c: &[usize], extra: &[usize]| {
         let mut all = pts(c);
@@ -98,7 +112,10 @@ fn repair(points: &[Vector2<f64>], mut clusters: Vec<Vec<usize>>, r: f64, m: usi
     };
     for _ in 0..4 * points.len() + 4 {
         // The smallest undersized cluster first.
-        let Some(small) = (0..clusters.len()).filter(|&c| clusters[c].len() < m).min_by_key(|&c| clusters[c].len()) else {
+        let Some(small) = (0..clusters.len())
+            .filter(|&c| clusters[c].len() < m)
+            .min_by_key(|&c| clusters[c].len())
+        else {
             return Some(clusters);
         };
         let centre = centroid(points, &clusters[small]);
@@ -112,15 +129,24 @@ fn repair(points: &[Vector2<f64>], mut clusters: Vec<Vec<usize>>, r: f64, m: usi
             }
         }
         candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
-        if let Some(&(_, ci, pos)) = candidates.iter().find(|&&(_, ci, pos)| fits(&clusters[small], &[clusters[ci][pos]])) {
+        if let Some(&(_, ci, pos)) = candidates
+            .iter()
+            .find(|&&(_, ci, pos)| fits(&clusters[small], &[clusters[ci][pos]]))
+        {
             let p = clusters[ci].remove(pos);
             clusters[small].push(p);
             continue;
         }
         // (b) Merge with the nearest cluster it fits with.
-        let mut others: Vec<(f64, usize)> = (0..clusters.len()).filter(|&c| c != small).map(|c| ((centroid(points, &clusters[c]) - centre).norm(), c)).collect();
+        let mut others: Vec<(f64, usize)> = (0..clusters.len())
+            .filter(|&c| c != small)
+            .map(|c| ((centroid(points, &clusters[c]) - centre).norm(), c))
+            .collect();
         others.sort_by(|a, b| a.0.total_cmp(&b.0));
-        if let Some(&(_, ci)) = others.iter().find(|&&(_, ci)| fits(&clusters[ci], &clusters[small])) {
+        if let Some(&(_, ci)) = others
+            .iter()
+            .find(|&&(_, ci)| fits(&clusters[ci], &clusters[small]))
+        {
             let members = clusters[small].clone();
             clusters[ci].extend(members);
             clusters.remove(small);
@@ -131,7 +157,11 @@ fn repair(points: &[Vector2<f64>], mut clusters: Vec<Vec<usize>>, r: f64, m: usi
         for p in members {
             let target = (0..clusters.len())
                 .filter(|&c| fits(&clusters[c], &[p]))
-                .min_by(|&a, &b| (centroid(points, &clusters[a]) - points[p]).norm().total_cmp(&(centroid(points, &clusters[b]) - points[p]).norm()))?;
+                .min_by(|&a, &b| {
+                    (centroid(points, &clusters[a]) - points[p])
+                        .norm()
+                        .total_cmp(&(centroid(points, &clusters[b]) - points[p]).norm())
+                })?;
             clusters[target].push(p);
         }
     }
@@ -142,7 +172,12 @@ fn repair(points: &[Vector2<f64>], mut clusters: Vec<Vec<usize>>, r: f64, m: usi
 /// spread ≤ r (binary search over k, a few seeded restarts each), repaired
 /// so each has at least m slots; larger k are tried if the repair fails.
 /// Deterministic for a given seed. `None` when no clustering satisfies both.
-pub fn cluster_until_radius(points: &[Vector2<f64>], r: f64, m: usize, seed: u64) -> Option<Vec<Vec<usize>>> {
+pub fn cluster_until_radius(
+    points: &[Vector2<f64>],
+    r: f64,
+    m: usize,
+    seed: u64,
+) -> Option<Vec<Vec<usize>>> {
     let n = points.len();
     if n == 0 {
         return Some(Vec::new());
@@ -154,7 +189,10 @@ pub fn cluster_until_radius(points: &[Vector2<f64>], r: f64, m: usize, seed: u64
     let fitting = |k: usize| -> Vec<Vec<Vec<usize>>> {
         (0..RESTARTS)
             .map(|s| kmeans(points, k, seed.wrapping_mul(31).wrapping_add(s)))
-            .filter(|c| c.iter().all(|c| spread(&c.iter().map(|&i| points[i]).collect::<Vec<_>>()) <= r))
+            .filter(|c| {
+                c.iter()
+                    .all(|c| spread(&c.iter().map(|&i| points[i]).collect::<Vec<_>>()) <= r)
+            })
             .collect()
     };
     // Spread ≤ r holds for k = n (single points); find the smallest k.
@@ -186,7 +224,11 @@ pub fn cluster_until_radius(points: &[Vector2<f64>], r: f64, m: usize, seed: u64
 /// nearest the cluster's centroid while the spread stays ≤ r.
 fn grow(points: &[Vector2<f64>], r: f64) -> Vec<Vec<usize>> {
     let mut order: Vec<usize> = (0..points.len()).collect();
-    order.sort_by(|&a, &b| (points[a].x + points[a].y).total_cmp(&(points[b].x + points[b].y)).then(a.cmp(&b)));
+    order.sort_by(|&a, &b| {
+        (points[a].x + points[a].y)
+            .total_cmp(&(points[b].x + points[b].y))
+            .then(a.cmp(&b))
+    });
     let mut free = vec![true; points.len()];
     let mut clusters = Vec::new();
     for &seed in &order {
@@ -204,7 +246,12 @@ fn grow(points: &[Vector2<f64>], r: f64) -> Vec<Vec<usize>> {
                     all.push(points[i]);
                     spread(&all) <= r
                 })
-                .min_by(|&a, &b| (points[a] - c).norm().total_cmp(&(points[b] - c).norm()).then(a.cmp(&b)));
+                .min_by(|&a, &b| {
+                    (points[a] - c)
+                        .norm()
+                        .total_cmp(&(points[b] - c).norm())
+                        .then(a.cmp(&b))
+                });
             match next {
                 Some(i) => {
                     free[i] = false;
@@ -250,8 +297,14 @@ pub fn farthest_members(points: &[Vector2<f64>], members: &[usize], m: usize) ->
             .iter()
             .filter(|p| !chosen.contains(p))
             .max_by(|&&p, &&q| {
-                let dp = chosen.iter().map(|&c| (points[p] - points[c]).norm()).fold(f64::INFINITY, f64::min);
-                let dq = chosen.iter().map(|&c| (points[q] - points[c]).norm()).fold(f64::INFINITY, f64::min);
+                let dp = chosen
+                    .iter()
+                    .map(|&c| (points[p] - points[c]).norm())
+                    .fold(f64::INFINITY, f64::min);
+                let dq = chosen
+                    .iter()
+                    .map(|&c| (points[q] - points[c]).norm())
+                    .fold(f64::INFINITY, f64::min);
                 dp.total_cmp(&dq)
             })
             .copied();

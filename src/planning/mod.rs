@@ -10,7 +10,7 @@ pub mod one_d;
 mod tour;
 mod world;
 
-pub use check::{check, Check, StepCheck, StepKind};
+pub use check::{Check, StepCheck, StepKind, check};
 pub use cluster::{cluster_until_radius, farthest_members, kmeans, spread};
 pub use tour::find_tour;
 pub use world::{ScaledNoise, View, World};
@@ -74,10 +74,28 @@ impl Plan {
         for (n, a) in plan.actions.iter().enumerate() {
             match a {
                 Action::PlaceBlock { slot } if !slots.contains(slot) => {
-                    return Err(Error::field(path, format!("actions[{n}].slot"), format!("({}, {}, {}) is not a slot of scene {}", slot[0], slot[1], slot[2], scene.file.display())));
+                    return Err(Error::field(
+                        path,
+                        format!("actions[{n}].slot"),
+                        format!(
+                            "({}, {}, {}) is not a slot of scene {}",
+                            slot[0],
+                            slot[1],
+                            slot[2],
+                            scene.file.display()
+                        ),
+                    ));
                 }
                 Action::MoveMarker { marker, .. } if *marker >= scene.markers.len() => {
-                    return Err(Error::field(path, format!("actions[{n}].marker"), format!("{marker}: the scene has {} markers (0..{})", scene.markers.len(), scene.markers.len())));
+                    return Err(Error::field(
+                        path,
+                        format!("actions[{n}].marker"),
+                        format!(
+                            "{marker}: the scene has {} markers (0..{})",
+                            scene.markers.len(),
+                            scene.markers.len()
+                        ),
+                    ));
                 }
                 _ => {}
             }
@@ -92,12 +110,19 @@ fn plan_error(scene: &Scene, field: &str, reason: String) -> Error {
 }
 
 fn xy(scene: &Scene, c: &Cell) -> Vector2<f64> {
-    Vector2::new(c[0] as f64 * scene.grid.pitch, c[1] as f64 * scene.grid.pitch)
+    Vector2::new(
+        c[0] as f64 * scene.grid.pitch,
+        c[1] as f64 * scene.grid.pitch,
+    )
 }
 
 /// 4-connected components of a layer's slots, as indices into `cells`.
 fn components(cells: &[Cell]) -> Vec<usize> {
-    let index: std::collections::HashMap<(i32, i32), usize> = cells.iter().enumerate().map(|(n, c)| ((c[0], c[1]), n)).collect();
+    let index: std::collections::HashMap<(i32, i32), usize> = cells
+        .iter()
+        .enumerate()
+        .map(|(n, c)| ((c[0], c[1]), n))
+        .collect();
     let mut comp = vec![usize::MAX; cells.len()];
     let mut next = 0;
     for start in 0..cells.len() {
@@ -109,11 +134,12 @@ fn components(cells: &[Cell]) -> Vec<usize> {
         while let Some(n) = stack.pop() {
             let c = cells[n];
             for (di, dj) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
-                if let Some(&m) = index.get(&(c[0] + di, c[1] + dj)) {
-                    if comp[m] == usize::MAX {
-                        comp[m] = next;
-                        stack.push(m);
-                    }
+                if let Some(&m) = index
+                    .get(&(c[0] + di, c[1] + dj))
+                    .filter(|&&m| comp[m] == usize::MAX)
+                {
+                    comp[m] = next;
+                    stack.push(m);
                 }
             }
         }
@@ -134,7 +160,11 @@ impl Planner<'_> {
         let from = self.world.markers[m].expect("a resting marker");
         self.world.lift(m);
         self.world.drop_marker(m, to);
-        self.actions.push(Action::MoveMarker { marker: m, from, to });
+        self.actions.push(Action::MoveMarker {
+            marker: m,
+            from,
+            to,
+        });
     }
 
     fn place(&mut self, slot: Cell) {
@@ -142,13 +172,29 @@ impl Planner<'_> {
         self.actions.push(Action::PlaceBlock { slot });
     }
 
-    /// The cells a marker could rest in now: the top of every foundation
-    /// column that holds no marker.
-    fn rest_spots(&self) -> Vec<Cell> {
+    /// The cells a marker could rest in now, near `near`: the top of every
+    /// foundation column that holds no marker.
+    fn rest_spots(&self, near: &Cell) -> Vec<Cell> {
         let s = self.scene;
+        // No marker sees another farther than the calibrated field reaches,
+        // so a hop cannot end beyond the reach of the others, which are
+        // themselves within reach of this one: twice the reach bounds it.
+        let noise = self.world.noise();
+        let field = &s.noise.predictor.log_spline;
+        let reach = noise.scale
+            * field.hi[0]
+                .abs()
+                .max(field.lo[0].abs())
+                .max(field.hi[1].abs())
+                .max(field.lo[1].abs());
+        let cells = (2.0 * reach / s.grid.pitch).ceil() as i32 + 1;
         let mut out = Vec::new();
-        for j in s.foundation_min[1]..=s.foundation_max[1] {
-            for i in s.foundation_min[0]..=s.foundation_max[0] {
+        for j in
+            (near[1] - cells).max(s.foundation_min[1])..=(near[1] + cells).min(s.foundation_max[1])
+        {
+            for i in (near[0] - cells).max(s.foundation_min[0])
+                ..=(near[0] + cells).min(s.foundation_max[0])
+            {
                 let c = [i, j, self.world.height(i, j)];
                 if self.world.marker_at(&c).is_none() {
                     out.push(c);
@@ -159,15 +205,25 @@ impl Planner<'_> {
     }
 
     fn covered(&self, c: &Cell, exclude: usize) -> bool {
-        let view = self.world.view(&self.world.camera_for_marker(c), Some(exclude));
-        view.visible.len() >= 2.min(self.scene.markers.len() - 1) && view.certainty >= self.scene.certainty
+        let view = self
+            .world
+            .view(&self.world.camera_for_marker(c), Some(exclude));
+        view.visible.len() >= 2.min(self.scene.markers.len() - 1)
+            && view.certainty >= self.scene.certainty
     }
 
     /// One hop of the rear-most marker that can make progress: to the rest
     /// spot nearest its goal whose drop is covered by the others (pickup too)
     /// and, with `keep_others`, that leaves every marker still on its way
     /// covered for its next pickup.
-    fn progress_move(&mut self, here: &[Cell], goal: &[Cell], dist: &dyn Fn(usize, &Cell) -> f64, keep_others: bool, visited: &HashSet<Vec<Cell>>) -> bool {
+    fn progress_move(
+        &mut self,
+        here: &[Cell],
+        goal: &[Cell],
+        dist: &dyn Fn(usize, &Cell) -> f64,
+        keep_others: bool,
+        visited: &HashSet<Vec<Cell>>,
+    ) -> bool {
         let m = here.len();
         let mut order: Vec<usize> = (0..m).filter(|&k| here[k] != goal[k]).collect();
         order.sort_by(|&a, &b| dist(b, &here[b]).total_cmp(&dist(a, &here[a])));
@@ -176,7 +232,13 @@ impl Planner<'_> {
                 continue;
             }
             let current = dist(k, &here[k]);
-            let mut spots: Vec<(f64, Cell)> = self.rest_spots().into_iter().filter(|c| *c != here[k]).map(|c| (dist(k, &c), c)).filter(|(d, _)| *d < current - 1e-9).collect();
+            let mut spots: Vec<(f64, Cell)> = self
+                .rest_spots(&here[k])
+                .into_iter()
+                .filter(|c| *c != here[k])
+                .map(|c| (dist(k, &c), c))
+                .filter(|(d, _)| *d < current - 1e-9)
+                .collect();
             spots.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
             for (_, c) in spots {
                 if visited.contains(&after(here, k, c)) || !self.covered(&c, k) {
@@ -185,7 +247,9 @@ impl Planner<'_> {
                 let keeps = !keep_others || {
                     self.world.lift(k);
                     self.world.drop_marker(k, c);
-                    let keeps = (0..m).filter(|&q| q != k && here[q] != goal[q]).all(|q| self.covered(&here[q], q));
+                    let keeps = (0..m)
+                        .filter(|&q| q != k && here[q] != goal[q])
+                        .all(|q| self.covered(&here[q], q));
                     self.world.lift(k);
                     self.world.drop_marker(k, here[k]);
                     keeps
@@ -202,15 +266,28 @@ impl Planner<'_> {
     /// When no marker can hop closer to its goal because a marker's pickup
     /// is not covered, move another (covered) marker to the spot nearest its
     /// own goal from which it covers the stuck one.
-    fn enabling_move(&mut self, here: &[Cell], goal: &[Cell], dist: &dyn Fn(usize, &Cell) -> f64, visited: &HashSet<Vec<Cell>>) -> bool {
+    fn enabling_move(
+        &mut self,
+        here: &[Cell],
+        goal: &[Cell],
+        dist: &dyn Fn(usize, &Cell) -> f64,
+        visited: &HashSet<Vec<Cell>>,
+    ) -> bool {
         let m = here.len();
-        let stuck_markers: Vec<usize> = (0..m).filter(|&k| here[k] != goal[k] && !self.covered(&here[k], k)).collect();
+        let stuck_markers: Vec<usize> = (0..m)
+            .filter(|&k| here[k] != goal[k] && !self.covered(&here[k], k))
+            .collect();
         for stuck in stuck_markers {
             for helper in (0..m).filter(|&q| q != stuck) {
                 if !self.covered(&here[helper], helper) {
                     continue;
                 }
-                let mut spots: Vec<(f64, Cell)> = self.rest_spots().into_iter().filter(|c| *c != here[helper]).map(|c| (dist(helper, &c), c)).collect();
+                let mut spots: Vec<(f64, Cell)> = self
+                    .rest_spots(&here[helper])
+                    .into_iter()
+                    .filter(|c| *c != here[helper])
+                    .map(|c| (dist(helper, &c), c))
+                    .collect();
                 spots.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
                 for (_, c) in spots {
                     if visited.contains(&after(here, helper, c)) || !self.covered(&c, helper) {
@@ -241,23 +318,33 @@ impl Planner<'_> {
         // Configurations already passed through: never return to one.
         let mut visited: HashSet<Vec<Cell>> = HashSet::new();
         for _ in 0..budget {
-            let here: Vec<Cell> = (0..m).map(|k| self.world.markers[k].expect("resting")).collect();
+            let here: Vec<Cell> = (0..m)
+                .map(|k| self.world.markers[k].expect("resting"))
+                .collect();
             visited.insert(here.clone());
             // Markers to destinations with the least total distance, anew
             // each hop: destinations are interchangeable.
             let positions: Vec<Vector2<f64>> = here.iter().map(|c| xy(self.scene, c)).collect();
-            let goal: Vec<Cell> = assign(&positions, &targets).iter().map(|&d| destinations[d]).collect();
+            let goal: Vec<Cell> = assign(&positions, &targets)
+                .iter()
+                .map(|&d| destinations[d])
+                .collect();
             if here.iter().zip(&goal).all(|(a, b)| a == b) {
                 return Ok(());
             }
             let scene = self.scene;
-            let dist = |k: usize, c: &Cell| (xy(scene, c) - xy(scene, &goal[k])).norm() + (c[2] - goal[k][2]).abs() as f64 * 1e-6;
+            let dist = |k: usize, c: &Cell| {
+                (xy(scene, c) - xy(scene, &goal[k])).norm()
+                    + (c[2] - goal[k][2]).abs() as f64 * 1e-6
+            };
             let mut moved = self.progress_move(&here, &goal, &dist, true, &visited);
             if !moved {
                 moved = self.enabling_move(&here, &goal, &dist, &visited);
             }
             if !moved {
-                return Err("no marker can hop closer to its destination with both ends covered".into());
+                return Err(
+                    "no marker can hop closer to its destination with both ends covered".into(),
+                );
             }
         }
         Err("the walk did not converge".into())
@@ -285,7 +372,11 @@ fn assign(from: &[Vector2<f64>], to: &[Vector2<f64>]) -> Vec<usize> {
         let mut best = perm.clone();
         let mut best_cost = f64::INFINITY;
         permute(&mut perm, 0, &mut |p| {
-            let cost: f64 = p.iter().enumerate().map(|(k, &d)| (from[k] - to[d]).norm()).sum();
+            let cost: f64 = p
+                .iter()
+                .enumerate()
+                .map(|(k, &d)| (from[k] - to[d]).norm())
+                .sum();
             if cost < best_cost - 1e-12 {
                 best_cost = cost;
                 best = p.to_vec();
@@ -296,7 +387,14 @@ fn assign(from: &[Vector2<f64>], to: &[Vector2<f64>]) -> Vec<usize> {
         let mut used = vec![false; m];
         (0..m)
             .map(|k| {
-                let d = (0..m).filter(|&d| !used[d]).min_by(|&a, &b| (from[k] - to[a]).norm().total_cmp(&(from[k] - to[b]).norm())).expect("as many targets as markers");
+                let d = (0..m)
+                    .filter(|&d| !used[d])
+                    .min_by(|&a, &b| {
+                        (from[k] - to[a])
+                            .norm()
+                            .total_cmp(&(from[k] - to[b]).norm())
+                    })
+                    .expect("as many targets as markers");
                 used[d] = true;
                 d
             })
@@ -333,13 +431,21 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
             return Err(plan_error(
                 scene,
                 "markers.start",
-                format!("marker {k} at ({}, {}, 0) is not covered by the others at the start (C* below {})", start[0], start[1], scene.certainty),
+                format!(
+                    "marker {k} at ({}, {}, 0) is not covered by the others at the start (C* below {})",
+                    start[0], start[1], scene.certainty
+                ),
             ));
         }
     }
     let mut clusters_total = 0;
     for layer in 0..scene.layer_count() as i32 {
-        let cells: Vec<Cell> = scene.slots.iter().filter(|s| s[2] == layer).copied().collect();
+        let cells: Vec<Cell> = scene
+            .slots
+            .iter()
+            .filter(|s| s[2] == layer)
+            .copied()
+            .collect();
         let pts: Vec<Vector2<f64>> = cells.iter().map(|c| xy(scene, c)).collect();
         let comp = components(&cells);
         // At least m + 1 slots a cluster: Algorithm 3 ends a cluster by
@@ -349,11 +455,19 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
             .ok_or_else(|| plan_error(scene, "cluster_radius", format!("{radius}: layer {} cannot be split into clusters of radius ≤ {radius} m with at least {} slots each", layer + 1, m + 1)))?;
         clusters_total += clusters.len();
         let centres = cluster::centers(&pts, &clusters);
-        let here: Vec<Vector2<f64>> = planner.world.markers.iter().map(|c| xy(scene, &c.expect("resting"))).collect();
+        let here: Vec<Vector2<f64>> = planner
+            .world
+            .markers
+            .iter()
+            .map(|c| xy(scene, &c.expect("resting")))
+            .collect();
         let start = here.iter().sum::<Vector2<f64>>() / m as f64;
         for ci in find_tour(&centres, &start) {
             let members = &clusters[ci];
-            let dest: Vec<Cell> = farthest_members(&pts, members, m).iter().map(|&i| cells[i]).collect();
+            let dest: Vec<Cell> = farthest_members(&pts, members, m)
+                .iter()
+                .map(|&i| cells[i])
+                .collect();
             if let Err(why) = planner.walk(&dest) {
                 let c = cells[members[0]];
                 let component = comp[members[0]];
@@ -373,8 +487,17 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
             // PLACEBLOCK for the free slots, farthest from the markers first
             // so that new blocks do not hide markers from later placements.
             let marker_pts: Vec<Vector2<f64>> = dest.iter().map(|c| xy(scene, c)).collect();
-            let mut free: Vec<usize> = members.iter().copied().filter(|&i| !dest.contains(&cells[i])).collect();
-            let near = |i: usize| marker_pts.iter().map(|p| (p - pts[i]).norm()).fold(f64::INFINITY, f64::min);
+            let mut free: Vec<usize> = members
+                .iter()
+                .copied()
+                .filter(|&i| !dest.contains(&cells[i]))
+                .collect();
+            let near = |i: usize| {
+                marker_pts
+                    .iter()
+                    .map(|p| (p - pts[i]).norm())
+                    .fold(f64::INFINITY, f64::min)
+            };
             free.sort_by(|&a, &b| near(b).total_cmp(&near(a)).then(cells[a].cmp(&cells[b])));
             for i in free {
                 planner.place(cells[i]);
@@ -386,18 +509,39 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
             while !waiting.is_empty() {
                 let pick = (0..waiting.len())
                     .find(|&w| {
-                        let mk = planner.world.marker_at(&waiting[w]).expect("a marker at its destination");
+                        let mk = planner
+                            .world
+                            .marker_at(&waiting[w])
+                            .expect("a marker at its destination");
                         planner.covered(&waiting[w], mk)
                     })
                     .unwrap_or(0);
                 let d = &waiting.remove(pick);
-                let mk = planner.world.marker_at(d).expect("a marker at its destination");
+                let mk = planner
+                    .world
+                    .marker_at(d)
+                    .expect("a marker at its destination");
                 // Prefer the top of a block of this cluster, then of any
                 // block placed so far, then any spot that is not an empty
                 // slot of this layer.
-                let in_cluster: HashSet<Cell> = members.iter().map(|&i| [cells[i][0], cells[i][1], cells[i][2] + 1]).collect();
-                let mut spots: Vec<Cell> = planner.rest_spots().into_iter().filter(|c| !(c[2] == layer && unfilled(&planner.world, c)) && c != d).collect();
-                let tier = |c: &Cell| if in_cluster.contains(c) { 0 } else if c[2] > 0 { 1 } else { 2 };
+                let in_cluster: HashSet<Cell> = members
+                    .iter()
+                    .map(|&i| [cells[i][0], cells[i][1], cells[i][2] + 1])
+                    .collect();
+                let mut spots: Vec<Cell> = planner
+                    .rest_spots(d)
+                    .into_iter()
+                    .filter(|c| !(c[2] == layer && unfilled(&planner.world, c)) && c != d)
+                    .collect();
+                let tier = |c: &Cell| {
+                    if in_cluster.contains(c) {
+                        0
+                    } else if c[2] > 0 {
+                        1
+                    } else {
+                        2
+                    }
+                };
                 spots.sort_by(|a, b| {
                     let da = (xy(scene, a) - xy(scene, d)).norm();
                     let db = (xy(scene, b) - xy(scene, d)).norm();
@@ -405,9 +549,17 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
                 });
                 // The first such spot whose drop is covered; failing that the
                 // first at all (the checker will say what it costs).
-                let up = spots.iter().copied().find(|c| planner.covered(c, mk)).or(spots.first().copied());
+                let up = spots
+                    .iter()
+                    .copied()
+                    .find(|c| planner.covered(c, mk))
+                    .or(spots.first().copied());
                 let Some(up) = up else {
-                    return Err(plan_error(scene, "foundation", format!("layer {}: nowhere to set marker {mk} down", layer + 1)));
+                    return Err(plan_error(
+                        scene,
+                        "foundation",
+                        format!("layer {}: nowhere to set marker {mk} down", layer + 1),
+                    ));
                 };
                 planner.move_marker(mk, up);
                 planner.place(*d);
@@ -415,7 +567,10 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
         }
     }
     let actions = planner.actions;
-    let blocks = actions.iter().filter(|a| matches!(a, Action::PlaceBlock { .. })).count();
+    let blocks = actions
+        .iter()
+        .filter(|a| matches!(a, Action::PlaceBlock { .. }))
+        .count();
     Ok(Plan {
         summary: Summary {
             scene: scene.name.clone(),

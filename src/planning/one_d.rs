@@ -12,15 +12,32 @@ pub enum Action1D {
 }
 
 /// Certainty at `x` from the beacons other than `skip`.
-fn certainty_at(x: f64, beacons: &[f64], skip: Option<usize>, sigma: &dyn Fn(f64) -> f64, certainty: &dyn Fn(f64) -> f64) -> f64 {
-    let vars: Vec<f64> = beacons.iter().enumerate().filter(|(i, _)| Some(*i) != skip).map(|(_, b)| sigma((x - b).abs())).collect();
+fn certainty_at(
+    x: f64,
+    beacons: &[f64],
+    skip: Option<usize>,
+    sigma: &dyn Fn(f64) -> f64,
+    certainty: &dyn Fn(f64) -> f64,
+) -> f64 {
+    let vars: Vec<f64> = beacons
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| Some(*i) != skip)
+        .map(|(_, b)| sigma((x - b).abs()))
+        .collect();
     one_d::fuse(&vars).map(certainty).unwrap_or(0.0)
 }
 
 /// Walks beacons towards `task` until it is covered: each hop moves the rear
 /// beacon as far towards the task as the others' coverage allows (pickup and
 /// drop both at least `required`), never past the task.
-pub fn plan(beacons: &[f64], task: f64, sigma: &dyn Fn(f64) -> f64, certainty: &dyn Fn(f64) -> f64, required: f64) -> Option<Vec<Action1D>> {
+pub fn plan(
+    beacons: &[f64],
+    task: f64,
+    sigma: &dyn Fn(f64) -> f64,
+    certainty: &dyn Fn(f64) -> f64,
+    required: f64,
+) -> Option<Vec<Action1D>> {
     let tol = 1e-9;
     let mut b = beacons.to_vec();
     let mut actions = Vec::new();
@@ -30,7 +47,8 @@ pub fn plan(beacons: &[f64], task: f64, sigma: &dyn Fn(f64) -> f64, certainty: &
             return Some(actions);
         }
         // The rear beacon: the farthest from the task.
-        let rear = (0..b.len()).max_by(|&i, &j| (b[i] - task).abs().total_cmp(&(b[j] - task).abs()))?;
+        let rear =
+            (0..b.len()).max_by(|&i, &j| (b[i] - task).abs().total_cmp(&(b[j] - task).abs()))?;
         if certainty_at(b[rear], &b, Some(rear), sigma, certainty) < required - tol {
             return None;
         }
@@ -46,7 +64,10 @@ pub fn plan(beacons: &[f64], task: f64, sigma: &dyn Fn(f64) -> f64, certainty: &
             // beacon: find its far edge, scanning from the task's side.
             let n = 1000;
             let step = span / n as f64;
-            let d = (0..=n).rev().map(|s| step * s as f64).find(|&d| ok(b[rear] + dir * d))?;
+            let d = (0..=n)
+                .rev()
+                .map(|s| step * s as f64)
+                .find(|&d| ok(b[rear] + dir * d))?;
             let (mut lo, mut hi) = (d, (d + step).min(span));
             while hi - lo > 1e-12 {
                 let mid = 0.5 * (lo + hi);

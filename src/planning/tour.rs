@@ -23,7 +23,11 @@ pub fn find_tour(pts: &[Vector2<f64>], start: &Vector2<f64>) -> Vec<usize> {
         let (pos, _) = left
             .iter()
             .enumerate()
-            .min_by(|a, b| (pts[*a.1] - here).norm().total_cmp(&(pts[*b.1] - here).norm()))
+            .min_by(|a, b| {
+                (pts[*a.1] - here)
+                    .norm()
+                    .total_cmp(&(pts[*b.1] - here).norm())
+            })
             .expect("non-empty");
         let next = left.swap_remove(pos);
         here = pts[next];
@@ -40,7 +44,11 @@ pub fn find_tour(pts: &[Vector2<f64>], start: &Vector2<f64>) -> Vec<usize> {
                 let before = if i == 0 { *start } else { pts[order[i - 1]] };
                 let a = pts[order[i]];
                 let b = pts[order[j]];
-                let after = if j + 1 < n { Some(pts[order[j + 1]]) } else { None };
+                let after = if j + 1 < n {
+                    Some(pts[order[j + 1]])
+                } else {
+                    None
+                };
                 let old = (a - before).norm() + after.map_or(0.0, |c| (c - b).norm());
                 let new = (b - before).norm() + after.map_or(0.0, |c| (c - a).norm());
                 if new + 1e-12 < old {

@@ -6,7 +6,10 @@
 
 use crate::physics::{Occluder, Occluders};
 use crate::scene::{Cell, Scene};
-use crate::uncertainty::{certainty_from_lambda, fuse_covariances, largest_eigenvalue, predict_covariance, EigenvaluePredictor, NoiseModel};
+use crate::uncertainty::{
+    EigenvaluePredictor, NoiseModel, certainty_from_lambda, fuse_covariances, largest_eigenvalue,
+    predict_covariance,
+};
 use nalgebra::{Matrix3, Vector3};
 use std::collections::HashSet;
 
@@ -68,7 +71,15 @@ impl<'a> World<'a> {
     pub fn new(scene: &'a Scene) -> Self {
         let layers = scene.layer_count() + 1;
         let side = scene.marker_size * 1.15;
-        let mut occluders = Occluders::new(scene.grid.pitch, scene.grid.layer, scene.foundation_min, scene.foundation_max, layers, side, scene.plate_height);
+        let mut occluders = Occluders::new(
+            scene.grid.pitch,
+            scene.grid.layer,
+            scene.foundation_min,
+            scene.foundation_max,
+            layers,
+            side,
+            scene.plate_height,
+        );
         for m in &scene.markers {
             occluders.set(m.start, Occluder::Plate);
         }
@@ -119,7 +130,9 @@ impl<'a> World<'a> {
     /// top of its column (the foundation or a placed block under it), and
     /// free of blocks and markers.
     pub fn can_rest(&self, c: &Cell) -> bool {
-        self.scene.on_foundation(c[0], c[1]) && self.height(c[0], c[1]) == c[2] && self.marker_at(c).is_none()
+        self.scene.on_foundation(c[0], c[1])
+            && self.height(c[0], c[1]) == c[2]
+            && self.marker_at(c).is_none()
     }
 
     /// The camera's position when the vehicle works on a point: straight
@@ -153,7 +166,9 @@ impl<'a> World<'a> {
         let h = 0.5 * scene.marker_size;
         for (dx, dy) in [(-h, h), (h, h), (h, -h), (-h, -h)] {
             let corner = face + Vector3::new(dx, dy, 0.0);
-            let px = scene.camera.project(&camera_from_world(&(corner - camera)))?;
+            let px = scene
+                .camera
+                .project(&camera_from_world(&(corner - camera)))?;
             if !scene.camera.contains(&px) {
                 return None;
             }
@@ -187,7 +202,13 @@ impl<'a> World<'a> {
             }
         }
         let fused = fuse_covariances(&covs).ok();
-        let certainty = fused.map(|s| certainty_from_lambda(largest_eigenvalue(&s), self.scene.acceptance)).unwrap_or(0.0);
-        View { visible, certainty, fused }
+        let certainty = fused
+            .map(|s| certainty_from_lambda(largest_eigenvalue(&s), self.scene.acceptance))
+            .unwrap_or(0.0);
+        View {
+            visible,
+            certainty,
+            fused,
+        }
     }
 }

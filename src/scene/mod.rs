@@ -8,9 +8,9 @@ mod params;
 mod structure;
 
 pub use params::{VehicleParams, WaterParams};
-pub use structure::{read_authors_json, Cell, Structure, StructureSpec};
+pub use structure::{Cell, Structure, StructureSpec, read_authors_json};
 
-use crate::camera::{default_camera, load_camera, KannalaBrandt};
+use crate::camera::{KannalaBrandt, default_camera, load_camera};
 use crate::error::Error;
 use crate::uncertainty::NoiseModel;
 use nalgebra::Vector3;
@@ -48,7 +48,10 @@ pub struct GridSpec {
 
 impl Default for GridSpec {
     fn default() -> Self {
-        GridSpec { pitch: 0.205, layer: 0.230 }
+        GridSpec {
+            pitch: 0.205,
+            layer: 0.230,
+        }
     }
 }
 
@@ -66,7 +69,11 @@ pub struct FoundationSpec {
 
 impl Default for FoundationSpec {
     fn default() -> Self {
-        FoundationSpec { margin: 2, min: None, max: None }
+        FoundationSpec {
+            margin: 2,
+            min: None,
+            max: None,
+        }
     }
 }
 
@@ -199,7 +206,8 @@ impl Scene {
     /// Parses and validates scene text; `path` names it and anchors the
     /// relative paths inside it.
     pub fn parse(text: &str, path: &Path) -> Result<Scene, Error> {
-        let options = ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
+        let options = ron::Options::default()
+            .with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
         let file: SceneFile = options.from_str(text).map_err(|e| Error::Syntax {
             file: path.to_path_buf(),
             line: e.span.start.line,
@@ -212,7 +220,11 @@ impl Scene {
     pub fn from_file(file: SceneFile, path: &Path) -> Result<Scene, Error> {
         let err = |field: &str, reason: String| Error::field(path, field, reason);
         let positive = |field: &str, v: f64| -> Result<f64, Error> {
-            if v.is_finite() && v > 0.0 { Ok(v) } else { Err(err(field, format!("{v}: must be a positive number"))) }
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(err(field, format!("{v}: must be a positive number")))
+            }
         };
         positive("grid.pitch", file.grid.pitch)?;
         positive("grid.layer", file.grid.layer)?;
@@ -221,7 +233,10 @@ impl Scene {
         positive("cluster_radius", file.cluster_radius)?;
         positive("altitude", file.altitude)?;
         if !(file.certainty > 0.0 && file.certainty < 1.0) {
-            return Err(err("certainty", format!("{}: must lie strictly between 0 and 1", file.certainty)));
+            return Err(err(
+                "certainty",
+                format!("{}: must lie strictly between 0 and 1", file.certainty),
+            ));
         }
         let dir = path.parent().unwrap_or(Path::new("."));
         let camera = match &file.camera {
@@ -245,15 +260,30 @@ impl Scene {
         let mut seen = HashSet::new();
         for s in &slots {
             if s[2] < 0 {
-                return Err(err("structure", format!("slot ({}, {}, {}) lies below the foundation (layer < 0)", s[0], s[1], s[2])));
+                return Err(err(
+                    "structure",
+                    format!(
+                        "slot ({}, {}, {}) lies below the foundation (layer < 0)",
+                        s[0], s[1], s[2]
+                    ),
+                ));
             }
             if !seen.insert(*s) {
-                return Err(err("structure", format!("duplicate slot ({}, {}, {})", s[0], s[1], s[2])));
+                return Err(err(
+                    "structure",
+                    format!("duplicate slot ({}, {}, {})", s[0], s[1], s[2]),
+                ));
             }
         }
         for s in &slots {
             if s[2] > 0 && !seen.contains(&[s[0], s[1], s[2] - 1]) {
-                return Err(err("structure", format!("the block at ({}, {}, {}) has no block below it to stand on", s[0], s[1], s[2])));
+                return Err(err(
+                    "structure",
+                    format!(
+                        "the block at ({}, {}, {}) has no block below it to stand on",
+                        s[0], s[1], s[2]
+                    ),
+                ));
             }
         }
         slots.sort_by_key(|s| (s[2], s[1], s[0]));
@@ -266,32 +296,67 @@ impl Scene {
             }
         }
         let margin = file.foundation.margin as i32;
-        let foundation_min = file.foundation.min.map(|(i, j)| [i, j]).unwrap_or([lo[0] - margin, lo[1] - margin]);
-        let foundation_max = file.foundation.max.map(|(i, j)| [i, j]).unwrap_or([hi[0] + margin, hi[1] + margin]);
-        if foundation_min[0] > lo[0] || foundation_min[1] > lo[1] || foundation_max[0] < hi[0] || foundation_max[1] < hi[1] {
-            return Err(err("foundation", "does not cover the structure's footprint".into()));
+        let foundation_min = file
+            .foundation
+            .min
+            .map(|(i, j)| [i, j])
+            .unwrap_or([lo[0] - margin, lo[1] - margin]);
+        let foundation_max = file
+            .foundation
+            .max
+            .map(|(i, j)| [i, j])
+            .unwrap_or([hi[0] + margin, hi[1] + margin]);
+        if foundation_min[0] > lo[0]
+            || foundation_min[1] > lo[1]
+            || foundation_max[0] < hi[0]
+            || foundation_max[1] < hi[1]
+        {
+            return Err(err(
+                "foundation",
+                "does not cover the structure's footprint".into(),
+            ));
         }
         // Markers.
         let starts: Vec<Cell> = if file.markers.start.is_empty() {
             structure.marker_starts.clone()
         } else {
-            file.markers.start.iter().map(|&(i, j, k)| [i, j, k]).collect()
+            file.markers
+                .start
+                .iter()
+                .map(|&(i, j, k)| [i, j, k])
+                .collect()
         };
         if starts.len() < 2 {
             return Err(err(
                 "markers.start",
-                format!("{} marker(s): the plan keeps two markers in view, so a scene needs at least two", starts.len()),
+                format!(
+                    "{} marker(s): the plan keeps two markers in view, so a scene needs at least two",
+                    starts.len()
+                ),
             ));
         }
-        let ids: Vec<u32> = if file.markers.ids.is_empty() { (0..starts.len() as u32).collect() } else { file.markers.ids.clone() };
+        let ids: Vec<u32> = if file.markers.ids.is_empty() {
+            (0..starts.len() as u32).collect()
+        } else {
+            file.markers.ids.clone()
+        };
         if ids.len() != starts.len() {
-            return Err(err("markers.ids", format!("{} ids for {} markers", ids.len(), starts.len())));
+            return Err(err(
+                "markers.ids",
+                format!("{} ids for {} markers", ids.len(), starts.len()),
+            ));
         }
         let family = file.markers.family;
         let mut id_seen = HashSet::new();
         for &id in &ids {
             if id >= family.id_count() {
-                return Err(err("markers.ids", format!("id {id} is not in {family:?} (ids 0..{})", family.id_count())));
+                return Err(err(
+                    "markers.ids",
+                    format!(
+                        "id {id} is not in {family:?} (ids 0..{})",
+                        family.id_count()
+                    ),
+                ));
             }
             if !id_seen.insert(id) {
                 return Err(err("markers.ids", format!("id {id} is used twice")));
@@ -300,13 +365,29 @@ impl Scene {
         let mut start_seen = HashSet::new();
         for s in &starts {
             if s[2] != 0 {
-                return Err(err("markers.start", format!("({}, {}, {}): markers start on the foundation (k = 0)", s[0], s[1], s[2])));
+                return Err(err(
+                    "markers.start",
+                    format!(
+                        "({}, {}, {}): markers start on the foundation (k = 0)",
+                        s[0], s[1], s[2]
+                    ),
+                ));
             }
-            if s[0] < foundation_min[0] || s[0] > foundation_max[0] || s[1] < foundation_min[1] || s[1] > foundation_max[1] {
-                return Err(err("markers.start", format!("({}, {}, 0) is off the foundation", s[0], s[1])));
+            if s[0] < foundation_min[0]
+                || s[0] > foundation_max[0]
+                || s[1] < foundation_min[1]
+                || s[1] > foundation_max[1]
+            {
+                return Err(err(
+                    "markers.start",
+                    format!("({}, {}, 0) is off the foundation", s[0], s[1]),
+                ));
             }
             if !start_seen.insert(*s) {
-                return Err(err("markers.start", format!("two markers start at ({}, {}, 0)", s[0], s[1])));
+                return Err(err(
+                    "markers.start",
+                    format!("two markers start at ({}, {}, 0)", s[0], s[1]),
+                ));
             }
         }
         // Every layer must hold all the markers at once.
@@ -314,12 +395,27 @@ impl Scene {
         for k in 0..=top {
             let n = slots.iter().filter(|s| s[2] == k).count();
             if n < starts.len() {
-                return Err(err("structure", format!("layer {} has {n} slot(s), fewer than the {} markers", k + 1, starts.len())));
+                return Err(err(
+                    "structure",
+                    format!(
+                        "layer {} has {n} slot(s), fewer than the {} markers",
+                        k + 1,
+                        starts.len()
+                    ),
+                ));
             }
         }
-        let markers = starts.into_iter().zip(ids).map(|(start, id)| MarkerDef { id, start }).collect();
+        let markers = starts
+            .into_iter()
+            .zip(ids)
+            .map(|(start, id)| MarkerDef { id, start })
+            .collect();
         Ok(Scene {
-            name: file.name.clone().unwrap_or_else(|| path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()),
+            name: file.name.clone().unwrap_or_else(|| {
+                path.file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_default()
+            }),
             file: path.to_path_buf(),
             seed: file.seed,
             grid,
@@ -343,18 +439,29 @@ impl Scene {
 
     /// World position of a slot's centre (foundation top at z = 0).
     pub fn slot_center(&self, c: &Cell) -> Vector3<f64> {
-        Vector3::new(c[0] as f64 * self.grid.pitch, c[1] as f64 * self.grid.pitch, (c[2] as f64 + 0.5) * self.grid.layer)
+        Vector3::new(
+            c[0] as f64 * self.grid.pitch,
+            c[1] as f64 * self.grid.pitch,
+            (c[2] as f64 + 0.5) * self.grid.layer,
+        )
     }
 
     /// World position of the face centre of a marker resting in cell `c`
     /// (on the foundation for k = 0, else on top of the block below).
     pub fn marker_face(&self, c: &Cell) -> Vector3<f64> {
-        Vector3::new(c[0] as f64 * self.grid.pitch, c[1] as f64 * self.grid.pitch, c[2] as f64 * self.grid.layer + self.plate_height)
+        Vector3::new(
+            c[0] as f64 * self.grid.pitch,
+            c[1] as f64 * self.grid.pitch,
+            c[2] as f64 * self.grid.layer + self.plate_height,
+        )
     }
 
     /// Whether a column lies on the foundation.
     pub fn on_foundation(&self, i: i32, j: i32) -> bool {
-        i >= self.foundation_min[0] && i <= self.foundation_max[0] && j >= self.foundation_min[1] && j <= self.foundation_max[1]
+        i >= self.foundation_min[0]
+            && i <= self.foundation_max[0]
+            && j >= self.foundation_min[1]
+            && j <= self.foundation_max[1]
     }
 
     /// Number of layers.

@@ -57,8 +57,15 @@ impl StructureSpec {
     /// anchors relative paths.
     pub fn resolve(&self, scene: &Path) -> Result<Structure, Error> {
         let field = "structure";
-        let size_err = |what: &str| Error::field(scene, field, format!("{what} must be at least 1"));
-        let check = |v: u32, what: &str| if v == 0 { Err(size_err(what)) } else { Ok(v as i32) };
+        let size_err =
+            |what: &str| Error::field(scene, field, format!("{what} must be at least 1"));
+        let check = |v: u32, what: &str| {
+            if v == 0 {
+                Err(size_err(what))
+            } else {
+                Ok(v as i32)
+            }
+        };
         let mut slots = Vec::new();
         let too_big = |n: u64| n > MAX_SLOTS as u64;
         match self {
@@ -175,7 +182,11 @@ pub fn read_authors_json(path: &Path) -> Result<Structure, Error> {
         reason: format!("column {}: {e}", e.column()),
     })?;
     if !(file.cell_side_length.is_finite() && file.cell_side_length > 0.0) {
-        return Err(Error::field(path, "cell_side_length", format!("{}: must be positive", file.cell_side_length)));
+        return Err(Error::field(
+            path,
+            "cell_side_length",
+            format!("{}: must be positive", file.cell_side_length),
+        ));
     }
     let dims = [file.dimension_x, file.dimension_y, file.dimension_z];
     let mut out = Structure {
@@ -189,7 +200,10 @@ pub fn read_authors_json(path: &Path) -> Result<Structure, Error> {
                 return Err(Error::field(
                     path,
                     format!("structure[{n}].{name}"),
-                    format!("{v} is not a cell index in 0..{} (dimension_{name})", dims[a]),
+                    format!(
+                        "{v} is not a cell index in 0..{} (dimension_{name})",
+                        dims[a]
+                    ),
                 ));
             }
             cell[a] = v as i32;
@@ -198,7 +212,11 @@ pub fn read_authors_json(path: &Path) -> Result<Structure, Error> {
             "normal" => out.slots.push(cell),
             "localization" => out.marker_starts.push(cell),
             other => {
-                return Err(Error::field(path, format!("structure[{n}].block_type"), format!("`{other}`: expected \"normal\" or \"localization\"")));
+                return Err(Error::field(
+                    path,
+                    format!("structure[{n}].block_type"),
+                    format!("`{other}`: expected \"normal\" or \"localization\""),
+                ));
             }
         }
     }

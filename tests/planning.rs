@@ -1,0 +1,253 @@
+//! Algorithm 3 and the plan checker: the paper's 1-D example, clustering
+//! constraints, complete and deterministic plans that the independent replay
+//! accepts, and hand-written plans whose faults the checker must name.
+
+use std::path::{Path, PathBuf};
+use tidemark::planning::one_d::{Action1D, plan as plan_1d};
+use tidemark::planning::{Action, Plan, check, cluster_until_radius, find_tour, plan, spread};
+use tidemark::scene::Scene;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn the_one_dimensional_plan_of_section_three() {
+    // Beacons at −0.1 and 0.1, task at 0.7, Σ(r) = r², C = 1 − Σ ≥ 0.95:
+    // MOVEBEACON(b1, 0.324), MOVEBEACON(b2, 0.548), COMPLETE(t1).
+    let actions = plan_1d(&[-0.1, 0.1], 0.7, &|r| r * r, &|s| 1.0 - s, 0.95).expect("a plan");
+    assert_eq!(actions.len(), 3, "{actions:?}");
+    match (&actions[0], &actions[1], &actions[2]) {
+        (
+            Action1D::MoveBeacon { beacon: 0, to: a },
+            Action1D::MoveBeacon { beacon: 1, to: b },
+            Action1D::Complete { task },
+        ) => {
+            assert!((a - 0.324).abs() < 1e-3, "{a}");
+            assert!((b - 0.548).abs() < 1e-3, "{b}");
+            assert_eq!(*task, 0.7);
+        }
+        other => panic!("unexpected plan {other:?}"),
+    }
+}
+
+#[test]
+fn clusters_partition_the_layer_within_the_radius() {
+    let pts: Vec<nalgebra::Vector2<f64>> = (0..12)
+        .flat_map(|i| (0..9).map(move |j| nalgebra::Vector2::new(i as f64 * 0.3, j as f64 * 0.3)))
+        .collect();
+    for r in [0.5, 0.8, 1.3] {
+        let clusters = cluster_until_radius(&pts, r, 4, 7).expect("clusters");
+        let mut seen = vec![0; pts.len()];
+        for c in &clusters {
+            assert!(c.len() >= 4, "r {r}: a cluster of {}", c.len());
+            let p: Vec<_> = c.iter().map(|&i| pts[i]).collect();
+            assert!(spread(&p) <= r + 1e-12, "r {r}: spread {}", spread(&p));
+            for &i in c {
+                seen[i] += 1;
+            }
+        }
+        assert!(
+            seen.iter().all(|&n| n == 1),
+            "every slot in exactly one cluster"
+        );
+        assert_eq!(
+            cluster_until_radius(&pts, r, 4, 7),
+            Some(clusters),
+            "deterministic"
+        );
+    }
+    let fine = cluster_until_radius(&pts, 0.5, 4, 7).unwrap().len();
+    let coarse = cluster_until_radius(&pts, 1.3, 4, 7).unwrap().len();
+    assert!(fine > coarse, "{fine} clusters at r = 0.5, {coarse} at 1.3");
+    // Too small a radius for four slots is refused.
+    assert!(cluster_until_radius(&pts, 0.1, 4, 7).is_none());
+}
+
+#[test]
+fn the_tour_of_points_on_a_line_is_in_order() {
+    let xs = [3.0, -1.0, 7.0, 0.5, 5.0, 2.0];
+    let pts: Vec<nalgebra::Vector2<f64>> =
+        xs.iter().map(|&x| nalgebra::Vector2::new(x, 0.0)).collect();
+    let order = find_tour(&pts, &nalgebra::Vector2::new(-5.0, 0.0));
+    let visited: Vec<f64> = order.iter().map(|&i| xs[i]).collect();
+    assert_eq!(visited, vec![-1.0, 0.5, 2.0, 3.0, 5.0, 7.0]);
+}
+
+fn wall() -> Scene {
+    Scene::load(&root().join("scenes/wall.ron")).unwrap()
+}
+
+#[test]
+fn the_wall_plan_is_complete_feasible_and_deterministic() {
+    let scene = wall();
+    let p = plan(&scene, scene.cluster_radius).unwrap();
+    let placed: Vec<_> = p
+        .actions
+        .iter()
+        .filter_map(|a| {
+            if let Action::PlaceBlock { slot } = a {
+                Some(*slot)
+            } else {
+                None
+            }
+        })
+        .collect();
+    let mut sorted = placed.clone();
+    sorted.sort();
+    let mut slots = scene.slots.clone();
+    slots.sort();
+    assert_eq!(sorted, slots, "every slot exactly once");
+    let c = check(&scene, &p);
+    assert!(c.feasible(), "{:?}", c.problems);
+    assert_eq!(c.two_in_view, 1.0);
+    assert!(c.p_success > 0.0 && c.p_success < 1.0);
+    // The product over steps, each a C* in (0, 1]; moves count twice.
+    assert_eq!(c.steps.len(), c.blocks + 2 * c.marker_moves);
+    let product: f64 = c.steps.iter().map(|s| s.probability).product();
+    assert!((product - c.p_success).abs() < 1e-12);
+    assert!(
+        c.steps.iter().all(|s| s.certainty >= scene.certainty
+            || s.kind == tidemark::planning::StepKind::PlaceBlock)
+    );
+    // The same scene plans the same, and a JSON round trip checks the same.
+    assert_eq!(plan(&scene, scene.cluster_radius).unwrap(), p);
+    let again = Plan::from_json(&p.to_json(), Path::new("p.json"), &scene).unwrap();
+    assert_eq!(check(&scene, &again).p_success, c.p_success);
+}
+
+#[test]
+fn a_layer_in_two_parts_is_built_by_walking_across_the_gap() {
+    let scene = Scene::parse(
+        "(structure: Slots([(0,0,0),(1,0,0),(2,0,0),(3,0,0),(4,0,0),(9,0,0),(10,0,0),(11,0,0),(12,0,0),(13,0,0)]), markers: (start: [(-1, 0, 0), (1, -1, 0), (0, 1, 0)]), altitude: 0.6, cluster_radius: 0.5)",
+        &root().join("tests/data/gap.ron"),
+    )
+    .unwrap();
+    let p = plan(&scene, 0.5).unwrap();
+    let c = check(&scene, &p);
+    assert!(c.feasible(), "{:?}", c.problems);
+    assert!(c.missing_slots.is_empty());
+}
+
+fn checked(scene: &Scene, actions: Vec<Action>) -> tidemark::planning::Check {
+    check(
+        scene,
+        &Plan {
+            actions,
+            summary: Default::default(),
+        },
+    )
+}
+
+#[test]
+fn the_checker_names_what_is_wrong_with_a_plan() {
+    let scene = wall();
+    let first = scene.slots[0];
+    // A block twice into the same slot.
+    let c = checked(
+        &scene,
+        vec![
+            Action::PlaceBlock { slot: first },
+            Action::PlaceBlock { slot: first },
+        ],
+    );
+    assert!(
+        c.problems
+            .iter()
+            .any(|p| p.contains("already holds a block")),
+        "{:?}",
+        c.problems
+    );
+    assert_eq!(c.p_success, 0.0);
+    // A block with nothing under it.
+    let upper = *scene.slots.iter().find(|s| s[2] == 1).unwrap();
+    let c = checked(&scene, vec![Action::PlaceBlock { slot: upper }]);
+    assert!(
+        c.problems.iter().any(|p| p.contains("no block below")),
+        "{:?}",
+        c.problems
+    );
+    // A marker moved from where it is not.
+    let c = checked(
+        &scene,
+        vec![Action::MoveMarker {
+            marker: 0,
+            from: [5, 5, 0],
+            to: [6, 5, 0],
+        }],
+    );
+    assert!(
+        c.problems.iter().any(|p| p.contains("not at `from`")),
+        "{:?}",
+        c.problems
+    );
+    // A marker carried far from the others: nothing covers the drop.
+    let start = scene.markers[0].start;
+    let c = checked(
+        &scene,
+        vec![Action::MoveMarker {
+            marker: 0,
+            from: start,
+            to: [11, 2, 0],
+        }],
+    );
+    assert!(
+        c.problems
+            .iter()
+            .any(|p| p.contains("in view") || p.contains("no coverage")),
+        "{:?}",
+        c.problems
+    );
+    // A block into the cell a marker stands in.
+    let scene2 = Scene::parse("(structure: Wall(length: 6, height: 1), markers: (start: [(0, 0, 0), (1, -1, 0), (0, 1, 0)]), altitude: 0.6)", &root().join("tests/data/w.ron")).unwrap();
+    let c = checked(&scene2, vec![Action::PlaceBlock { slot: [0, 0, 0] }]);
+    assert!(
+        c.problems
+            .iter()
+            .any(|p| p.contains("marker 0 stands in the slot")),
+        "{:?}",
+        c.problems
+    );
+    // An empty plan leaves the structure unbuilt.
+    let c = checked(&scene, vec![]);
+    assert!(
+        c.problems.iter().any(|p| p.contains("left empty")),
+        "{:?}",
+        c.problems
+    );
+}
+
+#[test]
+fn plan_files_naming_what_the_scene_lacks_are_errors() {
+    let scene = wall();
+    let e = Plan::from_json(
+        r#"{"actions": [{"kind": "move_marker", "marker": 7, "from": [0,0,0], "to": [1,0,0]}]}"#,
+        Path::new("p.json"),
+        &scene,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("p.json") && e.contains("actions[0].marker") && e.contains('7'),
+        "{e}"
+    );
+    let e = Plan::from_json(
+        r#"{"actions": [{"kind": "place_block", "slot": [40, 0, 0]}]}"#,
+        Path::new("p.json"),
+        &scene,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("actions[0].slot") && e.contains("(40, 0, 0)"),
+        "{e}"
+    );
+    let e = Plan::from_json(
+        r#"{"actions": [{"kind": "fly", "slot": [0, 0, 0]}]}"#,
+        Path::new("p.json"),
+        &scene,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("p.json: line 1") && e.contains("column"), "{e}");
+}

@@ -1,0 +1,215 @@
+//! Scene files: generators against their closed-form slot counts, the
+//! authors' structure JSON, defaults from DESIGN.md, and every kind of bad
+//! scene refused with its file, field and reason.
+
+use std::path::{Path, PathBuf};
+use tidemark::scene::{Scene, StructureSpec};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn parse(text: &str) -> Result<Scene, String> {
+    Scene::parse(text, &root().join("tests/data/scene.ron")).map_err(|e| e.to_string())
+}
+
+fn count(spec: StructureSpec) -> usize {
+    spec.resolve(Path::new("s.ron")).unwrap().slots.len()
+}
+
+#[test]
+fn generators_give_their_closed_form_counts() {
+    assert_eq!(
+        count(StructureSpec::Wall {
+            length: 7,
+            height: 3
+        }),
+        21
+    );
+    assert_eq!(
+        count(StructureSpec::Slab {
+            x: 4,
+            y: 5,
+            layers: 2
+        }),
+        40
+    );
+    // Box walls: perimeter 2(x + y) − 4 per layer.
+    assert_eq!(
+        count(StructureSpec::Box {
+            x: 5,
+            y: 4,
+            height: 3
+        }),
+        3 * (2 * (5 + 4) - 4)
+    );
+    // Stairs: width × (1 + 2 + … + steps).
+    assert_eq!(count(StructureSpec::Stairs { width: 2, steps: 4 }), 2 * 10);
+    // Pyramid: Σ (x − 2k)(y − 2k).
+    assert_eq!(
+        count(StructureSpec::Pyramid {
+            x: 20,
+            y: 26,
+            height: 5
+        }),
+        520 + 432 + 352 + 280 + 216
+    );
+    // A pyramid stops where it runs out of base.
+    assert_eq!(
+        count(StructureSpec::Pyramid {
+            x: 3,
+            y: 3,
+            height: 9
+        }),
+        9 + 1
+    );
+}
+
+#[test]
+fn a_short_scene_takes_the_design_defaults() {
+    let s = parse(
+        "(structure: Slab(x: 4, y: 4), markers: (start: [(-1, 0, 0), (0, -1, 0), (-1, -1, 0)]))",
+    )
+    .unwrap();
+    assert_eq!((s.grid.pitch, s.grid.layer), (0.205, 0.230));
+    assert_eq!(s.marker_size, 0.1143);
+    assert_eq!(s.certainty, 0.92);
+    assert_eq!(s.acceptance, 0.02);
+    assert_eq!(s.vehicle.mass, 13.5);
+    assert_eq!(s.water.density, 1000.0);
+    assert_eq!(s.camera.fx, 394.21);
+    assert_eq!(
+        s.markers.iter().map(|m| m.id).collect::<Vec<_>>(),
+        vec![0, 1, 2]
+    );
+    // The foundation reaches two cells past the footprint.
+    assert_eq!((s.foundation_min, s.foundation_max), ([-2, -2], [5, 5]));
+    // Slots come sorted by layer.
+    assert!(s.slots.windows(2).all(|w| w[0][2] <= w[1][2]));
+    let c = s.slot_center(&[2, 1, 1]);
+    assert!((c - nalgebra::Vector3::new(0.41, 0.205, 0.345)).norm() < 1e-12);
+}
+
+#[test]
+fn the_authors_structure_format_reads() {
+    let s = parse("(structure: Json(\"authors_structure.json\"))").unwrap();
+    assert_eq!(s.slots.len(), 10);
+    assert_eq!(s.markers.len(), 3);
+    assert_eq!(s.markers[1].start, [5, 2, 0]);
+    assert_eq!(s.grid.pitch, 0.205);
+    assert_eq!(s.layer_count(), 2);
+}
+
+#[test]
+fn the_shipped_scenes_load() {
+    for name in ["wall", "table1_200", "pyramid_1800"] {
+        let s = Scene::load(&root().join("scenes").join(format!("{name}.ron")))
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(s.name, name);
+    }
+    assert_eq!(
+        Scene::load(&root().join("scenes/table1_200.ron"))
+            .unwrap()
+            .slots
+            .len(),
+        200
+    );
+    assert_eq!(
+        Scene::load(&root().join("scenes/pyramid_1800.ron"))
+            .unwrap()
+            .slots
+            .len(),
+        1800
+    );
+}
+
+fn assert_err(text: &str, needles: &[&str]) {
+    let e = parse(text).expect_err("the scene must be refused");
+    // Errors about the scene itself name it; about a file it refers to,
+    // that file.
+    let refers = needles
+        .iter()
+        .any(|n| n.ends_with(".json") || n.ends_with(".yaml"));
+    assert!(refers || e.contains("scene.ron"), "{e}");
+    for n in needles {
+        assert!(e.contains(n), "`{n}` missing from: {e}");
+    }
+}
+
+const MARKERS: &str = "markers: (start: [(-1, 0, 0), (0, -1, 0), (-1, -1, 0)])";
+
+#[test]
+fn bad_scenes_name_file_field_and_reason() {
+    assert_err(
+        &format!("(structure: Slots([(0, 0, 0), (1, 0, 0), (0, 0, 0), (2, 0, 0)]), {MARKERS})"),
+        &["`structure`", "duplicate slot (0, 0, 0)"],
+    );
+    assert_err(
+        &format!("(structure: Slots([(0, 0, 0), (1, 0, 0), (2, 0, 0), (5, 5, 1)]), {MARKERS})"),
+        &["`structure`", "(5, 5, 1)", "no block below"],
+    );
+    assert_err(
+        &format!("(structure: Wall(length: 2, height: 1), {MARKERS})"),
+        &["`structure`", "layer 1 has 2 slot(s)", "3 markers"],
+    );
+    assert_err(
+        &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, colour: \"red\")"),
+        &["line 1", "colour"],
+    );
+    assert_err(
+        "(structure: Wall(length: 4, height: 1), markers: (start: [(0, 0, 0)]))",
+        &["`markers.start`", "at least two"],
+    );
+    assert_err(
+        &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, certainty: 1.5)"),
+        &["`certainty`"],
+    );
+    assert_err(
+        &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, grid: (pitch: -0.2))"),
+        &["`grid.pitch`"],
+    );
+    assert_err(
+        "(structure: Wall(length: 4, height: 1), markers: (start: [(-1, 0, 0), (0, -1, 0), (-1, -1, 0)], ids: [1, 1, 2]))",
+        &["`markers.ids`", "twice"],
+    );
+    assert_err(
+        "(structure: Wall(length: 4, height: 1), markers: (start: [(-1, 0, 0), (0, -1, 0), (-9, -9, 0)]))",
+        &["`markers.start`", "off the foundation"],
+    );
+    assert_err(
+        &format!("(structure: Json(\"missing.json\"), {MARKERS})"),
+        &["missing.json"],
+    );
+    assert_err(
+        &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, camera: \"nope.yaml\")"),
+        &["nope.yaml"],
+    );
+    // Syntax errors carry line and column.
+    let e = parse("(\n  structure: Wall(length: 4 height: 1),\n)").unwrap_err();
+    assert!(e.contains("line 2") && e.contains("column"), "{e}");
+}
+
+#[test]
+fn a_bad_authors_file_names_its_entry() {
+    let dir = std::env::temp_dir().join(format!("tidemark-scene-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("s.json"), r#"{"dimension_x": 2, "dimension_y": 1, "dimension_z": 1, "cell_side_length": 0.2, "structure": [{"x": 0, "y": 0, "z": 0, "block_type": "normal"}, {"x": 1, "y": 0, "z": 0, "block_type": "stone"}]}"#).unwrap();
+    let e = Scene::parse(
+        &format!("(structure: Json(\"s.json\"), {MARKERS})"),
+        &dir.join("scene.ron"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("s.json") && e.contains("structure[1].block_type") && e.contains("stone"),
+        "{e}"
+    );
+    std::fs::write(dir.join("s.json"), r#"{"dimension_x": 2, "dimension_y": 1, "dimension_z": 1, "cell_side_length": 0.2, "structure": [{"x": 7, "y": 0, "z": 0, "block_type": "normal"}]}"#).unwrap();
+    let e = Scene::parse(
+        &format!("(structure: Json(\"s.json\"), {MARKERS})"),
+        &dir.join("scene.ron"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("structure[0].x"), "{e}");
+}
