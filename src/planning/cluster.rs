@@ -25,73 +25,133 @@ fn centroid(points: &[Vector2<f64>], members: &[usize]) -> Vector2<f64> {
     members.iter().map(|&i| points[i]).sum::<Vector2<f64>>() / members.len().max(1) as f64
 }
 
-/// Lloyd's k-means from a seeded k-means++ start; returns the members of
-/// each non-empty cluster.
+fn max_spread(points: &[Vector2<f64>], clusters: &[Vec<usize>]) -> f64 {
+    clusters
+        .iter()
+        .map(|c| spread(&c.iter().map(|&i| points[i]).collect::<Vec<_>>()))
+        .fold(0.0, f64::max)
+}
+
+/// Lloyd's k-means from a farthest-point start (Gonzalez's k-centre
+/// greedy, first centre drawn with the seed), which spreads the centres
+/// evenly; of the partitions Lloyd passes through, the one with the smallest
+/// largest spread is kept. Returns the members of each non-empty cluster.
 pub fn kmeans(points: &[Vector2<f64>], k: usize, seed: u64) -> Vec<Vec<usize>> {
     let n = points.len();
     let k = k.clamp(1, n);
     let mut rng = stream(seed, k as u64);
-    let mut centres = vec![points[(uniform(&mut rng) * n as f64) as usize % n]];
+    let first = (uniform(&mut rng) * n as f64) as usize % n;
+    let mut centres = vec![points[first]];
     let mut d2: Vec<f64> = points
         .iter()
         .map(|p| (p - centres[0]).norm_squared())
         .collect();
     while centres.len() < k {
-        let total: f64 = d2.iter().sum();
-        let next = if total <= 0.0 {
-            d2.iter().position(|_| true).unwrap_or(0)
-        } else {
-            let mut target = uniform(&mut rng) * total;
-            let mut pick = n - 1;
-            for (i, &d) in d2.iter().enumerate() {
-                if target < d {
-                    pick = i;
-                    break;
-                }
-                target -= d;
-            }
-            pick
-        };
+        let next = (0..n)
+            .max_by(|&a, &b| d2[a].total_cmp(&d2[b]).then(b.cmp(&a)))
+            .unwrap_or(0);
         centres.push(points[next]);
         for (i, p) in points.iter().enumerate() {
             d2[i] = d2[i].min((p - points[next]).norm_squared());
         }
     }
-    let mut assign = vec![usize::MAX; n];
-    for _ in 0..100 {
-        let mut changed = false;
-        for (i, p) in points.iter().enumerate() {
-            let best = (0..centres.len())
-                .min_by(|&a, &b| {
-                    (p - centres[a])
-                        .norm_squared()
-                        .total_cmp(&(p - centres[b]).norm_squared())
-                })
-                .unwrap_or(0);
-            if assign[i] != best {
-                assign[i] = best;
-                changed = true;
-            }
-        }
-        let mut members = vec![Vec::new(); centres.len()];
+    let assign_all = |centres: &[Vector2<f64>]| -> Vec<usize> {
+        points
+            .iter()
+            .map(|p| {
+                (0..centres.len())
+                    .min_by(|&a, &b| {
+                        (p - centres[a])
+                            .norm_squared()
+                            .total_cmp(&(p - centres[b]).norm_squared())
+                    })
+                    .unwrap_or(0)
+            })
+            .collect()
+    };
+    let group = |assign: &[usize], k: usize| -> Vec<Vec<usize>> {
+        let mut members = vec![Vec::new(); k];
         for (i, &c) in assign.iter().enumerate() {
             members[c].push(i);
         }
+        members.retain(|m| !m.is_empty());
+        members
+    };
+    let mut assign = assign_all(&centres);
+    let mut best = group(&assign, centres.len());
+    let mut best_spread = max_spread(points, &best);
+    for _ in 0..50 {
+        let members = {
+            let mut m = vec![Vec::new(); centres.len()];
+            for (i, &c) in assign.iter().enumerate() {
+                m[c].push(i);
+            }
+            m
+        };
         for (c, m) in members.iter().enumerate() {
             if !m.is_empty() {
                 centres[c] = centroid(points, m);
             }
         }
-        if !changed {
+        let next = assign_all(&centres);
+        if next == assign {
             break;
         }
+        assign = next;
+        let clusters = group(&assign, centres.len());
+        let s = max_spread(points, &clusters);
+        if s < best_spread {
+            best_spread = s;
+            best = clusters;
+        }
     }
-    let mut members = vec![Vec::new(); centres.len()];
-    for (i, &c) in assign.iter().enumerate() {
-        members[c].push(i);
+    best
+}
+
+/// Brings every cluster's spread within r by handing its farthest slots to
+/// the nearest cluster that still fits with them. `None` if one cannot go.
+fn shrink(
+    points: &[Vector2<f64>],
+    mut clusters: Vec<Vec<usize>>,
+    r: f64,
+) -> Option<Vec<Vec<usize>>> {
+    let spread_of = |c: &[usize]| spread(&c.iter().map(|&i| points[i]).collect::<Vec<_>>());
+    for _ in 0..2 * points.len() {
+        let Some(wide) = (0..clusters.len()).find(|&c| spread_of(&clusters[c]) > r) else {
+            clusters.retain(|c| !c.is_empty());
+            return Some(clusters);
+        };
+        let centre = centroid(points, &clusters[wide]);
+        let (pos, &p) = clusters[wide].iter().enumerate().max_by(|a, b| {
+            (points[*a.1] - centre)
+                .norm()
+                .total_cmp(&(points[*b.1] - centre).norm())
+        })?;
+        let target = (0..clusters.len())
+            .filter(|&c| c != wide && !clusters[c].is_empty())
+            .filter(|&c| {
+                let mut grown = clusters[c].clone();
+                grown.push(p);
+                spread_of(&grown) <= r
+            })
+            .min_by(|&a, &b| {
+                (centroid(points, &clusters[a]) - points[p])
+                    .norm()
+                    .total_cmp(&(centroid(points, &clusters[b]) - points[p]).norm())
+            });
+        match target {
+            Some(t) => {
+                clusters[wide].remove(pos);
+                clusters[t].push(p);
+            }
+            // Nowhere to go: it starts a cluster of its own.
+            None => {
+                clusters[wide].remove(pos);
+                clusters.push(vec![p]);
+            }
+        }
     }
-    members.retain(|m| !m.is_empty());
-    members
+    None
 }
 
 /// Makes every cluster hold at least `m` slots while keeping spreads ≤ r:
@@ -186,14 +246,20 @@ pub fn cluster_until_radius(
         return None;
     }
     const RESTARTS: u64 = 4;
+    // k-means, then the spread brought within r by moving boundary slots
+    // (which may open a cluster or two).
     let fitting = |k: usize| -> Vec<Vec<Vec<usize>>> {
-        (0..RESTARTS)
-            .map(|s| kmeans(points, k, seed.wrapping_mul(31).wrapping_add(s)))
-            .filter(|c| {
-                c.iter()
-                    .all(|c| spread(&c.iter().map(|&i| points[i]).collect::<Vec<_>>()) <= r)
+        let mut found: Vec<Vec<Vec<usize>>> = (0..RESTARTS)
+            .filter_map(|s| {
+                shrink(
+                    points,
+                    kmeans(points, k, seed.wrapping_mul(31).wrapping_add(s)),
+                    r,
+                )
             })
-            .collect()
+            .collect();
+        found.sort_by_key(|c| c.len());
+        found
     };
     // Spread ≤ r holds for k = n (single points); find the smallest k.
     let (mut lo, mut hi) = (1usize, n);

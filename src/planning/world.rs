@@ -15,7 +15,10 @@ use std::collections::HashSet;
 
 /// The noise model for markers of another size: a marker k times larger
 /// seen from k times farther gives the same image, so its position error is
-/// k times larger: λ*(r) = k² β(r / k), λ_i → k² λ_i.
+/// k times larger: λ*(r) = k² β(r / k). λ_i is an upper bound on the small
+/// eigenvalues, not a fit: it stays as it is while the largest second
+/// eigenvalue the model's validation measured, scaled by k², is still below
+/// it, and grows with k² beyond.
 pub struct ScaledNoise<'a> {
     pub model: &'a NoiseModel,
     pub scale: f64,
@@ -33,7 +36,13 @@ impl ScaledNoise<'_> {
     }
 
     pub fn lambda_i(&self) -> f64 {
-        self.scale * self.scale * self.model.lambda_i
+        let measured = self.model.validation.max_second_eigenvalue;
+        let k2 = self.scale * self.scale;
+        if measured.is_finite() {
+            self.model.lambda_i.max(k2 * measured)
+        } else {
+            k2 * self.model.lambda_i
+        }
     }
 }
 

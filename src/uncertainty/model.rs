@@ -201,6 +201,9 @@ pub struct Validation {
     pub median_eigenvalue_ratio: f64,
     /// Share of cases whose measured second eigenvalue is within λ_i.
     pub lambda_i_bound_fraction: f64,
+    /// The largest measured second eigenvalue (m²): how far below λ_i the
+    /// small eigenvalues stay.
+    pub max_second_eigenvalue: f64,
     /// Share of cases with C*(Σ_predicted) ≤ the exact probability that the
     /// measured distribution lands inside the α-sphere.
     pub exact_conservative_fraction: f64,
@@ -476,6 +479,7 @@ fn placeholder_validation() -> Validation {
         p95_eigvec_angle_deg: f64::NAN,
         median_eigenvalue_ratio: f64::NAN,
         lambda_i_bound_fraction: f64::NAN,
+        max_second_eigenvalue: f64::NAN,
         exact_conservative_fraction: f64::NAN,
         median_exact_margin: f64::NAN,
         two_worst: TwoWorst {
@@ -530,6 +534,7 @@ pub fn validate(
     let mut angles = Vec::with_capacity(n);
     let mut eig_ratios = Vec::with_capacity(n);
     let mut within_bound = 0;
+    let mut max_second: f64 = 0.0;
     let mut exact_ok = 0;
     let mut exact_margins = Vec::with_capacity(n);
     // (C*_pred − C*_meas, index): the largest are the worst over-predictions.
@@ -550,6 +555,7 @@ pub fn validate(
         let cos = c.stats.largest_eigenvector.dot(&rhat).abs().min(1.0);
         angles.push(cos.acos().to_degrees());
         eig_ratios.push(lm / c.stats.eigenvalues[1]);
+        max_second = max_second.max(c.stats.eigenvalues[1]);
         if c.stats.eigenvalues[1] <= model.lambda_i {
             within_bound += 1;
         }
@@ -604,6 +610,7 @@ pub fn validate(
         p95_eigvec_angle_deg: quantile(&angles, 0.95),
         median_eigenvalue_ratio: quantile(&eig_ratios, 0.5),
         lambda_i_bound_fraction: within_bound as f64 / nf,
+        max_second_eigenvalue: max_second,
         exact_conservative_fraction: exact_ok as f64 / nf,
         median_exact_margin: quantile(&exact_margins, 0.5),
         two_worst,
