@@ -408,8 +408,9 @@ fn print_validation(model: &NoiseModel, v: &Validation, name: &str) {
         v.median_eigenvalue_ratio
     );
     println!(
-        "λ_i bound        {} of cases have measured λ2 ≤ λ_i",
-        pct(v.lambda_i_bound_fraction)
+        "λ_i bound        {} of cases have measured λ2 ≤ λ_i; the largest λ2 is {:.2e} m²",
+        pct(v.lambda_i_bound_fraction),
+        v.max_second_eigenvalue
     );
     println!(
         "exact sphere     {} of cases have C*(predicted) ≤ P(inside α | measured Σ), median margin {:.3}",

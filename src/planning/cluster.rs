@@ -25,6 +25,83 @@ fn centroid(points: &[Vector2<f64>], members: &[usize]) -> Vector2<f64> {
     members.iter().map(|&i| points[i]).sum::<Vector2<f64>>() / members.len().max(1) as f64
 }
 
+/// For every point, the index of its nearest centre (ties to the lower
+/// index), searching a bucket grid of the centres ring by ring outwards so
+/// that large layers do not cost points × centres.
+fn nearest_centres(points: &[Vector2<f64>], centres: &[Vector2<f64>]) -> Vec<usize> {
+    if centres.len() <= 64 {
+        return points
+            .iter()
+            .map(|p| {
+                (0..centres.len())
+                    .min_by(|&a, &b| {
+                        (p - centres[a])
+                            .norm_squared()
+                            .total_cmp(&(p - centres[b]).norm_squared())
+                    })
+                    .unwrap_or(0)
+            })
+            .collect();
+    }
+    let (mut lo, mut hi) = (
+        Vector2::repeat(f64::INFINITY),
+        Vector2::repeat(f64::NEG_INFINITY),
+    );
+    for c in centres.iter().chain(points) {
+        lo = lo.inf(c);
+        hi = hi.sup(c);
+    }
+    let extent = (hi - lo).max().max(1e-9);
+    // About one centre a bucket.
+    let per_side = (centres.len() as f64).sqrt().ceil().max(1.0) as usize;
+    let cell = extent / per_side as f64 * 1.0001;
+    let key = |p: &Vector2<f64>| {
+        (
+            ((p.x - lo.x) / cell) as usize,
+            ((p.y - lo.y) / cell) as usize,
+        )
+    };
+    let mut buckets: Vec<Vec<usize>> = vec![Vec::new(); per_side * per_side];
+    for (i, c) in centres.iter().enumerate() {
+        let (bx, by) = key(c);
+        buckets[by.min(per_side - 1) * per_side + bx.min(per_side - 1)].push(i);
+    }
+    points
+        .iter()
+        .map(|p| {
+            let (bx, by) = key(p);
+            let (bx, by) = (bx.min(per_side - 1) as i64, by.min(per_side - 1) as i64);
+            let mut best = (f64::INFINITY, usize::MAX);
+            for ring in 0..=per_side as i64 {
+                // Every point of ring `ring` lies at least (ring − 1) cells away.
+                if best.1 != usize::MAX && ((ring - 1).max(0) as f64 * cell).powi(2) > best.0 {
+                    break;
+                }
+                for y in by - ring..=by + ring {
+                    for x in bx - ring..=bx + ring {
+                        let on_ring = (y - by).abs() == ring || (x - bx).abs() == ring;
+                        if !on_ring
+                            || x < 0
+                            || y < 0
+                            || x >= per_side as i64
+                            || y >= per_side as i64
+                        {
+                            continue;
+                        }
+                        for &i in &buckets[y as usize * per_side + x as usize] {
+                            let d = (p - centres[i]).norm_squared();
+                            if d < best.0 || (d == best.0 && i < best.1) {
+                                best = (d, i);
+                            }
+                        }
+                    }
+                }
+            }
+            best.1
+        })
+        .collect()
+}
+
 fn max_spread(points: &[Vector2<f64>], clusters: &[Vec<usize>]) -> f64 {
     clusters
         .iter()
@@ -55,20 +132,7 @@ pub fn kmeans(points: &[Vector2<f64>], k: usize, seed: u64) -> Vec<Vec<usize>> {
             d2[i] = d2[i].min((p - points[next]).norm_squared());
         }
     }
-    let assign_all = |centres: &[Vector2<f64>]| -> Vec<usize> {
-        points
-            .iter()
-            .map(|p| {
-                (0..centres.len())
-                    .min_by(|&a, &b| {
-                        (p - centres[a])
-                            .norm_squared()
-                            .total_cmp(&(p - centres[b]).norm_squared())
-                    })
-                    .unwrap_or(0)
-            })
-            .collect()
-    };
+    let assign_all = |centres: &[Vector2<f64>]| -> Vec<usize> { nearest_centres(points, centres) };
     let group = |assign: &[usize], k: usize| -> Vec<Vec<usize>> {
         let mut members = vec![Vec::new(); k];
         for (i, &c) in assign.iter().enumerate() {
@@ -108,50 +172,82 @@ pub fn kmeans(points: &[Vector2<f64>], k: usize, seed: u64) -> Vec<Vec<usize>> {
     best
 }
 
+/// Spread of `members` plus, optionally, one more point, without allocating.
+fn spread_with(points: &[Vector2<f64>], members: &[usize], extra: Option<usize>) -> f64 {
+    let n = members.len() + extra.is_some() as usize;
+    if n == 0 {
+        return 0.0;
+    }
+    let sum: Vector2<f64> = members.iter().chain(extra.iter()).map(|&i| points[i]).sum();
+    let c = sum / n as f64;
+    members
+        .iter()
+        .chain(extra.iter())
+        .map(|&i| (points[i] - c).norm())
+        .fold(0.0, f64::max)
+}
+
 /// Brings every cluster's spread within r by handing its farthest slots to
-/// the nearest cluster that still fits with them. `None` if one cannot go.
+/// the nearest cluster that still fits with them (or, failing that, to a new
+/// cluster of its own).
 fn shrink(
     points: &[Vector2<f64>],
     mut clusters: Vec<Vec<usize>>,
     r: f64,
 ) -> Option<Vec<Vec<usize>>> {
-    let spread_of = |c: &[usize]| spread(&c.iter().map(|&i| points[i]).collect::<Vec<_>>());
-    for _ in 0..2 * points.len() {
-        let Some(wide) = (0..clusters.len()).find(|&c| spread_of(&clusters[c]) > r) else {
-            clusters.retain(|c| !c.is_empty());
-            return Some(clusters);
-        };
-        let centre = centroid(points, &clusters[wide]);
-        let (pos, &p) = clusters[wide].iter().enumerate().max_by(|a, b| {
-            (points[*a.1] - centre)
-                .norm()
-                .total_cmp(&(points[*b.1] - centre).norm())
-        })?;
-        let target = (0..clusters.len())
-            .filter(|&c| c != wide && !clusters[c].is_empty())
-            .filter(|&c| {
-                let mut grown = clusters[c].clone();
-                grown.push(p);
-                spread_of(&grown) <= r
-            })
-            .min_by(|&a, &b| {
-                (centroid(points, &clusters[a]) - points[p])
-                    .norm()
-                    .total_cmp(&(centroid(points, &clusters[b]) - points[p]).norm())
-            });
-        match target {
-            Some(t) => {
-                clusters[wide].remove(pos);
-                clusters[t].push(p);
+    let mut spreads: Vec<f64> = clusters
+        .iter()
+        .map(|c| spread_with(points, c, None))
+        .collect();
+    let mut centres: Vec<Vector2<f64>> = clusters.iter().map(|c| centroid(points, c)).collect();
+    let mut queue: Vec<usize> = (0..clusters.len()).filter(|&c| spreads[c] > r).collect();
+    // A k that needs more moves than a quarter of the slots is too small.
+    let mut budget = points.len() / 4 + 16;
+    while let Some(wide) = queue.pop() {
+        while spreads[wide] > r {
+            if budget == 0 {
+                return None;
             }
-            // Nowhere to go: it starts a cluster of its own.
-            None => {
-                clusters[wide].remove(pos);
-                clusters.push(vec![p]);
+            budget -= 1;
+            let centre = centres[wide];
+            let (pos, &p) = clusters[wide].iter().enumerate().max_by(|a, b| {
+                (points[*a.1] - centre)
+                    .norm()
+                    .total_cmp(&(points[*b.1] - centre).norm())
+            })?;
+            // Only a cluster of n whose centre lies within r (n + 1) / n of
+            // the slot can take it; nearest first.
+            let mut near: Vec<(f64, usize)> = (0..clusters.len())
+                .filter(|&c| c != wide && !clusters[c].is_empty())
+                .map(|c| ((centres[c] - points[p]).norm(), c))
+                .filter(|&(d, c)| {
+                    d <= r * (clusters[c].len() + 1) as f64 / clusters[c].len() as f64
+                })
+                .collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let target = near
+                .iter()
+                .map(|&(_, c)| c)
+                .find(|&c| spread_with(points, &clusters[c], Some(p)) <= r);
+            clusters[wide].remove(pos);
+            let t = match target {
+                Some(t) => t,
+                None => {
+                    clusters.push(Vec::new());
+                    spreads.push(0.0);
+                    centres.push(points[p]);
+                    clusters.len() - 1
+                }
+            };
+            clusters[t].push(p);
+            for c in [wide, t] {
+                spreads[c] = spread_with(points, &clusters[c], None);
+                centres[c] = centroid(points, &clusters[c]);
             }
         }
     }
-    None
+    clusters.retain(|c| !c.is_empty());
+    Some(clusters)
 }
 
 /// Makes every cluster hold at least `m` slots while keeping spreads ≤ r:
@@ -182,17 +278,28 @@ fn repair(
         // (a) Steal the nearest slot a cluster with more than m can spare.
         let mut candidates: Vec<(f64, usize, usize)> = Vec::new();
         for (ci, c) in clusters.iter().enumerate() {
-            if ci != small && c.len() > m {
+            // A slot more than 2r from the small cluster's centre cannot join it.
+            let close = c
+                .first()
+                .is_some_and(|&p| (points[p] - centre).norm() <= 4.0 * r);
+            if ci != small && c.len() > m && close {
                 for (pos, &p) in c.iter().enumerate() {
                     candidates.push(((points[p] - centre).norm(), ci, pos));
                 }
             }
         }
         candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
-        if let Some(&(_, ci, pos)) = candidates
-            .iter()
-            .find(|&&(_, ci, pos)| fits(&clusters[small], &[clusters[ci][pos]]))
-        {
+        if let Some(&(_, ci, pos)) = candidates.iter().find(|&&(_, ci, pos)| {
+            // Taking a slot away can widen what is left (its centroid
+            // moves away from the slot): check the donor too.
+            let rest: Vec<usize> = clusters[ci]
+                .iter()
+                .enumerate()
+                .filter(|&(q, _)| q != pos)
+                .map(|(_, &i)| i)
+                .collect();
+            fits(&clusters[small], &[clusters[ci][pos]]) && spread_with(points, &rest, None) <= r
+        }) {
             let p = clusters[ci].remove(pos);
             clusters[small].push(p);
             continue;
@@ -261,8 +368,10 @@ pub fn cluster_until_radius(
         found.sort_by_key(|c| c.len());
         found
     };
-    // Spread ≤ r holds for k = n (single points); find the smallest k.
-    let (mut lo, mut hi) = (1usize, n);
+    // Region growing gives a feasible partition quickly; its size bounds
+    // the smallest k from above.
+    let grown = grow(points, r);
+    let (mut lo, mut hi) = (1usize, grown.len().max(1));
     while lo < hi {
         let mid = (lo + hi) / 2;
         if fitting(mid).is_empty() {
@@ -281,9 +390,9 @@ pub fn cluster_until_radius(
             break;
         }
     }
-    // k-means rarely tiles a regular grid exactly; grow compact clusters
-    // from the corner instead before giving up.
-    repair(points, grow(points, r), r, m)
+    // k-means rarely tiles a regular grid exactly; fall back on the grown
+    // clusters before giving up.
+    repair(points, grown, r, m)
 }
 
 /// Greedy region growing: from the lowest-left free slot, add the free slot
@@ -303,15 +412,17 @@ fn grow(points: &[Vector2<f64>], r: f64) -> Vec<Vec<usize>> {
         }
         free[seed] = false;
         let mut members = vec![seed];
+        // Every member of a cluster of spread r lies within 2r of the seed.
+        let nearby: Vec<usize> = (0..points.len())
+            .filter(|&i| free[i] && (points[i] - points[seed]).norm() <= 2.0 * r)
+            .collect();
         loop {
             let c = centroid(points, &members);
-            let next = (0..points.len())
+            let next = nearby
+                .iter()
+                .copied()
                 .filter(|&i| free[i])
-                .filter(|&i| {
-                    let mut all: Vec<Vector2<f64>> = members.iter().map(|&j| points[j]).collect();
-                    all.push(points[i]);
-                    spread(&all) <= r
-                })
+                .filter(|&i| spread_with(points, &members, Some(i)) <= r)
                 .min_by(|&a, &b| {
                     (points[a] - c)
                         .norm()

@@ -547,12 +547,32 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
                     let db = (xy(scene, b) - xy(scene, d)).norm();
                     tier(a).cmp(&tier(b)).then(da.total_cmp(&db)).then(a.cmp(b))
                 });
-                // The first such spot whose drop is covered; failing that the
-                // first at all (the checker will say what it costs).
-                let up = spots
-                    .iter()
-                    .copied()
-                    .find(|c| planner.covered(c, mk))
+                // The first such spot whose drop is covered and that leaves
+                // the markers still to be lifted covered for their pickup;
+                // failing that the first covered one, failing that the first
+                // at all (the checker will say what it costs).
+                let keeps_waiting = |planner: &mut Planner<'_>, c: &Cell| {
+                    planner.world.lift(mk);
+                    planner.world.drop_marker(mk, *c);
+                    let ok = waiting.iter().all(|w| {
+                        planner
+                            .world
+                            .marker_at(w)
+                            .is_none_or(|other| planner.covered(w, other))
+                    });
+                    planner.world.lift(mk);
+                    planner.world.drop_marker(mk, *d);
+                    ok
+                };
+                let mut up = None;
+                for c in &spots {
+                    if planner.covered(c, mk) && keeps_waiting(&mut planner, c) {
+                        up = Some(*c);
+                        break;
+                    }
+                }
+                let up = up
+                    .or_else(|| spots.iter().copied().find(|c| planner.covered(c, mk)))
                     .or(spots.first().copied());
                 let Some(up) = up else {
                     return Err(plan_error(

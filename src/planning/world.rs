@@ -11,7 +11,38 @@ use crate::uncertainty::{
     predict_covariance,
 };
 use nalgebra::{Matrix3, Vector3};
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A small multiplicative hasher for grid cells (the standard SipHash is
+/// built for untrusted keys; these are the planner's own coordinates).
+#[derive(Default, Clone, Copy)]
+pub struct CellHasher(u64);
+
+impl Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_i32(&mut self, v: i32) {
+        self.write_u64(v as u32 as u64);
+    }
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+    fn write_u64(&mut self, v: u64) {
+        // Fibonacci hashing step (Knuth, TAOCP vol. 3 §6.4).
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+}
+
+/// Hash sets and maps keyed by cells.
+pub type CellSet = HashSet<Cell, BuildHasherDefault<CellHasher>>;
+pub type CellMap<V> = HashMap<(i32, i32), V, BuildHasherDefault<CellHasher>>;
 
 /// The noise model for markers of another size: a marker k times larger
 /// seen from k times farther gives the same image, so its position error is
@@ -62,11 +93,11 @@ pub struct View {
 #[derive(Clone, Debug)]
 pub struct World<'a> {
     pub scene: &'a Scene,
-    pub placed: HashSet<Cell>,
+    pub placed: CellSet,
     pub markers: Vec<Option<Cell>>,
     occluders: Occluders,
-    heights: std::collections::HashMap<(i32, i32), i32>,
-    slots: HashSet<Cell>,
+    heights: CellMap<i32>,
+    slots: CellSet,
 }
 
 /// `camera_from_world` rotation of the downward camera (yaw 0): camera x
@@ -94,7 +125,7 @@ impl<'a> World<'a> {
         }
         World {
             scene,
-            placed: HashSet::new(),
+            placed: CellSet::default(),
             markers: scene.markers.iter().map(|m| Some(m.start)).collect(),
             occluders,
             heights: Default::default(),
