@@ -251,3 +251,37 @@ fn plan_files_naming_what_the_scene_lacks_are_errors() {
     .to_string();
     assert!(e.contains("p.json: line 1") && e.contains("column"), "{e}");
 }
+
+#[test]
+fn a_part_beyond_the_markers_reach_is_refused_with_its_layer() {
+    // Two walls on two foundation plates 40 cells (8.2 m) apart: no hop
+    // reaches across the seabed between them.
+    let text = "(structure: Slots([(0,0,0),(1,0,0),(2,0,0),(3,0,0),(4,0,0),(45,0,0),(46,0,0),(47,0,0),(48,0,0),(49,0,0)]), \
+                foundation: (plates: [((-2, -2), (6, 2)), ((43, -2), (51, 2))]), \
+                markers: (start: [(-1, 0, 0), (1, -1, 0), (0, 1, 0)]), altitude: 0.6, cluster_radius: 0.5)";
+    let scene = Scene::parse(text, &root().join("tests/data/plates.ron")).unwrap();
+    let e = plan(&scene, 0.5).unwrap_err().to_string();
+    assert!(
+        e.contains("plates.ron")
+            && e.contains("layer 1")
+            && e.contains("component of 5 slot(s) containing (4"),
+        "{e}"
+    );
+    // The same walls on one plate are built by walking across.
+    let one = text.replace(
+        "plates: [((-2, -2), (6, 2)), ((43, -2), (51, 2))]",
+        "margin: 2",
+    );
+    let scene = Scene::parse(&one, &root().join("tests/data/plates.ron")).unwrap();
+    let c = check(&scene, &plan(&scene, 0.5).unwrap());
+    assert!(c.feasible(), "{:?}", c.problems);
+    // A slot off every plate is a scene error.
+    let off = text.replace("((43, -2), (51, 2))", "((43, -2), (48, 2))");
+    let e = Scene::parse(&off, &root().join("tests/data/plates.ron"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("`foundation`") && e.contains("(49, 0, 0)"),
+        "{e}"
+    );
+}

@@ -196,7 +196,7 @@ impl Planner<'_> {
                 ..=(near[0] + cells).min(s.foundation_max[0])
             {
                 let c = [i, j, self.world.height(i, j)];
-                if self.world.marker_at(&c).is_none() {
+                if s.on_foundation(i, j) && self.world.marker_at(&c).is_none() {
                     out.push(c);
                 }
             }

@@ -55,8 +55,9 @@ impl Default for GridSpec {
     }
 }
 
-/// The foundation plate: the cells it covers, as a margin around the
-/// structure's footprint or explicit inclusive corners.
+/// The foundation: the cells it covers, as a margin around the structure's
+/// footprint, explicit inclusive corners, or several separate plates (the
+/// seabed between them holds neither blocks nor markers).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FoundationSpec {
@@ -65,6 +66,9 @@ pub struct FoundationSpec {
     /// Explicit corners (i, j), inclusive; override `margin`.
     pub min: Option<(i32, i32)>,
     pub max: Option<(i32, i32)>,
+    /// Separate plates, each by its inclusive corners ((i, j), (i, j));
+    /// override all of the above.
+    pub plates: Vec<((i32, i32), (i32, i32))>,
 }
 
 impl Default for FoundationSpec {
@@ -73,6 +77,7 @@ impl Default for FoundationSpec {
             margin: 2,
             min: None,
             max: None,
+            plates: Vec::new(),
         }
     }
 }
@@ -179,7 +184,9 @@ pub struct Scene {
     pub grid: GridSpec,
     /// The structure's slots, sorted by layer, then j, then i.
     pub slots: Vec<Cell>,
-    /// Foundation cells, inclusive corners (i, j).
+    /// The foundation's plates, inclusive corners [i0, j0, i1, j1].
+    pub foundation: Vec<[i32; 4]>,
+    /// The bounding box of the plates, inclusive corners (i, j).
     pub foundation_min: [i32; 2],
     pub foundation_max: [i32; 2],
     pub markers: Vec<MarkerDef>,
@@ -296,26 +303,44 @@ impl Scene {
             }
         }
         let margin = file.foundation.margin as i32;
-        let foundation_min = file
-            .foundation
-            .min
-            .map(|(i, j)| [i, j])
-            .unwrap_or([lo[0] - margin, lo[1] - margin]);
-        let foundation_max = file
-            .foundation
-            .max
-            .map(|(i, j)| [i, j])
-            .unwrap_or([hi[0] + margin, hi[1] + margin]);
-        if foundation_min[0] > lo[0]
-            || foundation_min[1] > lo[1]
-            || foundation_max[0] < hi[0]
-            || foundation_max[1] < hi[1]
-        {
+        let foundation: Vec<[i32; 4]> = if file.foundation.plates.is_empty() {
+            let lo2 = file
+                .foundation
+                .min
+                .map(|(i, j)| [i, j])
+                .unwrap_or([lo[0] - margin, lo[1] - margin]);
+            let hi2 = file
+                .foundation
+                .max
+                .map(|(i, j)| [i, j])
+                .unwrap_or([hi[0] + margin, hi[1] + margin]);
+            vec![[lo2[0], lo2[1], hi2[0], hi2[1]]]
+        } else {
+            file.foundation
+                .plates
+                .iter()
+                .map(|&((i0, j0), (i1, j1))| [i0.min(i1), j0.min(j1), i0.max(i1), j0.max(j1)])
+                .collect()
+        };
+        let on = |i: i32, j: i32| {
+            foundation
+                .iter()
+                .any(|p| i >= p[0] && i <= p[2] && j >= p[1] && j <= p[3])
+        };
+        if let Some(s) = slots.iter().find(|s| !on(s[0], s[1])) {
             return Err(err(
                 "foundation",
-                "does not cover the structure's footprint".into(),
+                format!("does not reach the slot ({}, {}, {})", s[0], s[1], s[2]),
             ));
         }
+        let foundation_min = [
+            foundation.iter().map(|p| p[0]).min().unwrap_or(0),
+            foundation.iter().map(|p| p[1]).min().unwrap_or(0),
+        ];
+        let foundation_max = [
+            foundation.iter().map(|p| p[2]).max().unwrap_or(0),
+            foundation.iter().map(|p| p[3]).max().unwrap_or(0),
+        ];
         // Markers.
         let starts: Vec<Cell> = if file.markers.start.is_empty() {
             structure.marker_starts.clone()
@@ -373,11 +398,7 @@ impl Scene {
                     ),
                 ));
             }
-            if s[0] < foundation_min[0]
-                || s[0] > foundation_max[0]
-                || s[1] < foundation_min[1]
-                || s[1] > foundation_max[1]
-            {
+            if !on(s[0], s[1]) {
                 return Err(err(
                     "markers.start",
                     format!("({}, {}, 0) is off the foundation", s[0], s[1]),
@@ -420,6 +441,7 @@ impl Scene {
             seed: file.seed,
             grid,
             slots,
+            foundation,
             foundation_min,
             foundation_max,
             markers,
@@ -458,10 +480,9 @@ impl Scene {
 
     /// Whether a column lies on the foundation.
     pub fn on_foundation(&self, i: i32, j: i32) -> bool {
-        i >= self.foundation_min[0]
-            && i <= self.foundation_max[0]
-            && j >= self.foundation_min[1]
-            && j <= self.foundation_max[1]
+        self.foundation
+            .iter()
+            .any(|p| i >= p[0] && i <= p[2] && j >= p[1] && j <= p[3])
     }
 
     /// Number of layers.
