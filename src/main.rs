@@ -277,6 +277,9 @@ struct CheckReport<'a> {
     worst_step: Option<&'a tidemark::planning::StepCheck>,
     feasible: bool,
     problems: &'a [String],
+    /// Every checked step (`check --json` only): pose, markers in view, C*.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    step_checks: Option<&'a [tidemark::planning::StepCheck]>,
 }
 
 fn report<'a>(scene: &'a Scene, radius: Option<f64>, c: &'a Check) -> CheckReport<'a> {
@@ -291,6 +294,7 @@ fn report<'a>(scene: &'a Scene, radius: Option<f64>, c: &'a Check) -> CheckRepor
         worst_step: c.worst.map(|i| &c.steps[i]),
         feasible: c.feasible(),
         problems: &c.problems,
+        step_checks: None,
     }
 }
 
@@ -356,10 +360,11 @@ fn run_check(args: &CheckArgs) -> Result<ExitCode> {
     let p = Plan::load(&args.plan, &scene)?;
     let c = check(&scene, &p);
     if args.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&report(&scene, None, &c))?
-        );
+        let full = CheckReport {
+            step_checks: Some(&c.steps),
+            ..report(&scene, None, &c)
+        };
+        println!("{}", serde_json::to_string_pretty(&full)?);
     } else {
         print_check(&scene, None, &c);
     }

@@ -222,6 +222,18 @@ fn plan_writes_a_plan_that_check_accepts() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["feasible"], true);
     assert!(v["p_success"].as_f64().unwrap() > 0.0);
+    // Every step with the pose it runs from and the markers it sees.
+    let steps = v["step_checks"].as_array().unwrap();
+    assert_eq!(
+        steps.len(),
+        20 + 2 * v["marker_moves"].as_u64().unwrap() as usize
+    );
+    assert!(
+        steps
+            .iter()
+            .all(|s| s["camera"].as_array().unwrap().len() == 3
+                && s["visible"].as_array().unwrap().len() >= 2)
+    );
 }
 
 #[test]
