@@ -212,16 +212,26 @@ impl Planner<'_> {
             && view.certainty >= self.scene.certainty
     }
 
+    /// Evaluates `f` as if marker `k` rested in `c`, then puts it back.
+    fn as_if<T>(&mut self, k: usize, c: Cell, f: impl FnOnce(&Self) -> T) -> T {
+        let back = self.world.markers[k].expect("a resting marker");
+        self.world.lift(k);
+        self.world.drop_marker(k, c);
+        let out = f(self);
+        self.world.lift(k);
+        self.world.drop_marker(k, back);
+        out
+    }
+
     /// One hop of the rear-most marker that can make progress: to the rest
     /// spot nearest its goal whose drop is covered by the others (pickup too)
-    /// and, with `keep_others`, that leaves every marker still on its way
-    /// covered for its next pickup.
+    /// and that leaves every marker still on its way covered for its next
+    /// pickup.
     fn progress_move(
         &mut self,
         here: &[Cell],
         goal: &[Cell],
         dist: &dyn Fn(usize, &Cell) -> f64,
-        keep_others: bool,
         visited: &HashSet<Vec<Cell>>,
     ) -> bool {
         let m = here.len();
@@ -244,16 +254,11 @@ impl Planner<'_> {
                 if visited.contains(&after(here, k, c)) || !self.covered(&c, k) {
                     continue;
                 }
-                let keeps = !keep_others || {
-                    self.world.lift(k);
-                    self.world.drop_marker(k, c);
-                    let keeps = (0..m)
+                let keeps = self.as_if(k, c, |p| {
+                    (0..m)
                         .filter(|&q| q != k && here[q] != goal[q])
-                        .all(|q| self.covered(&here[q], q));
-                    self.world.lift(k);
-                    self.world.drop_marker(k, here[k]);
-                    keeps
-                };
+                        .all(|q| p.covered(&here[q], q))
+                });
                 if keeps {
                     self.move_marker(k, c);
                     return true;
@@ -294,12 +299,7 @@ impl Planner<'_> {
                         continue;
                     }
                     // Would the stuck marker then be covered?
-                    self.world.lift(helper);
-                    self.world.drop_marker(helper, c);
-                    let helps = self.covered(&here[stuck], stuck);
-                    self.world.lift(helper);
-                    self.world.drop_marker(helper, here[helper]);
-                    if helps {
+                    if self.as_if(helper, c, |p| p.covered(&here[stuck], stuck)) {
                         self.move_marker(helper, c);
                         return true;
                     }
@@ -337,7 +337,7 @@ impl Planner<'_> {
                 (xy(scene, c) - xy(scene, &goal[k])).norm()
                     + (c[2] - goal[k][2]).abs() as f64 * 1e-6
             };
-            let mut moved = self.progress_move(&here, &goal, &dist, true, &visited);
+            let mut moved = self.progress_move(&here, &goal, &dist, &visited);
             if !moved {
                 moved = self.enabling_move(&here, &goal, &dist, &visited);
             }
@@ -552,17 +552,11 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
                 // failing that the first covered one, failing that the first
                 // at all (the checker will say what it costs).
                 let keeps_waiting = |planner: &mut Planner<'_>, c: &Cell| {
-                    planner.world.lift(mk);
-                    planner.world.drop_marker(mk, *c);
-                    let ok = waiting.iter().all(|w| {
-                        planner
-                            .world
-                            .marker_at(w)
-                            .is_none_or(|other| planner.covered(w, other))
-                    });
-                    planner.world.lift(mk);
-                    planner.world.drop_marker(mk, *d);
-                    ok
+                    planner.as_if(mk, *c, |p| {
+                        waiting
+                            .iter()
+                            .all(|w| p.world.marker_at(w).is_none_or(|other| p.covered(w, other)))
+                    })
                 };
                 let mut up = None;
                 for c in &spots {
