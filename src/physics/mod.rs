@@ -1,8 +1,12 @@
-//! The physical world. So far: the static line-of-sight geometry of blocks
-//! and marker plates (parry3d boxes on the foundation grid) that the plan
-//! checker casts camera rays against. The rapier twin arrives with its issue.
-//! parry speaks glam; the conversion stays inside this folder.
+//! The physical world: the vehicle's hydrodynamics and thrusters, the rapier
+//! twin that steps them, and the static line-of-sight geometry of blocks and
+//! marker plates that the plan checker casts camera rays against. rapier and
+//! parry speak glam; the conversion stays inside this folder.
 
 mod occlusion;
+mod twin;
+mod vehicle;
 
 pub use occlusion::{Occluder, Occluders};
+pub use twin::Twin;
+pub use vehicle::{GRAVITY, Hydrodynamics, Thrusters, Wrench};

@@ -1,0 +1,205 @@
+//! The vehicle's hydrodynamics (Fossen, "Handbook of Marine Craft
+//! Hydrodynamics and Motion Control", 2011: linear and quadratic damping,
+//! restoring forces) and its thrusters (the BlueROV2 Heavy's eight T200),
+//! in the body frame: x forward, y left, z up, origin at the centre of
+//! gravity. Pure nalgebra; the rapier world applies what this computes.
+
+use crate::scene::{VehicleParams, WaterParams};
+use nalgebra::{DMatrix, Matrix3, SMatrix, Vector3, Vector6};
+
+/// Standard gravity, m/s².
+pub const GRAVITY: f64 = 9.80665;
+
+/// Generalized force in the body frame: force (N) then torque (N·m).
+pub type Wrench = Vector6<f64>;
+
+/// Hydrodynamic forces on the hull.
+#[derive(Clone, Debug)]
+pub struct Hydrodynamics {
+    pub params: VehicleParams,
+    pub density: f64,
+}
+
+impl Hydrodynamics {
+    pub fn new(vehicle: &VehicleParams, water: &WaterParams) -> Self {
+        Hydrodynamics {
+            params: vehicle.clone(),
+            density: water.density,
+        }
+    }
+
+    /// Damping on the velocity relative to the water, `nu_r` = (u, v, w, p,
+    /// q, r) in the body frame: −(D_l + D_q |ν_r|) ν_r per axis.
+    pub fn damping(&self, nu_r: &Vector6<f64>) -> Wrench {
+        Vector6::from_fn(|i, _| {
+            -(self.params.linear_damping[i] + self.params.quadratic_damping[i] * nu_r[i].abs())
+                * nu_r[i]
+        })
+    }
+
+    /// Weight at the centre of gravity and buoyancy of `volume` (m³) at the
+    /// centre of buoyancy, in the body frame, for the body's orientation
+    /// `world_from_body`.
+    pub fn restoring(&self, world_from_body: &Matrix3<f64>, volume: f64) -> Wrench {
+        let down_body = world_from_body.transpose() * Vector3::new(0.0, 0.0, -1.0);
+        let weight = down_body * (self.params.mass * GRAVITY);
+        let buoyancy = -down_body * (self.density * volume * GRAVITY);
+        let cb = Vector3::new(0.0, 0.0, self.params.buoyancy_offset);
+        let torque = cb.cross(&buoyancy);
+        let f = weight + buoyancy;
+        Vector6::new(f.x, f.y, f.z, torque.x, torque.y, torque.z)
+    }
+
+    /// Rigid-body mass plus added mass, per body axis (surge, sway, heave,
+    /// roll, pitch, yaw): what a force on that axis accelerates.
+    pub fn effective_inertia(&self) -> Vector6<f64> {
+        let p = &self.params;
+        Vector6::new(
+            p.mass + p.added_mass[0],
+            p.mass + p.added_mass[1],
+            p.mass + p.added_mass[2],
+            p.inertia[0] + p.added_mass[3],
+            p.inertia[1] + p.added_mass[4],
+            p.inertia[2] + p.added_mass[5],
+        )
+    }
+
+    /// The displaced volume at which weight and buoyancy cancel.
+    pub fn neutral_volume(&self) -> f64 {
+        self.params.mass / self.density
+    }
+}
+
+/// The eight thrusters: position (m) and unit thrust direction in the body
+/// frame. Four vectored horizontal thrusters at 45° at the corners, four
+/// vertical ones outboard. Positions are placed on the published frame size
+/// (0.4571 × 0.575 × 0.2539 m, DESIGN.md); the frame drawings were not at hand.
+#[derive(Clone, Debug)]
+pub struct Thrusters {
+    pub positions: [Vector3<f64>; 8],
+    pub directions: [Vector3<f64>; 8],
+    /// Thrust limits per thruster, N (forward, reverse).
+    pub max: f64,
+    pub min: f64,
+    /// First-order time constant of the thrust response, s.
+    pub time_constant: f64,
+    /// Current thrust of each thruster, N.
+    pub thrust: [f64; 8],
+    allocation: SMatrix<f64, 8, 6>,
+}
+
+impl Thrusters {
+    pub fn bluerov2_heavy(params: &VehicleParams) -> Self {
+        let [l, w, _] = params.size;
+        let (hx, hy) = (0.34 * l, 0.25 * w);
+        let (vx, vy) = (0.26 * l, 0.38 * w);
+        let c = std::f64::consts::FRAC_1_SQRT_2;
+        let positions = [
+            Vector3::new(hx, -hy, 0.0),
+            Vector3::new(hx, hy, 0.0),
+            Vector3::new(-hx, -hy, 0.0),
+            Vector3::new(-hx, hy, 0.0),
+            Vector3::new(vx, -vy, 0.05),
+            Vector3::new(vx, vy, 0.05),
+            Vector3::new(-vx, -vy, 0.05),
+            Vector3::new(-vx, vy, 0.05),
+        ];
+        // Front thrusters point forward-outward, rear ones forward-inward
+        // (vectored frame): forward, sideways and yaw all come from them.
+        let directions = [
+            Vector3::new(c, c, 0.0),
+            Vector3::new(c, -c, 0.0),
+            Vector3::new(c, -c, 0.0),
+            Vector3::new(c, c, 0.0),
+            Vector3::z(),
+            Vector3::z(),
+            Vector3::z(),
+            Vector3::z(),
+        ];
+        let mut b = SMatrix::<f64, 6, 8>::zeros();
+        for i in 0..8 {
+            let t = positions[i].cross(&directions[i]);
+            for k in 0..3 {
+                b[(k, i)] = directions[i][k];
+                b[(3 + k, i)] = t[k];
+            }
+        }
+        let pinv = DMatrix::from_column_slice(6, 8, b.as_slice())
+            .pseudo_inverse(1e-12)
+            .expect("the thruster layout has full rank");
+        Thrusters {
+            positions,
+            directions,
+            max: params.thrust_limits[0],
+            min: params.thrust_limits[1],
+            time_constant: 0.1,
+            thrust: [0.0; 8],
+            allocation: SMatrix::<f64, 8, 6>::from_column_slice(pinv.as_slice()),
+        }
+    }
+
+    /// Thruster forces for a commanded body wrench: the least-squares
+    /// (pseudo-inverse) allocation, scaled down as a whole when a thruster
+    /// would pass its limit, so the wrench keeps its direction.
+    pub fn allocate(&self, wrench: &Wrench) -> [f64; 8] {
+        let u = self.allocation * wrench;
+        let mut scale: f64 = 1.0;
+        for &ui in u.iter() {
+            if ui > self.max {
+                scale = scale.min(self.max / ui);
+            } else if ui < self.min {
+                scale = scale.min(self.min / ui);
+            }
+        }
+        std::array::from_fn(|i| u[i] * scale)
+    }
+
+    /// Advances the thrust of each thruster towards its command by `dt`.
+    pub fn update(&mut self, command: &[f64; 8], dt: f64) {
+        let k = 1.0 - (-dt / self.time_constant).exp();
+        for i in 0..8 {
+            let target = command[i].clamp(self.min, self.max);
+            self.thrust[i] += (target - self.thrust[i]) * k;
+        }
+    }
+
+    /// The body wrench of the current thrusts.
+    pub fn wrench(&self) -> Wrench {
+        let mut w = Wrench::zeros();
+        for i in 0..8 {
+            let f = self.directions[i] * self.thrust[i];
+            let t = self.positions[i].cross(&f);
+            w += Vector6::new(f.x, f.y, f.z, t.x, t.y, t.z);
+        }
+        w
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn allocation_reproduces_feasible_wrenches_and_saturates_in_direction() {
+        let t = Thrusters::bluerov2_heavy(&VehicleParams::default());
+        let mut probe = t.clone();
+        for w in [
+            Wrench::new(20.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+            Wrench::new(0.0, -10.0, 30.0, 0.0, 0.0, 2.0),
+        ] {
+            probe.thrust = t.allocate(&w);
+            assert!((probe.wrench() - w).norm() < 1e-9, "{:?}", probe.wrench());
+        }
+        // Far beyond the limits: every thruster within them, same direction.
+        let w = Wrench::new(1000.0, 0.0, 500.0, 0.0, 0.0, 0.0);
+        probe.thrust = t.allocate(&w);
+        assert!(
+            probe
+                .thrust
+                .iter()
+                .all(|&u| u <= t.max + 1e-9 && u >= t.min - 1e-9)
+        );
+        let got = probe.wrench();
+        assert!((got.normalize() - w.normalize()).norm() < 1e-9);
+    }
+}

@@ -1,0 +1,169 @@
+//! The vehicle in the twin against the physics it must obey: terminal
+//! velocity from the damping law, first acceleration from the added mass,
+//! hydrostatic righting and trim, long random runs, determinism.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use tidemark::physics::{Twin, Wrench};
+use tidemark::rng::{stream, uniform};
+use tidemark::scene::{VehicleParams, WaterParams};
+
+const RATE: f64 = 200.0;
+
+fn twin() -> Twin {
+    let mut t = Twin::new(
+        &VehicleParams::default(),
+        &WaterParams::default(),
+        RATE,
+        Vector3::new(0.0, 0.0, 2.0),
+    );
+    // Trimmed neutral, as the ballast would hold it.
+    t.volume = t.hydro.neutral_volume();
+    t
+}
+
+/// The positive root of d_l v + d_q v² = F.
+fn terminal(d_l: f64, d_q: f64, f: f64) -> f64 {
+    (-d_l + (d_l * d_l + 4.0 * d_q * f).sqrt()) / (2.0 * d_q)
+}
+
+fn run(t: &mut Twin, seconds: f64) {
+    for _ in 0..(seconds * RATE).round() as usize {
+        t.step();
+    }
+}
+
+#[test]
+fn terminal_velocity_follows_the_damping_law() {
+    let p = VehicleParams::default();
+    for (axis, force) in [(0usize, 20.0), (2, 20.0), (0, 40.0)] {
+        let mut t = twin();
+        t.external[axis] = force;
+        run(&mut t, 40.0);
+        let v = t.body_velocity()[axis];
+        let expected = terminal(p.linear_damping[axis], p.quadratic_damping[axis], force);
+        assert!(
+            (v / expected - 1.0).abs() < 0.02,
+            "axis {axis}, {force} N: {v} m/s, expected {expected}"
+        );
+    }
+    // The same through the thrusters' allocation and dynamics.
+    let mut t = twin();
+    t.command_wrench(&Wrench::new(20.0, 0.0, 0.0, 0.0, 0.0, 0.0));
+    run(&mut t, 40.0);
+    let v = t.body_velocity()[0];
+    let expected = terminal(p.linear_damping[0], p.quadratic_damping[0], 20.0);
+    assert!((v / expected - 1.0).abs() < 0.02, "{v} vs {expected}");
+}
+
+#[test]
+fn first_acceleration_sees_the_added_mass_per_axis() {
+    let p = VehicleParams::default();
+    let mut accel = [0.0; 2];
+    for (n, axis) in [0usize, 2].into_iter().enumerate() {
+        let mut t = twin();
+        t.external[axis] = 10.0;
+        t.step();
+        let a = t.body_velocity()[axis] * RATE;
+        let expected = 10.0 / (p.mass + p.added_mass[axis]);
+        assert!(
+            (a / expected - 1.0).abs() < 0.05,
+            "axis {axis}: {a} vs {expected}"
+        );
+        accel[n] = a;
+    }
+    // Heave carries three times the added mass of surge: it accelerates less.
+    assert!(accel[1] < 0.75 * accel[0]);
+}
+
+fn roll(t: &Twin) -> f64 {
+    t.pose().1.euler_angles().0
+}
+
+#[test]
+fn a_tilted_vehicle_rights_itself() {
+    let mut t = twin();
+    t.set_orientation(&UnitQuaternion::from_euler_angles(
+        30f64.to_radians(),
+        0.0,
+        0.0,
+    ));
+    assert!((roll(&t) - 30f64.to_radians()).abs() < 1e-6);
+    let mut peak_late: f64 = 0.0;
+    for i in 0..(120.0 * RATE) as usize {
+        t.step();
+        if i as f64 >= 110.0 * RATE {
+            peak_late = peak_late.max(roll(&t).abs());
+        }
+    }
+    assert!(
+        peak_late < 3f64.to_radians(),
+        "still rolling {:.1}° after two minutes",
+        peak_late.to_degrees()
+    );
+}
+
+#[test]
+fn a_trimmed_vehicle_holds_still() {
+    let mut t = twin();
+    let (start, _) = t.pose();
+    run(&mut t, 60.0);
+    let (end, _) = t.pose();
+    assert!(
+        (end - start).norm() < 0.01,
+        "drifted {:.4} m in a minute",
+        (end - start).norm()
+    );
+    // Heavy by 100 g it sinks, at the heave terminal velocity for 0.98 N.
+    let mut t = twin();
+    t.volume -= 0.1 / 1000.0;
+    run(&mut t, 30.0);
+    let p = VehicleParams::default();
+    let expected = terminal(
+        p.linear_damping[2],
+        p.quadratic_damping[2],
+        0.1 * tidemark::physics::GRAVITY,
+    );
+    let w = t.body_velocity()[2];
+    assert!((w / -expected - 1.0).abs() < 0.02, "{w} vs −{expected}");
+}
+
+#[test]
+fn the_same_inputs_give_the_same_trajectory() {
+    let trajectory = || {
+        let mut t = twin();
+        let mut rng = stream(3, 0);
+        let mut out = Vec::new();
+        for s in 0..2000 {
+            if s % 100 == 0 {
+                t.command_wrench(&Wrench::from_fn(|_, _| 40.0 * uniform(&mut rng) - 20.0));
+            }
+            t.step();
+            let (p, q) = t.pose();
+            out.push((p, q));
+        }
+        out
+    };
+    assert_eq!(trajectory(), trajectory());
+}
+
+#[test]
+fn an_hour_of_random_thrust_stays_finite() {
+    let mut t = twin();
+    let mut rng = stream(8, 0);
+    for s in 0..(3600.0 * RATE) as usize {
+        if s % (RATE as usize) == 0 {
+            let mut w = Wrench::from_fn(|_, _| 60.0 * uniform(&mut rng) - 30.0);
+            w[3] *= 0.1;
+            w[4] *= 0.1;
+            t.command_wrench(&w);
+        }
+        t.step();
+        let nu = t.body_velocity();
+        assert!(
+            nu.iter().all(|x| x.is_finite()),
+            "non-finite velocity at step {s}"
+        );
+    }
+    let (p, _) = t.pose();
+    assert!(p.iter().all(|x| x.is_finite()));
+}
