@@ -167,3 +167,57 @@ fn an_hour_of_random_thrust_stays_finite() {
     let (p, _) = t.pose();
     assert!(p.iter().all(|x| x.is_finite()));
 }
+
+use tidemark::physics::{BlockGeometry, PlacementError};
+use tidemark::scene::GridSpec;
+
+/// A block let go with its socket `offset` m from slot (5, 0, 0), just above
+/// the pin's tip; what the twin says after `seconds`.
+fn drop_block(offset: f64, azimuth: f64, seconds: f64) -> (PlacementError, PlacementError) {
+    let grid = GridSpec::default();
+    let mut t = twin();
+    t.add_foundation(&grid, &[[5, 0], [6, 0], [5, 1]]);
+    let g = BlockGeometry::for_grid(&grid);
+    let start = Vector3::new(
+        5.0 * grid.pitch + offset * azimuth.cos(),
+        offset * azimuth.sin(),
+        g.pin_height + 0.005,
+    );
+    let b = t.spawn_block(&grid, start);
+    run(&mut t, seconds);
+    let first = t.placement_error(b, &grid, &[5, 0, 0]);
+    run(&mut t, 10.0);
+    (first, t.placement_error(b, &grid, &[5, 0, 0]))
+}
+
+#[test]
+fn a_block_within_alpha_seats_and_stays() {
+    let alpha = 0.02;
+    for (offset, azimuth) in [
+        (0.0, 0.0),
+        (0.5 * alpha, 0.3),
+        (alpha, 0.0),
+        (alpha, 1.2),
+        (alpha, 2.5),
+        (alpha, -0.8),
+    ] {
+        let (first, later) = drop_block(offset, azimuth, 4.0);
+        assert!(
+            first.seated(0.002),
+            "offset {offset} at {azimuth} rad: {first:?}"
+        );
+        assert!(
+            later.seated(0.002),
+            "offset {offset} at {azimuth} rad, 10 s later: {later:?}"
+        );
+    }
+}
+
+#[test]
+fn a_block_two_alpha_off_does_not_seat() {
+    let alpha = 0.02;
+    for azimuth in [0.0, 0.9, 2.0] {
+        let (first, _) = drop_block(2.0 * alpha, azimuth, 4.0);
+        assert!(!first.seated(0.002), "at 2α, {azimuth} rad: {first:?}");
+    }
+}

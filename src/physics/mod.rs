@@ -3,10 +3,12 @@
 //! marker plates that the plan checker casts camera rays against. rapier and
 //! parry speak glam; the conversion stays inside this folder.
 
+mod blocks;
 mod occlusion;
 mod twin;
 mod vehicle;
 
+pub use blocks::BlockGeometry;
 pub use occlusion::{Occluder, Occluders};
-pub use twin::Twin;
+pub use twin::{BlockId, PlacementError, Twin};
 pub use vehicle::{GRAVITY, Hydrodynamics, Thrusters, Wrench};

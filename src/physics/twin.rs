@@ -6,8 +6,9 @@
 //! unstable, DESIGN.md). Contacts act on the dry mass alone. glam stays in
 //! this file: `to_glam` / `from_glam` are the boundary.
 
+use super::blocks::BlockGeometry;
 use super::vehicle::{GRAVITY, Hydrodynamics, Thrusters, Wrench};
-use crate::scene::{VehicleParams, WaterParams};
+use crate::scene::{Cell, GridSpec, VehicleParams, WaterParams};
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3, Vector6};
 use rapier3d::prelude::*;
 
@@ -19,8 +20,38 @@ fn from_glam(v: rapier3d::math::Vector) -> Vector3<f64> {
     Vector3::new(v.x as f64, v.y as f64, v.z as f64)
 }
 
-/// The physics twin: the vehicle in the water (blocks, plates and the
-/// gripper join it with their issue).
+fn hull(points: &[Vector3<f64>]) -> Collider {
+    let pts: Vec<rapier3d::math::Vector> = points.iter().map(to_glam).collect();
+    ColliderBuilder::convex_hull(&pts)
+        .expect("connector pieces are full-dimensional")
+        .friction(0.5)
+        .build()
+}
+
+/// A block in the twin.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BlockId(RigidBodyHandle);
+
+/// How far a block is from its slot.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlacementError {
+    /// Horizontal distance of the block's underside centre from the slot's, m.
+    pub lateral: f64,
+    /// Height of the underside above the slot's floor, m.
+    pub vertical: f64,
+    /// Angle between the block's up axis and the vertical, rad.
+    pub tilt: f64,
+}
+
+impl PlacementError {
+    /// Seated: within `tolerance` metres of the slot and level.
+    pub fn seated(&self, tolerance: f64) -> bool {
+        self.lateral <= tolerance && self.vertical.abs() <= tolerance && self.tilt <= 0.01
+    }
+}
+
+/// The physics twin: the vehicle in the water, the foundation, blocks
+/// (marker plates and the gripper join it with their issue).
 pub struct Twin {
     world: PhysicsWorld,
     vehicle: RigidBodyHandle,
@@ -35,6 +66,7 @@ pub struct Twin {
     pub external: Wrench,
     pub dt: f64,
     pub time: f64,
+    water_density: f64,
 }
 
 impl Twin {
@@ -45,8 +77,10 @@ impl Twin {
         rate: f64,
         position: Vector3<f64>,
     ) -> Twin {
-        let mut world = PhysicsWorld::default();
-        world.gravity = to_glam(&Vector3::new(0.0, 0.0, -GRAVITY));
+        let mut world = PhysicsWorld {
+            gravity: to_glam(&Vector3::new(0.0, 0.0, -GRAVITY)),
+            ..PhysicsWorld::default()
+        };
         world.integration_parameters.dt = (1.0 / rate) as f32;
         let inertia = Vector3::from(vehicle.inertia);
         let body = RigidBodyBuilder::dynamic()
@@ -79,6 +113,87 @@ impl Twin {
             external: Wrench::zeros(),
             dt: 1.0 / rate,
             time: 0.0,
+            water_density: water.density,
+        }
+    }
+
+    /// A fixed foundation plate (top face at z = 0) spanning the given
+    /// columns, with a connector pin at each.
+    pub fn add_foundation(&mut self, grid: &GridSpec, columns: &[[i32; 2]]) {
+        let geometry = BlockGeometry::for_grid(grid);
+        let body = self.world.bodies.insert(RigidBodyBuilder::fixed().build());
+        let (mut lo, mut hi) = ([i32::MAX; 2], [i32::MIN; 2]);
+        for c in columns {
+            for a in 0..2 {
+                lo[a] = lo[a].min(c[a]);
+                hi[a] = hi[a].max(c[a]);
+            }
+        }
+        let p = grid.pitch;
+        let centre = Vector3::new(
+            0.5 * (lo[0] + hi[0]) as f64 * p,
+            0.5 * (lo[1] + hi[1]) as f64 * p,
+            -0.05,
+        );
+        let half = Vector3::new(
+            0.5 * (hi[0] - lo[0] + 1) as f64 * p,
+            0.5 * (hi[1] - lo[1] + 1) as f64 * p,
+            0.05,
+        );
+        let plate = ColliderBuilder::cuboid(half.x as f32, half.y as f32, half.z as f32)
+            .translation(to_glam(&centre))
+            .friction(0.5)
+            .build();
+        self.world
+            .colliders
+            .insert_with_parent(plate, body, &mut self.world.bodies);
+        for c in columns {
+            let offset = Vector3::new(c[0] as f64 * p, c[1] as f64 * p, 0.0);
+            let pin: Vec<Vector3<f64>> = geometry.pin(0.0).iter().map(|v| v + offset).collect();
+            self.world
+                .colliders
+                .insert_with_parent(hull(&pin), body, &mut self.world.bodies);
+        }
+    }
+
+    /// A block with its underside centre at `position`, level, at rest; it
+    /// sinks with its submerged weight (gravity scaled by 1 − ρ_water/ρ_block)
+    /// and is slowed by the water.
+    pub fn spawn_block(&mut self, grid: &GridSpec, position: Vector3<f64>) -> BlockId {
+        let geometry = BlockGeometry::for_grid(grid);
+        let body = RigidBodyBuilder::dynamic()
+            .translation(to_glam(&position))
+            .gravity_scale((1.0 - self.water_density / geometry.density) as f32)
+            .linear_damping(2.0)
+            .angular_damping(2.0)
+            .can_sleep(false)
+            .build();
+        let handle = self.world.bodies.insert(body);
+        for piece in geometry.block_pieces() {
+            let mut c = hull(&piece);
+            c.set_density(geometry.density as f32);
+            self.world
+                .colliders
+                .insert_with_parent(c, handle, &mut self.world.bodies);
+        }
+        BlockId(handle)
+    }
+
+    /// Where a block is against a slot of the grid.
+    pub fn placement_error(&self, block: BlockId, grid: &GridSpec, slot: &Cell) -> PlacementError {
+        let b = &self.world.bodies[block.0];
+        let pos = from_glam(b.position().translation);
+        let q = b.position().rotation;
+        let up = q * rapier3d::math::Vector::Z;
+        let target = Vector3::new(
+            slot[0] as f64 * grid.pitch,
+            slot[1] as f64 * grid.pitch,
+            slot[2] as f64 * grid.layer,
+        );
+        PlacementError {
+            lateral: ((pos.x - target.x).powi(2) + (pos.y - target.y).powi(2)).sqrt(),
+            vertical: pos.z - target.z,
+            tilt: (up.z as f64).clamp(-1.0, 1.0).acos(),
         }
     }
 

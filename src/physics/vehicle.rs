@@ -157,9 +157,8 @@ impl Thrusters {
     /// Advances the thrust of each thruster towards its command by `dt`.
     pub fn update(&mut self, command: &[f64; 8], dt: f64) {
         let k = 1.0 - (-dt / self.time_constant).exp();
-        for i in 0..8 {
-            let target = command[i].clamp(self.min, self.max);
-            self.thrust[i] += (target - self.thrust[i]) * k;
+        for (thrust, c) in self.thrust.iter_mut().zip(command) {
+            *thrust += (c.clamp(self.min, self.max) - *thrust) * k;
         }
     }
 
