@@ -221,3 +221,115 @@ fn a_block_two_alpha_off_does_not_seat() {
         assert!(!first.seated(0.002), "at 2α, {azimuth} rad: {first:?}");
     }
 }
+
+#[test]
+fn ballast_trims_the_vehicle_to_neutral() {
+    let mut t = Twin::new(
+        &VehicleParams::default(),
+        &WaterParams::default(),
+        RATE,
+        Vector3::new(0.0, 0.0, 2.0),
+    );
+    // Dry mass 13.5 kg against 13.4 kg of displaced water: it sinks.
+    run(&mut t, 10.0);
+    assert!(t.body_velocity()[2] < -0.01);
+    let need = t.hydro.neutral_volume() - t.volume;
+    t.set_ballast(need);
+    run(&mut t, 30.0);
+    assert!((t.ballast - need).abs() < 1e-12);
+    assert!(
+        t.body_velocity()[2].abs() < 1e-3,
+        "{}",
+        t.body_velocity()[2]
+    );
+    // It fills at its rate: 0.1 L takes 0.2 s at 0.5 L/s, not one step.
+    let mut t = twin();
+    t.set_ballast(0.001);
+    t.step();
+    assert!((t.ballast - 0.0005 / RATE).abs() < 1e-15);
+}
+
+#[test]
+fn the_gripper_takes_a_block_after_its_actuation_time_and_lets_go() {
+    let grid = GridSpec::default();
+    let g = BlockGeometry::for_grid(&grid);
+    let p = VehicleParams::default();
+    let slot_x = 5.0 * grid.pitch;
+    let grasp = Vector3::new(slot_x, 0.0, g.seated_gap() + g.height + g.pin_height);
+    let jaws = Vector3::new(0.0, 0.0, -0.5 * p.size[2] - 0.02);
+    let mut t = Twin::new(
+        &p,
+        &WaterParams::default(),
+        RATE,
+        grasp - jaws + Vector3::new(0.0, 0.0, 0.01),
+    );
+    t.volume = t.hydro.neutral_volume();
+    t.add_foundation(&grid, &[[5, 0]]);
+    let block = t.spawn_block(&grid, Vector3::new(slot_x, 0.0, g.seated_gap()));
+    // Hold position while the jaws close.
+    t.command_gripper(true);
+    run(&mut t, 0.5 * p.gripper_time);
+    assert!(t.held().is_none(), "holding before the jaws closed");
+    run(&mut t, 0.5 * p.gripper_time + 0.1);
+    assert_eq!(t.gripper_closure(), 1.0);
+    assert_eq!(t.held(), Some(block));
+    // Lift: the block comes along.
+    t.external[2] = 150.0;
+    run(&mut t, 4.0);
+    let (lifted, _) = t.body_pose(block);
+    assert!(lifted.z > 0.2, "block at {lifted:?}");
+    t.external[2] = 0.0;
+    t.set_ballast(0.0);
+    t.command_gripper(false);
+    run(&mut t, 0.5 * p.gripper_time + 0.1);
+    assert!(t.held().is_none());
+    run(&mut t, 5.0);
+    let (dropped, _) = t.body_pose(block);
+    assert!(dropped.z < lifted.z - 0.1, "released block at {dropped:?}");
+}
+
+#[test]
+fn a_marker_plate_seats_on_a_block() {
+    let grid = GridSpec::default();
+    let g = BlockGeometry::for_grid(&grid);
+    let mut t = twin();
+    t.add_foundation(&grid, &[[5, 0]]);
+    let block = t.spawn_block(&grid, Vector3::new(5.0 * grid.pitch, 0.0, g.seated_gap()));
+    let top = g.seated_gap() + g.height;
+    let plate = t.spawn_plate(
+        &grid,
+        Vector3::new(5.0 * grid.pitch + 0.015, -0.01, top + g.pin_height + 0.005),
+        0.25,
+    );
+    run(&mut t, 10.0);
+    let e = t.placement_error(plate, &grid, &[5, 0, 1]);
+    assert!(
+        e.lateral < 0.002 && e.tilt < 0.01 && (e.vertical - 2.0 * g.seated_gap()).abs() < 0.002,
+        "{e:?}"
+    );
+    assert!(t.placement_error(block, &grid, &[5, 0, 0]).seated(0.002));
+}
+
+#[test]
+fn a_block_seats_on_the_block_below() {
+    let grid = GridSpec::default();
+    let g = BlockGeometry::for_grid(&grid);
+    for azimuth in [0.0, 0.7, 2.0, 4.0] {
+        let mut t = twin();
+        t.add_foundation(&grid, &[[5, 0]]);
+        let lower = t.spawn_block(&grid, Vector3::new(5.0 * grid.pitch, 0.0, 0.0));
+        let off = 0.02;
+        let upper = t.spawn_block(
+            &grid,
+            Vector3::new(
+                5.0 * grid.pitch + off * f64::cos(azimuth),
+                off * f64::sin(azimuth),
+                g.height + g.pin_height + 0.005,
+            ),
+        );
+        run(&mut t, 6.0);
+        let e = t.placement_error(upper, &grid, &[5, 0, 1]);
+        assert!(e.seated(0.002), "{azimuth} rad: {e:?}");
+        assert!(t.placement_error(lower, &grid, &[5, 0, 0]).seated(0.002));
+    }
+}

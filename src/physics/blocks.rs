@@ -30,17 +30,18 @@ pub struct BlockGeometry {
 
 impl BlockGeometry {
     /// Connectors sized to the grid: the pin's base spans 0.44 of the
-    /// pitch, its tip 0.12, so the socket mouth captures the tip within 0.16
-    /// pitch (34 mm for 0.205 m blocks: more than the design's α = 20 mm,
-    /// less than 2α). The socket is the pin's shape widened by a clearance c
-    /// at the same slopes, so a seated block rests on the chamfers, centred,
-    /// c·h/(b − t) (1 mm at this pitch) above the plate.
+    /// pitch, its tip 0.12, so the socket mouth captures the tip within
+    /// about 0.16 pitch (34 mm for 0.205 m blocks: more than the design's
+    /// α = 20 mm, less than 2α). The socket is the pin's cone widened by a
+    /// clearance of 0.003 pitch (0.6 mm) all round and a little deeper, so a
+    /// seated block stands on its flat underside, within the clearance of
+    /// centre, and does not rock on the cone.
     pub fn for_grid(grid: &GridSpec) -> Self {
         let p = grid.pitch;
         let pin_base = 0.22 * p;
         let pin_tip = 0.06 * p;
         let pin_height = 0.22 * p;
-        let clearance = 0.0036 * p;
+        let clearance = 0.003 * p;
         BlockGeometry {
             half_side: 0.49 * p,
             height: grid.layer,
@@ -49,7 +50,7 @@ impl BlockGeometry {
             pin_height,
             socket_mouth: pin_base + clearance,
             socket_roof: pin_tip + clearance,
-            socket_depth: pin_height,
+            socket_depth: pin_height + clearance,
             // Concrete (cement blocks), a typical value.
             density: 2200.0,
         }
@@ -61,9 +62,15 @@ impl BlockGeometry {
         self.socket_mouth - self.pin_tip
     }
 
-    /// Height of a seated block's underside above what it stands on.
+    /// Height of a seated block's underside above what it stands on: it
+    /// stands on its flat underside.
     pub fn seated_gap(&self) -> f64 {
-        (self.socket_mouth - self.pin_base) * self.pin_height / (self.pin_base - self.pin_tip)
+        0.0
+    }
+
+    /// How far off centre a seated block can sit: the clearance.
+    pub fn play(&self) -> f64 {
+        self.socket_mouth - self.pin_base
     }
 
     /// The pin, standing on z = `base`: a frustum of `SIDES` sides.
@@ -86,7 +93,33 @@ impl BlockGeometry {
     /// cone; the square's corners fall on sector edges, so every sector is
     /// convex), and the pin on top.
     pub fn block_pieces(&self) -> Vec<Vec<Vector3<f64>>> {
-        let (s, h, d) = (self.half_side, self.height, self.socket_depth);
+        let mut pieces = self.socketed_body(self.height);
+        pieces.push(self.pin(self.height));
+        pieces
+    }
+
+    /// A marker plate: the same socket underneath, the marker face at
+    /// `face_height` above what it stands on, and a handle on top for the
+    /// gripper (a small block at the centre, a fifth of the side wide).
+    pub fn plate_pieces(&self, face_height: f64) -> Vec<Vec<Vector3<f64>>> {
+        let mut pieces = self.socketed_body(face_height.max(self.socket_depth + 0.005));
+        let (w, top) = (
+            0.2 * self.half_side,
+            face_height.max(self.socket_depth + 0.005),
+        );
+        let mut handle = Vec::new();
+        for (sx, sy) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+            handle.push(Vector3::new(sx * w, sy * w, top));
+            handle.push(Vector3::new(sx * w, sy * w, top + 2.0 * w));
+        }
+        pieces.push(handle);
+        pieces
+    }
+
+    /// A body of the block's footprint and the given height, with the
+    /// socket underneath.
+    fn socketed_body(&self, height: f64) -> Vec<Vec<Vector3<f64>>> {
+        let (s, h, d) = (self.half_side, height, self.socket_depth);
         let (m, r) = (self.socket_mouth, self.socket_roof);
         let mut pieces = Vec::new();
         let mut top = Vec::new();
@@ -114,7 +147,6 @@ impl BlockGeometry {
             }
             pieces.push(piece);
         }
-        pieces.push(self.pin(h));
         pieces
     }
 }

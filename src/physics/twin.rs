@@ -1,9 +1,11 @@
 //! The rapier world the vehicle lives in, stepped at a fixed rate. Each
-//! step the hydrodynamics and thrusters give a body wrench; the added mass is
-//! folded into the response by scaling each body-axis component by
-//! m / (m + A) (or I / (I + A)), so the acceleration is F / (m + A) without
-//! using the previous step's acceleration (which made other simulators
-//! unstable, DESIGN.md). Contacts act on the dry mass alone. glam stays in
+//! step the hydrodynamics and thrusters give a body wrench. The added mass is
+//! folded into the body rather than applied from the previous step's
+//! acceleration (which made other simulators unstable, DESIGN.md): the
+//! rotational added mass into the principal inertia, the heave added mass
+//! into the mass; surge and sway forces are scaled by (m + A_Z)/(m + A_X or
+//! A_Y) so each axis accelerates its own m + A. Loads from contacts and the
+//! gripper meet m + A_Z on every axis (exact in heave). glam stays in
 //! this file: `to_glam` / `from_glam` are the boundary.
 
 use super::blocks::BlockGeometry;
@@ -24,6 +26,24 @@ fn hull(points: &[Vector3<f64>]) -> Collider {
     let pts: Vec<rapier3d::math::Vector> = points.iter().map(to_glam).collect();
     ColliderBuilder::convex_hull(&pts)
         .expect("connector pieces are full-dimensional")
+        .friction(0.5)
+        .build()
+}
+
+/// One collider made of convex pieces: a single broad-phase entry a body.
+fn compound(pieces: &[Vec<Vector3<f64>>], density: f64) -> Collider {
+    let shapes: Vec<(rapier3d::math::Pose, SharedShape)> = pieces
+        .iter()
+        .map(|p| {
+            let pts: Vec<rapier3d::math::Vector> = p.iter().map(to_glam).collect();
+            (
+                rapier3d::math::Pose::IDENTITY,
+                SharedShape::convex_hull(&pts).expect("connector pieces are full-dimensional"),
+            )
+        })
+        .collect();
+    ColliderBuilder::compound(shapes)
+        .density(density as f32)
         .friction(0.5)
         .build()
 }
@@ -67,6 +87,15 @@ pub struct Twin {
     pub dt: f64,
     pub time: f64,
     water_density: f64,
+    /// Air in the ballast now and what it is driven to, m³.
+    pub ballast: f64,
+    ballast_target: f64,
+    /// Gripper: 0 open … 1 closed, the command, and what it holds.
+    gripper: f64,
+    gripper_closing: bool,
+    held: Option<(RigidBodyHandle, ImpulseJointHandle)>,
+    /// Bodies the gripper can take, with the grasp point in their frame.
+    graspable: Vec<(RigidBodyHandle, Vector3<f64>)>,
 }
 
 impl Twin {
@@ -82,7 +111,21 @@ impl Twin {
             ..PhysicsWorld::default()
         };
         world.integration_parameters.dt = (1.0 / rate) as f32;
-        let inertia = Vector3::from(vehicle.inertia);
+        // The connectors' clearances are fractions of a millimetre: scale
+        // rapier's slop and prediction distances (5 mm and 2 cm by
+        // default) down tenfold.
+        world.integration_parameters.length_unit = 0.1;
+        // Added mass folded into the body: rotational added mass into the
+        // principal inertia, translational as the heave added mass in the
+        // body's mass (so loads carried through the gripper or contacts
+        // meet the water's inertia too); surge and sway forces are then
+        // scaled so that they accelerate m + A_X and m + A_Y.
+        let inertia = Vector3::new(
+            vehicle.inertia[0] + vehicle.added_mass[3],
+            vehicle.inertia[1] + vehicle.added_mass[4],
+            vehicle.inertia[2] + vehicle.added_mass[5],
+        );
+        let mass = vehicle.mass + vehicle.added_mass[2];
         let body = RigidBodyBuilder::dynamic()
             .translation(to_glam(&position))
             // Weight and buoyancy are applied as hydrostatics, not gravity.
@@ -90,7 +133,7 @@ impl Twin {
             .can_sleep(false)
             .additional_mass_properties(MassProperties::new(
                 rapier3d::math::Vector::ZERO,
-                vehicle.mass as f32,
+                mass as f32,
                 to_glam(&inertia),
             ))
             .build();
@@ -114,7 +157,102 @@ impl Twin {
             dt: 1.0 / rate,
             time: 0.0,
             water_density: water.density,
+            ballast: 0.0,
+            ballast_target: 0.0,
+            gripper: 0.0,
+            gripper_closing: false,
+            held: None,
+            graspable: Vec::new(),
         }
+    }
+
+    /// Drives the ballast towards `air` m³ (clamped to its capacity) at its
+    /// fill or empty rate.
+    pub fn set_ballast(&mut self, air: f64) {
+        self.ballast_target = air.clamp(0.0, self.hydro.params.ballast_capacity);
+    }
+
+    /// Total displaced volume now: the hull's plus the ballast's air.
+    pub fn displaced_volume(&self) -> f64 {
+        self.volume + self.ballast
+    }
+
+    /// The gripper's jaws in the body frame: just under the hull.
+    fn jaws(&self) -> Vector3<f64> {
+        Vector3::new(0.0, 0.0, -0.5 * self.hydro.params.size[2] - 0.02)
+    }
+
+    /// Starts closing (`true`) or opening the gripper; either takes the
+    /// scene's gripper time. It takes hold when fully closed with a handle or
+    /// block top within range, and lets go as soon as it opens past half.
+    pub fn command_gripper(&mut self, close: bool) {
+        self.gripper_closing = close;
+    }
+
+    /// How far the gripper has closed: 0 open, 1 closed.
+    pub fn gripper_closure(&self) -> f64 {
+        self.gripper
+    }
+
+    /// What the gripper holds, if anything.
+    pub fn held(&self) -> Option<BlockId> {
+        self.held.map(|(b, _)| BlockId(b))
+    }
+
+    fn world_point(&self, body: RigidBodyHandle, local: &Vector3<f64>) -> Vector3<f64> {
+        let b = &self.world.bodies[body];
+        from_glam(b.position().transform_point(to_glam(local)))
+    }
+
+    fn update_gripper(&mut self) {
+        let rate = self.dt / self.hydro.params.gripper_time.max(self.dt);
+        let was = self.gripper;
+        self.gripper = if self.gripper_closing {
+            (self.gripper + rate).min(1.0)
+        } else {
+            (self.gripper - rate).max(0.0)
+        };
+        if self.gripper >= 1.0 && was < 1.0 && self.held.is_none() {
+            let jaws = self.world_point(self.vehicle, &self.jaws());
+            let range = self.hydro.params.gripper_range;
+            let best = self
+                .graspable
+                .iter()
+                .map(|(h, p)| (*h, (self.world_point(*h, p) - jaws).norm()))
+                .filter(|&(_, d)| d <= range)
+                .min_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((h, _)) = best {
+                // Hold it where it is relative to the vehicle; no contacts
+                // between the two while held.
+                let rel = self.world.bodies[self.vehicle].position().inverse()
+                    * *self.world.bodies[h].position();
+                let joint = FixedJointBuilder::new()
+                    .local_frame1(rel)
+                    .contacts_enabled(false)
+                    .build();
+                let j = self
+                    .world
+                    .impulse_joints
+                    .insert(self.vehicle, h, joint, true);
+                self.held = Some((h, j));
+            }
+        }
+        if self.gripper < 0.5
+            && let Some((_, j)) = self.held.take()
+        {
+            self.world.impulse_joints.remove(j, true);
+        }
+    }
+
+    /// The camera's pose, `world_from_camera`: looking straight down from
+    /// under the hull, image x along the vehicle's x, image y along its −y
+    /// (the planner's convention at yaw 0).
+    pub fn camera_pose(&self) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        let (p, q) = self.pose();
+        let mount = Vector3::new(0.0, 0.0, -0.5 * self.hydro.params.size[2]);
+        let body_from_camera =
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        (p + q * mount, q * body_from_camera)
     }
 
     /// A fixed foundation plate (top face at z = 0) spanning the given
@@ -166,17 +304,57 @@ impl Twin {
             .gravity_scale((1.0 - self.water_density / geometry.density) as f32)
             .linear_damping(2.0)
             .angular_damping(2.0)
-            .can_sleep(false)
             .build();
         let handle = self.world.bodies.insert(body);
-        for piece in geometry.block_pieces() {
-            let mut c = hull(&piece);
-            c.set_density(geometry.density as f32);
-            self.world
-                .colliders
-                .insert_with_parent(c, handle, &mut self.world.bodies);
-        }
+        let c = compound(&geometry.block_pieces(), geometry.density);
+        self.world
+            .colliders
+            .insert_with_parent(c, handle, &mut self.world.bodies);
+        self.graspable.push((
+            handle,
+            Vector3::new(0.0, 0.0, geometry.height + geometry.pin_height),
+        ));
         BlockId(handle)
+    }
+
+    /// A marker plate with its underside centre at `position`: the block's
+    /// socket underneath, its face `face_height` up, a handle on top.
+    pub fn spawn_plate(
+        &mut self,
+        grid: &GridSpec,
+        position: Vector3<f64>,
+        face_height: f64,
+    ) -> BlockId {
+        let geometry = BlockGeometry::for_grid(grid);
+        // An aluminium plate, 2700 kg/m³.
+        let density = 2700.0;
+        let body = RigidBodyBuilder::dynamic()
+            .translation(to_glam(&position))
+            .gravity_scale((1.0 - self.water_density / density) as f32)
+            .linear_damping(2.0)
+            .angular_damping(2.0)
+            .build();
+        let handle = self.world.bodies.insert(body);
+        let c = compound(&geometry.plate_pieces(face_height), density);
+        self.world
+            .colliders
+            .insert_with_parent(c, handle, &mut self.world.bodies);
+        let top = face_height.max(geometry.socket_depth + 0.005) + 0.4 * geometry.half_side;
+        self.graspable.push((handle, Vector3::new(0.0, 0.0, top)));
+        BlockId(handle)
+    }
+
+    /// Where a body is: its frame's origin (underside centre) and
+    /// `world_from_body` orientation.
+    pub fn body_pose(&self, id: BlockId) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        let p = self.world.bodies[id.0].position();
+        let q = p.rotation;
+        (
+            from_glam(p.translation),
+            UnitQuaternion::from_quaternion(Quaternion::new(
+                q.w as f64, q.x as f64, q.y as f64, q.z as f64,
+            )),
+        )
     }
 
     /// Where a block is against a slot of the grid.
@@ -238,6 +416,9 @@ impl Twin {
     /// One fixed step.
     pub fn step(&mut self) {
         self.thrusters.update(&self.command, self.dt);
+        let fill = self.hydro.params.ballast_rate * self.dt;
+        self.ballast += (self.ballast_target - self.ballast).clamp(-fill, fill);
+        self.update_gripper();
         let (_, q) = self.pose();
         let r: Matrix3<f64> = *q.to_rotation_matrix().matrix();
         let b = &self.world.bodies[self.vehicle];
@@ -247,19 +428,13 @@ impl Twin {
         let nu_r = Vector6::new(v_r.x, v_r.y, v_r.z, w.x, w.y, w.z);
         let wrench = self.thrusters.wrench()
             + self.hydro.damping(&nu_r)
-            + self.hydro.restoring(&r, self.volume)
+            + self.hydro.restoring(&r, self.displaced_volume())
             + self.external;
-        let p = &self.hydro.params;
-        let rigid = Vector6::new(
-            p.mass,
-            p.mass,
-            p.mass,
-            p.inertia[0],
-            p.inertia[1],
-            p.inertia[2],
-        );
+        // What rapier's body carries (see `new`) against what each axis
+        // should: only surge and sway need scaling.
         let eff = self.hydro.effective_inertia();
-        let scaled = wrench.component_mul(&rigid).component_div(&eff);
+        let carried = Vector6::new(eff[2], eff[2], eff[2], eff[3], eff[4], eff[5]);
+        let scaled = wrench.component_mul(&carried).component_div(&eff);
         let f = r * Vector3::new(scaled[0], scaled[1], scaled[2]);
         let t = r * Vector3::new(scaled[3], scaled[4], scaled[5]);
         let b = &mut self.world.bodies[self.vehicle];

@@ -26,6 +26,14 @@ pub struct VehicleParams {
     pub quadratic_damping: [f64; 6],
     /// Thrust limits of one T200 thruster, N (forward, reverse).
     pub thrust_limits: [f64; 2],
+    /// Active ballast: the most air it holds (m³) and how fast it fills or
+    /// empties (m³/s). Enough to carry one cement block near neutral.
+    pub ballast_capacity: f64,
+    pub ballast_rate: f64,
+    /// Gripper: time to close or open (s; the authors' servo took about
+    /// 12 s) and how far from its jaws a handle or block top may be (m).
+    pub gripper_time: f64,
+    pub gripper_range: f64,
 }
 
 impl Default for VehicleParams {
@@ -40,6 +48,10 @@ impl Default for VehicleParams {
             linear_damping: [13.7, 0.0, 33.0, 0.0, 0.8, 0.0],
             quadratic_damping: [141.0, 217.0, 190.0, 1.192, 0.470, 1.500],
             thrust_limits: [51.0, -40.0],
+            ballast_capacity: 0.012,
+            ballast_rate: 0.0005,
+            gripper_time: 12.0,
+            gripper_range: 0.03,
         }
     }
 }
