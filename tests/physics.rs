@@ -149,6 +149,7 @@ fn the_same_inputs_give_the_same_trajectory() {
 #[test]
 fn an_hour_of_random_thrust_stays_finite() {
     let mut t = twin();
+    t.add_seabed();
     let mut rng = stream(8, 0);
     for s in 0..(3600.0 * RATE) as usize {
         if s % (RATE as usize) == 0 {
@@ -332,4 +333,52 @@ fn a_block_seats_on_the_block_below() {
         assert!(e.seated(0.002), "{azimuth} rad: {e:?}");
         assert!(t.placement_error(lower, &grid, &[5, 0, 0]).seated(0.002));
     }
+}
+
+#[test]
+fn the_current_drifts_as_a_gauss_markov_process() {
+    let water = WaterParams {
+        current: [0.1, 0.0, 0.0],
+        current_drift: 0.05,
+        current_drift_time: 5.0,
+        ..WaterParams::default()
+    };
+    let make = || {
+        let mut t = Twin::new(
+            &VehicleParams::default(),
+            &water,
+            RATE,
+            Vector3::new(0.0, 0.0, 2.0),
+        );
+        t.seed(12);
+        t
+    };
+    let mut t = make();
+    let (mut sum, mut sum2, mut lag) = (0.0, 0.0, 0.0);
+    let n = (2000.0 * RATE) as usize;
+    let mut prev = 0.0;
+    for i in 0..n {
+        t.step();
+        let d = t.water_velocity().y;
+        sum += d;
+        sum2 += d * d;
+        if i > 0 {
+            lag += d * prev;
+        }
+        prev = d;
+    }
+    let mean = sum / n as f64;
+    let var = sum2 / n as f64 - mean * mean;
+    assert!((var.sqrt() / 0.05 - 1.0).abs() < 0.15, "σ {}", var.sqrt());
+    // One-step autocorrelation e^{−dt/τ}.
+    let rho = (lag / (n - 1) as f64 - mean * mean) / var;
+    assert!((rho - (-1.0 / (RATE * 5.0)).exp()).abs() < 3e-4, "ρ {rho}");
+    assert!((make().water_velocity() - Vector3::new(0.1, 0.0, 0.0)).norm() < 1e-12);
+    // The same seed, the same drift.
+    let (mut a, mut b) = (make(), make());
+    for _ in 0..500 {
+        a.step();
+        b.step();
+    }
+    assert_eq!(a.water_velocity(), b.water_velocity());
 }

@@ -184,6 +184,26 @@ fn bad_scenes_name_file_field_and_reason() {
         &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, camera: \"nope.yaml\")"),
         &["nope.yaml"],
     );
+    assert_err(
+        &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, vehicle: (mass: -13.5))"),
+        &["`vehicle.mass`", "-13.5"],
+    );
+    assert_err(
+        &format!(
+            "(structure: Wall(length: 4, height: 1), {MARKERS}, vehicle: (inertia: (0.26, 0.0, 0.37)))"
+        ),
+        &["`vehicle.inertia[1]`"],
+    );
+    assert_err(
+        &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, water: (density: 0.0))"),
+        &["`water.density`"],
+    );
+    assert_err(
+        &format!(
+            "(structure: Wall(length: 4, height: 1), {MARKERS}, vehicle: (ballast_capacity: 0.001))"
+        ),
+        &["`vehicle.ballast_capacity`", "cement block"],
+    );
     // Syntax errors carry line and column.
     let e = parse("(\n  structure: Wall(length: 4 height: 1),\n)").unwrap_err();
     assert!(e.contains("line 2") && e.contains("column"), "{e}");

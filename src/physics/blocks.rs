@@ -51,8 +51,7 @@ impl BlockGeometry {
             socket_mouth: pin_base + clearance,
             socket_roof: pin_tip + clearance,
             socket_depth: pin_height + clearance,
-            // Concrete (cement blocks), a typical value.
-            density: 2200.0,
+            density: crate::scene::BLOCK_DENSITY,
         }
     }
 

@@ -96,6 +96,12 @@ pub struct Twin {
     held: Option<(RigidBodyHandle, ImpulseJointHandle)>,
     /// Bodies the gripper can take, with the grasp point in their frame.
     graspable: Vec<(RigidBodyHandle, Vector3<f64>)>,
+    /// The current's Gauss–Markov drift: its state, σ, correlation time and
+    /// generator.
+    drift: Vector3<f64>,
+    drift_sigma: f64,
+    drift_time: f64,
+    rng: crate::rng::SimRng,
 }
 
 impl Twin {
@@ -163,7 +169,33 @@ impl Twin {
             gripper_closing: false,
             held: None,
             graspable: Vec::new(),
+            drift: Vector3::zeros(),
+            drift_sigma: water.current_drift,
+            drift_time: water.current_drift_time,
+            rng: crate::rng::stream(0, 0),
         }
+    }
+
+    /// Seeds the twin's randomness (the current's drift).
+    pub fn seed(&mut self, seed: u64) {
+        self.rng = crate::rng::stream(seed, 0x7769_6e64);
+    }
+
+    /// The water's velocity now: the constant current plus its drift.
+    pub fn water_velocity(&self) -> Vector3<f64> {
+        self.current + self.drift
+    }
+
+    /// A seabed (a fixed slab whose top is at z = 0) under everything.
+    pub fn add_seabed(&mut self) {
+        let body = self.world.bodies.insert(RigidBodyBuilder::fixed().build());
+        let slab = ColliderBuilder::cuboid(500.0, 500.0, 1.0)
+            .translation(to_glam(&Vector3::new(0.0, 0.0, -1.0)))
+            .friction(0.5)
+            .build();
+        self.world
+            .colliders
+            .insert_with_parent(slab, body, &mut self.world.bodies);
     }
 
     /// Drives the ballast towards `air` m³ (clamped to its capacity) at its
@@ -416,6 +448,14 @@ impl Twin {
     /// One fixed step.
     pub fn step(&mut self) {
         self.thrusters.update(&self.command, self.dt);
+        if self.drift_sigma > 0.0 {
+            // Exact discretization of dx = −x/τ dt + σ √(2/τ) dW.
+            let a = (-self.dt / self.drift_time).exp();
+            let b = self.drift_sigma * (1.0 - a * a).sqrt();
+            for i in 0..3 {
+                self.drift[i] = a * self.drift[i] + b * crate::rng::gaussian(&mut self.rng);
+            }
+        }
         let fill = self.hydro.params.ballast_rate * self.dt;
         self.ballast += (self.ballast_target - self.ballast).clamp(-fill, fill);
         self.update_gripper();
@@ -423,7 +463,7 @@ impl Twin {
         let r: Matrix3<f64> = *q.to_rotation_matrix().matrix();
         let b = &self.world.bodies[self.vehicle];
         let rt = r.transpose();
-        let v_r = rt * (from_glam(b.linvel()) - self.current);
+        let v_r = rt * (from_glam(b.linvel()) - self.current - self.drift);
         let w = rt * from_glam(b.angvel());
         let nu_r = Vector6::new(v_r.x, v_r.y, v_r.z, w.x, w.y, w.z);
         let wrench = self.thrusters.wrench()

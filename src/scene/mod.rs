@@ -7,7 +7,7 @@
 mod params;
 mod structure;
 
-pub use params::{VehicleParams, WaterParams};
+pub use params::{BLOCK_DENSITY, VehicleParams, WaterParams};
 pub use structure::{Cell, Structure, StructureSpec, read_authors_json};
 
 use crate::camera::{KannalaBrandt, default_camera, load_camera};
@@ -243,6 +243,21 @@ impl Scene {
             return Err(err(
                 "certainty",
                 format!("{}: must lie strictly between 0 and 1", file.certainty),
+            ));
+        }
+        file.vehicle.validate(path)?;
+        file.water.validate(path)?;
+        // The ballast must be able to carry one block near neutral.
+        let block_volume = file.grid.pitch.powi(2) * file.grid.layer;
+        let carry = (BLOCK_DENSITY - file.water.density) * block_volume / file.water.density;
+        if file.vehicle.ballast_capacity < carry {
+            return Err(err(
+                "vehicle.ballast_capacity",
+                format!(
+                    "{} m³ cannot float a {:.1} kg cement block (needs about {carry:.4} m³)",
+                    file.vehicle.ballast_capacity,
+                    BLOCK_DENSITY * block_volume
+                ),
             ));
         }
         let dir = path.parent().unwrap_or(Path::new("."));

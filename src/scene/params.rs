@@ -2,6 +2,9 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Density of the cement blocks, kg/m³ (ordinary concrete, a typical value).
+pub const BLOCK_DENSITY: f64 = 2200.0;
+
 /// The vehicle: a BlueROV2 Heavy (von Benzon et al., "An open-source
 /// benchmark simulator: control of a BlueROV2 underwater robot", JMSE 2022;
 /// values as collected in DESIGN.md).
@@ -64,6 +67,10 @@ pub struct WaterParams {
     pub density: f64,
     /// Constant current, m/s (world frame).
     pub current: [f64; 3],
+    /// Drift on top of it: a first-order Gauss–Markov process per axis with
+    /// this standard deviation (m/s) and correlation time (s); 0 disables.
+    pub current_drift: f64,
+    pub current_drift_time: f64,
 }
 
 impl Default for WaterParams {
@@ -71,6 +78,89 @@ impl Default for WaterParams {
         WaterParams {
             density: 1000.0,
             current: [0.0; 3],
+            current_drift: 0.0,
+            current_drift_time: 60.0,
         }
+    }
+}
+
+impl VehicleParams {
+    /// Checks the values a scene gave; `file` names it in errors.
+    pub fn validate(&self, file: &std::path::Path) -> Result<(), crate::error::Error> {
+        let err = |field: &str, v: f64, why: &str| {
+            crate::error::Error::field(file, format!("vehicle.{field}"), format!("{v}: {why}"))
+        };
+        for (field, v) in [
+            ("mass", self.mass),
+            ("volume", self.volume),
+            ("ballast_rate", self.ballast_rate),
+            ("gripper_time", self.gripper_time),
+            ("gripper_range", self.gripper_range),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(err(field, v, "must be positive"));
+            }
+        }
+        if !(self.ballast_capacity.is_finite() && self.ballast_capacity >= 0.0) {
+            return Err(err(
+                "ballast_capacity",
+                self.ballast_capacity,
+                "must not be negative",
+            ));
+        }
+        for (i, v) in self.inertia.iter().chain(&self.size).enumerate() {
+            if !(v.is_finite() && *v > 0.0) {
+                let field = if i < 3 {
+                    format!("inertia[{i}]")
+                } else {
+                    format!("size[{}]", i - 3)
+                };
+                return Err(err(&field, *v, "must be positive"));
+            }
+        }
+        for (name, list) in [
+            ("added_mass", &self.added_mass),
+            ("linear_damping", &self.linear_damping),
+            ("quadratic_damping", &self.quadratic_damping),
+        ] {
+            if let Some((i, v)) = list
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
+            {
+                return Err(err(&format!("{name}[{i}]"), *v, "must not be negative"));
+            }
+        }
+        if !(self.thrust_limits[0] > 0.0 && self.thrust_limits[1] < 0.0) {
+            return Err(crate::error::Error::field(
+                file,
+                "vehicle.thrust_limits",
+                format!(
+                    "{:?}: expected [forward > 0, reverse < 0]",
+                    self.thrust_limits
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl WaterParams {
+    pub fn validate(&self, file: &std::path::Path) -> Result<(), crate::error::Error> {
+        if !(self.density.is_finite() && self.density > 0.0) {
+            return Err(crate::error::Error::field(
+                file,
+                "water.density",
+                format!("{}: must be positive", self.density),
+            ));
+        }
+        if !(self.current_drift >= 0.0 && self.current_drift_time > 0.0) {
+            return Err(crate::error::Error::field(
+                file,
+                "water.current_drift",
+                "the drift must not be negative and its correlation time must be positive",
+            ));
+        }
+        Ok(())
     }
 }
