@@ -150,6 +150,14 @@ fn the_same_inputs_give_the_same_trajectory() {
 fn an_hour_of_random_thrust_stays_finite() {
     let mut t = twin();
     t.add_seabed();
+    // Blocks standing about where the vehicle roams.
+    let grid = GridSpec::default();
+    let columns: Vec<[i32; 2]> = (0..4).map(|i| [i, 0]).collect();
+    t.add_foundation(&grid, &columns);
+    let blocks: Vec<_> = columns
+        .iter()
+        .map(|c| t.spawn_block(&grid, Vector3::new(c[0] as f64 * grid.pitch, 0.0, 0.0)))
+        .collect();
     let mut rng = stream(8, 0);
     for s in 0..(3600.0 * RATE) as usize {
         if s % (RATE as usize) == 0 {
@@ -309,6 +317,29 @@ fn a_marker_plate_seats_on_a_block() {
         "{e:?}"
     );
     assert!(t.placement_error(block, &grid, &[5, 0, 0]).seated(0.002));
+}
+
+#[test]
+fn a_scene_makes_a_trimmed_twin_on_its_foundation() {
+    let scene = tidemark::scene::Scene::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron"),
+    )
+    .unwrap();
+    let mut t = Twin::from_scene(&scene, Vector3::new(0.5, 0.5, 1.5));
+    assert!((t.dt - 1.0 / scene.physics_rate).abs() < 1e-15);
+    run(&mut t, 20.0);
+    assert!(
+        t.body_velocity()[2].abs() < 1e-3,
+        "trimmed: {}",
+        t.body_velocity()[2]
+    );
+    let g = BlockGeometry::for_grid(&scene.grid);
+    let b = t.spawn_block(
+        &scene.grid,
+        Vector3::new(3.0 * scene.grid.pitch + 0.01, 0.0, g.pin_height + 0.005),
+    );
+    run(&mut t, 4.0);
+    assert!(t.placement_error(b, &scene.grid, &[3, 0, 0]).seated(0.002));
 }
 
 #[test]

@@ -176,6 +176,25 @@ impl Twin {
         }
     }
 
+    /// The twin of a scene: its vehicle, water, step rate and seed, the
+    /// vehicle level at `position`, trimmed neutral by its ballast, and the
+    /// foundation with a pin at every slot of the first layer.
+    pub fn from_scene(scene: &crate::scene::Scene, position: Vector3<f64>) -> Twin {
+        let mut twin = Twin::new(&scene.vehicle, &scene.water, scene.physics_rate, position);
+        twin.seed(scene.seed);
+        let trim = twin.hydro.neutral_volume() - twin.volume;
+        twin.ballast = trim.clamp(0.0, scene.vehicle.ballast_capacity);
+        twin.set_ballast(trim);
+        let columns: Vec<[i32; 2]> = scene
+            .slots
+            .iter()
+            .filter(|s| s[2] == 0)
+            .map(|s| [s[0], s[1]])
+            .collect();
+        twin.add_foundation(&scene.grid, &columns);
+        twin
+    }
+
     /// Seeds the twin's randomness (the current's drift).
     pub fn seed(&mut self, seed: u64) {
         self.rng = crate::rng::stream(seed, 0x7769_6e64);

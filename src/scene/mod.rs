@@ -126,6 +126,9 @@ fn default_radius() -> f64 {
 fn default_altitude() -> f64 {
     1.0
 }
+fn default_rate() -> f64 {
+    200.0
+}
 
 /// A scene file as written.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -166,6 +169,9 @@ pub struct SceneFile {
     pub vehicle: VehicleParams,
     #[serde(default)]
     pub water: WaterParams,
+    /// Physics step rate, Hz (default 200).
+    #[serde(default = "default_rate")]
+    pub physics_rate: f64,
 }
 
 /// A marker of the scene.
@@ -201,6 +207,7 @@ pub struct Scene {
     pub altitude: f64,
     pub vehicle: VehicleParams,
     pub water: WaterParams,
+    pub physics_rate: f64,
 }
 
 impl Scene {
@@ -239,6 +246,7 @@ impl Scene {
         positive("markers.plate_height", file.markers.plate_height)?;
         positive("cluster_radius", file.cluster_radius)?;
         positive("altitude", file.altitude)?;
+        positive("physics_rate", file.physics_rate)?;
         if !(file.certainty > 0.0 && file.certainty < 1.0) {
             return Err(err(
                 "certainty",
@@ -471,6 +479,7 @@ impl Scene {
             altitude: file.altitude,
             vehicle: file.vehicle,
             water: file.water,
+            physics_rate: file.physics_rate,
         })
     }
 
