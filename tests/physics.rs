@@ -172,6 +172,24 @@ fn an_hour_of_random_thrust_stays_finite() {
             nu.iter().all(|x| x.is_finite()),
             "non-finite velocity at step {s}"
         );
+        // The hull's centre never sinks into the seabed, nor into a block;
+        // no block falls through the foundation.
+        let (p, _) = t.pose();
+        assert!(p.z > 0.0, "through the seabed at step {s}: {p:?}");
+        if s % 200 == 0 {
+            for &b in &blocks {
+                let (q, _) = t.body_pose(b);
+                assert!(
+                    q.z > -0.01,
+                    "a block through the foundation at step {s}: {q:?}"
+                );
+                let inside = (p.x - q.x).abs() < 0.09
+                    && (p.y - q.y).abs() < 0.09
+                    && p.z > q.z
+                    && p.z < q.z + 0.22;
+                assert!(!inside, "the vehicle inside a block at step {s}");
+            }
+        }
     }
     let (p, _) = t.pose();
     assert!(p.iter().all(|x| x.is_finite()));
