@@ -223,6 +223,24 @@ impl Planner<'_> {
         out
     }
 
+    /// The rest spots near marker `k` other than its own, nearest its goal
+    /// first (ties broken by cell, so the order is deterministic).
+    fn spots_towards_goal(
+        &self,
+        k: usize,
+        here: &[Cell],
+        dist: &dyn Fn(usize, &Cell) -> f64,
+    ) -> Vec<(f64, Cell)> {
+        let mut spots: Vec<(f64, Cell)> = self
+            .rest_spots(&here[k])
+            .into_iter()
+            .filter(|c| *c != here[k])
+            .map(|c| (dist(k, &c), c))
+            .collect();
+        spots.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        spots
+    }
+
     /// One hop of the rear-most marker that can make progress: to the rest
     /// spot nearest its goal whose drop is covered by the others (pickup too)
     /// and that leaves every marker still on its way covered for its next
@@ -242,14 +260,8 @@ impl Planner<'_> {
                 continue;
             }
             let current = dist(k, &here[k]);
-            let mut spots: Vec<(f64, Cell)> = self
-                .rest_spots(&here[k])
-                .into_iter()
-                .filter(|c| *c != here[k])
-                .map(|c| (dist(k, &c), c))
-                .filter(|(d, _)| *d < current - 1e-9)
-                .collect();
-            spots.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let mut spots = self.spots_towards_goal(k, here, dist);
+            spots.retain(|(d, _)| *d < current - 1e-9);
             for (_, c) in spots {
                 if visited.contains(&after(here, k, c)) || !self.covered(&c, k) {
                     continue;
@@ -287,13 +299,7 @@ impl Planner<'_> {
                 if !self.covered(&here[helper], helper) {
                     continue;
                 }
-                let mut spots: Vec<(f64, Cell)> = self
-                    .rest_spots(&here[helper])
-                    .into_iter()
-                    .filter(|c| *c != here[helper])
-                    .map(|c| (dist(helper, &c), c))
-                    .collect();
-                spots.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                let spots = self.spots_towards_goal(helper, here, dist);
                 for (_, c) in spots {
                     if visited.contains(&after(here, helper, c)) || !self.covered(&c, helper) {
                         continue;
