@@ -95,7 +95,7 @@ fn the_authors_structure_format_reads() {
     let s = parse("(structure: Json(\"authors_structure.json\"))").unwrap();
     assert_eq!(s.slots.len(), 10);
     assert_eq!(s.markers.len(), 3);
-    assert_eq!(s.markers[1].start, [5, 2, 0]);
+    assert_eq!(s.markers[1].start, [1, 1, 0]);
     assert_eq!(s.grid.pitch, 0.205);
     assert_eq!(s.layer_count(), 2);
 }
@@ -203,6 +203,10 @@ fn bad_scenes_name_file_field_and_reason() {
             "(structure: Wall(length: 4, height: 1), {MARKERS}, vehicle: (ballast_capacity: 0.001))"
         ),
         &["`vehicle.ballast_capacity`", "cement block"],
+    );
+    assert_err(
+        "(structure: Wall(length: 8, height: 1), markers: (start: [(-1, 0, 0), (9, 0, 0), (4, 2, 0)]))",
+        &["`markers.start`", "not covered by the others"],
     );
     // Syntax errors carry line and column.
     let e = parse("(\n  structure: Wall(length: 4 height: 1),\n)").unwrap_err();

@@ -420,19 +420,17 @@ fn permute(p: &mut Vec<usize>, k: usize, f: &mut dyn FnMut(&[usize])) {
     }
 }
 
-/// Plans the scene's structure with cluster radius `radius` (Algorithm 3).
-pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
-    crate::error::require_positive("--radius", radius)?;
-    let m = scene.markers.len();
-    let mut planner = Planner {
+/// Checks that every marker is covered by the others where it starts (both
+/// its pickup and the first hop need it); the error names `markers.start`.
+pub fn check_start(scene: &Scene) -> Result<(), Error> {
+    let planner = Planner {
         scene,
         world: World::new(scene),
         actions: Vec::new(),
-        radius,
+        radius: scene.cluster_radius,
     };
-    // The markers must cover each other where they start.
-    for k in 0..m {
-        let start = scene.markers[k].start;
+    for (k, marker) in scene.markers.iter().enumerate() {
+        let start = marker.start;
         if !planner.covered(&start, k) {
             return Err(plan_error(
                 scene,
@@ -444,6 +442,20 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
             ));
         }
     }
+    Ok(())
+}
+
+/// Plans the scene's structure with cluster radius `radius` (Algorithm 3).
+pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
+    crate::error::require_positive("--radius", radius)?;
+    let m = scene.markers.len();
+    let mut planner = Planner {
+        scene,
+        world: World::new(scene),
+        actions: Vec::new(),
+        radius,
+    };
+    check_start(scene)?;
     let mut clusters_total = 0;
     for layer in 0..scene.layer_count() as i32 {
         let cells: Vec<Cell> = scene

@@ -454,7 +454,7 @@ impl Scene {
             .zip(ids)
             .map(|(start, id)| MarkerDef { id, start })
             .collect();
-        Ok(Scene {
+        let scene = Scene {
             name: file.name.clone().unwrap_or_else(|| {
                 path.file_stem()
                     .map(|s| s.to_string_lossy().into_owned())
@@ -480,7 +480,10 @@ impl Scene {
             vehicle: file.vehicle,
             water: file.water,
             physics_rate: file.physics_rate,
-        })
+        };
+        // The markers must cover each other where they start.
+        crate::planning::check_start(&scene)?;
+        Ok(scene)
     }
 
     /// World position of a slot's centre (foundation top at z = 0).
