@@ -314,3 +314,52 @@ fn bad_model_files_are_refused_with_file_and_field() {
     .to_string();
     assert!(e.contains("marker_size"), "{e}");
 }
+
+#[test]
+fn a_larger_marker_seen_from_farther_has_proportionally_larger_noise() {
+    use tidemark::uncertainty::{EigenvaluePredictor, ScaledNoise};
+    let model = NoiseModel::default_model();
+    let r = Vector3::new(0.4, -0.3, 1.1);
+    let same = ScaledNoise {
+        model: &model,
+        scale: 1.0,
+    };
+    assert_eq!(same.largest_eigenvalue(&r), model.largest_eigenvalue(&r));
+    let k = 4.81;
+    let big = ScaledNoise {
+        model: &model,
+        scale: k,
+    };
+    assert!((big.largest_eigenvalue(&(r * k)) / model.largest_eigenvalue(&r) - k * k).abs() < 1e-9);
+    assert!(big.in_field(&(r * k)) && !model.in_field(&(r * k)));
+    // λ_i stays the model's bound while k² × the largest measured λ2 is below it.
+    assert!(model.validation.max_second_eigenvalue * k * k < model.lambda_i);
+    assert_eq!(big.lambda_i(), model.lambda_i);
+    let huge = ScaledNoise {
+        model: &model,
+        scale: 10.0,
+    };
+    assert!((huge.lambda_i() - 100.0 * model.validation.max_second_eigenvalue).abs() < 1e-15);
+    // The statistics behind it: simulated at 4.81× the size and distance,
+    // the measured λ* is 4.81² times larger.
+    let camera = default_camera();
+    let small_sim = NoiseSimulator {
+        camera: &camera,
+        marker_size: 0.1143,
+        pixel_noise: 0.5,
+    };
+    let big_sim = NoiseSimulator {
+        camera: &camera,
+        marker_size: 0.1143 * k,
+        pixel_noise: 0.5,
+    };
+    let a = small_sim
+        .simulate(&r, 3000, &mut stream(4, 0))
+        .unwrap()
+        .eigenvalues[0];
+    let b = big_sim
+        .simulate(&(r * k), 3000, &mut stream(4, 0))
+        .unwrap()
+        .eigenvalues[0];
+    assert!((b / a / (k * k) - 1.0).abs() < 1e-6, "{}", b / a / (k * k));
+}

@@ -13,7 +13,7 @@ mod world;
 pub use check::{Check, StepCheck, StepKind, check};
 pub use cluster::{cluster_until_radius, farthest_members, kmeans, spread};
 pub use tour::find_tour;
-pub use world::{ScaledNoise, View, World};
+pub use world::{View, World};
 
 use crate::error::Error;
 use crate::scene::{Cell, Scene};

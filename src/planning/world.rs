@@ -7,8 +7,7 @@
 use crate::physics::{Occluder, Occluders};
 use crate::scene::{Cell, Scene};
 use crate::uncertainty::{
-    EigenvaluePredictor, NoiseModel, certainty_from_lambda, fuse_covariances, largest_eigenvalue,
-    predict_covariance,
+    ScaledNoise, certainty_from_lambda, fuse_covariances, largest_eigenvalue, predict_covariance,
 };
 use nalgebra::{Matrix3, Vector3};
 use std::collections::{HashMap, HashSet};
@@ -43,39 +42,6 @@ impl Hasher for CellHasher {
 /// Hash sets and maps keyed by cells.
 pub type CellSet = HashSet<Cell, BuildHasherDefault<CellHasher>>;
 pub type CellMap<V> = HashMap<(i32, i32), V, BuildHasherDefault<CellHasher>>;
-
-/// The noise model for markers of another size: a marker k times larger
-/// seen from k times farther gives the same image, so its position error is
-/// k times larger: λ*(r) = k² β(r / k). λ_i is an upper bound on the small
-/// eigenvalues, not a fit: it stays as it is while the largest second
-/// eigenvalue the model's validation measured, scaled by k², is still below
-/// it, and grows with k² beyond.
-pub struct ScaledNoise<'a> {
-    pub model: &'a NoiseModel,
-    pub scale: f64,
-}
-
-impl EigenvaluePredictor for ScaledNoise<'_> {
-    fn largest_eigenvalue(&self, r: &Vector3<f64>) -> f64 {
-        self.scale * self.scale * self.model.largest_eigenvalue(&(r / self.scale))
-    }
-}
-
-impl ScaledNoise<'_> {
-    pub fn in_field(&self, r: &Vector3<f64>) -> bool {
-        self.model.in_field(&(r / self.scale))
-    }
-
-    pub fn lambda_i(&self) -> f64 {
-        let measured = self.model.validation.max_second_eigenvalue;
-        let k2 = self.scale * self.scale;
-        if measured.is_finite() {
-            self.model.lambda_i.max(k2 * measured)
-        } else {
-            k2 * self.model.lambda_i
-        }
-    }
-}
 
 /// What the camera makes of the markers from one pose.
 #[derive(Clone, Debug, PartialEq)]

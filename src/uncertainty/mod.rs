@@ -9,6 +9,7 @@ mod model;
 pub mod one_d;
 mod plot;
 mod predict;
+mod scaled;
 mod simulate;
 mod spline;
 
@@ -23,5 +24,6 @@ pub use model::{
 };
 pub use plot::eigenvector_svg;
 pub use predict::{EigenvaluePredictor, predict_covariance};
+pub use scaled::ScaledNoise;
 pub use simulate::{NoiseSimulator, NoiseStats, SimulateError, floor_marker_rotation};
 pub use spline::TensorSpline;
