@@ -70,8 +70,8 @@ impl PlacementError {
     }
 }
 
-/// The physics twin: the vehicle in the water, the foundation, blocks
-/// (marker plates and the gripper join it with their issue).
+/// The physics twin: the vehicle (thrusters, ballast, gripper) in the water,
+/// the foundation, blocks and marker plates.
 pub struct Twin {
     world: PhysicsWorld,
     vehicle: RigidBodyHandle,
