@@ -208,6 +208,12 @@ fn bad_scenes_name_file_field_and_reason() {
         "(structure: Wall(length: 8, height: 1), markers: (start: [(-1, 0, 0), (9, 0, 0), (4, 2, 0)]))",
         &["`markers.start`", "not covered by the others"],
     );
+    assert_err(
+        &format!(
+            "(structure: Wall(length: 4, height: 1), {MARKERS}, vehicle: (thrusters: Some([(position: (0.1, 0.0, 0.0), direction: (1.0, 0.0, 0.0)), (position: (-0.1, 0.0, 0.0), direction: (1.0, 0.0, 0.0))])))"
+        ),
+        &["`vehicle.thrusters`", "cannot produce sway force"],
+    );
     // Syntax errors carry line and column.
     let e = parse("(\n  structure: Wall(length: 4 height: 1),\n)").unwrap_err();
     assert!(e.contains("line 2") && e.contains("column"), "{e}");

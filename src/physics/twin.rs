@@ -81,7 +81,7 @@ pub struct Twin {
     pub volume: f64,
     /// Water current, world frame, m/s.
     pub current: Vector3<f64>,
-    command: [f64; 8],
+    command: Vec<f64>,
     /// A wrench applied directly in the body frame (tests, disturbances).
     pub external: Wrench,
     pub dt: f64,
@@ -155,10 +155,11 @@ impl Twin {
             world,
             vehicle: handle,
             hydro: Hydrodynamics::new(vehicle, water),
-            thrusters: Thrusters::bluerov2_heavy(vehicle),
+            thrusters: Thrusters::from_params(vehicle)
+                .expect("a vehicle whose scene was validated has a full-rank thruster layout"),
             volume: vehicle.volume,
             current: Vector3::from(water.current),
-            command: [0.0; 8],
+            command: Vec::new(),
             external: Wrench::zeros(),
             dt: 1.0 / rate,
             time: 0.0,

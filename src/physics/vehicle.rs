@@ -5,7 +5,7 @@
 //! gravity. Pure nalgebra; the rapier world applies what this computes.
 
 use crate::scene::{VehicleParams, WaterParams};
-use nalgebra::{DMatrix, Matrix3, SMatrix, Vector3, Vector6};
+use nalgebra::{DMatrix, Matrix3, Vector3, Vector6};
 
 /// Standard gravity, m/s².
 pub const GRAVITY: f64 = 9.80665;
@@ -70,79 +70,118 @@ impl Hydrodynamics {
     }
 }
 
-/// The eight thrusters: position (m) and unit thrust direction in the body
-/// frame. Four vectored horizontal thrusters at 45° at the corners, four
-/// vertical ones outboard. Positions are placed on the published frame size
-/// (0.4571 × 0.575 × 0.2539 m, DESIGN.md); the frame drawings were not at hand.
+/// The thrusters: position (m) and unit thrust direction of each in the
+/// body frame. By default the BlueROV2 Heavy's eight: four vectored
+/// horizontal thrusters at 45° at the corners, four vertical ones outboard,
+/// placed on the published frame size (0.4571 × 0.575 × 0.2539 m,
+/// DESIGN.md; the frame drawings were not at hand). A scene may give its own
+/// layout (`vehicle.thrusters`).
 #[derive(Clone, Debug)]
 pub struct Thrusters {
-    pub positions: [Vector3<f64>; 8],
-    pub directions: [Vector3<f64>; 8],
+    pub positions: Vec<Vector3<f64>>,
+    pub directions: Vec<Vector3<f64>>,
     /// Thrust limits per thruster, N (forward, reverse).
     pub max: f64,
     pub min: f64,
     /// First-order time constant of the thrust response, s.
     pub time_constant: f64,
     /// Current thrust of each thruster, N.
-    pub thrust: [f64; 8],
-    allocation: SMatrix<f64, 8, 6>,
+    pub thrust: Vec<f64>,
+    allocation: DMatrix<f64>,
+}
+
+const AXES: [&str; 6] = [
+    "surge force",
+    "sway force",
+    "heave force",
+    "roll torque",
+    "pitch torque",
+    "yaw torque",
+];
+
+/// The BlueROV2 Heavy layout for a frame of the given size.
+pub fn bluerov2_heavy_layout(size: &[f64; 3]) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+    let [l, w, _] = *size;
+    let (hx, hy) = (0.34 * l, 0.25 * w);
+    let (vx, vy) = (0.26 * l, 0.38 * w);
+    let c = std::f64::consts::FRAC_1_SQRT_2;
+    let positions = vec![
+        Vector3::new(hx, -hy, 0.0),
+        Vector3::new(hx, hy, 0.0),
+        Vector3::new(-hx, -hy, 0.0),
+        Vector3::new(-hx, hy, 0.0),
+        Vector3::new(vx, -vy, 0.05),
+        Vector3::new(vx, vy, 0.05),
+        Vector3::new(-vx, -vy, 0.05),
+        Vector3::new(-vx, vy, 0.05),
+    ];
+    // Front thrusters point forward-outward, rear ones forward-inward
+    // (vectored frame): forward, sideways and yaw all come from them.
+    let directions = vec![
+        Vector3::new(c, c, 0.0),
+        Vector3::new(c, -c, 0.0),
+        Vector3::new(c, -c, 0.0),
+        Vector3::new(c, c, 0.0),
+        Vector3::z(),
+        Vector3::z(),
+        Vector3::z(),
+        Vector3::z(),
+    ];
+    (positions, directions)
 }
 
 impl Thrusters {
-    pub fn bluerov2_heavy(params: &VehicleParams) -> Self {
-        let [l, w, _] = params.size;
-        let (hx, hy) = (0.34 * l, 0.25 * w);
-        let (vx, vy) = (0.26 * l, 0.38 * w);
-        let c = std::f64::consts::FRAC_1_SQRT_2;
-        let positions = [
-            Vector3::new(hx, -hy, 0.0),
-            Vector3::new(hx, hy, 0.0),
-            Vector3::new(-hx, -hy, 0.0),
-            Vector3::new(-hx, hy, 0.0),
-            Vector3::new(vx, -vy, 0.05),
-            Vector3::new(vx, vy, 0.05),
-            Vector3::new(-vx, -vy, 0.05),
-            Vector3::new(-vx, vy, 0.05),
-        ];
-        // Front thrusters point forward-outward, rear ones forward-inward
-        // (vectored frame): forward, sideways and yaw all come from them.
-        let directions = [
-            Vector3::new(c, c, 0.0),
-            Vector3::new(c, -c, 0.0),
-            Vector3::new(c, -c, 0.0),
-            Vector3::new(c, c, 0.0),
-            Vector3::z(),
-            Vector3::z(),
-            Vector3::z(),
-            Vector3::z(),
-        ];
-        let mut b = SMatrix::<f64, 6, 8>::zeros();
-        for i in 0..8 {
+    /// The vehicle's thrusters, or the wrench axis its layout cannot
+    /// produce.
+    pub fn from_params(params: &VehicleParams) -> Result<Self, String> {
+        let (positions, directions) = match &params.thrusters {
+            Some(list) => (
+                list.iter()
+                    .map(|t| Vector3::from(t.position))
+                    .collect::<Vec<_>>(),
+                list.iter()
+                    .map(|t| Vector3::from(t.direction).normalize())
+                    .collect::<Vec<_>>(),
+            ),
+            None => bluerov2_heavy_layout(&params.size),
+        };
+        let n = positions.len();
+        let mut b = DMatrix::<f64>::zeros(6, n);
+        for i in 0..n {
             let t = positions[i].cross(&directions[i]);
             for k in 0..3 {
                 b[(k, i)] = directions[i][k];
                 b[(3 + k, i)] = t[k];
             }
         }
-        let pinv = DMatrix::from_column_slice(6, 8, b.as_slice())
-            .pseudo_inverse(1e-12)
-            .expect("the thruster layout has full rank");
-        Thrusters {
+        let allocation = b.clone().pseudo_inverse(1e-12).map_err(|e| e.to_string())?;
+        // Every axis must be reachable: B B⁺ e_k = e_k.
+        let reach = &b * &allocation;
+        for (k, axis) in AXES.iter().enumerate() {
+            let mut e = Vector6::zeros();
+            e[k] = 1.0;
+            if (&reach * e - e).norm() > 1e-6 {
+                return Err(format!(
+                    "the layout of {n} thruster(s) cannot produce {axis}"
+                ));
+            }
+        }
+        Ok(Thrusters {
             positions,
             directions,
             max: params.thrust_limits[0],
             min: params.thrust_limits[1],
             time_constant: 0.1,
-            thrust: [0.0; 8],
-            allocation: SMatrix::<f64, 8, 6>::from_column_slice(pinv.as_slice()),
-        }
+            thrust: vec![0.0; n],
+            allocation,
+        })
     }
 
     /// Thruster forces for a commanded body wrench: the least-squares
     /// (pseudo-inverse) allocation, scaled down as a whole when a thruster
     /// would pass its limit, so the wrench keeps its direction.
-    pub fn allocate(&self, wrench: &Wrench) -> [f64; 8] {
-        let u = self.allocation * wrench;
+    pub fn allocate(&self, wrench: &Wrench) -> Vec<f64> {
+        let u = &self.allocation * wrench;
         let mut scale: f64 = 1.0;
         for &ui in u.iter() {
             if ui > self.max {
@@ -151,11 +190,11 @@ impl Thrusters {
                 scale = scale.min(self.min / ui);
             }
         }
-        std::array::from_fn(|i| u[i] * scale)
+        u.iter().map(|ui| ui * scale).collect()
     }
 
     /// Advances the thrust of each thruster towards its command by `dt`.
-    pub fn update(&mut self, command: &[f64; 8], dt: f64) {
+    pub fn update(&mut self, command: &[f64], dt: f64) {
         let k = 1.0 - (-dt / self.time_constant).exp();
         for (thrust, c) in self.thrust.iter_mut().zip(command) {
             *thrust += (c.clamp(self.min, self.max) - *thrust) * k;
@@ -165,7 +204,7 @@ impl Thrusters {
     /// The body wrench of the current thrusts.
     pub fn wrench(&self) -> Wrench {
         let mut w = Wrench::zeros();
-        for i in 0..8 {
+        for i in 0..self.thrust.len() {
             let f = self.directions[i] * self.thrust[i];
             let t = self.positions[i].cross(&f);
             w += Vector6::new(f.x, f.y, f.z, t.x, t.y, t.z);
@@ -180,7 +219,7 @@ mod tests {
 
     #[test]
     fn allocation_reproduces_feasible_wrenches_and_saturates_in_direction() {
-        let t = Thrusters::bluerov2_heavy(&VehicleParams::default());
+        let t = Thrusters::from_params(&VehicleParams::default()).unwrap();
         let mut probe = t.clone();
         for w in [
             Wrench::new(20.0, 0.0, 0.0, 0.0, 0.0, 0.0),
@@ -200,5 +239,23 @@ mod tests {
         );
         let got = probe.wrench();
         assert!((got.normalize() - w.normalize()).norm() < 1e-9);
+    }
+
+    #[test]
+    fn a_layout_without_vertical_thrusters_is_refused_by_axis() {
+        let mut p = VehicleParams::default();
+        let (pos, dir) = bluerov2_heavy_layout(&p.size);
+        p.thrusters = Some(
+            pos.iter()
+                .zip(&dir)
+                .take(4)
+                .map(|(a, b)| crate::scene::ThrusterSpec {
+                    position: [a.x, a.y, a.z],
+                    direction: [b.x, b.y, b.z],
+                })
+                .collect(),
+        );
+        let e = Thrusters::from_params(&p).unwrap_err();
+        assert!(e.contains("heave force"), "{e}");
     }
 }

@@ -7,7 +7,7 @@
 mod params;
 mod structure;
 
-pub use params::{BLOCK_DENSITY, VehicleParams, WaterParams};
+pub use params::{BLOCK_DENSITY, ThrusterSpec, VehicleParams, WaterParams};
 pub use structure::{Cell, Structure, StructureSpec, read_authors_json};
 
 use crate::camera::{KannalaBrandt, default_camera, load_camera};

@@ -37,6 +37,17 @@ pub struct VehicleParams {
     /// 12 s) and how far from its jaws a handle or block top may be (m).
     pub gripper_time: f64,
     pub gripper_range: f64,
+    /// The thruster layout; default: the BlueROV2 Heavy's eight.
+    pub thrusters: Option<Vec<ThrusterSpec>>,
+}
+
+/// One thruster: where it sits and which way it pushes (body frame: x
+/// forward, y left, z up, origin at the centre of gravity).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThrusterSpec {
+    pub position: [f64; 3],
+    pub direction: [f64; 3],
 }
 
 impl Default for VehicleParams {
@@ -55,6 +66,7 @@ impl Default for VehicleParams {
             ballast_rate: 0.0005,
             gripper_time: 12.0,
             gripper_range: 0.03,
+            thrusters: None,
         }
     }
 }
@@ -130,6 +142,24 @@ impl VehicleParams {
             {
                 return Err(err(&format!("{name}[{i}]"), *v, "must not be negative"));
             }
+        }
+        if let Some(list) = &self.thrusters {
+            if let Some((i, _)) = list.iter().enumerate().find(|(_, t)| {
+                t.position
+                    .iter()
+                    .chain(&t.direction)
+                    .any(|v| !v.is_finite())
+                    || t.direction.iter().all(|v| *v == 0.0)
+            }) {
+                return Err(crate::error::Error::field(
+                    file,
+                    format!("vehicle.thrusters[{i}]"),
+                    "needs a finite position and a non-zero direction",
+                ));
+            }
+        }
+        if let Err(why) = crate::physics::Thrusters::from_params(self) {
+            return Err(crate::error::Error::field(file, "vehicle.thrusters", why));
         }
         if !(self.thrust_limits[0] > 0.0 && self.thrust_limits[1] < 0.0) {
             return Err(crate::error::Error::field(
