@@ -143,20 +143,19 @@ impl VehicleParams {
                 return Err(err(&format!("{name}[{i}]"), *v, "must not be negative"));
             }
         }
-        if let Some(list) = &self.thrusters {
-            if let Some((i, _)) = list.iter().enumerate().find(|(_, t)| {
-                t.position
-                    .iter()
-                    .chain(&t.direction)
-                    .any(|v| !v.is_finite())
-                    || t.direction.iter().all(|v| *v == 0.0)
-            }) {
-                return Err(crate::error::Error::field(
-                    file,
-                    format!("vehicle.thrusters[{i}]"),
-                    "needs a finite position and a non-zero direction",
-                ));
-            }
+        let bad = |t: &ThrusterSpec| {
+            t.position
+                .iter()
+                .chain(&t.direction)
+                .any(|v| !v.is_finite())
+                || t.direction.iter().all(|v| *v == 0.0)
+        };
+        if let Some(i) = self.thrusters.iter().flatten().position(bad) {
+            return Err(crate::error::Error::field(
+                file,
+                format!("vehicle.thrusters[{i}]"),
+                "needs a finite position and a non-zero direction",
+            ));
         }
         if let Err(why) = crate::physics::Thrusters::from_params(self) {
             return Err(crate::error::Error::field(file, "vehicle.thrusters", why));
