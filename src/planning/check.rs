@@ -8,7 +8,6 @@ use super::world::{View, World};
 use super::{Action, Plan};
 use crate::scene::{Cell, Scene};
 use serde::Serialize;
-use std::collections::HashSet;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -115,7 +114,6 @@ fn step(
 /// been refused when the plan was read ([`Plan::from_json`]).
 pub fn check(scene: &Scene, plan: &Plan) -> Check {
     let mut world = World::new(scene);
-    let slots: HashSet<Cell> = scene.slots.iter().copied().collect();
     let mut steps = Vec::new();
     let required = scene.certainty;
     // Two markers in view at all times (the paper); while one is carried,
@@ -133,7 +131,7 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
             Action::PlaceBlock { slot } => {
                 let camera = world.camera_for_slot(slot);
                 let view = world.view(&camera, None);
-                let problem = if !slots.contains(slot) {
+                let problem = if !world.is_slot(slot) {
                     Some("not a slot of the structure".to_string())
                 } else if world.placed.contains(slot) {
                     Some("the slot already holds a block".into())
