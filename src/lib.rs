@@ -15,6 +15,7 @@ pub mod camera;
 pub mod fiducial;
 pub mod physics;
 pub mod planning;
+pub mod render;
 pub mod scene;
 pub mod uncertainty;
 

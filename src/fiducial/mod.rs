@@ -1,8 +1,11 @@
 //! Square fiducial markers: the pose of a marker of known side from its four
-//! corner bearings, with the pose covariance that corner pixel noise implies.
+//! corner bearings, with the pose covariance that corner pixel noise implies;
+//! the dictionaries whose codewords the markers carry.
 
+mod dictionary;
 mod pose;
 
+pub use dictionary::Dictionary;
 pub use pose::{
     MarkerPose, PoseError, PoseSolution, marker_corners, pose_covariance, solve_square,
     solve_square_bearings,

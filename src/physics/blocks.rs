@@ -97,22 +97,16 @@ impl BlockGeometry {
         pieces
     }
 
-    /// A marker plate: the same socket underneath, the marker face at
-    /// `face_height` above what it stands on, and a handle on top for the
-    /// gripper (a small block at the centre, a fifth of the side wide).
+    /// A marker plate: the same socket underneath and the marker face at
+    /// `face_height` above what it stands on. Nothing stands on the face:
+    /// the gripper, shaped to the block footprint, takes a plate by its rim.
     pub fn plate_pieces(&self, face_height: f64) -> Vec<Vec<Vector3<f64>>> {
-        let mut pieces = self.socketed_body(face_height.max(self.socket_depth + 0.005));
-        let (w, top) = (
-            0.2 * self.half_side,
-            face_height.max(self.socket_depth + 0.005),
-        );
-        let mut handle = Vec::new();
-        for (sx, sy) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
-            handle.push(Vector3::new(sx * w, sy * w, top));
-            handle.push(Vector3::new(sx * w, sy * w, top + 2.0 * w));
-        }
-        pieces.push(handle);
-        pieces
+        self.socketed_body(self.plate_top(face_height))
+    }
+
+    /// Height of a plate's face: as asked, but never through its socket.
+    pub fn plate_top(&self, face_height: f64) -> f64 {
+        face_height.max(self.socket_depth + 0.005)
     }
 
     /// A body of the block's footprint and the given height, with the

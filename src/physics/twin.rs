@@ -48,6 +48,26 @@ fn compound(pieces: &[Vec<Vector3<f64>>], density: f64) -> Collider {
         .build()
 }
 
+/// What a body of the twin is, for those who draw or inspect it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum BodyKind {
+    Block,
+    /// A marker plate with its face this high above its underside, carrying
+    /// marker `marker` of the scene (if any).
+    Plate {
+        face_height: f64,
+        marker: Option<usize>,
+    },
+}
+
+/// A block or plate of the twin, with the grid its geometry is sized to.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TwinBody {
+    pub id: BlockId,
+    pub kind: BodyKind,
+    pub grid: GridSpec,
+}
+
 /// A block in the twin.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct BlockId(RigidBodyHandle);
@@ -102,6 +122,11 @@ pub struct Twin {
     drift_sigma: f64,
     drift_time: f64,
     rng: crate::rng::SimRng,
+    /// Every block and plate, in the order spawned.
+    bodies: Vec<TwinBody>,
+    /// Foundations added: the grid and the columns with a pin.
+    foundations: Vec<(GridSpec, Vec<[i32; 2]>)>,
+    seabed: bool,
 }
 
 impl Twin {
@@ -174,25 +199,28 @@ impl Twin {
             drift_sigma: water.current_drift,
             drift_time: water.current_drift_time,
             rng: crate::rng::stream(0, 0),
+            bodies: Vec::new(),
+            foundations: Vec::new(),
+            seabed: false,
         }
     }
 
     /// The twin of a scene: its vehicle, water, step rate and seed, the
     /// vehicle level at `position`, trimmed neutral by its ballast, and the
-    /// foundation with a pin at every slot of the first layer.
+    /// scene's foundation plates with a pin at every cell (where blocks and
+    /// marker plates may stand).
     pub fn from_scene(scene: &crate::scene::Scene, position: Vector3<f64>) -> Twin {
         let mut twin = Twin::new(&scene.vehicle, &scene.water, scene.physics_rate, position);
         twin.seed(scene.seed);
         let trim = twin.hydro.neutral_volume() - twin.volume;
         twin.ballast = trim.clamp(0.0, scene.vehicle.ballast_capacity);
         twin.set_ballast(trim);
-        let columns: Vec<[i32; 2]> = scene
-            .slots
-            .iter()
-            .filter(|s| s[2] == 0)
-            .map(|s| [s[0], s[1]])
-            .collect();
-        twin.add_foundation(&scene.grid, &columns);
+        for plate in &scene.foundation {
+            let columns: Vec<[i32; 2]> = (plate[0]..=plate[2])
+                .flat_map(|i| (plate[1]..=plate[3]).map(move |j| [i, j]))
+                .collect();
+            twin.add_foundation(&scene.grid, &columns);
+        }
         twin
     }
 
@@ -216,6 +244,7 @@ impl Twin {
         self.world
             .colliders
             .insert_with_parent(slab, body, &mut self.world.bodies);
+        self.seabed = true;
     }
 
     /// Drives the ballast towards `air` m³ (clamped to its capacity) at its
@@ -235,7 +264,7 @@ impl Twin {
     }
 
     /// Starts closing (`true`) or opening the gripper; either takes the
-    /// scene's gripper time. It takes hold when fully closed with a handle or
+    /// scene's gripper time. It takes hold when fully closed with a plate's face or
     /// block top within range, and lets go as soon as it opens past half.
     pub fn command_gripper(&mut self, close: bool) {
         self.gripper_closing = close;
@@ -310,6 +339,7 @@ impl Twin {
     /// A fixed foundation plate (top face at z = 0) spanning the given
     /// columns, with a connector pin at each.
     pub fn add_foundation(&mut self, grid: &GridSpec, columns: &[[i32; 2]]) {
+        self.foundations.push((grid.clone(), columns.to_vec()));
         let geometry = BlockGeometry::for_grid(grid);
         let body = self.world.bodies.insert(RigidBodyBuilder::fixed().build());
         let (mut lo, mut hi) = ([i32::MAX; 2], [i32::MIN; 2]);
@@ -366,11 +396,17 @@ impl Twin {
             handle,
             Vector3::new(0.0, 0.0, geometry.height + geometry.pin_height),
         ));
+        self.bodies.push(TwinBody {
+            id: BlockId(handle),
+            kind: BodyKind::Block,
+            grid: grid.clone(),
+        });
         BlockId(handle)
     }
 
     /// A marker plate with its underside centre at `position`: the block's
-    /// socket underneath, its face `face_height` up, a handle on top.
+    /// socket underneath, its face `face_height` up; the gripper takes it
+    /// at the face's centre.
     pub fn spawn_plate(
         &mut self,
         grid: &GridSpec,
@@ -391,9 +427,76 @@ impl Twin {
         self.world
             .colliders
             .insert_with_parent(c, handle, &mut self.world.bodies);
-        let top = face_height.max(geometry.socket_depth + 0.005) + 0.4 * geometry.half_side;
+        let top = geometry.plate_top(face_height);
         self.graspable.push((handle, Vector3::new(0.0, 0.0, top)));
+        self.bodies.push(TwinBody {
+            id: BlockId(handle),
+            kind: BodyKind::Plate {
+                face_height: top,
+                marker: None,
+            },
+            grid: grid.clone(),
+        });
         BlockId(handle)
+    }
+
+    /// A plate carrying marker `marker` of the scene: as `spawn_plate`.
+    pub fn spawn_marker(
+        &mut self,
+        grid: &GridSpec,
+        position: Vector3<f64>,
+        face_height: f64,
+        marker: usize,
+    ) -> BlockId {
+        let id = self.spawn_plate(grid, position, face_height);
+        if let Some(TwinBody {
+            kind: BodyKind::Plate { marker: m, .. },
+            ..
+        }) = self.bodies.last_mut()
+        {
+            *m = Some(marker);
+        }
+        id
+    }
+
+    /// Every block and plate, in the order spawned.
+    pub fn bodies(&self) -> &[TwinBody] {
+        &self.bodies
+    }
+
+    /// The foundations added, each with its grid and pinned columns.
+    pub fn foundations(&self) -> &[(GridSpec, Vec<[i32; 2]>)] {
+        &self.foundations
+    }
+
+    /// Whether a seabed was added.
+    pub fn has_seabed(&self) -> bool {
+        self.seabed
+    }
+
+    /// The vehicle's hull size, m (length, width, height).
+    pub fn hull_size(&self) -> [f64; 3] {
+        self.hydro.params.size
+    }
+
+    /// Whether the straight line from `from` to `to` passes through any
+    /// collider other than those of `except` and the vehicle's own hull
+    /// (what the camera sees past). The broad phase is the last step's.
+    pub fn line_blocked(&self, from: &Vector3<f64>, to: &Vector3<f64>, except: &[BlockId]) -> bool {
+        let d = to - from;
+        let length = d.norm();
+        if length < 1e-9 {
+            return false;
+        }
+        let ray = Ray::new(to_glam(from), to_glam(&(d / length)));
+        let skip = |_: ColliderHandle, c: &Collider| {
+            let parent = c.parent();
+            parent != Some(self.vehicle) && !except.iter().any(|b| Some(b.0) == parent)
+        };
+        let filter = QueryFilter::default().predicate(&skip);
+        self.world
+            .cast_ray(&ray, (length - 1e-4) as f32, true, filter)
+            .is_some()
     }
 
     /// Where a body is: its frame's origin (underside centre) and
@@ -453,6 +556,14 @@ impl Twin {
         b.set_rotation(r, true);
         b.set_linvel(rapier3d::math::Vector::ZERO, true);
         b.set_angvel(rapier3d::math::Vector::ZERO, true);
+    }
+
+    /// Puts the vehicle at `position` with orientation `q`, at rest (for
+    /// scripted camera paths and tests).
+    pub fn place_vehicle(&mut self, position: &Vector3<f64>, q: &UnitQuaternion<f64>) {
+        self.set_orientation(q);
+        let b = &mut self.world.bodies[self.vehicle];
+        b.set_translation(to_glam(position), true);
     }
 
     /// Velocity in the body frame: (u, v, w, p, q, r).

@@ -34,7 +34,7 @@ pub struct VehicleParams {
     pub ballast_capacity: f64,
     pub ballast_rate: f64,
     /// Gripper: time to close or open (s; the authors' servo took about
-    /// 12 s) and how far from its jaws a handle or block top may be (m).
+    /// 12 s) and how far from its jaws a plate's face or a block's pin top may be (m).
     pub gripper_time: f64,
     pub gripper_range: f64,
     /// The thruster layout; default: the BlueROV2 Heavy's eight.

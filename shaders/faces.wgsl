@@ -1,0 +1,121 @@
+// Cube-face pass: the scene seen through one face of a cube around the
+// camera, lit by the vehicle's lamp and the light from above, seen through
+// water. Output: linear radiance times exposure, per channel.
+//
+// Per-frame values come in read-only storage buffers, not uniforms: Mesa's
+// lavapipe inlines uniform values that reach control flow and compiles a
+// new shader variant whenever they change (tens of seconds a frame).
+
+struct Face {
+    // clip_from_world of this face.
+    clip_from_world: mat4x4<f32>,
+};
+
+struct Look {
+    camera: vec4<f32>,       // xyz: camera centre, world frame
+    lamp_pos: vec4<f32>,     // xyz: lamp position; w: lamp power (radiance at 1 m)
+    lamp_dir: vec4<f32>,     // xyz: beam axis (unit); w: beam exponent
+    attenuation: vec4<f32>,  // rgb: beam attenuation coefficient c, 1/m
+    water: vec4<f32>,        // rgb: backscatter radiance far away
+    ambient: vec4<f32>,      // rgb: light from above; w: caustic strength
+    misc: vec4<f32>,         // x: time, s; y: exposure
+};
+
+@group(0) @binding(0) var<storage, read> face: Face;
+@group(0) @binding(1) var<storage, read> look: Look;
+@group(1) @binding(0) var marker_faces: texture_2d_array<f32>;
+@group(1) @binding(1) var marker_sampler: sampler;
+
+struct VertexIn {
+    @location(0) position: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) uv: vec2<f32>,
+    @location(3) m0: vec4<f32>,
+    @location(4) m1: vec4<f32>,
+    @location(5) m2: vec4<f32>,
+    @location(6) m3: vec4<f32>,
+    // rgb: albedo; a: marker layer, or < 0 for none.
+    @location(7) albedo: vec4<f32>,
+};
+
+struct VertexOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) normal: vec3<f32>,
+    @location(2) uv: vec2<f32>,
+    @location(3) @interpolate(flat) albedo: vec4<f32>,
+};
+
+@vertex
+fn vs_main(v: VertexIn) -> VertexOut {
+    let model = mat4x4<f32>(v.m0, v.m1, v.m2, v.m3);
+    let world = model * vec4<f32>(v.position, 1.0);
+    var out: VertexOut;
+    out.clip = face.clip_from_world * world;
+    out.world = world.xyz;
+    out.normal = (model * vec4<f32>(v.normal, 0.0)).xyz;
+    out.uv = v.uv;
+    out.albedo = v.albedo;
+    return out;
+}
+
+// Light focused by a wavy surface onto what faces up: a sum of travelling
+// ridges, sharpened.
+fn caustic(p: vec2<f32>, t: f32) -> f32 {
+    let a = sin(p.x * 7.1 + t * 1.3 + sin(p.y * 3.7 + t * 0.7));
+    let b = sin(p.y * 6.3 - t * 1.1 + sin(p.x * 4.1 - t * 0.9));
+    let c = 0.5 + 0.25 * (a + b);
+    return c * c * c * c * 4.0 - 0.25;
+}
+
+@fragment
+fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
+    let to_camera = look.camera.xyz - in.world;
+    let d = length(to_camera);
+    var n = normalize(in.normal);
+    if dot(n, to_camera) < 0.0 {
+        n = -n;
+    }
+    // Marker faces: reflectance from the texture (matte black and white),
+    // filtered anisotropically by hand: up to 8 trilinear taps along the
+    // footprint's long axis, each with the short axis's size (the sampler's
+    // own anisotropic filtering is pathologically slow on lavapipe).
+    let dx = dpdx(in.uv);
+    let dy = dpdy(in.uv);
+    var albedo = in.albedo.rgb;
+    if in.albedo.a >= 0.0 {
+        let layer = i32(in.albedo.a);
+        var major = dx;
+        var minor = dy;
+        if length(dy) > length(dx) {
+            major = dy;
+            minor = dx;
+        }
+        let ratio = clamp(length(major) / max(length(minor), 1e-9), 1.0, 8.0);
+        let taps = i32(ceil(ratio));
+        var printed = 0.0;
+        for (var i = 0; i < taps; i = i + 1) {
+            let offset = major * ((f32(i) + 0.5) / f32(taps) - 0.5);
+            printed = printed + textureSampleGrad(marker_faces, marker_sampler, in.uv + offset, layer, major / ratio, minor).r;
+        }
+        printed = printed / f32(taps);
+        albedo = vec3<f32>(mix(0.04, 0.85, printed));
+    }
+    let c = look.attenuation.rgb;
+    // The lamp: inverse square, a cosine-power beam, attenuated on the way.
+    let to_lamp = look.lamp_pos.xyz - in.world;
+    let dl = max(length(to_lamp), 1e-3);
+    let l = to_lamp / dl;
+    let beam = pow(max(dot(-l, look.lamp_dir.xyz), 0.0), look.lamp_dir.w);
+    let lamp = look.lamp_pos.w * beam * max(dot(n, l), 0.0) / (dl * dl) * exp(-c * dl);
+    // Light from above, brighter on what faces up, with optional caustics.
+    var sky = look.ambient.rgb * (0.55 + 0.45 * n.z);
+    if look.ambient.w > 0.0 {
+        sky = sky * (1.0 + look.ambient.w * caustic(in.world.xy, look.misc.x) * max(n.z, 0.0));
+    }
+    let radiance = albedo * (lamp + sky);
+    // Seen through water: attenuated, and veiled by backscatter.
+    let t = exp(-c * d);
+    let seen = radiance * t + look.water.rgb * (1.0 - t);
+    return vec4<f32>(seen * look.misc.y, 1.0);
+}

@@ -1,0 +1,117 @@
+//! What the picture looks like: the water, the lamp, the sensor.
+
+use serde::{Deserialize, Serialize};
+
+/// Water and light. Radiances are relative: 1 is the sensor's full scale at
+/// exposure 1.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WaterLook {
+    /// Beam attenuation c = a + b per channel (red, green, blue), 1/m. The
+    /// default is clear water: pure water's absorption at 650, 550 and 450
+    /// nm (0.34, 0.0565, 0.0092 1/m; Pope & Fry, Applied Optics 1997) plus
+    /// 0.03 1/m of scattering.
+    pub attenuation: [f64; 3],
+    /// Radiance of the water's veil far from the camera (backscatter).
+    pub backscatter: [f64; 3],
+    /// Light from above on a surface facing up.
+    pub ambient: [f64; 3],
+    /// The vehicle's lamp at the camera: radiance it gives a white surface
+    /// facing it 1 m away (before the water), and its beam's cosine power.
+    pub lamp_power: f64,
+    pub lamp_beam: f64,
+    /// Strength of caustics on what faces up (0: none).
+    pub caustics: f64,
+    /// Exposure: a gain on radiance. `None`: set so a white surface at the
+    /// scene's working altitude under the lamp reads 80 % of full scale.
+    pub exposure: Option<f64>,
+}
+
+impl Default for WaterLook {
+    fn default() -> Self {
+        WaterLook {
+            attenuation: [0.37, 0.0865, 0.0392],
+            backscatter: [0.01, 0.06, 0.08],
+            ambient: [0.05, 0.14, 0.17],
+            lamp_power: 1.0,
+            lamp_beam: 1.5,
+            caustics: 0.0,
+            exposure: None,
+        }
+    }
+}
+
+/// Reflectance of a marker's white and black cells (matte print).
+pub const PRINT_WHITE: f64 = 0.85;
+pub const PRINT_BLACK: f64 = 0.04;
+
+impl WaterLook {
+    /// The exposure to use at a working distance `altitude` (m).
+    pub fn exposure_for(&self, altitude: f64) -> f64 {
+        if let Some(e) = self.exposure {
+            return e;
+        }
+        let d = altitude.max(0.05);
+        let mut rgb = [0.0; 3];
+        for (c, v) in rgb.iter_mut().enumerate() {
+            let t = (-self.attenuation[c] * d).exp();
+            let lamp = self.lamp_power / (d * d) * t;
+            let sky = self.ambient[c];
+            *v = PRINT_WHITE * (lamp + sky) * t + self.backscatter[c] * (1.0 - t);
+        }
+        let y = luminance(rgb);
+        if y > 0.0 { 0.8 / y } else { 1.0 }
+    }
+}
+
+/// Luminance of linear RGB, ITU-R BT.601 weights (the mono sensor's view).
+pub fn luminance(rgb: [f64; 3]) -> f64 {
+    0.299 * rgb[0] + 0.587 * rgb[1] + 0.114 * rgb[2]
+}
+
+/// The sensor's noise, in 8-bit digital numbers (DN).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorNoise {
+    /// Gaussian read noise, DN (σ).
+    pub read_noise: f64,
+    /// Electrons at full scale; shot noise is Poisson in them (σ² = n). 0:
+    /// no shot noise.
+    pub full_well: f64,
+}
+
+impl Default for SensorNoise {
+    /// 1 DN of read noise and 10 000 e⁻ at full scale (2.55 DN of shot
+    /// noise there): a plausible machine-vision CMOS at 8 bits, not a
+    /// datasheet's figures.
+    fn default() -> Self {
+        SensorNoise {
+            read_noise: 1.0,
+            full_well: 10_000.0,
+        }
+    }
+}
+
+impl SensorNoise {
+    /// No noise at all (for golden frames and geometry tests).
+    pub fn none() -> Self {
+        SensorNoise {
+            read_noise: 0.0,
+            full_well: 0.0,
+        }
+    }
+
+    pub fn is_none(&self) -> bool {
+        self.read_noise <= 0.0 && self.full_well <= 0.0
+    }
+
+    /// σ in DN of a pixel whose mean reads `dn` (of 255).
+    pub fn sigma(&self, dn: f64) -> f64 {
+        let shot = if self.full_well > 0.0 {
+            dn.clamp(0.0, 255.0) * 255.0 / self.full_well
+        } else {
+            0.0
+        };
+        (self.read_noise * self.read_noise + shot).sqrt()
+    }
+}

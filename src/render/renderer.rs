@@ -1,0 +1,1312 @@
+//! The fisheye camera: cube faces around the camera, then the remap through
+//! the Kannala–Brandt model, then the readback. Every GPU resource is made
+//! once in `Renderer::new`; a frame only writes uniforms and instances and
+//! records two passes.
+
+use super::gpu::{Gpu, RenderError};
+use super::look::{SensorNoise, WaterLook};
+use super::mesh::{self, Mesh, VERTEX_BYTES};
+use crate::camera::KannalaBrandt;
+use crate::fiducial::Dictionary;
+use crate::physics::{BlockGeometry, BodyKind, Twin};
+use crate::scene::Family;
+use nalgebra::{Matrix3, Matrix4, Point3, UnitQuaternion, Vector2, Vector3};
+
+/// How to render.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderSettings {
+    /// Output size, pixels. The camera's intrinsics are scaled to it.
+    pub width: u32,
+    pub height: u32,
+    /// Mono 8-bit (the authors' Blackfly) or RGB for viewing.
+    pub mono: bool,
+    /// Pixels across a cube face; `None`: about 2·f.
+    pub face_size: Option<u32>,
+    /// Samples per pixel of the cube faces (1 or 4).
+    pub msaa: u32,
+    pub water: WaterLook,
+    pub noise: SensorNoise,
+    /// Seed of the sensor noise.
+    pub seed: u64,
+    /// Working distance the automatic exposure is set for, m.
+    pub altitude: f64,
+    /// Draw the vehicle's lower frame.
+    pub vehicle: bool,
+}
+
+impl RenderSettings {
+    /// Defaults for a camera: its own size, mono, 4× MSAA, default water and
+    /// sensor noise.
+    pub fn for_camera(camera: &KannalaBrandt) -> Self {
+        RenderSettings {
+            width: camera.width,
+            height: camera.height,
+            mono: true,
+            face_size: None,
+            msaa: 4,
+            water: WaterLook::default(),
+            noise: SensorNoise::default(),
+            seed: 0,
+            altitude: 1.0,
+            vehicle: true,
+        }
+    }
+}
+
+/// The markers the scene's plates carry: their family, ids (indexed by the
+/// twin's marker index) and side, m.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MarkerSet {
+    pub family: Family,
+    pub ids: Vec<u32>,
+    pub side: f64,
+}
+
+/// A rendered frame: row-major 8-bit pixels, 1 (mono) or 3 (RGB) channels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    pub width: u32,
+    pub height: u32,
+    pub channels: u32,
+    pub pixels: Vec<u8>,
+}
+
+impl Frame {
+    /// Pixel value at (x, y), channel c.
+    pub fn at(&self, x: u32, y: u32, c: u32) -> u8 {
+        self.pixels[((y * self.width + x) * self.channels + c) as usize]
+    }
+
+    /// The frame as PNG bytes.
+    pub fn png(&self) -> Vec<u8> {
+        use image::ImageEncoder;
+        let mut out = Vec::new();
+        let kind = if self.channels == 1 {
+            image::ExtendedColorType::L8
+        } else {
+            image::ExtendedColorType::Rgb8
+        };
+        image::codecs::png::PngEncoder::new(&mut out)
+            .write_image(&self.pixels, self.width, self.height, kind)
+            .expect("a frame's buffer matches its size");
+        out
+    }
+}
+
+/// Kinds of mesh drawn, each with its own albedo; instances are grouped by
+/// kind.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Kind {
+    Floor,
+    Foundation,
+    Block,
+    Plate,
+    Marker,
+    Vehicle,
+}
+
+const KINDS: [Kind; 6] = [
+    Kind::Floor,
+    Kind::Foundation,
+    Kind::Block,
+    Kind::Plate,
+    Kind::Marker,
+    Kind::Vehicle,
+];
+
+fn albedo(kind: Kind) -> [f32; 3] {
+    match kind {
+        Kind::Floor => [0.55, 0.50, 0.38],
+        Kind::Foundation => [0.42, 0.42, 0.40],
+        Kind::Block => [0.60, 0.59, 0.56],
+        Kind::Plate => [0.72, 0.73, 0.75],
+        Kind::Marker => [1.0, 1.0, 1.0],
+        Kind::Vehicle => [0.06, 0.06, 0.07],
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct MeshRange {
+    first_index: u32,
+    index_count: u32,
+    base_vertex: i32,
+}
+
+/// Rotations `face_from_camera` of the cube's faces, in texture-layer order
+/// +X −X +Y −Y +Z −Z (rows: the face's x, y, z axes in the camera frame).
+/// The same table as `sample_faces` in shaders/fisheye.wgsl.
+pub(crate) fn face_rotation(face: usize) -> Matrix3<f64> {
+    let rows: [[f64; 9]; 6] = [
+        [0., 0., -1., 0., 1., 0., 1., 0., 0.],
+        [0., 0., 1., 0., 1., 0., -1., 0., 0.],
+        [1., 0., 0., 0., 0., -1., 0., 1., 0.],
+        [1., 0., 0., 0., 0., 1., 0., -1., 0.],
+        [1., 0., 0., 0., 1., 0., 0., 0., 1.],
+        [-1., 0., 0., 0., 1., 0., 0., 0., -1.],
+    ];
+    Matrix3::from_row_slice(&rows[face])
+}
+
+/// The face a camera-frame direction falls on (the largest component).
+pub(crate) fn face_of(d: &Vector3<f64>) -> usize {
+    let a = d.abs();
+    if a.x >= a.y && a.x >= a.z {
+        if d.x > 0.0 { 0 } else { 1 }
+    } else if a.y >= a.z {
+        if d.y > 0.0 { 2 } else { 3 }
+    } else if d.z > 0.0 {
+        4
+    } else {
+        5
+    }
+}
+
+/// Tan of a face's half-angle: 45° plus a margin of a few face pixels, so
+/// bilinear samples near a face's edge never read past it.
+fn face_tan(size: u32) -> f64 {
+    1.0 + 6.0 / size as f64
+}
+
+/// Near and far planes of the faces, m.
+const NEAR: f64 = 0.005;
+const FAR: f64 = 300.0;
+
+/// Pixels of the printed texture per marker cell.
+const TEXELS_PER_CELL: usize = 32;
+
+/// The camera's intrinsics for another output size (each axis scaled).
+pub fn scaled_camera(camera: &KannalaBrandt, width: u32, height: u32) -> KannalaBrandt {
+    let (sx, sy) = (
+        width as f64 / camera.width as f64,
+        height as f64 / camera.height as f64,
+    );
+    // Pixel centres at integer coordinates: scale about the image's corner
+    // at (−½, −½).
+    KannalaBrandt {
+        fx: camera.fx * sx,
+        fy: camera.fy * sy,
+        cx: (camera.cx + 0.5) * sx - 0.5,
+        cy: (camera.cy + 0.5) * sy - 0.5,
+        width,
+        height,
+        ..camera.clone()
+    }
+}
+
+/// Which faces the camera's image needs and the part of each (scissor: x,
+/// y, w, h in face pixels), found by unprojecting the image's pixel corners.
+fn face_coverage(camera: &KannalaBrandt, size: u32) -> Vec<(usize, [u32; 4])> {
+    let tan = face_tan(size);
+    let mut lo = [[f64::INFINITY; 2]; 6];
+    let mut hi = [[f64::NEG_INFINITY; 2]; 6];
+    let step = 2usize;
+    let mut visit = |x: f64, y: f64| {
+        if let Some(d) = camera.unproject(&Vector2::new(x, y)) {
+            let f = face_of(&d);
+            let q = face_rotation(f) * d;
+            let u = (0.5 + 0.5 * q.x / (q.z * tan)) * size as f64;
+            let v = (0.5 + 0.5 * q.y / (q.z * tan)) * size as f64;
+            lo[f] = [lo[f][0].min(u), lo[f][1].min(v)];
+            hi[f] = [hi[f][0].max(u), hi[f][1].max(v)];
+        }
+    };
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    for j in (0..=h).step_by(step).chain([h]) {
+        for i in (0..=w).step_by(step).chain([w]) {
+            visit(i as f64 - 0.5, j as f64 - 0.5);
+        }
+    }
+    let margin = 4.0;
+    let mut out = Vec::new();
+    for f in 0..6 {
+        if lo[f][0] > hi[f][0] {
+            continue;
+        }
+        let x0 = (lo[f][0] - margin).floor().clamp(0.0, size as f64) as u32;
+        let y0 = (lo[f][1] - margin).floor().clamp(0.0, size as f64) as u32;
+        let x1 = (hi[f][0] + margin).ceil().clamp(0.0, size as f64) as u32;
+        let y1 = (hi[f][1] + margin).ceil().clamp(0.0, size as f64) as u32;
+        if x1 > x0 && y1 > y0 {
+            out.push((f, [x0, y0, x1 - x0, y1 - y0]));
+        }
+    }
+    out
+}
+
+fn push_f32(out: &mut Vec<u8>, values: &[f32]) {
+    for v in values {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+}
+
+fn mat4_cols(m: &Matrix4<f64>) -> [f32; 16] {
+    let mut out = [0.0f32; 16];
+    for (o, v) in out.iter_mut().zip(m.iter()) {
+        *o = *v as f32;
+    }
+    out
+}
+
+/// `world_from_body` as a 4×4 matrix.
+fn pose_matrix(p: &Vector3<f64>, q: &UnitQuaternion<f64>) -> Matrix4<f64> {
+    let mut m = q.to_homogeneous();
+    m.fixed_view_mut::<3, 1>(0, 3).copy_from(p);
+    m
+}
+
+/// The pixel mip chain of one marker's printed square (R8, white 255).
+fn marker_mips(dict: &Dictionary, id: u32) -> Vec<(usize, Vec<u8>)> {
+    let cells = dict
+        .cells(id)
+        .unwrap_or_else(|| vec![true; dict.printed_cells().pow(2)]);
+    let n = dict.printed_cells();
+    let size = n * TEXELS_PER_CELL;
+    let mut level = vec![0u8; size * size];
+    for y in 0..size {
+        for x in 0..size {
+            let white = cells[(y / TEXELS_PER_CELL) * n + x / TEXELS_PER_CELL];
+            level[y * size + x] = if white { 255 } else { 0 };
+        }
+    }
+    let mut out = vec![(size, level)];
+    // Box-filtered halvings while the side stays even: each texel is the
+    // mean of four, so every level is exact to within rounding.
+    loop {
+        let (s, prev) = out.last().expect("one level");
+        if s % 2 != 0 || *s < 2 {
+            break;
+        }
+        let h = s / 2;
+        let mut next = vec![0u8; h * h];
+        for y in 0..h {
+            for x in 0..h {
+                let sum: u32 = [(0, 0), (1, 0), (0, 1), (1, 1)]
+                    .iter()
+                    .map(|(dx, dy)| prev[(2 * y + dy) * s + 2 * x + dx] as u32)
+                    .sum();
+                next[y * h + x] = ((sum + 2) / 4) as u8;
+            }
+        }
+        out.push((h, next));
+    }
+    out
+}
+
+/// The multisampled face target and the texture it resolves into.
+struct Multisampled {
+    samples: wgpu::TextureView,
+    resolved: wgpu::Texture,
+    resolved_view: wgpu::TextureView,
+}
+
+/// The offscreen fisheye camera.
+pub struct Renderer {
+    gpu: Gpu,
+    camera: KannalaBrandt,
+    settings: RenderSettings,
+    exposure: f64,
+    face_size: u32,
+    faces: Vec<(usize, [u32; 4])>,
+    face_pipeline: wgpu::RenderPipeline,
+    remap_pipeline: wgpu::RenderPipeline,
+    face_uniforms: wgpu::Buffer,
+    look_uniform: wgpu::Buffer,
+    lens_uniform: wgpu::Buffer,
+    face_group: wgpu::BindGroup,
+    marker_group: wgpu::BindGroup,
+    remap_group: wgpu::BindGroup,
+    msaa_color: Option<Multisampled>,
+    face_array: wgpu::Texture,
+    depth: wgpu::TextureView,
+    face_layers: Vec<wgpu::TextureView>,
+    output: wgpu::Texture,
+    output_view: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    padded_row: u32,
+    bytes_per_pixel: u32,
+    vertices: wgpu::Buffer,
+    indices: wgpu::Buffer,
+    meshes: [MeshRange; 6],
+    instances: wgpu::Buffer,
+    capacity: usize,
+    scratch: Vec<u8>,
+    ranges: [(u32, u32); 6],
+    markers: MarkerSet,
+    floor_z: f64,
+    floor_centre: Point3<f64>,
+}
+
+const FACE_STRIDE: u64 = 256;
+const INSTANCE_BYTES: u64 = 80;
+
+impl Renderer {
+    /// A renderer for the twin's world: its meshes, marker textures and
+    /// every buffer sized once. `capacity` bounds the blocks and plates it
+    /// can draw (the twin may grow up to it).
+    pub fn new(
+        gpu: Gpu,
+        camera: &KannalaBrandt,
+        settings: RenderSettings,
+        twin: &Twin,
+        markers: MarkerSet,
+        capacity: usize,
+    ) -> Result<Renderer, RenderError> {
+        let limit = gpu.limits.max_texture_dimension_2d;
+        let (w, h) = (settings.width, settings.height);
+        if w == 0 || h == 0 {
+            return Err(RenderError::Size {
+                width: w,
+                height: h,
+                reason: "a frame needs at least one pixel each way".into(),
+            });
+        }
+        if w > limit || h > limit {
+            return Err(RenderError::Size {
+                width: w,
+                height: h,
+                reason: format!("the device makes textures of at most {limit} pixels a side"),
+            });
+        }
+        let camera = scaled_camera(camera, w, h);
+        let f = camera.fx.max(camera.fy);
+        let face_size = settings
+            .face_size
+            .unwrap_or_else(|| (2.0 * f).ceil() as u32)
+            .clamp(16, limit);
+        let faces = face_coverage(&camera, face_size);
+        let device = &gpu.device;
+        let msaa = if settings.msaa >= 4 { 4 } else { 1 };
+
+        // Meshes: one vertex and one index buffer, a range per kind.
+        let grid = twin
+            .foundations()
+            .first()
+            .map(|(g, _)| g.clone())
+            .or_else(|| twin.bodies().first().map(|b| b.grid.clone()))
+            .unwrap_or_default();
+        let geometry = BlockGeometry::for_grid(&grid);
+        let face_height = twin
+            .bodies()
+            .iter()
+            .find_map(|b| match b.kind {
+                BodyKind::Plate { face_height, .. } => Some(face_height),
+                _ => None,
+            })
+            .unwrap_or(geometry.plate_top(0.0));
+        let dict = Dictionary::of(markers.family);
+        let printed = markers.side * dict.printed_cells() as f64 / dict.marker_cells() as f64;
+        let mut foundation = Mesh::default();
+        let (mut lo, mut hi) = (
+            Vector3::repeat(f64::INFINITY),
+            Vector3::repeat(f64::NEG_INFINITY),
+        );
+        for (g, columns) in twin.foundations() {
+            foundation.append(&mesh::foundation(g, columns));
+            for c in columns {
+                let p = Vector3::new(c[0] as f64 * g.pitch, c[1] as f64 * g.pitch, 0.0);
+                lo = lo.inf(&p);
+                hi = hi.sup(&p);
+            }
+        }
+        let (floor_centre, floor_z) = if lo.x.is_finite() {
+            (Point3::from(0.5 * (lo + hi)), -0.1)
+        } else {
+            (
+                Point3::origin(),
+                if twin.has_seabed() { 0.0 } else { f64::NAN },
+            )
+        };
+        let floor = if floor_z.is_nan() {
+            Mesh::default()
+        } else {
+            mesh::floor(&floor_centre, 400.0, floor_z - 1e-3)
+        };
+        let parts: [Mesh; 6] = [
+            floor,
+            foundation,
+            mesh::block(&geometry),
+            mesh::plate(&geometry, face_height),
+            mesh::marker_face(printed, face_height),
+            if settings.vehicle {
+                mesh::vehicle_frame(twin.hull_size())
+            } else {
+                Mesh::default()
+            },
+        ];
+        let mut vbytes = Vec::new();
+        let mut ibytes = Vec::new();
+        let mut meshes = [MeshRange::default(); 6];
+        let (mut nv, mut ni) = (0u32, 0u32);
+        for (k, m) in parts.iter().enumerate() {
+            meshes[k] = MeshRange {
+                first_index: ni,
+                index_count: m.indices.len() as u32,
+                base_vertex: nv as i32,
+            };
+            for v in &m.vertices {
+                push_f32(&mut vbytes, &v.position);
+                push_f32(&mut vbytes, &v.normal);
+                push_f32(&mut vbytes, &v.uv);
+            }
+            for i in &m.indices {
+                ibytes.extend_from_slice(&i.to_le_bytes());
+            }
+            nv += m.vertices.len() as u32;
+            ni += m.indices.len() as u32;
+        }
+        // Never an empty buffer.
+        vbytes.resize(vbytes.len().max(VERTEX_BYTES as usize), 0);
+        ibytes.resize(ibytes.len().max(4), 0);
+        let vertices = buffer_init(
+            device,
+            &gpu.queue,
+            "vertices",
+            &vbytes,
+            wgpu::BufferUsages::VERTEX,
+        );
+        let indices = buffer_init(
+            device,
+            &gpu.queue,
+            "indices",
+            &ibytes,
+            wgpu::BufferUsages::INDEX,
+        );
+        // Floor, foundation, vehicle, and a block, plate and marker face a body.
+        let capacity = capacity.max(twin.bodies().len());
+        let max_instances = 3 + 2 * capacity;
+        let instances = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("instances"),
+            size: INSTANCE_BYTES * max_instances as u64,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+
+        // Marker textures: one layer per marker, with mips.
+        let layers = markers.ids.len().max(1) as u32;
+        let mips0 = marker_mips(&dict, markers.ids.first().copied().unwrap_or(0));
+        let marker_texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("markers"),
+            size: wgpu::Extent3d {
+                width: mips0[0].0 as u32,
+                height: mips0[0].0 as u32,
+                depth_or_array_layers: layers,
+            },
+            mip_level_count: mips0.len() as u32,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::R8Unorm,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        for layer in 0..layers {
+            let id = markers.ids.get(layer as usize).copied().unwrap_or(0);
+            for (level, (s, data)) in marker_mips(&dict, id).iter().enumerate() {
+                gpu.queue.write_texture(
+                    wgpu::TexelCopyTextureInfo {
+                        texture: &marker_texture,
+                        mip_level: level as u32,
+                        origin: wgpu::Origin3d {
+                            x: 0,
+                            y: 0,
+                            z: layer,
+                        },
+                        aspect: wgpu::TextureAspect::All,
+                    },
+                    data,
+                    wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(*s as u32),
+                        rows_per_image: Some(*s as u32),
+                    },
+                    wgpu::Extent3d {
+                        width: *s as u32,
+                        height: *s as u32,
+                        depth_or_array_layers: 1,
+                    },
+                );
+            }
+        }
+        let marker_view = marker_texture.create_view(&wgpu::TextureViewDescriptor {
+            dimension: Some(wgpu::TextureViewDimension::D2Array),
+            ..Default::default()
+        });
+        let marker_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("markers"),
+            address_mode_u: wgpu::AddressMode::ClampToEdge,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            address_mode_w: wgpu::AddressMode::ClampToEdge,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Linear,
+            lod_min_clamp: 0.0,
+            lod_max_clamp: 32.0,
+            compare: None,
+            anisotropy_clamp: 1,
+            border_color: None,
+        });
+
+        // The cube faces: a 6-layer colour array, an MSAA target and depth.
+        let face_extent = wgpu::Extent3d {
+            width: face_size,
+            height: face_size,
+            depth_or_array_layers: 1,
+        };
+        let face_format = wgpu::TextureFormat::Rgba8Unorm;
+        let face_array = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("cube faces"),
+            size: wgpu::Extent3d {
+                depth_or_array_layers: 6,
+                ..face_extent
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: face_format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                | wgpu::TextureUsages::TEXTURE_BINDING
+                | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        let face_layers: Vec<wgpu::TextureView> = (0..6)
+            .map(|l| {
+                face_array.create_view(&wgpu::TextureViewDescriptor {
+                    dimension: Some(wgpu::TextureViewDimension::D2),
+                    base_array_layer: l,
+                    array_layer_count: Some(1),
+                    ..Default::default()
+                })
+            })
+            .collect();
+        let face_array_view = face_array.create_view(&wgpu::TextureViewDescriptor {
+            dimension: Some(wgpu::TextureViewDimension::D2Array),
+            ..Default::default()
+        });
+        // With MSAA, each face resolves into a plain 2-D texture that is then
+        // copied into its layer (lavapipe resolves every array layer's view
+        // into layer 0).
+        let msaa_color = (msaa > 1).then(|| {
+            let target = |label, samples, usage| {
+                device.create_texture(&wgpu::TextureDescriptor {
+                    label: Some(label),
+                    size: face_extent,
+                    mip_level_count: 1,
+                    sample_count: samples,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: face_format,
+                    usage,
+                    view_formats: &[],
+                })
+            };
+            let samples = target("face msaa", msaa, wgpu::TextureUsages::RENDER_ATTACHMENT);
+            let resolved = target(
+                "face resolved",
+                1,
+                wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            );
+            Multisampled {
+                samples: samples.create_view(&Default::default()),
+                resolved_view: resolved.create_view(&Default::default()),
+                resolved,
+            }
+        });
+        let depth = device
+            .create_texture(&wgpu::TextureDescriptor {
+                label: Some("face depth"),
+                size: face_extent,
+                mip_level_count: 1,
+                sample_count: msaa,
+                dimension: wgpu::TextureDimension::D2,
+                format: wgpu::TextureFormat::Depth32Float,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
+                view_formats: &[],
+            })
+            .create_view(&Default::default());
+
+        // The output image and its readback buffer.
+        let (out_format, bytes_per_pixel) = if settings.mono {
+            (wgpu::TextureFormat::R8Unorm, 1)
+        } else {
+            (wgpu::TextureFormat::Rgba8Unorm, 4)
+        };
+        let output = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("fisheye"),
+            size: wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: out_format,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let output_view = output.create_view(&Default::default());
+        let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let padded_row = (w * bytes_per_pixel).div_ceil(align) * align;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: padded_row as u64 * h as u64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+
+        // Uniforms.
+        let uniform = |label, size| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        let face_uniforms = uniform("faces", FACE_STRIDE * 6);
+        let look_uniform = uniform("look", 7 * 16);
+        let lens_uniform = uniform("lens", 5 * 16);
+
+        // Pipelines.
+        let face_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("faces.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/faces.wgsl").into()),
+        });
+        let remap_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("fisheye.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("../../shaders/fisheye.wgsl").into()),
+        });
+        let uniform_entry = |binding, dynamic: bool, visibility| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Storage { read_only: true },
+                has_dynamic_offset: dynamic,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let texture_entry = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Texture {
+                sample_type: wgpu::TextureSampleType::Float { filterable: true },
+                view_dimension: wgpu::TextureViewDimension::D2Array,
+                multisampled: false,
+            },
+            count: None,
+        };
+        let sampler_entry = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::FRAGMENT,
+            ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Filtering),
+            count: None,
+        };
+        let face_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("face"),
+            entries: &[
+                uniform_entry(0, true, wgpu::ShaderStages::VERTEX),
+                uniform_entry(1, false, wgpu::ShaderStages::FRAGMENT),
+            ],
+        });
+        let marker_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("markers"),
+            entries: &[texture_entry(0), sampler_entry(1)],
+        });
+        let remap_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("remap"),
+            entries: &[
+                uniform_entry(0, false, wgpu::ShaderStages::FRAGMENT),
+                texture_entry(1),
+                sampler_entry(2),
+            ],
+        });
+        let face_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("face"),
+            layout: &face_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                        buffer: &face_uniforms,
+                        offset: 0,
+                        size: wgpu::BufferSize::new(64),
+                    }),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: look_uniform.as_entire_binding(),
+                },
+            ],
+        });
+        let marker_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("markers"),
+            layout: &marker_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: wgpu::BindingResource::TextureView(&marker_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::Sampler(&marker_sampler),
+                },
+            ],
+        });
+        let face_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("faces"),
+            address_mode_u: wgpu::AddressMode::ClampToEdge,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            address_mode_w: wgpu::AddressMode::ClampToEdge,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            mipmap_filter: wgpu::MipmapFilterMode::Nearest,
+            lod_min_clamp: 0.0,
+            lod_max_clamp: 0.0,
+            compare: None,
+            anisotropy_clamp: 1,
+            border_color: None,
+        });
+        let remap_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("remap"),
+            layout: &remap_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: lens_uniform.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&face_array_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: wgpu::BindingResource::Sampler(&face_sampler),
+                },
+            ],
+        });
+        let face_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("faces"),
+            bind_group_layouts: &[Some(&face_layout), Some(&marker_layout)],
+            immediate_size: 0,
+        });
+        let vertex_attributes = [
+            wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x3,
+                offset: 0,
+                shader_location: 0,
+            },
+            wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x3,
+                offset: 12,
+                shader_location: 1,
+            },
+            wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x2,
+                offset: 24,
+                shader_location: 2,
+            },
+        ];
+        let instance_attributes: Vec<wgpu::VertexAttribute> = (0..5)
+            .map(|i| wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x4,
+                offset: 16 * i as u64,
+                shader_location: 3 + i,
+            })
+            .collect();
+        let face_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("faces"),
+            layout: Some(&face_pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &face_shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[
+                    Some(wgpu::VertexBufferLayout {
+                        array_stride: VERTEX_BYTES,
+                        step_mode: wgpu::VertexStepMode::Vertex,
+                        attributes: &vertex_attributes,
+                    }),
+                    Some(wgpu::VertexBufferLayout {
+                        array_stride: INSTANCE_BYTES,
+                        step_mode: wgpu::VertexStepMode::Instance,
+                        attributes: &instance_attributes,
+                    }),
+                ],
+            },
+            primitive: wgpu::PrimitiveState {
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: wgpu::TextureFormat::Depth32Float,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState {
+                count: msaa,
+                mask: !0,
+                alpha_to_coverage_enabled: false,
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &face_shader,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: face_format,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let remap_pipeline_layout =
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("remap"),
+                bind_group_layouts: &[Some(&remap_layout)],
+                immediate_size: 0,
+            });
+        let remap_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("remap"),
+            layout: Some(&remap_pipeline_layout),
+            vertex: wgpu::VertexState {
+                module: &remap_shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            primitive: Default::default(),
+            depth_stencil: None,
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &remap_shader,
+                entry_point: Some(if settings.mono { "fs_mono" } else { "fs_rgb" }),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: out_format,
+                    blend: None,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+
+        let exposure = settings.water.exposure_for(settings.altitude);
+        let renderer = Renderer {
+            gpu,
+            camera,
+            exposure,
+            face_size,
+            faces,
+            face_pipeline,
+            remap_pipeline,
+            face_uniforms,
+            look_uniform,
+            lens_uniform,
+            face_group,
+            marker_group,
+            remap_group,
+            msaa_color,
+            face_array,
+            depth,
+            face_layers,
+            output,
+            output_view,
+            readback,
+            padded_row,
+            bytes_per_pixel,
+            vertices,
+            indices,
+            meshes,
+            instances,
+            capacity,
+            scratch: Vec::with_capacity(INSTANCE_BYTES as usize * max_instances),
+            ranges: [(0, 0); 6],
+            markers,
+            floor_z,
+            floor_centre,
+            settings,
+        };
+        Ok(renderer)
+    }
+
+    /// The camera the frames are made with (scaled to the output size).
+    pub fn camera(&self) -> &KannalaBrandt {
+        &self.camera
+    }
+
+    pub fn settings(&self) -> &RenderSettings {
+        &self.settings
+    }
+
+    /// Pixels across a cube face, and how many faces a frame draws.
+    pub fn face_size(&self) -> u32 {
+        self.face_size
+    }
+
+    pub fn faces_drawn(&self) -> usize {
+        self.faces.len()
+    }
+
+    pub fn gpu(&self) -> &Gpu {
+        &self.gpu
+    }
+
+    pub fn markers(&self) -> &MarkerSet {
+        &self.markers
+    }
+
+    /// The exposure in use.
+    pub fn exposure(&self) -> f64 {
+        self.exposure
+    }
+
+    /// Where the floor is drawn (its centre; height NaN when none).
+    pub fn floor(&self) -> (Point3<f64>, f64) {
+        (self.floor_centre, self.floor_z)
+    }
+
+    /// Renders the twin as the camera at `world_from_camera` sees it; `frame`
+    /// numbers the frame (sensor noise and caustics depend on it).
+    pub fn render(
+        &mut self,
+        twin: &Twin,
+        camera_position: &Vector3<f64>,
+        world_from_camera: &UnitQuaternion<f64>,
+        frame: u64,
+        time: f64,
+    ) -> Result<Frame, RenderError> {
+        self.write_instances(twin)?;
+        self.write_uniforms(camera_position, world_from_camera, frame, time);
+        let device = &self.gpu.device;
+        let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("frame"),
+        });
+        let water = self.settings.water.backscatter;
+        let e = self.exposure;
+        let clear = wgpu::Color {
+            r: (water[0] * e).min(1.0),
+            g: (water[1] * e).min(1.0),
+            b: (water[2] * e).min(1.0),
+            a: 1.0,
+        };
+        for &(face, rect) in &self.faces {
+            let (view, resolve) = match &self.msaa_color {
+                Some(m) => (&m.samples, Some(&m.resolved_view)),
+                None => (&self.face_layers[face], None),
+            };
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("face"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view,
+                    depth_slice: None,
+                    resolve_target: resolve,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(clear),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.depth,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.face_pipeline);
+            pass.set_bind_group(0, &self.face_group, &[(face as u64 * FACE_STRIDE) as u32]);
+            pass.set_bind_group(1, &self.marker_group, &[]);
+            pass.set_vertex_buffer(0, self.vertices.slice(..));
+            pass.set_vertex_buffer(1, self.instances.slice(..));
+            pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+            pass.set_scissor_rect(rect[0], rect[1], rect[2], rect[3]);
+            for (k, m) in self.meshes.iter().enumerate() {
+                let (first, count) = self.ranges[k];
+                if m.index_count == 0 || count == 0 {
+                    continue;
+                }
+                pass.draw_indexed(
+                    m.first_index..m.first_index + m.index_count,
+                    m.base_vertex,
+                    first..first + count,
+                );
+            }
+            drop(pass);
+            if let Some(m) = &self.msaa_color {
+                encoder.copy_texture_to_texture(
+                    wgpu::TexelCopyTextureInfo {
+                        texture: &m.resolved,
+                        mip_level: 0,
+                        origin: wgpu::Origin3d::ZERO,
+                        aspect: wgpu::TextureAspect::All,
+                    },
+                    wgpu::TexelCopyTextureInfo {
+                        texture: &self.face_array,
+                        mip_level: 0,
+                        origin: wgpu::Origin3d {
+                            x: 0,
+                            y: 0,
+                            z: face as u32,
+                        },
+                        aspect: wgpu::TextureAspect::All,
+                    },
+                    wgpu::Extent3d {
+                        width: self.face_size,
+                        height: self.face_size,
+                        depth_or_array_layers: 1,
+                    },
+                );
+            }
+        }
+        {
+            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("fisheye"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: &self.output_view,
+                    depth_slice: None,
+                    resolve_target: None,
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        store: wgpu::StoreOp::Store,
+                    },
+                })],
+                depth_stencil_attachment: None,
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.remap_pipeline);
+            pass.set_bind_group(0, &self.remap_group, &[]);
+            pass.draw(0..3, 0..1);
+        }
+        let (w, h) = (self.settings.width, self.settings.height);
+        encoder.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.output,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.padded_row),
+                    rows_per_image: Some(h),
+                },
+            },
+            wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.gpu.queue.submit([encoder.finish()]);
+        self.read_back()
+    }
+
+    fn read_back(&mut self) -> Result<Frame, RenderError> {
+        let (w, h) = (self.settings.width, self.settings.height);
+        let slice = self.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.gpu
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        rx.recv()
+            .map_err(|e| RenderError::Readback(e.to_string()))?
+            .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let channels = if self.settings.mono { 1 } else { 3 };
+        let mut pixels = Vec::with_capacity((w * h * channels) as usize);
+        {
+            let data = slice
+                .get_mapped_range()
+                .map_err(|e| RenderError::Readback(e.to_string()))?;
+            for row in 0..h as usize {
+                let start = row * self.padded_row as usize;
+                let line = &data[start..start + (w * self.bytes_per_pixel) as usize];
+                if self.settings.mono {
+                    pixels.extend_from_slice(line);
+                } else {
+                    for px in line.chunks_exact(4) {
+                        pixels.extend_from_slice(&px[..3]);
+                    }
+                }
+            }
+        }
+        self.readback.unmap();
+        Ok(Frame {
+            width: w,
+            height: h,
+            channels,
+            pixels,
+        })
+    }
+
+    fn write_instances(&mut self, twin: &Twin) -> Result<(), RenderError> {
+        let bodies = twin.bodies();
+        if bodies.len() > self.capacity {
+            return Err(RenderError::Capacity {
+                bodies: bodies.len(),
+                capacity: self.capacity,
+            });
+        }
+        self.scratch.clear();
+        let mut count = 0u32;
+        let identity = Matrix4::<f64>::identity();
+        for (k, kind) in KINDS.iter().enumerate() {
+            let first = count;
+            let mut push = |scratch: &mut Vec<u8>, m: &Matrix4<f64>, layer: f32| {
+                push_f32(scratch, &mat4_cols(m));
+                let a = albedo(*kind);
+                push_f32(scratch, &[a[0], a[1], a[2], layer]);
+                count += 1;
+            };
+            match kind {
+                Kind::Floor | Kind::Foundation => push(&mut self.scratch, &identity, -1.0),
+                Kind::Vehicle => {
+                    let (p, q) = twin.pose();
+                    push(&mut self.scratch, &pose_matrix(&p, &q), -1.0)
+                }
+                Kind::Block | Kind::Plate | Kind::Marker => {
+                    for b in bodies {
+                        let (p, q) = twin.body_pose(b.id);
+                        let m = pose_matrix(&p, &q);
+                        match (&b.kind, kind) {
+                            (BodyKind::Block, Kind::Block) => push(&mut self.scratch, &m, -1.0),
+                            (BodyKind::Plate { .. }, Kind::Plate) => {
+                                push(&mut self.scratch, &m, -1.0)
+                            }
+                            (
+                                BodyKind::Plate {
+                                    marker: Some(i), ..
+                                },
+                                Kind::Marker,
+                            ) if *i < self.markers.ids.len() => {
+                                push(&mut self.scratch, &m, *i as f32)
+                            }
+                            _ => {}
+                        }
+                    }
+                }
+            }
+            self.ranges[k] = (first, count - first);
+        }
+        self.gpu
+            .queue
+            .write_buffer(&self.instances, 0, &self.scratch);
+        Ok(())
+    }
+
+    fn write_uniforms(
+        &mut self,
+        position: &Vector3<f64>,
+        world_from_camera: &UnitQuaternion<f64>,
+        frame: u64,
+        time: f64,
+    ) {
+        let camera_from_world = pose_matrix(position, world_from_camera)
+            .try_inverse()
+            .expect("a rigid transform is invertible");
+        let s = face_tan(self.face_size);
+        let clip = Matrix4::new(
+            1.0 / s,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            -1.0 / s,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            FAR / (FAR - NEAR),
+            -NEAR * FAR / (FAR - NEAR),
+            0.0,
+            0.0,
+            1.0,
+            0.0,
+        );
+        let mut bytes = vec![0u8; (FACE_STRIDE * 6) as usize];
+        for face in 0..6 {
+            let mut r = Matrix4::identity();
+            r.fixed_view_mut::<3, 3>(0, 0)
+                .copy_from(&face_rotation(face));
+            let m = clip * r * camera_from_world;
+            let mut chunk = Vec::with_capacity(64);
+            push_f32(&mut chunk, &mat4_cols(&m));
+            let at = face * FACE_STRIDE as usize;
+            bytes[at..at + 64].copy_from_slice(&chunk);
+        }
+        let q = &self.gpu.queue;
+        q.write_buffer(&self.face_uniforms, 0, &bytes);
+        let w = &self.settings.water;
+        let axis = world_from_camera * Vector3::z();
+        let f3 = |v: [f64; 3], w: f64| [v[0] as f32, v[1] as f32, v[2] as f32, w as f32];
+        let mut look = Vec::with_capacity(112);
+        push_f32(&mut look, &f3([position.x, position.y, position.z], 1.0));
+        push_f32(
+            &mut look,
+            &f3([position.x, position.y, position.z], w.lamp_power),
+        );
+        push_f32(&mut look, &f3([axis.x, axis.y, axis.z], w.lamp_beam));
+        push_f32(&mut look, &f3(w.attenuation, 0.0));
+        push_f32(&mut look, &f3(w.backscatter, 0.0));
+        push_f32(&mut look, &f3(w.ambient, w.caustics));
+        push_f32(&mut look, &[time as f32, self.exposure as f32, 0.0, 0.0]);
+        q.write_buffer(&self.look_uniform, 0, &look);
+        let c = &self.camera;
+        let n = &self.settings.noise;
+        let mut lens = Vec::with_capacity(80);
+        push_f32(
+            &mut lens,
+            &[c.fx as f32, c.fy as f32, c.cx as f32, c.cy as f32],
+        );
+        push_f32(&mut lens, &c.k.map(|k| k as f32));
+        push_f32(&mut lens, &[c.max_theta as f32, s as f32, 0.0, 0.0]);
+        push_f32(
+            &mut lens,
+            &[n.read_noise as f32, n.full_well as f32, 255.0, 0.0],
+        );
+        let seed = self.settings.seed;
+        for v in [
+            seed as u32,
+            (seed >> 32) as u32,
+            frame as u32 ^ ((frame >> 32) as u32).rotate_left(16),
+            u32::from(!n.is_none()),
+        ] {
+            lens.extend_from_slice(&v.to_le_bytes());
+        }
+        q.write_buffer(&self.lens_uniform, 0, &lens);
+    }
+}
+
+fn buffer_init(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    label: &str,
+    data: &[u8],
+    usage: wgpu::BufferUsages,
+) -> wgpu::Buffer {
+    let size = (data.len() as u64).div_ceil(4) * 4;
+    let buffer = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size,
+        usage: usage | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut padded = data.to_vec();
+    padded.resize(size as usize, 0);
+    queue.write_buffer(&buffer, 0, &padded);
+    buffer
+}

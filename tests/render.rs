@@ -1,0 +1,495 @@
+//! The offscreen fisheye camera, on whatever Vulkan device there is (in CI:
+//! Mesa's lavapipe). Without a device these tests fail and say how to get
+//! one.
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector2, Vector3};
+use tidemark::camera::{KannalaBrandt, default_camera};
+use tidemark::fiducial::marker_corners;
+use tidemark::physics::Twin;
+use tidemark::render::{
+    Frame, Gpu, MarkerSet, PRINT_WHITE, RenderSettings, Renderer, SensorNoise, Survey, WaterLook,
+    frame_truth,
+};
+use tidemark::scene::{Family, GridSpec, Scene, VehicleParams, WaterParams};
+
+const SIDE: f64 = 0.1143;
+const FACE: f64 = 0.25;
+
+fn gpu() -> Gpu {
+    match Gpu::new() {
+        Ok(g) => g,
+        Err(e) => panic!("{e}"),
+    }
+}
+
+/// A twin holding one marker plate (id 7) with its underside at the origin,
+/// nothing else: no foundation, no floor.
+fn lone_marker() -> Twin {
+    let mut t = Twin::new(
+        &VehicleParams::default(),
+        &WaterParams::default(),
+        200.0,
+        Vector3::new(0.0, 0.0, 5.0),
+    );
+    t.spawn_marker(&GridSpec::default(), Vector3::zeros(), FACE, 0);
+    t
+}
+
+fn markers() -> MarkerSet {
+    MarkerSet {
+        family: Family::ArucoOriginal,
+        ids: vec![7],
+        side: SIDE,
+    }
+}
+
+fn renderer(twin: &Twin, settings: RenderSettings) -> Renderer {
+    Renderer::new(gpu(), &default_camera(), settings, twin, markers(), 4).expect("renderer")
+}
+
+/// No noise, no vehicle frame, and a lamp whose beam is even across the
+/// whole field, so markers far off the axis are lit too.
+fn clean_settings() -> RenderSettings {
+    let mut s = RenderSettings::for_camera(&default_camera());
+    s.noise = SensorNoise::none();
+    s.vehicle = false;
+    s.altitude = 0.5;
+    s.water.lamp_beam = 0.0;
+    s
+}
+
+/// Bilinear sample of a mono frame at image point p (pixel centres at
+/// integer coordinates).
+fn sample(f: &Frame, p: &Vector2<f64>) -> f64 {
+    let (x0, y0) = (p.x.floor(), p.y.floor());
+    let (ax, ay) = (p.x - x0, p.y - y0);
+    let at = |x: f64, y: f64| {
+        let (x, y) = (
+            x.clamp(0.0, f.width as f64 - 1.0),
+            y.clamp(0.0, f.height as f64 - 1.0),
+        );
+        f.at(x as u32, y as u32, 0) as f64
+    };
+    (1.0 - ay) * ((1.0 - ax) * at(x0, y0) + ax * at(x0 + 1.0, y0))
+        + ay * ((1.0 - ax) * at(x0, y0 + 1.0) + ax * at(x0 + 1.0, y0 + 1.0))
+}
+
+/// The unit normal of the plane through the origin that best fits the
+/// bearings (least squares: the scatter matrix's smallest eigenvector).
+fn plane_normal(bearings: &[Vector3<f64>]) -> Vector3<f64> {
+    let mut s = Matrix3::zeros();
+    for b in bearings {
+        s += b * b.transpose();
+    }
+    let e = s.symmetric_eigen();
+    let i = e.eigenvalues.imin();
+    e.eigenvectors.column(i).into_owned()
+}
+
+/// Corners of the marker located in the image by edge fitting, independent
+/// of any detector: along each side of the black border, scan lines across
+/// the border–quiet-zone edge (from the true pose) give the 50 % crossing of
+/// the intensity profile; the crossings' bearings fit the plane through the
+/// camera that contains that side; adjacent planes meet in a corner's ray.
+fn fitted_corners(
+    frame: &Frame,
+    camera: &KannalaBrandt,
+    camera_from_marker: &dyn Fn(&Vector3<f64>) -> Vector3<f64>,
+) -> [Vector2<f64>; 4] {
+    let corners = marker_corners(SIDE);
+    let cell = SIDE / 7.0;
+    let centre = Vector3::zeros();
+    let mut normals = Vec::new();
+    for i in 0..4 {
+        let (a, b) = (corners[i], corners[(i + 1) % 4]);
+        let along = b - a;
+        let mid = 0.5 * (a + b);
+        let outward = (mid - centre).normalize();
+        let mut bearings = Vec::new();
+        for k in 0..15 {
+            let t = 0.15 + 0.7 * k as f64 / 14.0;
+            let p = a + t * along;
+            let inner = camera.project(&camera_from_marker(&(p - 0.7 * cell * outward)));
+            let outer = camera.project(&camera_from_marker(&(p + 0.7 * cell * outward)));
+            let (Some(inner), Some(outer)) = (inner, outer) else {
+                continue;
+            };
+            let n = 64;
+            let profile: Vec<f64> = (0..=n)
+                .map(|j| sample(frame, &(inner + (outer - inner) * (j as f64 / n as f64))))
+                .collect();
+            let black = profile[..8].iter().sum::<f64>() / 8.0;
+            let white = profile[n - 7..].iter().sum::<f64>() / 8.0;
+            assert!(
+                white - black > 20.0,
+                "edge {i} at {t:.2}: contrast {black:.0}..{white:.0} too low"
+            );
+            let half = 0.5 * (black + white);
+            let j = (0..n)
+                .find(|&j| profile[j] < half && profile[j + 1] >= half)
+                .expect("the profile crosses half way");
+            let s = (j as f64 + (half - profile[j]) / (profile[j + 1] - profile[j])) / n as f64;
+            let px = inner + (outer - inner) * s;
+            bearings.push(camera.unproject(&px).expect("inside the field"));
+        }
+        assert!(bearings.len() >= 10, "edge {i} mostly outside the image");
+        normals.push(plane_normal(&bearings));
+    }
+    // Corner i lies on sides i−1 and i.
+    [0, 1, 2, 3].map(|i| {
+        let predicted = camera_from_marker(&corners[i]);
+        let mut d = normals[(i + 3) % 4].cross(&normals[i]);
+        if d.dot(&predicted) < 0.0 {
+            d = -d;
+        }
+        camera.project(&d).expect("corner in the field")
+    })
+}
+
+/// The camera pose that sees the marker's centre at `off_axis` degrees from
+/// its axis, azimuth `azimuth` in the image, from `distance` m away along
+/// the direction `toward` (world, from the marker to the camera), rolled by
+/// `roll` about the line of sight.
+fn camera_seeing(
+    off_axis: f64,
+    azimuth: f64,
+    distance: f64,
+    toward: Vector3<f64>,
+    roll: f64,
+) -> (Vector3<f64>, UnitQuaternion<f64>) {
+    let centre = Vector3::new(0.0, 0.0, FACE);
+    let (a, z) = (off_axis.to_radians(), azimuth.to_radians());
+    let b = Vector3::new(a.sin() * z.cos(), a.sin() * z.sin(), a.cos());
+    let toward = toward.normalize();
+    let q = UnitQuaternion::rotation_between(&b, &(-toward)).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    });
+    let q = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(-toward), roll) * q;
+    (centre + distance * toward, q)
+}
+
+#[test]
+fn rendered_corners_land_on_the_projection_across_the_field() {
+    let twin = lone_marker();
+    let mut r = renderer(&twin, clean_settings());
+    let camera = r.camera().clone();
+    let lift = 2e-4;
+    let mut worst: f64 = 0.0;
+    let mut cases = 0;
+    // (off-axis °, azimuth °, direction to the camera, roll): facing the
+    // camera, and a floor marker seen obliquely from straight above.
+    let poses: Vec<(f64, f64, Vector3<f64>, f64)> = vec![
+        (0.0, 0.0, Vector3::z(), 0.3),
+        (20.0, 30.0, Vector3::z(), 0.0),
+        (40.0, 200.0, Vector3::new(0.3, 0.2, 1.0), 0.7),
+        (55.0, 120.0, Vector3::z(), 1.1),
+        (65.0, 0.0, Vector3::new(-0.2, 0.0, 1.0), 0.2),
+        (72.0, 180.0, Vector3::z(), 0.0),
+        (80.0, 0.0, Vector3::z(), 0.4),
+        (80.0, 180.0, Vector3::new(0.1, 0.3, 1.0), 0.0),
+    ];
+    for (k, &(off, az, toward, roll)) in poses.iter().enumerate() {
+        let (p, q) = camera_seeing(off, az, 0.5, toward, roll);
+        let frame = r.render(&twin, &p, &q, k as u64, 0.0).expect("frame");
+        let camera_from_marker = |m: &Vector3<f64>| {
+            let world = m + Vector3::new(0.0, 0.0, FACE + lift);
+            q.inverse() * (world - p)
+        };
+        let fitted = fitted_corners(&frame, &camera, &camera_from_marker);
+        for (i, c) in marker_corners(SIDE).iter().enumerate() {
+            let truth = camera
+                .project(&camera_from_marker(c))
+                .expect("corner projects");
+            let e = (fitted[i] - truth).norm();
+            assert!(
+                e < 0.5,
+                "{off}° off axis, corner {i}: {e:.3} px from the projection"
+            );
+            worst = worst.max(e);
+        }
+        cases += 1;
+    }
+    // Looking straight down from 0.6 m at markers up to 45° off axis: the
+    // floor markers of a survey.
+    for (k, x) in [0.2, 0.45, 0.6].iter().enumerate() {
+        let p = Vector3::new(*x, 0.1, FACE + 0.6);
+        let q = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let frame = r.render(&twin, &p, &q, 100 + k as u64, 0.0).expect("frame");
+        let camera_from_marker = |m: &Vector3<f64>| {
+            let world = m + Vector3::new(0.0, 0.0, FACE + lift);
+            q.inverse() * (world - p)
+        };
+        let fitted = fitted_corners(&frame, &camera, &camera_from_marker);
+        for (i, c) in marker_corners(SIDE).iter().enumerate() {
+            let truth = camera
+                .project(&camera_from_marker(c))
+                .expect("corner projects");
+            let e = (fitted[i] - truth).norm();
+            assert!(e < 0.5, "floor marker at x = {x}: corner {i} {e:.3} px off");
+            worst = worst.max(e);
+        }
+        cases += 1;
+    }
+    eprintln!("{cases} poses, worst corner error {worst:.3} px");
+}
+
+#[test]
+fn the_sidecar_lists_what_is_in_view_and_flags_occlusion() {
+    let mut twin = lone_marker();
+    let grid = GridSpec::default();
+    // Two blocks stacked beside the plate, taller than its face.
+    twin.spawn_block(&grid, Vector3::new(grid.pitch, 0.0, 0.0));
+    twin.spawn_block(&grid, Vector3::new(grid.pitch, 0.0, grid.layer));
+    twin.step();
+    let r = renderer(&twin, clean_settings());
+    let camera = r.camera().clone();
+    let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    // Straight above: in view, not occluded; corners as projected.
+    let p = Vector3::new(0.0, 0.0, FACE + 0.6);
+    let t = frame_truth(&twin, &markers(), &camera, &p, &down, 0, 0.0);
+    assert_eq!(t.markers.len(), 1);
+    let m = &t.markers[0];
+    assert_eq!((m.id, m.family.as_str()), (7, "aruco-original"));
+    assert!(!m.occluded);
+    for i in 0..4 {
+        let w = Vector3::from(m.corners_world[i]);
+        let px = camera.project(&(down.inverse() * (w - p))).unwrap();
+        assert!((px - Vector2::from(m.corners_px[i])).norm() < 1e-9);
+    }
+    // Corner order: top-left, top-right, bottom-right, bottom-left of the
+    // marker (+y up), clockwise as the camera sees its face.
+    let c = m.corners_px.map(Vector2::from);
+    let cross = (c[1] - c[0]).perp(&(c[2] - c[1]));
+    assert!(cross > 0.0, "clockwise in image coordinates (y down)");
+    // Low on the far side of the block: the block is in the way.
+    let p = Vector3::new(3.0 * grid.pitch, 0.0, FACE + 0.1);
+    let look = UnitQuaternion::rotation_between(&Vector3::z(), &(-Vector3::x())).unwrap();
+    let t = frame_truth(&twin, &markers(), &camera, &p, &look, 1, 0.0);
+    assert_eq!(t.markers.len(), 1, "still inside the field");
+    assert!(t.markers[0].occluded);
+    // Behind the camera: not listed.
+    let t = frame_truth(
+        &twin,
+        &markers(),
+        &camera,
+        &Vector3::new(0.0, 0.0, FACE + 0.6),
+        &UnitQuaternion::identity(),
+        2,
+        0.0,
+    );
+    assert!(t.markers.is_empty());
+}
+
+#[test]
+fn water_attenuates_and_veils_as_beer_lambert_says() {
+    // Lamp off, light from above only, RGB: a white cell facing up at
+    // distance d reads ρ A e^{−cd} + B (1 − e^{−cd}) per channel.
+    let twin = lone_marker();
+    let mut s = clean_settings();
+    s.mono = false;
+    s.water = WaterLook {
+        attenuation: [0.37, 0.0865, 0.0392],
+        backscatter: [0.10, 0.20, 0.30],
+        ambient: [0.50, 0.60, 0.70],
+        lamp_power: 0.0,
+        caustics: 0.0,
+        exposure: Some(1.0),
+        ..WaterLook::default()
+    };
+    let water = s.water.clone();
+    let mut r = renderer(&twin, s);
+    let camera = r.camera().clone();
+    let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    // Distances where the quiet zone (one cell) spans at least 3 pixels.
+    for (k, d) in [0.3, 0.8, 1.6].iter().enumerate() {
+        let p = Vector3::new(0.0, 0.0, FACE + d);
+        let frame = r.render(&twin, &p, &down, k as u64, 0.0).expect("frame");
+        // The middle of the quiet zone's left strip.
+        let w = Vector3::new(-0.5 * SIDE * 8.0 / 7.0, 0.0, FACE);
+        let px = camera.project(&(down.inverse() * (w - p))).unwrap();
+        for c in 0..3 {
+            let t = (-water.attenuation[c] * d).exp();
+            let expect = PRINT_WHITE * water.ambient[c] * t + water.backscatter[c] * (1.0 - t);
+            let got = frame.at(px.x.round() as u32, px.y.round() as u32, c as u32) as f64 / 255.0;
+            assert!(
+                (got - expect).abs() < 2.5 / 255.0,
+                "d = {d} m, channel {c}: {got:.4} vs {expect:.4}"
+            );
+        }
+        // Open water (nothing along the ray, 1 rad off the axis) reads the
+        // veil alone.
+        let (x, y) = (
+            (camera.cx + camera.fx).round() as u32,
+            camera.cy.round() as u32,
+        );
+        for c in 0..3 {
+            let got = frame.at(x, y, c as u32) as f64 / 255.0;
+            assert!(
+                (got - water.backscatter[c]).abs() < 2.5 / 255.0,
+                "veil, channel {c}: {got:.4}"
+            );
+        }
+    }
+}
+
+#[test]
+fn sensor_noise_has_the_model_sigma_and_follows_the_seed() {
+    let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scene");
+    let mut survey = Survey::new(&scene, 0);
+    let (p, q) = survey.advance_to(0.0);
+    let markers = survey.markers.clone();
+    let mk = |noise: SensorNoise, seed: u64| {
+        let mut s = RenderSettings::for_camera(&scene.camera);
+        s.width = 480;
+        s.height = 360;
+        s.noise = noise;
+        s.seed = seed;
+        s.altitude = scene.altitude;
+        Renderer::new(gpu(), &scene.camera, s, &survey.twin, markers.clone(), 8).expect("renderer")
+    };
+    let clean = mk(SensorNoise::none(), 1)
+        .render(&survey.twin, &p, &q, 3, 0.0)
+        .unwrap();
+    let model = SensorNoise::default();
+    let mut noisy_r = mk(model.clone(), 1);
+    let noisy = noisy_r.render(&survey.twin, &p, &q, 3, 0.0).unwrap();
+    let again = noisy_r.render(&survey.twin, &p, &q, 3, 0.0).unwrap();
+    assert_eq!(
+        noisy.pixels, again.pixels,
+        "same seed and frame, same picture"
+    );
+    let next = noisy_r.render(&survey.twin, &p, &q, 4, 0.0).unwrap();
+    assert_ne!(noisy.pixels, next.pixels, "another frame, other noise");
+    let other = mk(model.clone(), 2)
+        .render(&survey.twin, &p, &q, 3, 0.0)
+        .unwrap();
+    assert_ne!(noisy.pixels, other.pixels, "another seed, other noise");
+    // Residuals binned by the clean value: mean 0, σ² = read² + shot +
+    // the two roundings (1/12 DN² each).
+    let mut bins = [(0.0f64, 0.0f64, 0usize); 8];
+    for (c, n) in clean.pixels.iter().zip(&noisy.pixels) {
+        let v = *c as f64;
+        if !(12.0..=240.0).contains(&v) {
+            continue;
+        }
+        let b = ((v / 32.0) as usize).min(7);
+        let r = *n as f64 - v;
+        bins[b].0 += r;
+        bins[b].1 += r * r;
+        bins[b].2 += 1;
+    }
+    let mut checked = 0;
+    for (b, (sum, sq, n)) in bins.iter().enumerate() {
+        if *n < 3000 {
+            continue;
+        }
+        let mean = sum / *n as f64;
+        let var = sq / *n as f64 - mean * mean;
+        let mid = 32.0 * b as f64 + 16.0;
+        let expect = model.sigma(mid).powi(2) + 1.0 / 6.0;
+        assert!(mean.abs() < 0.15, "bin {b}: mean residual {mean:.3} DN");
+        assert!(
+            (var / expect - 1.0).abs() < 0.15,
+            "bin {b}: variance {var:.3} vs {expect:.3} DN²"
+        );
+        checked += 1;
+    }
+    assert!(checked >= 1, "no populated bin");
+}
+
+fn golden_frame() -> Frame {
+    let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scene");
+    let mut survey = Survey::new(&scene, 4);
+    let (p, q) = survey.advance_to(0.5);
+    let mut s = RenderSettings::for_camera(&scene.camera);
+    s.width = 360;
+    s.height = 270;
+    s.noise = SensorNoise::none();
+    s.altitude = scene.altitude;
+    let markers = survey.markers.clone();
+    let mut r =
+        Renderer::new(gpu(), &scene.camera, s, &survey.twin, markers, 16).expect("renderer");
+    r.render(&survey.twin, &p, &q, 0, 0.5).expect("frame")
+}
+
+#[test]
+fn the_golden_frame_still_looks_the_same() {
+    let path = std::path::Path::new("tests/data/golden_wall.png");
+    let frame = golden_frame();
+    if std::env::var_os("TIDEMARK_BLESS").is_some() {
+        std::fs::write(path, frame.png()).unwrap();
+    }
+    let golden = image::open(path)
+        .unwrap_or_else(|e| {
+            panic!(
+                "{}: {e} (TIDEMARK_BLESS=1 cargo test --test render golden writes it)",
+                path.display()
+            )
+        })
+        .to_luma8();
+    assert_eq!(
+        (golden.width(), golden.height()),
+        (frame.width, frame.height)
+    );
+    let mut diffs: Vec<u8> = golden
+        .as_raw()
+        .iter()
+        .zip(&frame.pixels)
+        .map(|(a, b)| a.abs_diff(*b))
+        .collect();
+    let mean = diffs.iter().map(|&d| d as f64).sum::<f64>() / diffs.len() as f64;
+    diffs.sort_unstable();
+    let p99 = diffs[diffs.len() * 99 / 100];
+    assert!(
+        mean < 1.0 && p99 <= 12,
+        "mean |Δ| {mean:.3} DN, 99th percentile {p99} DN"
+    );
+    // The frame is not blank: markers (black and white) are in it.
+    let (lo, hi) = frame
+        .pixels
+        .iter()
+        .fold((255, 0), |(l, h), &v| (v.min(l), v.max(h)));
+    assert!(hi > 120 && lo < 10, "range {lo}..{hi}");
+}
+
+#[test]
+fn pixels_outside_the_lens_field_are_black_and_sizes_are_checked() {
+    let twin = lone_marker();
+    let mut s = clean_settings();
+    s.width = 288;
+    s.height = 216;
+    let mut r = renderer(&twin, s);
+    let camera = r.camera().clone();
+    let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    let f = r
+        .render(&twin, &Vector3::new(0.0, 0.0, 1.0), &down, 0, 0.0)
+        .unwrap();
+    let mut outside = 0;
+    for y in 0..f.height {
+        for x in 0..f.width {
+            // Every corner of the pixel beyond the field: the pixel is black.
+            let all_out = [(-0.5, -0.5), (0.5, -0.5), (-0.5, 0.5), (0.5, 0.5)]
+                .iter()
+                .all(|(dx, dy)| {
+                    camera
+                        .unproject(&Vector2::new(x as f64 + dx, y as f64 + dy))
+                        .is_none()
+                });
+            if all_out {
+                assert_eq!(f.at(x, y, 0), 0, "({x}, {y}) is outside the field");
+                outside += 1;
+            }
+        }
+    }
+    assert!(
+        outside > 100,
+        "the default lens field leaves the sensor's corners dark"
+    );
+    for (w, h) in [(0, 100), (100, 0), (1 << 20, 100)] {
+        let mut s = clean_settings();
+        s.width = w;
+        s.height = h;
+        let e = Renderer::new(gpu(), &default_camera(), s, &twin, markers(), 4);
+        assert!(e.is_err(), "{w}x{h} accepted");
+    }
+}
