@@ -13,7 +13,7 @@ struct Face {
 
 struct Look {
     camera: vec4<f32>,       // xyz: camera centre, world frame
-    lamp_pos: vec4<f32>,     // xyz: lamp position; w: lamp power (radiance at 1 m)
+    lamp_pos: vec4<f32>,     // xyz: lamp position (the camera's); w: lamp power (radiance at 1 m)
     lamp_dir: vec4<f32>,     // xyz: beam axis (unit); w: beam exponent
     attenuation: vec4<f32>,  // rgb: beam attenuation coefficient c, 1/m
     water: vec4<f32>,        // rgb: backscatter radiance far away
@@ -101,13 +101,17 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
         printed = printed / f32(taps);
         albedo = vec3<f32>(mix(0.04, 0.85, printed));
     }
-    let c = look.attenuation.rgb;
+    // Transmittance along the line of sight; the lamp sits at the camera,
+    // so its light travels the same path out.
+    let t = exp(-look.attenuation.rgb * d);
     // The lamp: inverse square, a cosine-power beam, attenuated on the way.
-    let to_lamp = look.lamp_pos.xyz - in.world;
-    let dl = max(length(to_lamp), 1e-3);
-    let l = to_lamp / dl;
-    let beam = pow(max(dot(-l, look.lamp_dir.xyz), 0.0), look.lamp_dir.w);
-    let lamp = look.lamp_pos.w * beam * max(dot(n, l), 0.0) / (dl * dl) * exp(-c * dl);
+    let dl = max(d, 1e-3);
+    let l = to_camera / dl;
+    var beam = 1.0;
+    if look.lamp_dir.w > 0.0 {
+        beam = pow(max(dot(-l, look.lamp_dir.xyz), 0.0), look.lamp_dir.w);
+    }
+    let lamp = look.lamp_pos.w * beam * max(dot(n, l), 0.0) / (dl * dl) * t;
     // Light from above, brighter on what faces up, with optional caustics.
     var sky = look.ambient.rgb * (0.55 + 0.45 * n.z);
     if look.ambient.w > 0.0 {
@@ -115,7 +119,6 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
     }
     let radiance = albedo * (lamp + sky);
     // Seen through water: attenuated, and veiled by backscatter.
-    let t = exp(-c * d);
     let seen = radiance * t + look.water.rgb * (1.0 - t);
     return vec4<f32>(seen * look.misc.y, 1.0);
 }

@@ -1,21 +1,28 @@
-// Fisheye remap pass: for every output pixel, unproject through the
-// Kannala–Brandt model (the same as src/camera/kb.rs: θ_d = θ(1 + k1θ² + k2θ⁴
-// + k3θ⁶ + k4θ⁸), Newton's method for θ), sample the cube faces along the
-// bearing, average 2×2 sub-pixel samples, then add the sensor's noise.
+// Fisheye remap pass: for every output pixel, its bearing through the
+// Kannala–Brandt model (src/camera/kb.rs itself, tabulated once per camera:
+// solving θ_d = θ(1 + k1θ² + …) per pixel in the shader cost 50 ms a frame on
+// lavapipe), the cube faces sampled along it at 2×2 sub-pixel points (their
+// bearings from the table's screen derivatives), averaged, then the
+// sensor's noise.
 // Pixel (i, j) is centred at image coordinates (i, j), as in OpenCV.
 // The lens comes in a storage buffer (see faces.wgsl).
 
 struct Lens {
     f: vec4<f32>,       // fx, fy, cx, cy
     k: vec4<f32>,       // k1..k4
-    field: vec4<f32>,   // x: max θ (rad); y: tan of a face's half-angle
+    field: vec4<f32>,   // x: max θ (rad); y: tan of a face's half-angle; z: samples a pixel (1 or 4)
     noise: vec4<f32>,   // x: read noise, DN; y: full well, e⁻ (0: no shot noise); z: DN full scale
     seed: vec4<u32>,    // x, y: seed; z: frame; w: 1 to add noise
 };
 
+// Samples per output pixel: 1, or 4 on a 2×2 grid (set with the pipeline,
+// so the other path is compiled out).
+override SAMPLES: u32 = 4u;
+
 @group(0) @binding(0) var<storage, read> lens: Lens;
 @group(0) @binding(1) var faces: texture_2d_array<f32>;
 @group(0) @binding(2) var face_sampler: sampler;
+@group(0) @binding(3) var bearings: texture_2d<f32>;
 
 @vertex
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
@@ -23,31 +30,6 @@ fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
     let x = f32((i << 1u) & 2u) * 2.0 - 1.0;
     let y = f32(i & 2u) * 2.0 - 1.0;
     return vec4<f32>(x, y, 0.0, 1.0);
-}
-
-// The bearing of image point p; w = 1 inside the valid field, else 0.
-fn unproject(p: vec2<f32>) -> vec4<f32> {
-    let m = vec2<f32>((p.x - lens.f.z) / lens.f.x, (p.y - lens.f.w) / lens.f.y);
-    let td = length(m);
-    if td < 1e-12 {
-        return vec4<f32>(0.0, 0.0, 1.0, 1.0);
-    }
-    let k = lens.k;
-    var t = td;
-    for (var i = 0; i < 10; i = i + 1) {
-        let t2 = t * t;
-        let g = t * (1.0 + t2 * (k.x + t2 * (k.y + t2 * (k.z + t2 * k.w)))) - td;
-        let dg = 1.0 + t2 * (3.0 * k.x + t2 * (5.0 * k.y + t2 * (7.0 * k.z + t2 * 9.0 * k.w)));
-        if dg <= 0.0 {
-            return vec4<f32>(0.0, 0.0, 1.0, 0.0);
-        }
-        t = t - g / dg;
-    }
-    if t < 0.0 || t > lens.field.x {
-        return vec4<f32>(0.0, 0.0, 1.0, 0.0);
-    }
-    let s = sin(t) / td;
-    return vec4<f32>(m * s, cos(t), 1.0);
 }
 
 // Radiance along bearing d from the cube faces, layers +X −X +Y −Y +Z −Z,
@@ -69,14 +51,33 @@ fn sample_faces(d: vec3<f32>) -> vec3<f32> {
 }
 
 fn shade(frag: vec2<f32>) -> vec3<f32> {
-    // frag is the pixel's centre in framebuffer coordinates (i + 0.5).
-    let p = frag - vec2<f32>(0.5, 0.5);
+    // The pixel's bearing and θ, unprojected once per camera by camera/
+    // (f64, Kannala–Brandt solved by Newton's method) into a table; θ is
+    // continued past the valid field (10 where the model folds) so the
+    // field's edge is antialiased too.
+    let bt = textureLoad(bearings, vec2<i32>(frag), 0);
+    let b = bt.xyz;
+    let t = bt.w;
+    // The bearing and θ of the 2×2 sub-pixel samples (±¼ pixel) from the
+    // pixel's own by their screen derivatives: one unprojection a pixel.
+    let bx = dpdx(b);
+    let by = dpdy(b);
+    let tx = dpdx(t);
+    let ty = dpdy(t);
+    if SAMPLES < 2u {
+        // One sample at the pixel's centre (the faces are antialiased).
+        var one = vec3<f32>(0.0);
+        if t <= lens.field.x {
+            one = sample_faces(b);
+        }
+        return one;
+    }
     var sum = vec3<f32>(0.0);
     for (var s = 0; s < 4; s = s + 1) {
         let o = vec2<f32>(f32(s & 1) - 0.5, f32(s >> 1u) - 0.5) * 0.5;
-        let b = unproject(p + o);
-        if b.w > 0.5 {
-            sum = sum + sample_faces(b.xyz);
+        let ts = t + o.x * tx + o.y * ty;
+        if ts >= 0.0 && ts <= lens.field.x {
+            sum = sum + sample_faces(normalize(b + o.x * bx + o.y * by));
         }
     }
     return sum * 0.25;

@@ -509,7 +509,6 @@ impl Written {
 }
 
 fn run_render(args: &RenderArgs) -> Result<ExitCode> {
-    use tidemark::render::{Gpu, RenderSettings, Renderer, SensorNoise, Survey, frame_truth};
     let scene = Scene::load(&args.scene)?;
     if !(args.fps.is_finite() && args.fps > 0.0) {
         return Err(Error::value("--fps", args.fps, "must be positive").into());
@@ -532,8 +531,25 @@ fn run_render(args: &RenderArgs) -> Result<ExitCode> {
     {
         return Err(Error::value("--caustics", c, "must be zero or positive").into());
     }
-    // The output folder must exist and take files before anything renders.
+    // The output folder must exist and take files before anything renders;
+    // if this run made it and then fails, it goes again.
+    let created = !args.out.exists();
     std::fs::create_dir_all(&args.out).map_err(|e| Error::io(&args.out, e))?;
+    let result = render_frames(args, &scene, frames, width, height);
+    if result.is_err() && created {
+        let _ = std::fs::remove_dir(&args.out);
+    }
+    result
+}
+
+fn render_frames(
+    args: &RenderArgs,
+    scene: &Scene,
+    frames: u64,
+    width: u32,
+    height: u32,
+) -> Result<ExitCode> {
+    use tidemark::render::{Gpu, RenderSettings, Renderer, SensorNoise, Survey, frame_truth};
     let probe = args
         .out
         .join(format!(".tidemark-probe-{}", std::process::id()));
@@ -554,7 +570,7 @@ fn run_render(args: &RenderArgs) -> Result<ExitCode> {
     if let Some(c) = args.caustics {
         settings.water.caustics = c;
     }
-    let mut survey = Survey::new(&scene, args.placed);
+    let mut survey = Survey::new(scene, args.placed);
     let capacity = survey.twin.bodies().len();
     let mut renderer = Renderer::new(
         gpu,
@@ -649,6 +665,15 @@ fn encode_mp4(dir: &Path, fps: f64) {
 }
 
 fn main() -> ExitCode {
+    // Mesa's Vulkan drivers probe Wayland when the instance starts, and
+    // libwayland complains on stderr when XDG_RUNTIME_DIR is unset (as on a
+    // headless machine). Point it at the temporary folder: the probe then
+    // finds no display, quietly.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        // SAFETY: nothing else runs yet; no other thread reads the
+        // environment.
+        unsafe { std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir()) };
+    }
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Noise(NoiseCommand::Calibrate(args)) => {

@@ -283,3 +283,152 @@ fn the_radius_sweep_prints_table_one() {
     assert_eq!(rows[0]["feasible"], false);
     assert!(rows[1]["steps"].as_u64().unwrap() >= 20);
 }
+
+#[test]
+fn render_writes_numbered_frames_with_truthful_sidecars() {
+    let dir = scratch("render");
+    let out = dir.join("frames");
+    let o = tidemark(&[
+        "render",
+        &scene("wall.ron"),
+        "--out",
+        out.to_str().unwrap(),
+        "--frames",
+        "3",
+        "--size",
+        "480x360",
+        "--seed",
+        "5",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut names: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    let want: Vec<String> = (0..3)
+        .flat_map(|n| [format!("frame_{n:06}.json"), format!("frame_{n:06}.png")])
+        .collect();
+    assert_eq!(names, want);
+    let png = image::open(out.join("frame_000001.png")).unwrap();
+    assert_eq!((png.width(), png.height()), (480, 360));
+    assert_eq!(png.color(), image::ColorType::L8, "mono like the Blackfly");
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("frame_000001.json")).unwrap())
+            .unwrap();
+    let q = &truth["world_from_camera"]["quaternion"];
+    let norm: f64 = ["x", "y", "z", "w"]
+        .iter()
+        .map(|k| q[k].as_f64().unwrap().powi(2))
+        .sum();
+    assert!((norm - 1.0).abs() < 1e-9);
+    let markers = truth["markers"].as_array().unwrap();
+    assert_eq!(
+        markers.len(),
+        3,
+        "the wall scene's three markers are in view"
+    );
+    for m in markers {
+        assert_eq!(m["family"], "aruco-original");
+        let px = m["corners_px"].as_array().unwrap();
+        assert_eq!(px.len(), 4);
+        for c in px {
+            let (x, y) = (c[0].as_f64().unwrap(), c[1].as_f64().unwrap());
+            assert!((0.0..480.0).contains(&x) && (0.0..360.0).contains(&y));
+        }
+        // The side is 0.1143 m between the outer corners.
+        let w = m["corners_world"].as_array().unwrap();
+        let d = |a: &serde_json::Value, b: &serde_json::Value| {
+            (0..3)
+                .map(|i| (a[i].as_f64().unwrap() - b[i].as_f64().unwrap()).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        assert!((d(&w[0], &w[1]) - 0.1143).abs() < 1e-6);
+    }
+    // The same scene and seed give the same frames.
+    let again = dir.join("again");
+    let o = tidemark(&[
+        "render",
+        &scene("wall.ron"),
+        "--out",
+        again.to_str().unwrap(),
+        "--frames",
+        "2",
+        "--size",
+        "480x360",
+        "--seed",
+        "5",
+    ]);
+    assert!(o.status.success());
+    for n in ["frame_000001.png", "frame_000001.json"] {
+        assert_eq!(
+            std::fs::read(out.join(n)).unwrap(),
+            std::fs::read(again.join(n)).unwrap()
+        );
+    }
+    // --mp4 without ffmpeg says so and keeps the PNGs; with it, writes one.
+    let o = tidemark(&[
+        "render",
+        &scene("wall.ron"),
+        "--out",
+        again.to_str().unwrap(),
+        "--frames",
+        "2",
+        "--size",
+        "160x120",
+        "--mp4",
+    ]);
+    assert!(o.status.success());
+    let has_ffmpeg = Command::new("ffmpeg").arg("-version").output().is_ok();
+    if has_ffmpeg {
+        assert!(again.join("video.mp4").exists());
+    } else {
+        assert!(stderr(&o).contains("ffmpeg not found"), "{}", stderr(&o));
+        assert!(again.join("frame_000001.png").exists());
+    }
+}
+
+#[test]
+fn render_refuses_bad_input_and_leaves_no_frames() {
+    let dir = scratch("render-bad");
+    let out = dir.join("frames");
+    let o_str = out.to_str().unwrap();
+    let wall = scene("wall.ron");
+    for (args, needles) in [
+        (vec!["--size", "0x100"], vec!["--size", "0x100"]),
+        (vec!["--size", "wide"], vec!["--size", "WIDTHxHEIGHT"]),
+        (
+            vec!["--size", "100000x100"],
+            vec!["--size 100000x100", "at most"],
+        ),
+        (vec!["--frames", "0"], vec!["--frames"]),
+        (vec!["--fps", "-3"], vec!["--fps"]),
+    ] {
+        let mut a = vec!["render", wall.as_str(), "--out", o_str];
+        a.extend(args);
+        let o = tidemark(&a);
+        assert_refused(&o, &needles);
+        assert!(
+            !out.exists(),
+            "nothing written for {a:?}, not even the folder"
+        );
+    }
+    // An output folder that cannot be made (a file is in the way).
+    let blocker = dir.join("file");
+    std::fs::write(&blocker, b"x").unwrap();
+    let inside = blocker.join("frames");
+    let o = tidemark(&["render", &wall, "--out", inside.to_str().unwrap()]);
+    assert_refused(&o, &["file"]);
+    // A scene whose camera file is missing: named.
+    let text = std::fs::read_to_string(&wall).unwrap().replacen(
+        "altitude:",
+        "camera: \"no/such/camera.yaml\",\n    altitude:",
+        1,
+    );
+    let bad = dir.join("bad.ron");
+    std::fs::write(&bad, text).unwrap();
+    let o = tidemark(&["render", bad.to_str().unwrap(), "--out", o_str]);
+    assert_refused(&o, &["camera.yaml"]);
+    assert!(!out.exists());
+}

@@ -170,8 +170,19 @@ fn camera_seeing(
 
 #[test]
 fn rendered_corners_land_on_the_projection_across_the_field() {
+    // The default antialiasing (2×2 samples in the remap) and MSAA faces
+    // sampled once.
+    for (msaa, supersample) in [(1, 4), (4, 1)] {
+        let mut s = clean_settings();
+        s.msaa = msaa;
+        s.supersample = supersample;
+        corners_across_the_field(s);
+    }
+}
+
+fn corners_across_the_field(settings: RenderSettings) {
     let twin = lone_marker();
-    let mut r = renderer(&twin, clean_settings());
+    let mut r = renderer(&twin, settings);
     let camera = r.camera().clone();
     let lift = 2e-4;
     let mut worst: f64 = 0.0;
@@ -230,7 +241,11 @@ fn rendered_corners_land_on_the_projection_across_the_field() {
         }
         cases += 1;
     }
-    eprintln!("{cases} poses, worst corner error {worst:.3} px");
+    let s = r.settings();
+    eprintln!(
+        "MSAA {}, remap samples {}: {cases} poses, worst corner error {worst:.3} px",
+        s.msaa, s.supersample
+    );
 }
 
 #[test]

@@ -174,7 +174,9 @@ impl KannalaBrandt {
         self.undistort_theta_within(theta_d, self.max_theta)
     }
 
-    fn undistort_theta_within(&self, theta_d: f64, max_theta: f64) -> Option<f64> {
+    /// θ for a distorted angle θ_d, inside [0, max_theta] for any bound up
+    /// to the monotonic limit; `None` beyond it.
+    pub fn undistort_theta_within(&self, theta_d: f64, max_theta: f64) -> Option<f64> {
         if theta_d.is_nan() || theta_d < 0.0 || theta_d.is_infinite() {
             return None;
         }

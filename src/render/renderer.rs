@@ -24,6 +24,8 @@ pub struct RenderSettings {
     pub face_size: Option<u32>,
     /// Samples per pixel of the cube faces (1 or 4).
     pub msaa: u32,
+    /// Samples per output pixel in the remap (1, or 4 on a 2×2 grid).
+    pub supersample: u32,
     pub water: WaterLook,
     pub noise: SensorNoise,
     /// Seed of the sensor noise.
@@ -35,15 +37,18 @@ pub struct RenderSettings {
 }
 
 impl RenderSettings {
-    /// Defaults for a camera: its own size, mono, 4× MSAA, default water and
-    /// sensor noise.
+    /// Defaults for a camera: its own size, mono, antialiased by 2×2
+    /// samples a pixel in the remap (the faces without MSAA: on lavapipe 4×
+    /// MSAA costs half again as much for no gain in corner accuracy), default
+    /// water and sensor noise.
     pub fn for_camera(camera: &KannalaBrandt) -> Self {
         RenderSettings {
             width: camera.width,
             height: camera.height,
             mono: true,
             face_size: None,
-            msaa: 4,
+            msaa: 1,
+            supersample: 4,
             water: WaterLook::default(),
             noise: SensorNoise::default(),
             seed: 0,
@@ -231,6 +236,40 @@ fn face_coverage(camera: &KannalaBrandt, size: u32) -> Vec<(usize, [u32; 4])> {
         }
     }
     out
+}
+
+/// θ past which the table marks a pixel as beyond the model (where θ_d
+/// folds): far outside any valid field.
+const NO_THETA: f32 = 10.0;
+
+/// Each pixel's unit bearing and θ (RGBA32F rows), from the camera model;
+/// θ is continued past the valid field up to where the model folds.
+fn bearing_table(camera: &KannalaBrandt) -> Vec<u8> {
+    use rayon::prelude::*;
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let limit = camera.monotonic_limit();
+    let rows: Vec<Vec<u8>> = (0..h)
+        .into_par_iter()
+        .map(|y| {
+            let mut row = Vec::with_capacity(16 * w);
+            for x in 0..w {
+                let mx = (x as f64 - camera.cx) / camera.fx;
+                let my = (y as f64 - camera.cy) / camera.fy;
+                let td = (mx * mx + my * my).sqrt();
+                let v = match camera.undistort_theta_within(td, limit) {
+                    Some(t) if td > 1e-300 => {
+                        let s = t.sin() / td;
+                        [(mx * s) as f32, (my * s) as f32, t.cos() as f32, t as f32]
+                    }
+                    Some(_) => [0.0, 0.0, 1.0, 0.0],
+                    None => [0.0, 0.0, 1.0, NO_THETA],
+                };
+                push_f32(&mut row, &v);
+            }
+            row
+        })
+        .collect();
+    rows.concat()
 }
 
 fn push_f32(out: &mut Vec<u8>, values: &[f32]) {
@@ -717,6 +756,16 @@ impl Renderer {
                 uniform_entry(0, false, wgpu::ShaderStages::FRAGMENT),
                 texture_entry(1),
                 sampler_entry(2),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 3,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
             ],
         });
         let face_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -765,6 +814,41 @@ impl Renderer {
             anisotropy_clamp: 1,
             border_color: None,
         });
+        // Every output pixel's bearing and θ, from the camera model.
+        let bearing_texture = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("bearings"),
+            size: wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba32Float,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        gpu.queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &bearing_texture,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            &bearing_table(&camera),
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(16 * w),
+                rows_per_image: Some(h),
+            },
+            wgpu::Extent3d {
+                width: w,
+                height: h,
+                depth_or_array_layers: 1,
+            },
+        );
+        let bearing_view = bearing_texture.create_view(&Default::default());
         let remap_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("remap"),
             layout: &remap_layout,
@@ -780,6 +864,10 @@ impl Renderer {
                 wgpu::BindGroupEntry {
                     binding: 2,
                     resource: wgpu::BindingResource::Sampler(&face_sampler),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 3,
+                    resource: wgpu::BindingResource::TextureView(&bearing_view),
                 },
             ],
         });
@@ -882,7 +970,10 @@ impl Renderer {
             fragment: Some(wgpu::FragmentState {
                 module: &remap_shader,
                 entry_point: Some(if settings.mono { "fs_mono" } else { "fs_rgb" }),
-                compilation_options: Default::default(),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &[("SAMPLES", if settings.supersample >= 4 { 4.0 } else { 1.0 })],
+                    ..Default::default()
+                },
                 targets: &[Some(wgpu::ColorTargetState {
                     format: out_format,
                     blend: None,
@@ -1027,7 +1118,9 @@ impl Renderer {
             pass.set_vertex_buffer(1, self.instances.slice(..));
             pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.set_scissor_rect(rect[0], rect[1], rect[2], rect[3]);
-            for (k, m) in self.meshes.iter().enumerate() {
+            // Nearest first (vehicle, markers, plates, blocks, foundation,
+            // floor): the depth test then spares most hidden fragments.
+            for (k, m) in self.meshes.iter().enumerate().rev() {
                 let (first, count) = self.ranges[k];
                 if m.index_count == 0 || count == 0 {
                     continue;
@@ -1273,7 +1366,12 @@ impl Renderer {
             &[c.fx as f32, c.fy as f32, c.cx as f32, c.cy as f32],
         );
         push_f32(&mut lens, &c.k.map(|k| k as f32));
-        push_f32(&mut lens, &[c.max_theta as f32, s as f32, 0.0, 0.0]);
+        let samples = if self.settings.supersample >= 4 {
+            4.0
+        } else {
+            1.0
+        };
+        push_f32(&mut lens, &[c.max_theta as f32, s as f32, samples, 0.0]);
         push_f32(
             &mut lens,
             &[n.read_noise as f32, n.full_well as f32, 255.0, 0.0],
@@ -1309,4 +1407,44 @@ fn buffer_init(
     padded.resize(size as usize, 0);
     queue.write_buffer(&buffer, 0, &padded);
     buffer
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_direction_falls_inside_the_face_chosen_for_it() {
+        for f in 0..6 {
+            let r = face_rotation(f);
+            assert!(
+                (r.determinant() - 1.0).abs() < 1e-12,
+                "face {f} is a rotation"
+            );
+            assert!((r * r.transpose() - Matrix3::identity()).norm() < 1e-12);
+        }
+        let mut rng = crate::rng::stream(3, 0);
+        for _ in 0..10_000 {
+            let d = Vector3::new(
+                crate::rng::gaussian(&mut rng),
+                crate::rng::gaussian(&mut rng),
+                crate::rng::gaussian(&mut rng),
+            );
+            let f = face_of(&d);
+            let q = face_rotation(f) * d;
+            assert!(
+                q.z > 0.0 && q.x.abs() <= q.z * (1.0 + 1e-12) && q.y.abs() <= q.z * (1.0 + 1e-12)
+            );
+        }
+        // The default camera needs five faces (its field stops short of
+        // the back face) and only part of the side faces.
+        let cam = crate::camera::default_camera();
+        let cov = face_coverage(&cam, 789);
+        assert_eq!(
+            cov.iter().map(|c| c.0).collect::<Vec<_>>(),
+            vec![0, 1, 2, 3, 4]
+        );
+        let area: u32 = cov.iter().map(|(_, r)| r[2] * r[3]).sum();
+        assert!(area < 4 * 789 * 789);
+    }
 }

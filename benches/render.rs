@@ -1,0 +1,76 @@
+//! The fisheye camera: milliseconds per frame, render plus readback, over
+//! the wall scene (three markers, eight blocks seated, the foundation) as the
+//! survey flies it, at the camera's 1440×1080. Prints the device and, per
+//! configuration, the median and the 10th and 90th percentiles over 30
+//! frames after 3 of warm-up. `-- --frames N` changes the count.
+
+use std::time::Instant;
+use tidemark::render::{Gpu, RenderSettings, Renderer, SensorNoise, Survey};
+use tidemark::scene::Scene;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if !args.iter().any(|a| a == "--bench") {
+        println!("render benchmark: run with `cargo bench --bench render`");
+        return;
+    }
+    let frames: usize = args
+        .iter()
+        .position(|a| a == "--frames")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(30);
+    let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scenes/wall.ron");
+    let mut survey = Survey::new(&scene, 8);
+    survey.advance_to(0.0);
+    // (name, mono, face MSAA, remap samples, noise)
+    let configs: [(&str, bool, u32, u32, bool); 5] = [
+        ("mono, MSAA 4, 2x2 remap, noise", true, 4, 4, true),
+        ("mono, MSAA 4, 1 remap, noise", true, 4, 1, true),
+        ("mono, MSAA 1, 2x2 remap, noise", true, 1, 4, true),
+        ("mono, MSAA 1, 1 remap, noise", true, 1, 1, true),
+        ("RGB, MSAA 4, 2x2 remap, noise", false, 4, 4, true),
+    ];
+    let mut device = String::new();
+    for (name, mono, msaa, supersample, noise) in configs {
+        let gpu = Gpu::new().unwrap_or_else(|e| panic!("{e}"));
+        if device.is_empty() {
+            device = gpu.describe();
+            println!("device: {device}");
+        }
+        let mut s = RenderSettings::for_camera(&scene.camera);
+        s.mono = mono;
+        s.msaa = msaa;
+        s.supersample = supersample;
+        s.altitude = scene.altitude;
+        if !noise {
+            s.noise = SensorNoise::none();
+        }
+        let markers = survey.markers.clone();
+        let mut r =
+            Renderer::new(gpu, &scene.camera, s, &survey.twin, markers, 64).expect("renderer");
+        let mut times = Vec::with_capacity(frames);
+        for n in 0..frames + 3 {
+            let t = n as f64 / 14.0;
+            let (p, q) = survey.advance_to(t);
+            let start = Instant::now();
+            let f = r.render(&survey.twin, &p, &q, n as u64, t).expect("frame");
+            let ms = start.elapsed().as_secs_f64() * 1e3;
+            assert_eq!(f.pixels.len(), (1440 * 1080 * f.channels) as usize);
+            if n >= 3 {
+                times.push(ms);
+            }
+        }
+        times.sort_by(f64::total_cmp);
+        let q = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
+        println!(
+            "{name:34} median {:7.2} ms  (p10 {:.2}, p90 {:.2})  {:6.1} frames/s  faces {}×{} px",
+            q(0.5),
+            q(0.1),
+            q(0.9),
+            1e3 / q(0.5),
+            r.faces_drawn(),
+            r.face_size()
+        );
+    }
+}
