@@ -14,12 +14,17 @@ struct Face {
 struct Look {
     camera: vec4<f32>,       // xyz: camera centre, world frame
     lamp_pos: vec4<f32>,     // xyz: lamp position (the camera's); w: lamp power (radiance at 1 m)
-    lamp_dir: vec4<f32>,     // xyz: beam axis (unit); w: beam exponent
-    attenuation: vec4<f32>,  // rgb: beam attenuation coefficient c, 1/m
+    lamp_dir: vec4<f32>,     // xyz: beam axis (unit)
+    attenuation: vec4<f32>,  // rgb: beam attenuation coefficient c / ln 2, 1/m
     water: vec4<f32>,        // rgb: backscatter radiance far away
     ambient: vec4<f32>,      // rgb: light from above; w: caustic strength
     misc: vec4<f32>,         // x: time, s; y: exposure
 };
+
+// Fixed for a renderer (pipeline constants, so unused paths compile out):
+// the lamp beam's cosine power, and whether there are caustics.
+override BEAM: f32 = 2.0;
+override CAUSTICS: bool = false;
 
 @group(0) @binding(0) var<storage, read> face: Face;
 @group(0) @binding(1) var<storage, read> look: Look;
@@ -101,20 +106,25 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
         printed = printed / f32(taps);
         albedo = vec3<f32>(mix(0.04, 0.85, printed));
     }
-    // Transmittance along the line of sight; the lamp sits at the camera,
-    // so its light travels the same path out.
-    let t = exp(-look.attenuation.rgb * d);
+    // Transmittance along the line of sight (attenuation given in base 2);
+    // the lamp sits at the camera, so its light travels the same path out.
+    let t = exp2(-look.attenuation.rgb * d);
     // The lamp: inverse square, a cosine-power beam, attenuated on the way.
     let dl = max(d, 1e-3);
     let l = to_camera / dl;
+    let axis = max(dot(-l, look.lamp_dir.xyz), 0.0);
     var beam = 1.0;
-    if look.lamp_dir.w > 0.0 {
-        beam = pow(max(dot(-l, look.lamp_dir.xyz), 0.0), look.lamp_dir.w);
+    if BEAM == 1.0 {
+        beam = axis;
+    } else if BEAM == 2.0 {
+        beam = axis * axis;
+    } else if BEAM != 0.0 {
+        beam = pow(axis, BEAM);
     }
     let lamp = look.lamp_pos.w * beam * max(dot(n, l), 0.0) / (dl * dl) * t;
     // Light from above, brighter on what faces up, with optional caustics.
     var sky = look.ambient.rgb * (0.55 + 0.45 * n.z);
-    if look.ambient.w > 0.0 {
+    if CAUSTICS {
         sky = sky * (1.0 + look.ambient.w * caustic(in.world.xy, look.misc.x) * max(n.z, 0.0));
     }
     let radiance = albedo * (lamp + sky);

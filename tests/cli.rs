@@ -432,3 +432,21 @@ fn render_refuses_bad_input_and_leaves_no_frames() {
     assert_refused(&o, &["camera.yaml"]);
     assert!(!out.exists());
 }
+
+#[test]
+fn render_without_a_vulkan_device_says_how_to_get_one() {
+    let dir = scratch("render-nodevice");
+    let out = dir.join("frames");
+    let o = Command::new(env!("CARGO_BIN_EXE_tidemark"))
+        .args(["render", &scene("wall.ron"), "--out", out.to_str().unwrap()])
+        // The Vulkan loader then finds no driver at all.
+        .env("VK_ICD_FILENAMES", dir.join("none.json"))
+        .env("VK_DRIVER_FILES", dir.join("none.json"))
+        .output()
+        .unwrap();
+    assert_refused(
+        &o,
+        &["no GPU adapter", "apt-get install -y mesa-vulkan-drivers"],
+    );
+    assert!(!out.exists());
+}

@@ -508,3 +508,66 @@ fn pixels_outside_the_lens_field_are_black_and_sizes_are_checked() {
         assert!(e.is_err(), "{w}x{h} accepted");
     }
 }
+
+#[test]
+fn a_submitted_frame_shows_the_world_as_it_was_while_physics_goes_on() {
+    let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scene");
+    let mut survey = Survey::new(&scene, 2);
+    let (p, q) = survey.advance_to(0.0);
+    let mut s = RenderSettings::for_camera(&scene.camera);
+    s.width = 320;
+    s.height = 240;
+    s.altitude = scene.altitude;
+    let markers = survey.markers.clone();
+    let mut r = Renderer::new(gpu(), &scene.camera, s, &survey.twin, markers, 8).unwrap();
+    let now = r.render(&survey.twin, &p, &q, 9, 0.0).unwrap();
+    r.submit(&survey.twin, &p, &q, 9, 0.0).unwrap();
+    // The physics steps on meanwhile (a second of it) and the vehicle moves.
+    let moved = survey.advance_to(1.0);
+    let late = r.collect().unwrap();
+    assert_eq!(late.pixels, now.pixels, "the frame of the submitted state");
+    let after = r.render(&survey.twin, &moved.0, &moved.1, 9, 1.0).unwrap();
+    assert_ne!(after.pixels, now.pixels);
+    assert!(r.collect().is_err(), "nothing left in flight");
+}
+
+#[test]
+fn caustics_move_with_time_and_only_then() {
+    let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scene");
+    let mut survey = Survey::new(&scene, 0);
+    let (p, q) = survey.advance_to(0.0);
+    let frames = |caustics: f64| {
+        let mut s = RenderSettings::for_camera(&scene.camera);
+        s.width = 320;
+        s.height = 240;
+        s.noise = SensorNoise::none();
+        s.altitude = scene.altitude;
+        s.water.caustics = caustics;
+        let mut r = Renderer::new(
+            gpu(),
+            &scene.camera,
+            s,
+            &survey.twin,
+            survey.markers.clone(),
+            8,
+        )
+        .unwrap();
+        let a = r.render(&survey.twin, &p, &q, 0, 0.0).unwrap();
+        let b = r.render(&survey.twin, &p, &q, 0, 2.0).unwrap();
+        (a, b)
+    };
+    let (a, b) = frames(0.0);
+    assert_eq!(a.pixels, b.pixels, "no caustics: time changes nothing");
+    let (c, d) = frames(0.8);
+    let changed = c
+        .pixels
+        .iter()
+        .zip(&d.pixels)
+        .filter(|(x, y)| x != y)
+        .count();
+    assert!(
+        changed > 1000,
+        "caustics play over the floor: {changed} pixels changed"
+    );
+    assert_ne!(a.pixels, c.pixels);
+}

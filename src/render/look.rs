@@ -17,7 +17,8 @@ pub struct WaterLook {
     /// Light from above on a surface facing up.
     pub ambient: [f64; 3],
     /// The vehicle's lamp at the camera: radiance it gives a white surface
-    /// facing it 1 m away (before the water), and its beam's cosine power.
+    /// facing it 1 m away (before the water), and its beam's cosine power
+    /// (0: even over the whole field; 1 and 2 are cheapest to shade).
     pub lamp_power: f64,
     pub lamp_beam: f64,
     /// Strength of caustics on what faces up (0: none).
@@ -34,7 +35,7 @@ impl Default for WaterLook {
             backscatter: [0.01, 0.06, 0.08],
             ambient: [0.05, 0.14, 0.17],
             lamp_power: 1.0,
-            lamp_beam: 1.5,
+            lamp_beam: 2.0,
             caustics: 0.0,
             exposure: None,
         }

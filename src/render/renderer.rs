@@ -373,6 +373,7 @@ pub struct Renderer {
     markers: MarkerSet,
     floor_z: f64,
     floor_centre: Point3<f64>,
+    in_flight: bool,
 }
 
 const FACE_STRIDE: u64 = 256;
@@ -939,7 +940,13 @@ impl Renderer {
             fragment: Some(wgpu::FragmentState {
                 module: &face_shader,
                 entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &[
+                        ("BEAM", settings.water.lamp_beam),
+                        ("CAUSTICS", f64::from(settings.water.caustics > 0.0)),
+                    ],
+                    ..Default::default()
+                },
                 targets: &[Some(wgpu::ColorTargetState {
                     format: face_format,
                     blend: None,
@@ -1018,6 +1025,7 @@ impl Renderer {
             markers,
             floor_z,
             floor_centre,
+            in_flight: false,
             settings,
         };
         Ok(renderer)
@@ -1060,7 +1068,8 @@ impl Renderer {
     }
 
     /// Renders the twin as the camera at `world_from_camera` sees it; `frame`
-    /// numbers the frame (sensor noise and caustics depend on it).
+    /// numbers the frame (sensor noise depends on it), `time` drives the
+    /// caustics. The same as `submit` then `collect`.
     pub fn render(
         &mut self,
         twin: &Twin,
@@ -1069,6 +1078,25 @@ impl Renderer {
         frame: u64,
         time: f64,
     ) -> Result<Frame, RenderError> {
+        self.submit(twin, camera_position, world_from_camera, frame, time)?;
+        self.collect()
+    }
+
+    /// Starts a frame of the twin as it is now and returns at once: the
+    /// device works on it while the caller goes on (stepping the physics,
+    /// say); `collect` waits for it. One frame is in flight at a time: a
+    /// second `submit` first collects and drops the one before.
+    pub fn submit(
+        &mut self,
+        twin: &Twin,
+        camera_position: &Vector3<f64>,
+        world_from_camera: &UnitQuaternion<f64>,
+        frame: u64,
+        time: f64,
+    ) -> Result<(), RenderError> {
+        if self.in_flight {
+            self.collect()?;
+        }
         self.write_instances(twin)?;
         self.write_uniforms(camera_position, world_from_camera, frame, time);
         let device = &self.gpu.device;
@@ -1202,10 +1230,16 @@ impl Renderer {
             },
         );
         self.gpu.queue.submit([encoder.finish()]);
-        self.read_back()
+        self.in_flight = true;
+        Ok(())
     }
 
-    fn read_back(&mut self) -> Result<Frame, RenderError> {
+    /// Waits for the frame `submit` started and reads it back.
+    pub fn collect(&mut self) -> Result<Frame, RenderError> {
+        if !self.in_flight {
+            return Err(RenderError::Readback("no frame was submitted".into()));
+        }
+        self.in_flight = false;
         let (w, h) = (self.settings.width, self.settings.height);
         let slice = self.readback.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
@@ -1353,7 +1387,8 @@ impl Renderer {
             &f3([position.x, position.y, position.z], w.lamp_power),
         );
         push_f32(&mut look, &f3([axis.x, axis.y, axis.z], w.lamp_beam));
-        push_f32(&mut look, &f3(w.attenuation, 0.0));
+        let ln2 = std::f64::consts::LN_2;
+        push_f32(&mut look, &f3(w.attenuation.map(|c| c / ln2), 0.0));
         push_f32(&mut look, &f3(w.backscatter, 0.0));
         push_f32(&mut look, &f3(w.ambient, w.caustics));
         push_f32(&mut look, &[time as f32, self.exposure as f32, 0.0, 0.0]);
@@ -1445,6 +1480,28 @@ mod tests {
             vec![0, 1, 2, 3, 4]
         );
         let area: u32 = cov.iter().map(|(_, r)| r[2] * r[3]).sum();
-        assert!(area < 4 * 789 * 789);
+        assert!(area < 4 * 789 * 789, "{area}");
+        // Every pixel's bearing lands inside the drawn rect of its face.
+        let tan = face_tan(789);
+        for j in (0..cam.height).step_by(7) {
+            for i in (0..cam.width).step_by(7) {
+                let Some(d) = cam.unproject(&Vector2::new(i as f64, j as f64)) else {
+                    continue;
+                };
+                let f = face_of(&d);
+                let q = face_rotation(f) * d;
+                let u = (0.5 + 0.5 * q.x / (q.z * tan)) * 789.0;
+                let v = (0.5 + 0.5 * q.y / (q.z * tan)) * 789.0;
+                let r = cov.iter().find(|c| c.0 == f).expect("face drawn").1;
+                let inside = u >= r[0] as f64 + 1.0
+                    && v >= r[1] as f64 + 1.0
+                    && u <= (r[0] + r[2]) as f64 - 1.0
+                    && v <= (r[1] + r[3]) as f64 - 1.0;
+                assert!(
+                    inside,
+                    "pixel ({i}, {j}) on face {f} at ({u:.1}, {v:.1}) is outside its rect"
+                );
+            }
+        }
     }
 }
