@@ -284,22 +284,20 @@ fn the_radius_sweep_prints_table_one() {
     assert!(rows[1]["steps"].as_u64().unwrap() >= 20);
 }
 
+/// `tidemark render wall.ron --out OUT --frames N --size SIZE` and more.
+fn render_wall(out: &Path, frames: &str, size: &str, more: &[&str]) -> Output {
+    let wall = scene("wall.ron");
+    let mut args = vec!["render", wall.as_str(), "--out", out.to_str().unwrap()];
+    args.extend(["--frames", frames, "--size", size]);
+    args.extend(more);
+    tidemark(&args)
+}
+
 #[test]
 fn render_writes_numbered_frames_with_truthful_sidecars() {
     let dir = scratch("render");
     let out = dir.join("frames");
-    let o = tidemark(&[
-        "render",
-        &scene("wall.ron"),
-        "--out",
-        out.to_str().unwrap(),
-        "--frames",
-        "3",
-        "--size",
-        "480x360",
-        "--seed",
-        "5",
-    ]);
+    let o = render_wall(&out, "3", "480x360", &["--seed", "5"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let mut names: Vec<String> = std::fs::read_dir(&out)
         .unwrap()
@@ -348,18 +346,7 @@ fn render_writes_numbered_frames_with_truthful_sidecars() {
     }
     // The same scene and seed give the same frames.
     let again = dir.join("again");
-    let o = tidemark(&[
-        "render",
-        &scene("wall.ron"),
-        "--out",
-        again.to_str().unwrap(),
-        "--frames",
-        "2",
-        "--size",
-        "480x360",
-        "--seed",
-        "5",
-    ]);
+    let o = render_wall(&again, "2", "480x360", &["--seed", "5"]);
     assert!(o.status.success());
     for n in ["frame_000001.png", "frame_000001.json"] {
         assert_eq!(
@@ -368,17 +355,7 @@ fn render_writes_numbered_frames_with_truthful_sidecars() {
         );
     }
     // --mp4 without ffmpeg says so and keeps the PNGs; with it, writes one.
-    let o = tidemark(&[
-        "render",
-        &scene("wall.ron"),
-        "--out",
-        again.to_str().unwrap(),
-        "--frames",
-        "2",
-        "--size",
-        "160x120",
-        "--mp4",
-    ]);
+    let o = render_wall(&again, "2", "160x120", &["--mp4"]);
     assert!(o.status.success());
     let has_ffmpeg = Command::new("ffmpeg").arg("-version").output().is_ok();
     if has_ffmpeg {

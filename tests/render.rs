@@ -183,12 +183,8 @@ fn rendered_corners_land_on_the_projection_across_the_field() {
 fn corners_across_the_field(settings: RenderSettings) {
     let twin = lone_marker();
     let mut r = renderer(&twin, settings);
-    let camera = r.camera().clone();
-    let lift = 2e-4;
-    let mut worst: f64 = 0.0;
-    let mut cases = 0;
     // (off-axis °, azimuth °, direction to the camera, roll): facing the
-    // camera, and a floor marker seen obliquely from straight above.
+    // camera, or turned from it.
     let poses: Vec<(f64, f64, Vector3<f64>, f64)> = vec![
         (0.0, 0.0, Vector3::z(), 0.3),
         (20.0, 30.0, Vector3::z(), 0.0),
@@ -199,35 +195,29 @@ fn corners_across_the_field(settings: RenderSettings) {
         (80.0, 0.0, Vector3::z(), 0.4),
         (80.0, 180.0, Vector3::new(0.1, 0.3, 1.0), 0.0),
     ];
-    for (k, &(off, az, toward, roll)) in poses.iter().enumerate() {
-        let (p, q) = camera_seeing(off, az, 0.5, toward, roll);
-        let frame = r.render(&twin, &p, &q, k as u64, 0.0).expect("frame");
-        let camera_from_marker = |m: &Vector3<f64>| {
-            let world = m + Vector3::new(0.0, 0.0, FACE + lift);
-            q.inverse() * (world - p)
-        };
-        let fitted = fitted_corners(&frame, &camera, &camera_from_marker);
-        for (i, c) in marker_corners(SIDE).iter().enumerate() {
-            let truth = camera
-                .project(&camera_from_marker(c))
-                .expect("corner projects");
-            let e = (fitted[i] - truth).norm();
-            assert!(
-                e < 0.5,
-                "{off}° off axis, corner {i}: {e:.3} px from the projection"
-            );
-            worst = worst.max(e);
-        }
-        cases += 1;
-    }
+    let mut cameras: Vec<(String, Vector3<f64>, UnitQuaternion<f64>)> = poses
+        .iter()
+        .map(|&(off, az, toward, roll)| {
+            let (p, q) = camera_seeing(off, az, 0.5, toward, roll);
+            (format!("{off}° off axis"), p, q)
+        })
+        .collect();
     // Looking straight down from 0.6 m at markers up to 45° off axis: the
     // floor markers of a survey.
-    for (k, x) in [0.2, 0.45, 0.6].iter().enumerate() {
-        let p = Vector3::new(*x, 0.1, FACE + 0.6);
-        let q = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
-        let frame = r.render(&twin, &p, &q, 100 + k as u64, 0.0).expect("frame");
+    let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    for x in [0.2, 0.45, 0.6] {
+        cameras.push((
+            format!("floor marker at x = {x}"),
+            Vector3::new(x, 0.1, FACE + 0.6),
+            down,
+        ));
+    }
+    let camera = r.camera().clone();
+    let mut worst: f64 = 0.0;
+    for (k, (what, p, q)) in cameras.iter().enumerate() {
+        let frame = r.render(&twin, p, q, k as u64, 0.0).expect("frame");
         let camera_from_marker = |m: &Vector3<f64>| {
-            let world = m + Vector3::new(0.0, 0.0, FACE + lift);
+            let world = m + Vector3::new(0.0, 0.0, FACE + 2e-4);
             q.inverse() * (world - p)
         };
         let fitted = fitted_corners(&frame, &camera, &camera_from_marker);
@@ -236,15 +226,16 @@ fn corners_across_the_field(settings: RenderSettings) {
                 .project(&camera_from_marker(c))
                 .expect("corner projects");
             let e = (fitted[i] - truth).norm();
-            assert!(e < 0.5, "floor marker at x = {x}: corner {i} {e:.3} px off");
+            assert!(e < 0.5, "{what}, corner {i}: {e:.3} px from the projection");
             worst = worst.max(e);
         }
-        cases += 1;
     }
     let s = r.settings();
     eprintln!(
-        "MSAA {}, remap samples {}: {cases} poses, worst corner error {worst:.3} px",
-        s.msaa, s.supersample
+        "MSAA {}, remap samples {}: {} poses, worst corner error {worst:.3} px",
+        s.msaa,
+        s.supersample,
+        cameras.len()
     );
 }
 

@@ -524,45 +524,28 @@ impl Renderer {
         // Marker textures: one layer per marker, with mips.
         let layers = markers.ids.len().max(1) as u32;
         let mips0 = marker_mips(&dict, markers.ids.first().copied().unwrap_or(0));
-        let marker_texture = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("markers"),
-            size: wgpu::Extent3d {
-                width: mips0[0].0 as u32,
-                height: mips0[0].0 as u32,
-                depth_or_array_layers: layers,
-            },
-            mip_level_count: mips0.len() as u32,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::R8Unorm,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
+        let side = mips0[0].0 as u32;
+        let marker_texture = texture(
+            device,
+            "markers",
+            [side, side, layers],
+            mips0.len() as u32,
+            1,
+            wgpu::TextureFormat::R8Unorm,
+            wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        );
         for layer in 0..layers {
             let id = markers.ids.get(layer as usize).copied().unwrap_or(0);
             for (level, (s, data)) in marker_mips(&dict, id).iter().enumerate() {
-                gpu.queue.write_texture(
-                    wgpu::TexelCopyTextureInfo {
-                        texture: &marker_texture,
-                        mip_level: level as u32,
-                        origin: wgpu::Origin3d {
-                            x: 0,
-                            y: 0,
-                            z: layer,
-                        },
-                        aspect: wgpu::TextureAspect::All,
-                    },
+                let s = *s as u32;
+                upload(
+                    &gpu.queue,
+                    &marker_texture,
+                    level as u32,
+                    layer,
                     data,
-                    wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(*s as u32),
-                        rows_per_image: Some(*s as u32),
-                    },
-                    wgpu::Extent3d {
-                        width: *s as u32,
-                        height: *s as u32,
-                        depth_or_array_layers: 1,
-                    },
+                    [s, s],
+                    1,
                 );
             }
         }
@@ -570,43 +553,21 @@ impl Renderer {
             dimension: Some(wgpu::TextureViewDimension::D2Array),
             ..Default::default()
         });
-        let marker_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
-            label: Some("markers"),
-            address_mode_u: wgpu::AddressMode::ClampToEdge,
-            address_mode_v: wgpu::AddressMode::ClampToEdge,
-            address_mode_w: wgpu::AddressMode::ClampToEdge,
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
-            mipmap_filter: wgpu::MipmapFilterMode::Linear,
-            lod_min_clamp: 0.0,
-            lod_max_clamp: 32.0,
-            compare: None,
-            anisotropy_clamp: 1,
-            border_color: None,
-        });
+        let marker_sampler = linear_sampler(device, "markers", true);
 
         // The cube faces: a 6-layer colour array, an MSAA target and depth.
-        let face_extent = wgpu::Extent3d {
-            width: face_size,
-            height: face_size,
-            depth_or_array_layers: 1,
-        };
         let face_format = wgpu::TextureFormat::Rgba8Unorm;
-        let face_array = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("cube faces"),
-            size: wgpu::Extent3d {
-                depth_or_array_layers: 6,
-                ..face_extent
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: face_format,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+        let face_array = texture(
+            device,
+            "cube faces",
+            [face_size, face_size, 6],
+            1,
+            1,
+            face_format,
+            wgpu::TextureUsages::RENDER_ATTACHMENT
                 | wgpu::TextureUsages::TEXTURE_BINDING
                 | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
+        );
         let face_layers: Vec<wgpu::TextureView> = (0..6)
             .map(|l| {
                 face_array.create_view(&wgpu::TextureViewDescriptor {
@@ -626,16 +587,15 @@ impl Renderer {
         // into layer 0).
         let msaa_color = (msaa > 1).then(|| {
             let target = |label, samples, usage| {
-                device.create_texture(&wgpu::TextureDescriptor {
-                    label: Some(label),
-                    size: face_extent,
-                    mip_level_count: 1,
-                    sample_count: samples,
-                    dimension: wgpu::TextureDimension::D2,
-                    format: face_format,
+                texture(
+                    device,
+                    label,
+                    [face_size, face_size, 1],
+                    1,
+                    samples,
+                    face_format,
                     usage,
-                    view_formats: &[],
-                })
+                )
             };
             let samples = target("face msaa", msaa, wgpu::TextureUsages::RENDER_ATTACHMENT);
             let resolved = target(
@@ -649,18 +609,16 @@ impl Renderer {
                 resolved,
             }
         });
-        let depth = device
-            .create_texture(&wgpu::TextureDescriptor {
-                label: Some("face depth"),
-                size: face_extent,
-                mip_level_count: 1,
-                sample_count: msaa,
-                dimension: wgpu::TextureDimension::D2,
-                format: wgpu::TextureFormat::Depth32Float,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
-                view_formats: &[],
-            })
-            .create_view(&Default::default());
+        let depth = texture(
+            device,
+            "face depth",
+            [face_size, face_size, 1],
+            1,
+            msaa,
+            wgpu::TextureFormat::Depth32Float,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        )
+        .create_view(&Default::default());
 
         // The output image and its readback buffer.
         let (out_format, bytes_per_pixel) = if settings.mono {
@@ -668,20 +626,15 @@ impl Renderer {
         } else {
             (wgpu::TextureFormat::Rgba8Unorm, 4)
         };
-        let output = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("fisheye"),
-            size: wgpu::Extent3d {
-                width: w,
-                height: h,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: out_format,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
+        let output = texture(
+            device,
+            "fisheye",
+            [w, h, 1],
+            1,
+            1,
+            out_format,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
         let output_view = output.create_view(&Default::default());
         let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
         let padded_row = (w * bytes_per_pixel).div_ceil(align) * align;
@@ -724,16 +677,17 @@ impl Renderer {
             },
             count: None,
         };
-        let texture_entry = |binding| wgpu::BindGroupLayoutEntry {
+        let texture_entry = |binding, view_dimension, filterable| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::FRAGMENT,
             ty: wgpu::BindingType::Texture {
-                sample_type: wgpu::TextureSampleType::Float { filterable: true },
-                view_dimension: wgpu::TextureViewDimension::D2Array,
+                sample_type: wgpu::TextureSampleType::Float { filterable },
+                view_dimension,
                 multisampled: false,
             },
             count: None,
         };
+        let array = wgpu::TextureViewDimension::D2Array;
         let sampler_entry = |binding| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::FRAGMENT,
@@ -749,129 +703,71 @@ impl Renderer {
         });
         let marker_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("markers"),
-            entries: &[texture_entry(0), sampler_entry(1)],
+            entries: &[texture_entry(0, array, true), sampler_entry(1)],
         });
         let remap_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("remap"),
             entries: &[
                 uniform_entry(0, false, wgpu::ShaderStages::FRAGMENT),
-                texture_entry(1),
+                texture_entry(1, array, true),
                 sampler_entry(2),
-                wgpu::BindGroupLayoutEntry {
-                    binding: 3,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
-                    ty: wgpu::BindingType::Texture {
-                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
-                        view_dimension: wgpu::TextureViewDimension::D2,
-                        multisampled: false,
-                    },
-                    count: None,
-                },
+                texture_entry(3, wgpu::TextureViewDimension::D2, false),
             ],
         });
-        let face_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("face"),
-            layout: &face_layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                        buffer: &face_uniforms,
-                        offset: 0,
-                        size: wgpu::BufferSize::new(64),
-                    }),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: look_uniform.as_entire_binding(),
-                },
+        let face_group = bind_group(
+            device,
+            "face",
+            &face_layout,
+            [
+                wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &face_uniforms,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(64),
+                }),
+                look_uniform.as_entire_binding(),
             ],
-        });
-        let marker_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("markers"),
-            layout: &marker_layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: wgpu::BindingResource::TextureView(&marker_view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::Sampler(&marker_sampler),
-                },
+        );
+        let marker_group = bind_group(
+            device,
+            "markers",
+            &marker_layout,
+            [
+                wgpu::BindingResource::TextureView(&marker_view),
+                wgpu::BindingResource::Sampler(&marker_sampler),
             ],
-        });
-        let face_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
-            label: Some("faces"),
-            address_mode_u: wgpu::AddressMode::ClampToEdge,
-            address_mode_v: wgpu::AddressMode::ClampToEdge,
-            address_mode_w: wgpu::AddressMode::ClampToEdge,
-            mag_filter: wgpu::FilterMode::Linear,
-            min_filter: wgpu::FilterMode::Linear,
-            mipmap_filter: wgpu::MipmapFilterMode::Nearest,
-            lod_min_clamp: 0.0,
-            lod_max_clamp: 0.0,
-            compare: None,
-            anisotropy_clamp: 1,
-            border_color: None,
-        });
+        );
+        let face_sampler = linear_sampler(device, "faces", false);
         // Every output pixel's bearing and θ, from the camera model.
-        let bearing_texture = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("bearings"),
-            size: wgpu::Extent3d {
-                width: w,
-                height: h,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::Rgba32Float,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
-        gpu.queue.write_texture(
-            wgpu::TexelCopyTextureInfo {
-                texture: &bearing_texture,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
+        let bearing_texture = texture(
+            device,
+            "bearings",
+            [w, h, 1],
+            1,
+            1,
+            wgpu::TextureFormat::Rgba32Float,
+            wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        );
+        upload(
+            &gpu.queue,
+            &bearing_texture,
+            0,
+            0,
             &bearing_table(&camera),
-            wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(16 * w),
-                rows_per_image: Some(h),
-            },
-            wgpu::Extent3d {
-                width: w,
-                height: h,
-                depth_or_array_layers: 1,
-            },
+            [w, h],
+            16,
         );
         let bearing_view = bearing_texture.create_view(&Default::default());
-        let remap_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("remap"),
-            layout: &remap_layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: 0,
-                    resource: lens_uniform.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 1,
-                    resource: wgpu::BindingResource::TextureView(&face_array_view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 2,
-                    resource: wgpu::BindingResource::Sampler(&face_sampler),
-                },
-                wgpu::BindGroupEntry {
-                    binding: 3,
-                    resource: wgpu::BindingResource::TextureView(&bearing_view),
-                },
+        let remap_group = bind_group(
+            device,
+            "remap",
+            &remap_layout,
+            [
+                lens_uniform.as_entire_binding(),
+                wgpu::BindingResource::TextureView(&face_array_view),
+                wgpu::BindingResource::Sampler(&face_sampler),
+                wgpu::BindingResource::TextureView(&bearing_view),
             ],
-        });
+        );
         let face_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("faces"),
             bind_group_layouts: &[Some(&face_layout), Some(&marker_layout)],
@@ -901,95 +797,61 @@ impl Renderer {
                 shader_location: 3 + i,
             })
             .collect();
-        let face_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("faces"),
-            layout: Some(&face_pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &face_shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[
-                    Some(wgpu::VertexBufferLayout {
-                        array_stride: VERTEX_BYTES,
-                        step_mode: wgpu::VertexStepMode::Vertex,
-                        attributes: &vertex_attributes,
-                    }),
-                    Some(wgpu::VertexBufferLayout {
-                        array_stride: INSTANCE_BYTES,
-                        step_mode: wgpu::VertexStepMode::Instance,
-                        attributes: &instance_attributes,
-                    }),
+        let face_buffers = [
+            Some(wgpu::VertexBufferLayout {
+                array_stride: VERTEX_BYTES,
+                step_mode: wgpu::VertexStepMode::Vertex,
+                attributes: &vertex_attributes,
+            }),
+            Some(wgpu::VertexBufferLayout {
+                array_stride: INSTANCE_BYTES,
+                step_mode: wgpu::VertexStepMode::Instance,
+                attributes: &instance_attributes,
+            }),
+        ];
+        let face_pipeline = pipeline(
+            device,
+            "faces",
+            &face_pipeline_layout,
+            &face_shader,
+            &face_buffers,
+            Stage {
+                entry: "fs_main",
+                constants: &[
+                    ("BEAM", settings.water.lamp_beam),
+                    ("CAUSTICS", f64::from(settings.water.caustics > 0.0)),
                 ],
+                format: face_format,
             },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: None,
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
+            Some(wgpu::DepthStencilState {
                 format: wgpu::TextureFormat::Depth32Float,
                 depth_write_enabled: Some(true),
                 depth_compare: Some(wgpu::CompareFunction::Less),
                 stencil: Default::default(),
                 bias: Default::default(),
             }),
-            multisample: wgpu::MultisampleState {
-                count: msaa,
-                mask: !0,
-                alpha_to_coverage_enabled: false,
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &face_shader,
-                entry_point: Some("fs_main"),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &[
-                        ("BEAM", settings.water.lamp_beam),
-                        ("CAUSTICS", f64::from(settings.water.caustics > 0.0)),
-                    ],
-                    ..Default::default()
-                },
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: face_format,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+            msaa,
+        );
         let remap_pipeline_layout =
             device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
                 label: Some("remap"),
                 bind_group_layouts: &[Some(&remap_layout)],
                 immediate_size: 0,
             });
-        let remap_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("remap"),
-            layout: Some(&remap_pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &remap_shader,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &[],
+        let remap_pipeline = pipeline(
+            device,
+            "remap",
+            &remap_pipeline_layout,
+            &remap_shader,
+            &[],
+            Stage {
+                entry: if settings.mono { "fs_mono" } else { "fs_rgb" },
+                constants: &[("SAMPLES", if settings.supersample >= 4 { 4.0 } else { 1.0 })],
+                format: out_format,
             },
-            primitive: Default::default(),
-            depth_stencil: None,
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &remap_shader,
-                entry_point: Some(if settings.mono { "fs_mono" } else { "fs_rgb" }),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &[("SAMPLES", if settings.supersample >= 4 { 4.0 } else { 1.0 })],
-                    ..Default::default()
-                },
-                targets: &[Some(wgpu::ColorTargetState {
-                    format: out_format,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+            None,
+            1,
+        );
 
         let exposure = settings.water.exposure_for(settings.altitude);
         let renderer = Renderer {
@@ -1422,6 +1284,169 @@ impl Renderer {
         }
         q.write_buffer(&self.lens_uniform, 0, &lens);
     }
+}
+
+/// A bind group whose entries are bound 0, 1, 2, … in order.
+fn bind_group<'a, const N: usize>(
+    device: &wgpu::Device,
+    label: &str,
+    layout: &wgpu::BindGroupLayout,
+    resources: [wgpu::BindingResource<'a>; N],
+) -> wgpu::BindGroup {
+    let entries: Vec<wgpu::BindGroupEntry> = resources
+        .into_iter()
+        .enumerate()
+        .map(|(i, resource)| wgpu::BindGroupEntry {
+            binding: i as u32,
+            resource,
+        })
+        .collect();
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some(label),
+        layout,
+        entries: &entries,
+    })
+}
+
+/// A fragment stage: its entry point, pipeline constants and target format.
+struct Stage<'a> {
+    entry: &'a str,
+    constants: &'a [(&'a str, f64)],
+    format: wgpu::TextureFormat,
+}
+
+/// A render pipeline with `vs_main` of `module` as its vertex stage, no
+/// culling and no blending.
+#[allow(clippy::too_many_arguments)]
+fn pipeline(
+    device: &wgpu::Device,
+    label: &str,
+    layout: &wgpu::PipelineLayout,
+    module: &wgpu::ShaderModule,
+    buffers: &[Option<wgpu::VertexBufferLayout>],
+    fragment: Stage,
+    depth_stencil: Option<wgpu::DepthStencilState>,
+    samples: u32,
+) -> wgpu::RenderPipeline {
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(label),
+        layout: Some(layout),
+        vertex: wgpu::VertexState {
+            module,
+            entry_point: Some("vs_main"),
+            compilation_options: Default::default(),
+            buffers,
+        },
+        primitive: wgpu::PrimitiveState {
+            cull_mode: None,
+            ..Default::default()
+        },
+        depth_stencil,
+        multisample: wgpu::MultisampleState {
+            count: samples,
+            mask: !0,
+            alpha_to_coverage_enabled: false,
+        },
+        fragment: Some(wgpu::FragmentState {
+            module,
+            entry_point: Some(fragment.entry),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants: fragment.constants,
+                ..Default::default()
+            },
+            targets: &[Some(wgpu::ColorTargetState {
+                format: fragment.format,
+                blend: None,
+                write_mask: wgpu::ColorWrites::ALL,
+            })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+/// A 2-D texture of `size` = [width, height, layers].
+fn texture(
+    device: &wgpu::Device,
+    label: &str,
+    size: [u32; 3],
+    mips: u32,
+    samples: u32,
+    format: wgpu::TextureFormat,
+    usage: wgpu::TextureUsages,
+) -> wgpu::Texture {
+    device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d {
+            width: size[0],
+            height: size[1],
+            depth_or_array_layers: size[2],
+        },
+        mip_level_count: mips,
+        sample_count: samples,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage,
+        view_formats: &[],
+    })
+}
+
+/// Writes one mip level of one layer: `size` = [width, height] texels of
+/// `texel` bytes.
+fn upload(
+    queue: &wgpu::Queue,
+    texture: &wgpu::Texture,
+    mip: u32,
+    layer: u32,
+    data: &[u8],
+    size: [u32; 2],
+    texel: u32,
+) {
+    queue.write_texture(
+        wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: mip,
+            origin: wgpu::Origin3d {
+                x: 0,
+                y: 0,
+                z: layer,
+            },
+            aspect: wgpu::TextureAspect::All,
+        },
+        data,
+        wgpu::TexelCopyBufferLayout {
+            offset: 0,
+            bytes_per_row: Some(size[0] * texel),
+            rows_per_image: Some(size[1]),
+        },
+        wgpu::Extent3d {
+            width: size[0],
+            height: size[1],
+            depth_or_array_layers: 1,
+        },
+    );
+}
+
+/// A bilinear sampler clamped at the edges; trilinear over mips if asked.
+fn linear_sampler(device: &wgpu::Device, label: &str, mipmaps: bool) -> wgpu::Sampler {
+    device.create_sampler(&wgpu::SamplerDescriptor {
+        label: Some(label),
+        address_mode_u: wgpu::AddressMode::ClampToEdge,
+        address_mode_v: wgpu::AddressMode::ClampToEdge,
+        address_mode_w: wgpu::AddressMode::ClampToEdge,
+        mag_filter: wgpu::FilterMode::Linear,
+        min_filter: wgpu::FilterMode::Linear,
+        mipmap_filter: if mipmaps {
+            wgpu::MipmapFilterMode::Linear
+        } else {
+            wgpu::MipmapFilterMode::Nearest
+        },
+        lod_min_clamp: 0.0,
+        lod_max_clamp: if mipmaps { 32.0 } else { 0.0 },
+        compare: None,
+        anisotropy_clamp: 1,
+        border_color: None,
+    })
 }
 
 fn buffer_init(
