@@ -2,7 +2,8 @@
 //! the wall scene (three markers, eight blocks seated, the foundation) as the
 //! survey flies it, at the camera's 1440×1080. Prints the device and, per
 //! configuration, the median and the 10th and 90th percentiles over 30
-//! frames after 3 of warm-up. `-- --frames N` changes the count.
+//! frames after 3 of warm-up. `-- --frames N` changes the count, `--config
+//! K` runs only the K-th configuration.
 
 use std::time::Instant;
 use tidemark::render::{Gpu, RenderSettings, Renderer, SensorNoise, Survey};
@@ -25,14 +26,23 @@ fn main() {
     survey.advance_to(0.0);
     // (name, mono, face MSAA, remap samples, noise)
     let configs: [(&str, bool, u32, u32, bool); 5] = [
+        ("mono, MSAA 1, 2x2 remap, noise (default)", true, 1, 4, true),
         ("mono, MSAA 4, 2x2 remap, noise", true, 4, 4, true),
         ("mono, MSAA 4, 1 remap, noise", true, 4, 1, true),
-        ("mono, MSAA 1, 2x2 remap, noise", true, 1, 4, true),
         ("mono, MSAA 1, 1 remap, noise", true, 1, 1, true),
         ("RGB, MSAA 4, 2x2 remap, noise", false, 4, 4, true),
     ];
+    // `-- --config K` runs only the K-th configuration (0-based).
+    let only: Option<usize> = args
+        .iter()
+        .position(|a| a == "--config")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok());
     let mut device = String::new();
-    for (name, mono, msaa, supersample, noise) in configs {
+    for (k, (name, mono, msaa, supersample, noise)) in configs.into_iter().enumerate() {
+        if only.is_some_and(|o| o != k) {
+            continue;
+        }
         let gpu = Gpu::new().unwrap_or_else(|e| panic!("{e}"));
         if device.is_empty() {
             device = gpu.describe();
@@ -64,7 +74,7 @@ fn main() {
         times.sort_by(f64::total_cmp);
         let q = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
         println!(
-            "{name:34} median {:7.2} ms  (p10 {:.2}, p90 {:.2})  {:6.1} frames/s  faces {}×{} px",
+            "{name:42} median {:7.2} ms  (p10 {:.2}, p90 {:.2})  {:6.1} frames/s  faces {}×{} px",
             q(0.5),
             q(0.1),
             q(0.9),

@@ -25,6 +25,9 @@ struct Look {
 // the lamp beam's cosine power, and whether there are caustics.
 override BEAM: f32 = 2.0;
 override CAUSTICS: bool = false;
+// Reflectance of a marker's black and white cells (src/render/look.rs).
+override PRINT_BLACK: f32 = 0.04;
+override PRINT_WHITE: f32 = 0.85;
 
 @group(0) @binding(0) var<storage, read> face: Face;
 @group(0) @binding(1) var<storage, read> look: Look;
@@ -73,38 +76,13 @@ fn caustic(p: vec2<f32>, t: f32) -> f32 {
     return c * c * c * c * 4.0 - 0.25;
 }
 
-@fragment
-fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
+// The radiance reaching the camera from a fragment of the given albedo.
+fn shade(in: VertexOut, albedo: vec3<f32>) -> vec4<f32> {
     let to_camera = look.camera.xyz - in.world;
     let d = length(to_camera);
     var n = normalize(in.normal);
     if dot(n, to_camera) < 0.0 {
         n = -n;
-    }
-    // Marker faces: reflectance from the texture (matte black and white),
-    // filtered anisotropically by hand: up to 8 trilinear taps along the
-    // footprint's long axis, each with the short axis's size (the sampler's
-    // own anisotropic filtering is pathologically slow on lavapipe).
-    let dx = dpdx(in.uv);
-    let dy = dpdy(in.uv);
-    var albedo = in.albedo.rgb;
-    if in.albedo.a >= 0.0 {
-        let layer = i32(in.albedo.a);
-        var major = dx;
-        var minor = dy;
-        if length(dy) > length(dx) {
-            major = dy;
-            minor = dx;
-        }
-        let ratio = clamp(length(major) / max(length(minor), 1e-9), 1.0, 8.0);
-        let taps = i32(ceil(ratio));
-        var printed = 0.0;
-        for (var i = 0; i < taps; i = i + 1) {
-            let offset = major * ((f32(i) + 0.5) / f32(taps) - 0.5);
-            printed = printed + textureSampleGrad(marker_faces, marker_sampler, in.uv + offset, layer, major / ratio, minor).r;
-        }
-        printed = printed / f32(taps);
-        albedo = vec3<f32>(mix(0.04, 0.85, printed));
     }
     // Transmittance along the line of sight (attenuation given in base 2);
     // the lamp sits at the camera, so its light travels the same path out.
@@ -131,4 +109,37 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
     // Seen through water: attenuated, and veiled by backscatter.
     let seen = radiance * t + look.water.rgb * (1.0 - t);
     return vec4<f32>(seen * look.misc.y, 1.0);
+}
+
+// Everything but marker faces: the instance's albedo.
+@fragment
+fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
+    return shade(in, in.albedo.rgb);
+}
+
+// Marker faces (their own pipeline, so no other fragment pays for this):
+// reflectance from the texture of layer albedo.a (matte black and white),
+// filtered anisotropically by hand: up to 8 trilinear taps along the
+// footprint's long axis, each with the short axis's size (the sampler's own
+// anisotropic filtering is pathologically slow on lavapipe).
+@fragment
+fn fs_marker(in: VertexOut) -> @location(0) vec4<f32> {
+    let dx = dpdx(in.uv);
+    let dy = dpdy(in.uv);
+    let layer = i32(in.albedo.a);
+    var major = dx;
+    var minor = dy;
+    if length(dy) > length(dx) {
+        major = dy;
+        minor = dx;
+    }
+    let ratio = clamp(length(major) / max(length(minor), 1e-9), 1.0, 8.0);
+    let taps = i32(ceil(ratio));
+    var printed = 0.0;
+    for (var i = 0; i < taps; i = i + 1) {
+        let offset = major * ((f32(i) + 0.5) / f32(taps) - 0.5);
+        printed = printed + textureSampleGrad(marker_faces, marker_sampler, in.uv + offset, layer, major / ratio, minor).r;
+    }
+    printed = printed / f32(taps);
+    return shade(in, vec3<f32>(mix(PRINT_BLACK, PRINT_WHITE, printed)));
 }

@@ -347,6 +347,7 @@ pub struct Renderer {
     face_size: u32,
     faces: Vec<(usize, [u32; 4])>,
     face_pipeline: wgpu::RenderPipeline,
+    marker_pipeline: wgpu::RenderPipeline,
     remap_pipeline: wgpu::RenderPipeline,
     face_uniforms: wgpu::Buffer,
     look_uniform: wgpu::Buffer,
@@ -809,27 +810,42 @@ impl Renderer {
                 attributes: &instance_attributes,
             }),
         ];
+        let face_constants = [
+            ("BEAM", settings.water.lamp_beam),
+            ("CAUSTICS", f64::from(settings.water.caustics > 0.0)),
+            ("PRINT_BLACK", super::look::PRINT_BLACK),
+            ("PRINT_WHITE", super::look::PRINT_WHITE),
+        ];
+        let face_stage = |entry| Stage {
+            entry,
+            constants: &face_constants,
+            format: face_format,
+        };
+        let face_depth = wgpu::DepthStencilState {
+            format: wgpu::TextureFormat::Depth32Float,
+            depth_write_enabled: Some(true),
+            depth_compare: Some(wgpu::CompareFunction::Less),
+            stencil: Default::default(),
+            bias: Default::default(),
+        };
         let face_pipeline = pipeline(
             device,
             "faces",
             &face_pipeline_layout,
             &face_shader,
             &face_buffers,
-            Stage {
-                entry: "fs_main",
-                constants: &[
-                    ("BEAM", settings.water.lamp_beam),
-                    ("CAUSTICS", f64::from(settings.water.caustics > 0.0)),
-                ],
-                format: face_format,
-            },
-            Some(wgpu::DepthStencilState {
-                format: wgpu::TextureFormat::Depth32Float,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
+            face_stage("fs_main"),
+            Some(face_depth.clone()),
+            msaa,
+        );
+        let marker_pipeline = pipeline(
+            device,
+            "marker faces",
+            &face_pipeline_layout,
+            &face_shader,
+            &face_buffers,
+            face_stage("fs_marker"),
+            Some(face_depth),
             msaa,
         );
         let remap_pipeline_layout =
@@ -861,6 +877,7 @@ impl Renderer {
             face_size,
             faces,
             face_pipeline,
+            marker_pipeline,
             remap_pipeline,
             face_uniforms,
             look_uniform,
@@ -1015,6 +1032,11 @@ impl Renderer {
                 if m.index_count == 0 || count == 0 {
                     continue;
                 }
+                pass.set_pipeline(if KINDS[k] == Kind::Marker {
+                    &self.marker_pipeline
+                } else {
+                    &self.face_pipeline
+                });
                 pass.draw_indexed(
                     m.first_index..m.first_index + m.index_count,
                     m.base_vertex,
