@@ -25,12 +25,13 @@ fn main() {
     let mut survey = Survey::new(&scene, 8);
     survey.advance_to(0.0);
     // (name, mono, face MSAA, remap samples, noise)
-    let configs: [(&str, bool, u32, u32, bool); 5] = [
+    let configs: [(&str, bool, u32, u32, bool); 6] = [
         ("mono, MSAA 1, 2x2 remap, noise (default)", true, 1, 4, true),
         ("mono, MSAA 4, 2x2 remap, noise", true, 4, 4, true),
         ("mono, MSAA 4, 1 remap, noise", true, 4, 1, true),
         ("mono, MSAA 1, 1 remap, noise", true, 1, 1, true),
         ("RGB, MSAA 4, 2x2 remap, noise", false, 4, 4, true),
+        ("mono, MSAA 1, 2x2 remap, no noise", true, 1, 4, false),
     ];
     // `-- --config K` runs only the K-th configuration (0-based).
     let only: Option<usize> = args
