@@ -36,6 +36,29 @@ enum Command {
     Check(CheckArgs),
     /// Render fisheye camera frames of a scene, with ground-truth sidecars.
     Render(RenderArgs),
+    /// Find markers in images: ids, corners, camera-frame positions and
+    /// their predicted covariance.
+    Detect(DetectArgs),
+}
+
+#[derive(Args)]
+struct DetectArgs {
+    /// Mono or colour images (PNG).
+    #[arg(required = true)]
+    images: Vec<PathBuf>,
+    /// Camera calibration (OpenCV, ROS or Kalibr YAML); default: the bundled
+    /// Blackfly S with the Senko fisheye.
+    #[arg(long)]
+    camera: Option<PathBuf>,
+    /// Marker family: aruco-original or apriltag-36h11.
+    #[arg(long, default_value = "aruco-original")]
+    family: String,
+    /// Side of the markers between the outer corners of the black border, m.
+    #[arg(long, default_value_t = 0.1143, allow_negative_numbers = true)]
+    marker_size: f64,
+    /// Print one JSON object per image instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -471,6 +494,143 @@ fn print_validation(model: &NoiseModel, v: &Validation, name: &str) {
     );
 }
 
+fn parse_family(name: &str) -> Result<tidemark::scene::Family, Error> {
+    use tidemark::scene::Family;
+    match name {
+        "aruco-original" => Ok(Family::ArucoOriginal),
+        "apriltag-36h11" => Ok(Family::AprilTag36h11),
+        _ => Err(Error::value(
+            "--family",
+            name,
+            "unknown family; known: aruco-original, apriltag-36h11",
+        )),
+    }
+}
+
+fn run_detect(args: &DetectArgs) -> Result<ExitCode> {
+    use tidemark::fiducial::{Detector, DetectorConfig, Dictionary, Gray, solve_square_bearings};
+    use tidemark::uncertainty::predict_covariance;
+    let family = parse_family(&args.family)?;
+    if !(args.marker_size.is_finite() && args.marker_size > 0.0) {
+        return Err(Error::value("--marker-size", args.marker_size, "must be positive").into());
+    }
+    let camera = match &args.camera {
+        Some(path) => load_camera(path)?,
+        None => default_camera(),
+    };
+    let model = NoiseModel::default_model();
+    // The model was calibrated for its own marker size; others by similarity.
+    let noise = tidemark::uncertainty::ScaledNoise {
+        model: &model,
+        scale: args.marker_size / model.marker_size,
+    };
+    let detector = Detector::new(Dictionary::of(family), DetectorConfig::default());
+    // Every image is read and searched before anything is printed.
+    let mut reports = Vec::new();
+    for path in &args.images {
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let img = image::load_from_memory(&bytes)
+            .map_err(|e| Error::io(path, format!("not a readable image: {e}")))?
+            .to_luma8();
+        if (img.width(), img.height()) != (camera.width, camera.height) {
+            return Err(Error::io(
+                path,
+                format!(
+                    "the image is {}x{} but the camera is calibrated for {}x{}",
+                    img.width(),
+                    img.height(),
+                    camera.width,
+                    camera.height
+                ),
+            )
+            .into());
+        }
+        let gray = Gray {
+            width: img.width(),
+            height: img.height(),
+            pixels: img.as_raw(),
+        };
+        let mut found = Vec::new();
+        for d in detector.detect(&gray, Some(&camera)) {
+            let bearings = d.corners.map(|c| camera.unproject(&c));
+            let pose = match bearings {
+                [Some(a), Some(b), Some(c), Some(e)] => {
+                    solve_square_bearings(&[a, b, c, e], args.marker_size)
+                        .ok()
+                        .map(|(best, _)| best.translation)
+                }
+                _ => None,
+            };
+            let sigma = pose.map(|r| predict_covariance(&r, &noise, noise.lambda_i()));
+            found.push(serde_json::json!({
+                "family": args.family,
+                "id": d.id,
+                "corners": d.corners.map(|c| [c.x, c.y]),
+                "hamming": d.hamming,
+                "margin": d.margin,
+                "position": pose.map(|p| [p.x, p.y, p.z]),
+                "covariance": sigma.map(|s| {
+                    [0, 1, 2].map(|i| [s[(i, 0)], s[(i, 1)], s[(i, 2)]])
+                }),
+            }));
+        }
+        reports.push(serde_json::json!({
+            "image": path.display().to_string(),
+            "detections": found,
+        }));
+    }
+    for r in &reports {
+        if args.json {
+            println!("{r}");
+            continue;
+        }
+        let list = r["detections"].as_array().map(Vec::as_slice).unwrap_or(&[]);
+        println!(
+            "{}: {} marker(s)",
+            r["image"].as_str().unwrap_or(""),
+            list.len()
+        );
+        for d in list {
+            let c = &d["corners"];
+            let p = &d["position"];
+            let pos = if p.is_null() {
+                "no pose".to_string()
+            } else {
+                format!(
+                    "at ({:.4}, {:.4}, {:.4}) m",
+                    p[0].as_f64().unwrap_or(0.0),
+                    p[1].as_f64().unwrap_or(0.0),
+                    p[2].as_f64().unwrap_or(0.0)
+                )
+            };
+            let sd = if d["covariance"].is_null() {
+                String::new()
+            } else {
+                let s = &d["covariance"];
+                format!(
+                    ", σ diag ({:.2e}, {:.2e}, {:.2e}) m²",
+                    s[0][0].as_f64().unwrap_or(0.0),
+                    s[1][1].as_f64().unwrap_or(0.0),
+                    s[2][2].as_f64().unwrap_or(0.0)
+                )
+            };
+            println!(
+                "  id {} corners ({:.2}, {:.2}) ({:.2}, {:.2}) ({:.2}, {:.2}) ({:.2}, {:.2}) {pos}{sd}",
+                d["id"],
+                c[0][0].as_f64().unwrap_or(0.0),
+                c[0][1].as_f64().unwrap_or(0.0),
+                c[1][0].as_f64().unwrap_or(0.0),
+                c[1][1].as_f64().unwrap_or(0.0),
+                c[2][0].as_f64().unwrap_or(0.0),
+                c[2][1].as_f64().unwrap_or(0.0),
+                c[3][0].as_f64().unwrap_or(0.0),
+                c[3][1].as_f64().unwrap_or(0.0),
+            );
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 /// Parses `WxH`.
 fn parse_size(text: &str) -> Result<(u32, u32), Error> {
     let bad = |reason: &str| Error::value("--size", text, reason);
@@ -685,6 +845,7 @@ fn main() -> ExitCode {
         Command::Plan(args) => run_plan(args),
         Command::Check(args) => run_check(args),
         Command::Render(args) => run_render(args),
+        Command::Detect(args) => run_detect(args),
     };
     match result {
         Ok(code) => code,
