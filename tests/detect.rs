@@ -1,20 +1,202 @@
-//! The detector on frames from the renderer, scored against the frames'
-//! ground truth (the sidecar's projected corners).
+//! The detector on frames from the renderer, scored against each frame's
+//! ground truth (the sidecar's corners projected through the camera model).
 
-use nalgebra::{UnitQuaternion, Vector2, Vector3};
-use tidemark::fiducial::{Detector, DetectorConfig, Dictionary, Gray};
-use tidemark::render::{Gpu, RenderSettings, Renderer, Survey, frame_truth};
-use tidemark::scene::{Family, Scene};
+mod common;
 
-fn gpu() -> Gpu {
-    Gpu::new().unwrap_or_else(|e| panic!("{e}"))
+use common::{FACE, camera_seeing, gpu, lone_marker, looking_down, markers};
+use nalgebra::{Vector2, Vector3};
+use tidemark::camera::{KannalaBrandt, default_camera};
+use tidemark::fiducial::{Detection, Detector, DetectorConfig, Dictionary, Gray};
+use tidemark::physics::Twin;
+use tidemark::render::{Frame, FrameTruth, RenderSettings, Renderer, Survey, frame_truth};
+use tidemark::rng::{stream, uniform};
+use tidemark::scene::{Family, GridSpec, Scene};
+
+fn detector() -> Detector {
+    Detector::new(
+        Dictionary::of(Family::ArucoOriginal),
+        DetectorConfig::default(),
+    )
+}
+
+fn gray(f: &Frame) -> Gray<'_> {
+    Gray {
+        width: f.width,
+        height: f.height,
+        pixels: &f.pixels,
+    }
+}
+
+/// Scores detections against the truth: every detection must be a marker
+/// of the truth with its corners within `tolerance` px (else it is a false
+/// positive); returns (markers found, squared corner errors).
+fn score(
+    found: &[Detection],
+    truth: &FrameTruth,
+    tolerance: f64,
+    what: &str,
+) -> (Vec<u32>, Vec<f64>) {
+    let mut hits = Vec::new();
+    let mut errors = Vec::new();
+    for d in found {
+        let Some(m) = truth.markers.iter().find(|m| m.id == d.id) else {
+            panic!("{what}: false positive, id {} at {:?}", d.id, d.corners[0]);
+        };
+        for i in 0..4 {
+            let e = (d.corners[i] - Vector2::from(m.corners_px[i])).norm();
+            assert!(
+                e < tolerance,
+                "{what}: id {} corner {i} {e:.2} px off (side {:.1} px, {:.0}° off axis, occluded: {})",
+                d.id,
+                m.side_px,
+                m.off_axis_deg,
+                m.occluded
+            );
+            errors.push(e * e);
+        }
+        hits.push(d.id);
+    }
+    (hits, errors)
 }
 
 #[test]
-fn survey_frames_detected() {
+fn recall_and_corner_error_across_the_field_at_the_default_noise() {
+    let det = detector();
+    let camera = default_camera();
+    let mut rng = stream(11, 0);
+    let (mut eligible, mut found) = (0, 0);
+    let mut errors = Vec::new();
+    let mut worst_side = f64::INFINITY;
+    for (n, id) in [7u32, 300, 1000].iter().enumerate() {
+        let twin = lone_marker();
+        let mut s = RenderSettings::for_camera(&camera);
+        s.altitude = 0.6;
+        s.seed = n as u64;
+        s.water.lamp_beam = 0.0;
+        let mut r = Renderer::new(gpu(), &camera, s, &twin, markers(*id), 4).unwrap();
+        for k in 0..40 {
+            // Facing the camera or turned up to 50° from it, up to 80° off
+            // the axis, 0.3–1.6 m away, anywhere round the image.
+            let off = 80.0 * uniform(&mut rng).sqrt();
+            let az = 360.0 * uniform(&mut rng);
+            let tilt = 0.9 * uniform(&mut rng);
+            let dir = 6.283 * uniform(&mut rng);
+            let toward = Vector3::new(tilt * dir.cos(), tilt * dir.sin(), 1.0);
+            let distance = 0.3 + 1.3 * uniform(&mut rng);
+            let (p, q) = camera_seeing(off, az, distance, toward, 6.283 * uniform(&mut rng));
+            let frame = r.render(&twin, &p, &q, k, 0.0).unwrap();
+            let truth = frame_truth(&twin, r.markers(), &camera, &p, &q, k, 0.0);
+            let d = det.detect(&gray(&frame), Some(&camera));
+            let what = format!("id {id}, {off:.0}° off axis, {distance:.2} m");
+            let (hits, e) = score(&d, &truth, 1.5, &what);
+            errors.extend(e);
+            for m in &truth.markers {
+                if m.side_px >= 20.0 && !m.occluded {
+                    eligible += 1;
+                    worst_side = worst_side.min(m.side_px);
+                    if hits.contains(&m.id) {
+                        found += 1;
+                    } else {
+                        eprintln!("missed: {what}, side {:.1} px", m.side_px);
+                    }
+                }
+            }
+        }
+    }
+    let recall = found as f64 / eligible as f64;
+    let rmse = (errors.iter().sum::<f64>() / errors.len() as f64).sqrt();
+    eprintln!(
+        "recall {found}/{eligible} = {recall:.3}, corner RMSE {rmse:.3} px, smallest side {worst_side:.0} px"
+    );
+    assert!(eligible >= 100, "only {eligible} markers in view");
+    assert!(recall >= 0.99, "recall {recall:.3}");
+    assert!(rmse <= 0.3, "corner RMSE {rmse:.3} px");
+}
+
+/// A small camera (the default one scaled to 360×270) for many frames.
+fn small(camera: &KannalaBrandt) -> RenderSettings {
+    let mut s = RenderSettings::for_camera(camera);
+    s.width = 360;
+    s.height = 270;
+    s
+}
+
+#[test]
+fn no_false_positives_over_a_thousand_frames() {
+    // Floor, foundation pins, blocks, plates, noise and markers cut by the
+    // image's edge or hidden behind blocks, from random poses over the wall
+    // scene; every detection must be a marker wholly in view with its true
+    // corners.
     let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).unwrap();
-    let mut survey = Survey::new(&scene, 6);
-    let (p0, q0) = survey.advance_to(0.0);
+    let mut survey = Survey::new(&scene, 12);
+    survey.advance_to(0.0);
+    let mut s = small(&scene.camera);
+    s.altitude = scene.altitude;
+    let mut r = Renderer::new(
+        gpu(),
+        &scene.camera,
+        s,
+        &survey.twin,
+        survey.markers.clone(),
+        32,
+    )
+    .unwrap();
+    let camera = r.camera().clone();
+    let det = detector();
+    let mut rng = stream(12, 0);
+    let (mut detections, mut in_view, mut hidden_off) = (0, 0, 0);
+    for k in 0..1000u64 {
+        let x = -0.6 + 2.6 * uniform(&mut rng);
+        let y = -0.8 + 1.6 * uniform(&mut rng);
+        let z = 0.15 + 1.2 * uniform(&mut rng);
+        let yaw = 6.283 * uniform(&mut rng);
+        let tilt = 0.8 * (uniform(&mut rng) - 0.5);
+        let q = nalgebra::UnitQuaternion::from_euler_angles(tilt, 0.0, yaw) * looking_down();
+        let p = Vector3::new(x, y, FACE + z);
+        let frame = r.render(&survey.twin, &p, &q, k, 0.0).unwrap();
+        let truth = frame_truth(&survey.twin, r.markers(), &camera, &p, &q, k, 0.0);
+        let found = det.detect(&gray(&frame), Some(&camera));
+        // Scaled down 4× (markers of 5–40 px): a marker in clear view within
+        // 2 px; one partly hidden is only counted (see below).
+        let (clear, hidden): (Vec<Detection>, Vec<Detection>) = found
+            .iter()
+            .cloned()
+            .partition(|d| truth.markers.iter().any(|m| m.id == d.id && !m.occluded));
+        score(&clear, &truth, 2.0, &format!("frame {k}"));
+        for d in &hidden {
+            let m = truth.markers.iter().find(|m| m.id == d.id);
+            let Some(m) = m else {
+                panic!("frame {k}: false positive, id {}", d.id);
+            };
+            let e = (0..4)
+                .map(|i| (d.corners[i] - Vector2::from(m.corners_px[i])).norm())
+                .fold(0.0, f64::max);
+            if e > 2.0 {
+                hidden_off += 1;
+            }
+        }
+        detections += found.len();
+        in_view += truth.markers.len();
+    }
+    // Known limit: a strip of a marker hidden behind a block whose face
+    // reads as white can pass for a narrower marker; such reports are
+    // counted here and kept rare.
+    eprintln!(
+        "{detections} detections of {in_view} markers in view over 1000 frames; \
+         {hidden_off} of partly hidden markers with a corner over 2 px off"
+    );
+    assert!(
+        hidden_off * 100 <= detections,
+        "{hidden_off} partly hidden markers misplaced"
+    );
+    assert!(detections > 100, "the frames should hold markers to find");
+}
+
+/// The wall scene's start, one frame from straight above.
+fn wall_frame() -> (Frame, FrameTruth, KannalaBrandt) {
+    let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).unwrap();
+    let mut survey = Survey::new(&scene, 4);
+    let (p, q) = survey.advance_to(0.0);
     let mut s = RenderSettings::for_camera(&scene.camera);
     s.altitude = scene.altitude;
     let mut r = Renderer::new(
@@ -23,55 +205,141 @@ fn survey_frames_detected() {
         s,
         &survey.twin,
         survey.markers.clone(),
-        16,
+        8,
     )
     .unwrap();
-    let det = Detector::new(
-        Dictionary::of(Family::ArucoOriginal),
-        DetectorConfig::default(),
-    );
-    let camera = r.camera().clone();
-    let mut found = 0;
-    let mut total = 0;
-    let mut sq = 0.0;
-    let mut n = 0;
-    for k in 0..6 {
-        let t = k as f64 * 2.0;
-        let (p, q) = if k == 0 {
-            (p0, q0)
-        } else {
-            survey.advance_to(t)
-        };
-        let f = r.render(&survey.twin, &p, &q, k, t).unwrap();
-        let truth = frame_truth(&survey.twin, r.markers(), &camera, &p, &q, k, t);
-        let img = Gray {
-            width: f.width,
-            height: f.height,
-            pixels: &f.pixels,
-        };
-        let d = det.detect(&img, Some(&camera));
-        eprintln!(
-            "frame {k}: truth {:?}, detected {:?}",
-            truth.markers.iter().map(|m| m.id).collect::<Vec<_>>(),
-            d.iter()
-                .map(|d| (d.id, d.hamming, (d.margin * 100.0).round()))
-                .collect::<Vec<_>>()
-        );
-        for m in &truth.markers {
-            total += 1;
-            if let Some(dd) = d.iter().find(|dd| dd.id == m.id) {
-                found += 1;
-                for i in 0..4 {
-                    let e = (dd.corners[i] - Vector2::from(m.corners_px[i])).norm_squared();
-                    sq += e;
-                    n += 1;
+    let f = r.render(&survey.twin, &p, &q, 0, 0.0).unwrap();
+    let truth = frame_truth(&survey.twin, r.markers(), r.camera(), &p, &q, 0, 0.0);
+    (f, truth, r.camera().clone())
+}
+
+#[test]
+fn motion_blur_low_contrast_and_clutter_at_the_quiet_zone_are_tolerated() {
+    let (frame, truth, camera) = wall_frame();
+    let det = detector();
+    let (w, h) = (frame.width as usize, frame.height as usize);
+    let all = |f: &Frame, what: &str, tol: f64| {
+        let d = det.detect(&gray(f), Some(&camera));
+        let (hits, _) = score(&d, &truth, tol, what);
+        assert_eq!(hits.len(), truth.markers.len(), "{what}: found {hits:?}");
+    };
+    all(&frame, "as rendered", 0.5);
+    // Motion blur: a 5-pixel box along x.
+    let mut blurred = frame.clone();
+    for y in 0..h {
+        for x in 2..w - 2 {
+            let s: u32 = (0..5).map(|k| frame.pixels[y * w + x + k - 2] as u32).sum();
+            blurred.pixels[y * w + x] = (s / 5) as u8;
+        }
+    }
+    all(&blurred, "5 px motion blur", 1.0);
+    // Low contrast: a quarter of the range, on a grey pedestal.
+    let mut dim = frame.clone();
+    for v in dim.pixels.iter_mut() {
+        *v = (60.0 + 0.25 * *v as f64).round() as u8;
+    }
+    all(&dim, "quarter contrast", 1.0);
+    // Clutter touching the quiet zone: a dark bar against one side of
+    // every marker, just outside its white border.
+    let mut cluttered = frame.clone();
+    for m in &truth.markers {
+        let c: Vec<Vector2<f64>> = m.corners_px.iter().map(|c| Vector2::from(*c)).collect();
+        let centre = c.iter().sum::<Vector2<f64>>() / 4.0;
+        let side = (c[1] - c[0]).norm();
+        let out = ((c[0] + c[1]) * 0.5 - centre).normalize();
+        for t in 0..(side as i32) {
+            for depth in 0..6 {
+                let p = c[0]
+                    + (c[1] - c[0]) * (t as f64 / side)
+                    + out * (side / 7.0 + 2.0 + depth as f64);
+                let (x, y) = (p.x.round() as usize, p.y.round() as usize);
+                if x < w && y < h {
+                    cluttered.pixels[y * w + x] = 10;
                 }
             }
         }
     }
-    eprintln!(
-        "recall {found}/{total}, corner rmse {:.3}",
-        (sq / n.max(1) as f64).sqrt()
-    );
-    let _ = (UnitQuaternion::<f64>::identity(), Vector3::<f64>::zeros());
+    all(&cluttered, "dark clutter at the quiet zone", 1.0);
+}
+
+#[test]
+fn a_marker_half_behind_a_block_is_not_reported_with_wrong_corners() {
+    let mut twin: Twin = lone_marker();
+    let grid = GridSpec::default();
+    twin.spawn_block(&grid, Vector3::new(grid.pitch, 0.0, 0.0));
+    twin.spawn_block(&grid, Vector3::new(grid.pitch, 0.0, grid.layer));
+    twin.step();
+    let camera = default_camera();
+    let mut s = RenderSettings::for_camera(&camera);
+    s.water.lamp_beam = 0.0;
+    s.altitude = 0.5;
+    let mut r = Renderer::new(gpu(), &camera, s, &twin, markers(7), 4).unwrap();
+    let det = detector();
+    // From beyond the blocks, lower and lower: the blocks hide more and more
+    // of the plate.
+    for (k, z) in [0.45, 0.3, 0.2, 0.12].iter().enumerate() {
+        let p = Vector3::new(3.0 * grid.pitch, 0.0, FACE + z);
+        let to = Vector3::new(0.0, 0.0, FACE) - p;
+        let q = nalgebra::UnitQuaternion::rotation_between(&Vector3::z(), &to).unwrap();
+        let frame = r.render(&twin, &p, &q, k as u64, 0.0).unwrap();
+        let truth = frame_truth(&twin, r.markers(), &camera, &p, &q, k as u64, 0.0);
+        let found = det.detect(&gray(&frame), Some(&camera));
+        score(&found, &truth, 1.0, &format!("camera {z} m above the face"));
+    }
+}
+
+#[test]
+fn random_images_give_nothing_and_never_panic() {
+    let det = detector();
+    let camera = default_camera();
+    let mut rng = stream(13, 0);
+    for k in 0..40 {
+        let (w, h) = (
+            (1.0 + 300.0 * uniform(&mut rng)) as u32,
+            (1.0 + 300.0 * uniform(&mut rng)) as u32,
+        );
+        let mut px = vec![0u8; (w * h) as usize];
+        match k % 4 {
+            // Uniform noise.
+            0 => px
+                .iter_mut()
+                .for_each(|v| *v = (256.0 * uniform(&mut rng)) as u8),
+            // Blocks of black and white.
+            1 => {
+                let cell = 1 + (20.0 * uniform(&mut rng)) as u32;
+                let bits: Vec<bool> = (0..1024).map(|_| uniform(&mut rng) < 0.5).collect();
+                for y in 0..h {
+                    for x in 0..w {
+                        let b = bits[(((y / cell) * 31 + x / cell) % 1024) as usize];
+                        px[(y * w + x) as usize] = if b { 230 } else { 20 };
+                    }
+                }
+            }
+            // Flat.
+            2 => px.iter_mut().for_each(|v| *v = 128),
+            // Stripes.
+            _ => px
+                .iter_mut()
+                .enumerate()
+                .for_each(|(i, v)| *v = if (i / 7) % 2 == 0 { 0 } else { 255 }),
+        }
+        let img = Gray {
+            width: w,
+            height: h,
+            pixels: &px,
+        };
+        let d = det.detect(&img, Some(&camera));
+        let d2 = det.detect(&img, None);
+        assert!(
+            d.is_empty() && d2.is_empty(),
+            "image {k}: false positives {d:?} {d2:?}"
+        );
+    }
+    // A buffer shorter than its size claims: nothing, no panic.
+    let img = Gray {
+        width: 100,
+        height: 100,
+        pixels: &[0; 10],
+    };
+    assert!(det.detect(&img, None).is_empty());
 }

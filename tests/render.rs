@@ -7,40 +7,16 @@ use tidemark::camera::{KannalaBrandt, default_camera};
 use tidemark::fiducial::marker_corners;
 use tidemark::physics::Twin;
 use tidemark::render::{
-    Frame, Gpu, MarkerSet, PRINT_WHITE, RenderSettings, Renderer, SensorNoise, Survey, WaterLook,
+    Frame, MarkerSet, PRINT_WHITE, RenderSettings, Renderer, SensorNoise, Survey, WaterLook,
     frame_truth,
 };
-use tidemark::scene::{Family, GridSpec, Scene, VehicleParams, WaterParams};
+use tidemark::scene::{GridSpec, Scene};
 
-const SIDE: f64 = 0.1143;
-const FACE: f64 = 0.25;
-
-fn gpu() -> Gpu {
-    match Gpu::new() {
-        Ok(g) => g,
-        Err(e) => panic!("{e}"),
-    }
-}
-
-/// A twin holding one marker plate (id 7) with its underside at the origin,
-/// nothing else: no foundation, no floor.
-fn lone_marker() -> Twin {
-    let mut t = Twin::new(
-        &VehicleParams::default(),
-        &WaterParams::default(),
-        200.0,
-        Vector3::new(0.0, 0.0, 5.0),
-    );
-    t.spawn_marker(&GridSpec::default(), Vector3::zeros(), FACE, 0);
-    t
-}
+mod common;
+use common::{FACE, SIDE, camera_seeing, gpu, lone_marker};
 
 fn markers() -> MarkerSet {
-    MarkerSet {
-        family: Family::ArucoOriginal,
-        ids: vec![7],
-        side: SIDE,
-    }
+    common::markers(7)
 }
 
 fn renderer(twin: &Twin, settings: RenderSettings) -> Renderer {
@@ -144,28 +120,6 @@ fn fitted_corners(
         }
         camera.project(&d).expect("corner in the field")
     })
-}
-
-/// The camera pose that sees the marker's centre at `off_axis` degrees from
-/// its axis, azimuth `azimuth` in the image, from `distance` m away along
-/// the direction `toward` (world, from the marker to the camera), rolled by
-/// `roll` about the line of sight.
-fn camera_seeing(
-    off_axis: f64,
-    azimuth: f64,
-    distance: f64,
-    toward: Vector3<f64>,
-    roll: f64,
-) -> (Vector3<f64>, UnitQuaternion<f64>) {
-    let centre = Vector3::new(0.0, 0.0, FACE);
-    let (a, z) = (off_axis.to_radians(), azimuth.to_radians());
-    let b = Vector3::new(a.sin() * z.cos(), a.sin() * z.sin(), a.cos());
-    let toward = toward.normalize();
-    let q = UnitQuaternion::rotation_between(&b, &(-toward)).unwrap_or_else(|| {
-        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
-    });
-    let q = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(-toward), roll) * q;
-    (centre + distance * toward, q)
 }
 
 #[test]

@@ -92,6 +92,23 @@ pub struct Detector {
     rotated: Vec<(u64, u32, u8)>,
 }
 
+/// Largest RMS distance (pixels) of a side's edge points from the fitted
+/// side before the side counts as broken.
+const MAX_EDGE_RESIDUAL: f64 = 0.6;
+
+/// Largest RMS reprojection residual (pixels) of the corners against the
+/// best-fitting square.
+const MAX_SQUARE_RESIDUAL: f64 = 0.4;
+
+/// How far the corners are from the image of a square: the RMS angular
+/// residual of the best square pose, in pixels at the focal length.
+pub fn square_residual(camera: &KannalaBrandt, corners: &[Vector2<f64>; 4]) -> Option<f64> {
+    let b: Option<Vec<Vector3<f64>>> = corners.iter().map(|c| camera.unproject(c)).collect();
+    let b = b?;
+    let (best, _) = super::pose::solve_square_bearings(&[b[0], b[1], b[2], b[3]], 1.0).ok()?;
+    Some(best.residual * camera.fx.max(camera.fy))
+}
+
 /// Side of the tiles the threshold takes its local black and white from.
 const TILE: usize = 8;
 
@@ -138,12 +155,20 @@ impl Detector {
             let Some(quad) = self.quad(&region) else {
                 continue;
             };
-            let Some(mut d) = self.decode(image, &quad) else {
+            let Some(mut d) = self.decode(image, &quad, camera) else {
                 continue;
             };
             let Some(corners) = refine(image, &d.corners, self.dict.marker_cells(), camera) else {
                 continue;
             };
+            // With a camera, the corners must be the image of a square: a
+            // corner found in the wrong place (part of the marker hidden
+            // behind something with a straight edge) leaves a residual.
+            if let Some(cam) = camera
+                && square_residual(cam, &corners).is_none_or(|r| r > MAX_SQUARE_RESIDUAL)
+            {
+                continue;
+            }
             d.corners = corners;
             out.push(d);
         }
@@ -268,23 +293,53 @@ impl Detector {
     }
 
     /// Reads the bits through the quad's homography and finds the codeword.
-    fn decode(&self, image: &Gray, quad: &[Vector2<f64>; 4]) -> Option<Detection> {
+    /// With a camera the homography maps onto a virtual pinhole image
+    /// around the marker's mean bearing and each point goes through the
+    /// fisheye model to its pixel, so the fisheye's curvature of the cells
+    /// is followed exactly; without one it maps onto the image directly.
+    fn decode(
+        &self,
+        image: &Gray,
+        quad: &[Vector2<f64>; 4],
+        camera: Option<&KannalaBrandt>,
+    ) -> Option<Detection> {
         let m = self.dict.marker_cells() as f64;
-        let h = homography(
-            &[
-                Vector2::new(0.0, 0.0),
-                Vector2::new(m, 0.0),
-                Vector2::new(m, m),
-                Vector2::new(0.0, m),
-            ],
-            quad,
-        )?;
+        let square = [
+            Vector2::new(0.0, 0.0),
+            Vector2::new(m, 0.0),
+            Vector2::new(m, m),
+            Vector2::new(0.0, m),
+        ];
+        let to_pixel: Box<dyn Fn(&Vector2<f64>) -> Option<Vector2<f64>>> = match camera {
+            Some(cam) => {
+                let b: Option<Vec<Vector3<f64>>> = quad.iter().map(|c| cam.unproject(c)).collect();
+                let b = b?;
+                let frame = virtual_frame(&(b[0] + b[1] + b[2] + b[3]));
+                let mut plane = [Vector2::zeros(); 4];
+                for i in 0..4 {
+                    let v = frame.transpose() * b[i];
+                    if v.z <= 1e-6 {
+                        return None;
+                    }
+                    plane[i] = Vector2::new(v.x / v.z, v.y / v.z);
+                }
+                let h = homography(&square, &plane)?;
+                Box::new(move |p| {
+                    let q = apply(&h, p)?;
+                    cam.project(&(frame * Vector3::new(q.x, q.y, 1.0)))
+                })
+            }
+            None => {
+                let h = homography(&square, quad)?;
+                Box::new(move |p| apply(&h, p))
+            }
+        };
         let at = |u: f64, v: f64| -> Option<f64> {
             // A cell's value: the mean of 3×3 points around (u, v).
             let mut sum = 0.0;
             for dy in [-0.2, 0.0, 0.2] {
                 for dx in [-0.2, 0.0, 0.2] {
-                    sum += image.sample(&apply(&h, &Vector2::new(u + dx, v + dy))?)?;
+                    sum += image.sample(&to_pixel(&Vector2::new(u + dx, v + dy))?)?;
                 }
             }
             Some(sum / 9.0)
@@ -302,15 +357,20 @@ impl Detector {
                 }
             }
         }
+        let mut sides: [Vec<f64>; 4] = Default::default();
         for k in 0..cells {
             let t = k as f64 + 0.5;
-            for (u, v) in [(t, -0.5), (t, m + 0.5), (-0.5, t), (m + 0.5, t)] {
+            for (s, (u, v)) in [(t, -0.5), (t, m + 0.5), (-0.5, t), (m + 0.5, t)]
+                .into_iter()
+                .enumerate()
+            {
                 if let Some(v) = at(u, v) {
                     white.push(v);
+                    sides[s].push(v);
                 }
             }
         }
-        if white.len() < 2 * cells {
+        if white.len() < 2 * cells || sides.iter().any(|s| s.len() < cells / 2) {
             return None;
         }
         black.sort_by(f64::total_cmp);
@@ -321,9 +381,11 @@ impl Detector {
             return None;
         }
         let threshold = 0.5 * (b + wv);
-        // The border must read black (a tenth of its cells may not).
+        // The border must read black and the quiet zone white all round:
+        // a marker partly hidden (behind a block, off a plate) fails here.
         let stray = black.iter().filter(|&&v| v > threshold).count();
-        if stray * 10 > nb {
+        let grey = white.iter().filter(|&&v| v < threshold).count();
+        if stray > 1 || grey * 10 > white.len() {
             return None;
         }
         let mut code = 0u64;
@@ -516,6 +578,20 @@ fn homography(from: &[Vector2<f64>; 4], to: &[Vector2<f64>; 4]) -> Option<Matrix
     ))
 }
 
+/// A rotation whose third column is the direction `z` (the axis of a
+/// virtual pinhole camera looking along it).
+fn virtual_frame(z: &Vector3<f64>) -> Matrix3<f64> {
+    let z = z.normalize();
+    let helper = if z.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let x = helper.cross(&z).normalize();
+    let y = z.cross(&x);
+    Matrix3::from_columns(&[x, y, z])
+}
+
 fn apply(h: &Matrix3<f64>, p: &Vector2<f64>) -> Option<Vector2<f64>> {
     let q = h * Vector3::new(p.x, p.y, 1.0);
     (q.z.abs() > 1e-12).then(|| Vector2::new(q.x / q.z, q.y / q.z))
@@ -534,6 +610,7 @@ fn refine(
     for _ in 0..2 {
         let centre = c.iter().sum::<Vector2<f64>>() / 4.0;
         let mut lines: Vec<Vector3<f64>> = Vec::with_capacity(4);
+
         for i in 0..4 {
             let (a, b) = (c[i], c[(i + 1) % 4]);
             let along = b - a;
@@ -545,6 +622,7 @@ fn refine(
             // Scan half a cell in and out of the edge.
             let reach = (0.5 * len / cells as f64).clamp(1.5, 12.0);
             let mut points = Vec::new();
+
             let steps = 24;
             for k in 0..13 {
                 let t = 0.12 + 0.76 * k as f64 / 12.0;
@@ -560,6 +638,7 @@ fn refine(
                 if hi - lo < 10.0 {
                     continue;
                 }
+
                 let half = 0.5 * (lo + hi);
                 // The crossing nearest the middle of the scan.
                 let cross = (0..steps)
@@ -571,21 +650,39 @@ fn refine(
                     points.push(inner + (outer - inner) * s);
                 }
             }
-            if points.len() < 5 {
-                return Some(c);
+            // A side must show its edge nearly all along, and straight (a
+            // great circle under the camera): a side cut by something in
+            // front of it fails, and the marker is not reported.
+            if points.len() < 10 {
+                return None;
             }
-            lines.push(match camera {
+
+            let (line, residual) = match camera {
                 Some(cam) => {
                     let bearings: Option<Vec<Vector3<f64>>> =
                         points.iter().map(|p| cam.unproject(p)).collect();
-                    plane_through_origin(&bearings?)
+                    let bearings = bearings?;
+                    let n = plane_through_origin(&bearings);
+                    // Angular residuals, in pixels at the focal length.
+                    let rms = (bearings.iter().map(|b| n.dot(b).powi(2)).sum::<f64>()
+                        / bearings.len() as f64)
+                        .sqrt()
+                        * cam.fx.max(cam.fy);
+                    (n, rms)
                 }
                 None => {
                     let h: Vec<Vector3<f64>> =
                         points.iter().map(|p| Vector3::new(p.x, p.y, 1.0)).collect();
-                    image_line(&h)
+                    let l = image_line(&h);
+                    let rms =
+                        (h.iter().map(|p| l.dot(p).powi(2)).sum::<f64>() / h.len() as f64).sqrt();
+                    (l, rms)
                 }
-            });
+            };
+            if residual > MAX_EDGE_RESIDUAL {
+                return None;
+            }
+            lines.push(line);
         }
         let mut next = c;
         for i in 0..4 {

@@ -7,7 +7,7 @@ mod detect;
 mod dictionary;
 mod pose;
 
-pub use detect::{Detection, Detector, DetectorConfig, Gray, rotate};
+pub use detect::{Detection, Detector, DetectorConfig, Gray, rotate, square_residual};
 pub use dictionary::Dictionary;
 pub use pose::{
     MarkerPose, PoseError, PoseSolution, marker_corners, pose_covariance, solve_square,
