@@ -427,3 +427,76 @@ fn render_without_a_vulkan_device_says_how_to_get_one() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn detect_reads_rendered_frames_and_refuses_bad_images() {
+    let dir = scratch("detect");
+    let out = dir.join("frames");
+    let o = render_wall(&out, "1", "1440x1080", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let frame = out.join("frame_000000.png");
+    let o = tidemark(&["detect", frame.to_str().unwrap(), "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let truth: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("frame_000000.json")).unwrap())
+            .unwrap();
+    let found = report["detections"].as_array().unwrap();
+    assert_eq!(found.len(), 3);
+    for d in found {
+        let m = truth["markers"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|m| m["id"] == d["id"])
+            .expect("a marker of the frame");
+        for i in 0..4 {
+            for a in 0..2 {
+                let e =
+                    d["corners"][i][a].as_f64().unwrap() - m["corners_px"][i][a].as_f64().unwrap();
+                assert!(e.abs() < 0.5, "corner {i}: {e}");
+            }
+        }
+        // Its position: the camera is the scene's 0.6 m above the faces.
+        let z = d["position"][2].as_f64().unwrap();
+        assert!((z - 0.6).abs() < 0.01, "depth {z}");
+        assert!(d["covariance"][2][2].as_f64().unwrap() > 0.0);
+    }
+    // No markers: an empty list, not an error.
+    let blank = dir.join("blank.png");
+    image::GrayImage::from_pixel(1440, 1080, image::Luma([90u8]))
+        .save(&blank)
+        .unwrap();
+    let o = tidemark(&["detect", blank.to_str().unwrap(), "--json"]);
+    assert!(o.status.success());
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(report["detections"].as_array().unwrap().len(), 0);
+    // Truncated, random bytes, the wrong size, an unknown family: refused.
+    let bytes = std::fs::read(&frame).unwrap();
+    let cut = dir.join("cut.png");
+    std::fs::write(&cut, &bytes[..bytes.len() / 3]).unwrap();
+    assert_refused(&tidemark(&["detect", cut.to_str().unwrap()]), &["cut.png"]);
+    let noise = dir.join("noise.png");
+    let junk: Vec<u8> = (0..5000u32)
+        .map(|i| (i.wrapping_mul(2654435761) >> 13) as u8)
+        .collect();
+    std::fs::write(&noise, junk).unwrap();
+    assert_refused(
+        &tidemark(&["detect", noise.to_str().unwrap()]),
+        &["noise.png"],
+    );
+    let small = dir.join("small.png");
+    image::GrayImage::new(640, 480).save(&small).unwrap();
+    assert_refused(
+        &tidemark(&["detect", small.to_str().unwrap()]),
+        &["small.png", "640x480", "1440x1080"],
+    );
+    assert_refused(
+        &tidemark(&["detect", frame.to_str().unwrap(), "--family", "qr"]),
+        &["--family", "qr"],
+    );
+    assert_refused(
+        &tidemark(&["detect", dir.join("missing.png").to_str().unwrap()]),
+        &["missing.png"],
+    );
+}

@@ -310,7 +310,7 @@ impl Detector {
             Vector2::new(m, m),
             Vector2::new(0.0, m),
         ];
-        let to_pixel: Box<dyn Fn(&Vector2<f64>) -> Option<Vector2<f64>>> = match camera {
+        let to_pixel: Box<CellToPixel> = match camera {
             Some(cam) => {
                 let b: Option<Vec<Vector3<f64>>> = quad.iter().map(|c| cam.unproject(c)).collect();
                 let b = b?;
@@ -422,6 +422,9 @@ impl Detector {
         })
     }
 }
+
+/// Maps a point in marker cells to its pixel.
+type CellToPixel<'a> = dyn Fn(&Vector2<f64>) -> Option<Vector2<f64>> + 'a;
 
 /// Rotates a row-major n×n grid of bits (most significant first) a quarter
 /// turn clockwise.

@@ -1,0 +1,69 @@
+/* Side-by-side figure for tidemark's detector: the AprilTag 3 C library
+ * (Debian libapriltag-dev) with its default settings on one thread, over a
+ * PGM frame tidemark rendered (benches/detect.rs --pgm). Prints the median
+ * time of 30 runs after 3 of warm-up and each tag found with its corners.
+ * Build: cc apriltag_bench.c -o apriltag_bench -lapriltag -lm */
+#include <apriltag/apriltag.h>
+#include <apriltag/tag36h11.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <stdint.h>
+#include <time.h>
+
+static int cmp(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+int main(int argc, char **argv) {
+    if (argc < 2) {
+        fprintf(stderr, "usage: %s FRAME.pgm\n", argv[0]);
+        return 2;
+    }
+    /* The PGM tidemark writes: "P5\nW H\n255\n" then the bytes. */
+    FILE *f = fopen(argv[1], "rb");
+    int w = 0, h = 0, max = 0;
+    if (!f || fscanf(f, "P5 %d %d %d", &w, &h, &max) != 3 || max != 255 || fgetc(f) == EOF) {
+        fprintf(stderr, "%s: not a readable PGM\n", argv[1]);
+        return 2;
+    }
+    uint8_t *buf = malloc((size_t)w * h);
+    if (fread(buf, 1, (size_t)w * h, f) != (size_t)w * h) {
+        fprintf(stderr, "%s: truncated\n", argv[1]);
+        return 2;
+    }
+    fclose(f);
+    image_u8_t frame = {.width = w, .height = h, .stride = w, .buf = buf};
+    image_u8_t *im = &frame;
+    apriltag_family_t *tf = tag36h11_create();
+    apriltag_detector_t *td = apriltag_detector_create();
+    apriltag_detector_add_family(td, tf);
+    td->nthreads = 1; /* quad_decimate, sigma, refine_edges: the defaults */
+    double times[33];
+    int found = 0;
+    for (int n = 0; n < 33; n++) {
+        struct timespec a, b;
+        clock_gettime(CLOCK_MONOTONIC, &a);
+        zarray_t *d = apriltag_detector_detect(td, im);
+        clock_gettime(CLOCK_MONOTONIC, &b);
+        times[n] = (b.tv_sec - a.tv_sec) * 1e3 + (b.tv_nsec - a.tv_nsec) / 1e6;
+        found = zarray_size(d);
+        if (n == 32) {
+            for (int i = 0; i < found; i++) {
+                apriltag_detection_t *det;
+                zarray_get(d, i, &det);
+                printf("  id %d corners (%.2f, %.2f) (%.2f, %.2f) (%.2f, %.2f) (%.2f, %.2f)\n", det->id,
+                       det->p[0][0], det->p[0][1], det->p[1][0], det->p[1][1], det->p[2][0],
+                       det->p[2][1], det->p[3][0], det->p[3][1]);
+            }
+        }
+        apriltag_detections_destroy(d);
+    }
+    qsort(times + 3, 30, sizeof(double), cmp);
+    printf("apriltag 3 C library, tag36h11, defaults, 1 thread: %d found, median %.2f ms (p10 %.2f, p90 %.2f)\n",
+           found, times[3 + 15], times[3 + 3], times[3 + 27]);
+    apriltag_detector_destroy(td);
+    tag36h11_destroy(tf);
+    free(buf);
+    return 0;
+}
