@@ -138,15 +138,7 @@ fn no_false_positives_over_a_thousand_frames() {
     survey.advance_to(0.0);
     let mut s = small(&scene.camera);
     s.altitude = scene.altitude;
-    let mut r = Renderer::new(
-        gpu(),
-        &scene.camera,
-        s,
-        &survey.twin,
-        survey.markers.clone(),
-        32,
-    )
-    .unwrap();
+    let mut r = common::survey_renderer(&scene, &survey, s);
     let camera = r.camera().clone();
     let det = detector();
     let mut rng = stream(12, 0);
@@ -208,15 +200,7 @@ fn wall_frame() -> (Frame, FrameTruth, KannalaBrandt) {
     let (p, q) = survey.advance_to(0.0);
     let mut s = RenderSettings::for_camera(&scene.camera);
     s.altitude = scene.altitude;
-    let mut r = Renderer::new(
-        gpu(),
-        &scene.camera,
-        s,
-        &survey.twin,
-        survey.markers.clone(),
-        8,
-    )
-    .unwrap();
+    let mut r = common::survey_renderer(&scene, &survey, s);
     let f = r.render(&survey.twin, &p, &q, 0, 0.0).unwrap();
     let truth = frame_truth(&survey.twin, r.markers(), r.camera(), &p, &q, 0, 0.0);
     (f, truth, r.camera().clone())

@@ -488,15 +488,7 @@ fn caustics_move_with_time_and_only_then() {
         s.noise = SensorNoise::none();
         s.altitude = scene.altitude;
         s.water.caustics = caustics;
-        let mut r = Renderer::new(
-            gpu(),
-            &scene.camera,
-            s,
-            &survey.twin,
-            survey.markers.clone(),
-            8,
-        )
-        .unwrap();
+        let mut r = common::survey_renderer(&scene, &survey, s);
         let a = r.render(&survey.twin, &p, &q, 0, 0.0).unwrap();
         let b = r.render(&survey.twin, &p, &q, 0, 2.0).unwrap();
         (a, b)

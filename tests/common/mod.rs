@@ -65,3 +65,20 @@ pub fn camera_seeing(
 pub fn looking_down() -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
 }
+
+/// A renderer of a survey's twin with these settings (room for 64 bodies).
+pub fn survey_renderer(
+    scene: &tidemark::scene::Scene,
+    survey: &tidemark::render::Survey,
+    settings: tidemark::render::RenderSettings,
+) -> tidemark::render::Renderer {
+    tidemark::render::Renderer::new(
+        gpu(),
+        &scene.camera,
+        settings,
+        &survey.twin,
+        survey.markers.clone(),
+        64,
+    )
+    .expect("renderer")
+}
