@@ -357,20 +357,15 @@ impl Detector {
                 }
             }
         }
-        let mut sides: [Vec<f64>; 4] = Default::default();
         for k in 0..cells {
             let t = k as f64 + 0.5;
-            for (s, (u, v)) in [(t, -0.5), (t, m + 0.5), (-0.5, t), (m + 0.5, t)]
-                .into_iter()
-                .enumerate()
-            {
+            for (u, v) in [(t, -0.5), (t, m + 0.5), (-0.5, t), (m + 0.5, t)] {
                 if let Some(v) = at(u, v) {
                     white.push(v);
-                    sides[s].push(v);
                 }
             }
         }
-        if white.len() < 2 * cells || sides.iter().any(|s| s.len() < cells / 2) {
+        if white.len() < 2 * cells {
             return None;
         }
         black.sort_by(f64::total_cmp);
