@@ -336,3 +336,29 @@ fn random_images_give_nothing_and_never_panic() {
     };
     assert!(det.detect(&img, None).is_empty());
 }
+
+#[test]
+fn apriltag_36h11_markers_are_found_too() {
+    let scene = Scene::load(std::path::Path::new("scenes/wall_apriltag.ron")).unwrap();
+    let det = Detector::new(
+        Dictionary::of(Family::AprilTag36h11),
+        DetectorConfig::default(),
+    );
+    assert_eq!(det.max_hamming(), 2);
+    let mut survey = Survey::new(&scene, 4);
+    let mut s = RenderSettings::for_camera(&scene.camera);
+    s.altitude = scene.altitude;
+    let mut r = common::survey_renderer(&scene, &survey, s);
+    let camera = r.camera().clone();
+    for k in 0..4u64 {
+        let t = 3.0 * k as f64;
+        let (p, q) = survey.advance_to(t);
+        let frame = r.render(&survey.twin, &p, &q, k, t).unwrap();
+        let truth = frame_truth(&survey.twin, r.markers(), &camera, &p, &q, k, t);
+        let found = det.detect(&gray(&frame), Some(&camera));
+        let (hits, _) = score(&found, &truth, 0.5, &format!("AprilTag frame {k}"));
+        assert_eq!(hits.len(), truth.markers.len(), "frame {k}: {hits:?}");
+        // Read as ArUco original, the same frame holds nothing.
+        assert!(detector().detect(&gray(&frame), Some(&camera)).is_empty());
+    }
+}
