@@ -25,6 +25,8 @@ struct Look {
 // the lamp beam's cosine power, and whether there are caustics.
 override BEAM: f32 = 2.0;
 override CAUSTICS: bool = false;
+// Mono output: the faces hold luminance alone.
+override MONO: bool = false;
 // Reflectance of a marker's black and white cells (src/render/look.rs).
 override PRINT_BLACK: f32 = 0.04;
 override PRINT_WHITE: f32 = 0.85;
@@ -108,7 +110,13 @@ fn shade(in: VertexOut, albedo: vec3<f32>) -> vec4<f32> {
     let radiance = albedo * (lamp + sky);
     // Seen through water: attenuated, and veiled by backscatter.
     let seen = radiance * t + look.water.rgb * (1.0 - t);
-    return vec4<f32>(seen * look.misc.y, 1.0);
+    let out = seen * look.misc.y;
+    if MONO {
+        // The mono sensor's luminance (ITU-R BT.601 weights), into a
+        // one-channel face.
+        return vec4<f32>(dot(out, vec3<f32>(0.299, 0.587, 0.114)), 0.0, 0.0, 1.0);
+    }
+    return vec4<f32>(out, 1.0);
 }
 
 // Everything but marker faces: the instance's albedo.

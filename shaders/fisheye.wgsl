@@ -115,9 +115,8 @@ fn sensor(s: f32, px: vec2<u32>, channel: u32) -> f32 {
 
 @fragment
 fn fs_mono(@builtin(position) pos: vec4<f32>) -> @location(0) vec4<f32> {
-    let c = shade(pos.xy);
-    // Luminance (ITU-R BT.601 weights) for the monochrome sensor.
-    let y = dot(c, vec3<f32>(0.299, 0.587, 0.114));
+    // The faces already hold the mono sensor's luminance.
+    let y = shade(pos.xy).r;
     let px = vec2<u32>(pos.xy);
     return vec4<f32>(sensor(y, px, 0u), 0.0, 0.0, 1.0);
 }

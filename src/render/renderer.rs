@@ -557,7 +557,12 @@ impl Renderer {
         let marker_sampler = linear_sampler(device, "markers", true);
 
         // The cube faces: a 6-layer colour array, an MSAA target and depth.
-        let face_format = wgpu::TextureFormat::Rgba8Unorm;
+        // Mono frames need only luminance on the faces.
+        let face_format = if settings.mono {
+            wgpu::TextureFormat::R8Unorm
+        } else {
+            wgpu::TextureFormat::Rgba8Unorm
+        };
         let face_array = texture(
             device,
             "cube faces",
@@ -815,6 +820,7 @@ impl Renderer {
             ("CAUSTICS", f64::from(settings.water.caustics > 0.0)),
             ("PRINT_BLACK", super::look::PRINT_BLACK),
             ("PRINT_WHITE", super::look::PRINT_WHITE),
+            ("MONO", f64::from(settings.mono)),
         ];
         let face_stage = |entry| Stage {
             entry,
