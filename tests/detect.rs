@@ -74,7 +74,7 @@ fn recall_and_corner_error_across_the_field_at_the_default_noise() {
         s.seed = n as u64;
         s.water.lamp_beam = 0.0;
         let mut r = Renderer::new(gpu(), &camera, s, &twin, markers(*id), 4).unwrap();
-        for k in 0..40 {
+        for k in 0..70 {
             // Facing the camera or turned up to 50° from it, up to 80° off
             // the axis, 0.3–1.6 m away, anywhere round the image.
             let off = 80.0 * uniform(&mut rng).sqrt();
@@ -97,7 +97,16 @@ fn recall_and_corner_error_across_the_field_at_the_default_noise() {
             let (hits, e) = score(&d, &truth, 1.5, &what);
             errors.extend(e);
             for m in &truth.markers {
-                if m.side_px >= 20.0 && !m.occluded {
+                // Wholly in view: the marker and its quiet zone (a cell
+                // round it) inside the image, nothing in front of it.
+                let cell = m.side_px / 7.0;
+                let inside = m.corners_px.iter().all(|c| {
+                    c[0] >= cell
+                        && c[1] >= cell
+                        && c[0] <= camera.width as f64 - 1.0 - cell
+                        && c[1] <= camera.height as f64 - 1.0 - cell
+                });
+                if m.side_px >= 20.0 && !m.occluded && inside {
                     eligible += 1;
                     worst_side = worst_side.min(m.side_px);
                     if hits.contains(&m.id) {
