@@ -27,6 +27,13 @@ fn gray(f: &Frame) -> Gray<'_> {
     }
 }
 
+/// The shortest side of a marker in the image, pixels.
+fn shortest_side(m: &tidemark::render::MarkerTruth) -> f64 {
+    (0..4)
+        .map(|i| (Vector2::from(m.corners_px[(i + 1) % 4]) - Vector2::from(m.corners_px[i])).norm())
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// Scores detections against the truth: every detection must be a marker
 /// of the truth with its corners within `tolerance` px (else it is a false
 /// positive); returns (markers found, squared corner errors).
@@ -106,9 +113,9 @@ fn recall_and_corner_error_across_the_field_at_the_default_noise() {
                         && c[0] <= camera.width as f64 - 1.0 - cell
                         && c[1] <= camera.height as f64 - 1.0 - cell
                 });
-                if m.side_px >= 20.0 && !m.occluded && inside {
+                if shortest_side(m) >= 20.0 && !m.occluded && inside {
                     eligible += 1;
-                    worst_side = worst_side.min(m.side_px);
+                    worst_side = worst_side.min(shortest_side(m));
                     if hits.contains(&m.id) {
                         found += 1;
                     } else {
@@ -152,6 +159,7 @@ fn no_false_positives_over_a_thousand_frames() {
     let det = detector();
     let mut rng = stream(12, 0);
     let (mut detections, mut in_view, mut hidden_off) = (0, 0, 0);
+    let (mut eligible, mut recalled) = (0, 0);
     for k in 0..1000u64 {
         let x = -0.6 + 2.6 * uniform(&mut rng);
         let y = -0.8 + 1.6 * uniform(&mut rng);
@@ -184,17 +192,31 @@ fn no_false_positives_over_a_thousand_frames() {
         }
         detections += found.len();
         in_view += truth.markers.len();
+        for m in &truth.markers {
+            let cell = m.side_px / 7.0;
+            let inside = m.corners_px.iter().all(|c| {
+                c[0] >= cell && c[1] >= cell && c[0] <= 359.0 - cell && c[1] <= 269.0 - cell
+            });
+            if shortest_side(m) >= 20.0 && !m.occluded && inside {
+                eligible += 1;
+                if found.iter().any(|d| d.id == m.id) {
+                    recalled += 1;
+                }
+            }
+        }
     }
-    // Known limit: a strip of a marker hidden behind a block whose face
-    // reads as white can pass for a narrower marker; such reports are
-    // counted here and kept rare.
+    // Information only: close up the fixed exposure saturates the lamp-lit
+    // markers, and many are seen at grazing angles.
+    eprintln!("small frames: {recalled}/{eligible} markers of 20 px or more in clear view found");
+    // A strip of a marker hidden behind a block can pass for a narrower
+    // marker; the quiet zone's fit to the light rejects it.
     eprintln!(
         "{detections} detections of {in_view} markers in view over 1000 frames; \
          {hidden_off} of partly hidden markers with a corner over 2 px off"
     );
-    assert!(
-        hidden_off * 100 <= detections,
-        "{hidden_off} partly hidden markers misplaced"
+    assert_eq!(
+        hidden_off, 0,
+        "partly hidden markers reported with wrong corners"
     );
     assert!(
         detections >= 50,
@@ -370,4 +392,43 @@ fn apriltag_36h11_markers_are_found_too() {
         // Read as ArUco original, the same frame holds nothing.
         assert!(detector().detect(&gray(&frame), Some(&camera)).is_empty());
     }
+}
+
+#[test]
+fn corrupted_and_random_files_never_panic_the_reader_or_the_detector() {
+    // A real frame's PNG with bytes flipped, cut short, or pure noise:
+    // decoding fails cleanly or gives an image the detector gets through.
+    let (frame, _, camera) = wall_frame();
+    let png = frame.png();
+    let det = detector();
+    let mut rng = stream(14, 0);
+    let mut decoded = 0;
+    for k in 0..150 {
+        let mut bytes = png.clone();
+        match k % 3 {
+            0 => {
+                for _ in 0..1 + (8.0 * uniform(&mut rng)) as usize {
+                    let i = (uniform(&mut rng) * bytes.len() as f64) as usize;
+                    bytes[i] ^= 1 + (254.0 * uniform(&mut rng)) as u8;
+                }
+            }
+            1 => bytes.truncate((uniform(&mut rng) * bytes.len() as f64) as usize),
+            _ => {
+                let n = (uniform(&mut rng) * 4096.0) as usize;
+                bytes = (0..n).map(|_| (256.0 * uniform(&mut rng)) as u8).collect();
+            }
+        }
+        if let Ok(img) = image::load_from_memory(&bytes) {
+            let g = img.to_luma8();
+            let gray = Gray {
+                width: g.width(),
+                height: g.height(),
+                pixels: g.as_raw(),
+            };
+            let _ = det.detect(&gray, Some(&camera));
+            let _ = det.detect(&gray, None);
+            decoded += 1;
+        }
+    }
+    eprintln!("{decoded} of 150 damaged files still decoded; none panicked");
 }

@@ -357,11 +357,17 @@ impl Detector {
                 }
             }
         }
+        // (side, u, v, value) of each quiet-zone sample.
+        let mut ring: Vec<(usize, f64, f64, f64)> = Vec::with_capacity(4 * cells);
         for k in 0..cells {
             let t = k as f64 + 0.5;
-            for (u, v) in [(t, -0.5), (t, m + 0.5), (-0.5, t), (m + 0.5, t)] {
-                if let Some(v) = at(u, v) {
-                    white.push(v);
+            for (side, (u, v)) in [(t, -0.5), (t, m + 0.5), (-0.5, t), (m + 0.5, t)]
+                .into_iter()
+                .enumerate()
+            {
+                if let Some(value) = at(u, v) {
+                    white.push(value);
+                    ring.push((side, u, v, value));
                 }
             }
         }
@@ -382,6 +388,22 @@ impl Detector {
         let grey = white.iter().filter(|&&v| v < threshold).count();
         if stray > 1 || grey * 10 > white.len() {
             return None;
+        }
+        // The quiet zone's brightness follows the light smoothly (the lamp
+        // falls off across a marker by a third at working range): fit a
+        // plane in cell coordinates; a side darker than the plane says (a
+        // block face standing in for a hidden strip of the marker) fails.
+        if let Some(plane) = fit_plane(&ring) {
+            for side in 0..4 {
+                let r: Vec<f64> = ring
+                    .iter()
+                    .filter(|s| s.0 == side)
+                    .map(|&(_, u, v, value)| value - (plane[0] + plane[1] * u + plane[2] * v))
+                    .collect();
+                if !r.is_empty() && r.iter().sum::<f64>() / (r.len() as f64) < -0.08 * (wv - b) {
+                    return None;
+                }
+            }
         }
         let mut code = 0u64;
         let mut margin = 0.0;
@@ -574,6 +596,19 @@ fn homography(from: &[Vector2<f64>; 4], to: &[Vector2<f64>; 4]) -> Option<Matrix
     Some(Matrix3::new(
         s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], 1.0,
     ))
+}
+
+/// Least-squares plane value = a + b u + c v through the samples.
+fn fit_plane(samples: &[(usize, f64, f64, f64)]) -> Option<[f64; 3]> {
+    let mut a = Matrix3::zeros();
+    let mut rhs = Vector3::zeros();
+    for &(_, u, v, value) in samples {
+        let x = Vector3::new(1.0, u, v);
+        a += x * x.transpose();
+        rhs += x * value;
+    }
+    let s = a.lu().solve(&rhs)?;
+    Some([s[0], s[1], s[2]])
 }
 
 /// A rotation whose third column is the direction `z` (the axis of a
