@@ -16,6 +16,7 @@ fn frame_of(
     tidemark::render::Frame,
     tidemark::camera::KannalaBrandt,
     Scene,
+    tidemark::render::FrameTruth,
 ) {
     let scene = Scene::load(std::path::Path::new(path)).expect("a bundled scene");
     let mut survey = Survey::new(&scene, 8);
@@ -33,7 +34,21 @@ fn frame_of(
     )
     .expect("renderer");
     let frame = r.render(&survey.twin, &p, &q, 0, 0.0).expect("frame");
-    (frame, r.camera().clone(), scene)
+    let truth =
+        tidemark::render::frame_truth(&survey.twin, r.markers(), r.camera(), &p, &q, 0, 0.0);
+    (frame, r.camera().clone(), scene, truth)
+}
+
+/// Corner lines `id x0 y0 x1 y1 x2 y2 x3 y3`.
+fn corner_lines(rows: impl Iterator<Item = (u32, [[f64; 2]; 4])>) -> String {
+    rows.map(|(id, c)| {
+        let xy: Vec<String> = c
+            .iter()
+            .map(|p| format!("{:.4} {:.4}", p[0], p[1]))
+            .collect();
+        format!("{id} {}\n", xy.join(" "))
+    })
+    .collect()
 }
 
 fn main() {
@@ -49,7 +64,7 @@ fn main() {
         .position(|a| a == "--pgm")
         .and_then(|i| args.get(i + 1));
     for path in ["scenes/wall.ron", "scenes/wall_apriltag.ron"] {
-        let (frame, camera, scene) = frame_of(path);
+        let (frame, camera, scene, truth) = frame_of(path);
         let image = Gray {
             width: frame.width,
             height: frame.height,
@@ -60,7 +75,14 @@ fn main() {
         {
             let mut bytes = format!("P5\n{} {}\n255\n", frame.width, frame.height).into_bytes();
             bytes.extend_from_slice(&frame.pixels);
-            std::fs::write(std::path::Path::new(dir).join("apriltag.pgm"), bytes).expect("pgm");
+            let dir = std::path::Path::new(dir);
+            std::fs::write(dir.join("apriltag.pgm"), bytes).expect("pgm");
+            let truth_rows = truth.markers.iter().map(|m| (m.id, m.corners_px));
+            std::fs::write(dir.join("truth.txt"), corner_lines(truth_rows)).expect("truth");
+            let det = Detector::new(Dictionary::of(scene.family), DetectorConfig::default());
+            let ours = det.detect(&image, Some(&camera));
+            let rows = ours.iter().map(|d| (d.id, d.corners.map(|c| [c.x, c.y])));
+            std::fs::write(dir.join("tidemark.txt"), corner_lines(rows)).expect("ours");
         }
         let det = Detector::new(Dictionary::of(scene.family), DetectorConfig::default());
         for (name, cam) in [("camera", Some(&camera)), ("image lines", None)] {

@@ -1,7 +1,8 @@
 /* Side-by-side figure for tidemark's detector: the AprilTag 3 C library
  * (Debian libapriltag-dev) with its default settings on one thread, over a
- * PGM frame tidemark rendered (benches/detect.rs --pgm). Prints the median
- * time of 30 runs after 3 of warm-up and each tag found with its corners.
+ * PGM frame tidemark rendered (benches/detect.rs --pgm). Prints each tag
+ * found as `id x0 y0 ... x3 y3` on stdout and the median time of 30 runs
+ * after 3 of warm-up on stderr.
  * Build: cc apriltag_bench.c -o apriltag_bench -lapriltag -lm */
 #include <apriltag/apriltag.h>
 #include <apriltag/tag36h11.h>
@@ -52,7 +53,7 @@ int main(int argc, char **argv) {
             for (int i = 0; i < found; i++) {
                 apriltag_detection_t *det;
                 zarray_get(d, i, &det);
-                printf("  id %d corners (%.2f, %.2f) (%.2f, %.2f) (%.2f, %.2f) (%.2f, %.2f)\n", det->id,
+                printf("%d %.4f %.4f %.4f %.4f %.4f %.4f %.4f %.4f\n", det->id,
                        det->p[0][0], det->p[0][1], det->p[1][0], det->p[1][1], det->p[2][0],
                        det->p[2][1], det->p[3][0], det->p[3][1]);
             }
@@ -60,7 +61,7 @@ int main(int argc, char **argv) {
         apriltag_detections_destroy(d);
     }
     qsort(times + 3, 30, sizeof(double), cmp);
-    printf("apriltag 3 C library, tag36h11, defaults, 1 thread: %d found, median %.2f ms (p10 %.2f, p90 %.2f)\n",
+    fprintf(stderr, "apriltag 3 C library, tag36h11, defaults, 1 thread: %d found, median %.2f ms (p10 %.2f, p90 %.2f)\n",
            found, times[3 + 15], times[3 + 3], times[3 + 27]);
     apriltag_detector_destroy(td);
     tag36h11_destroy(tf);
