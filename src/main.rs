@@ -508,7 +508,7 @@ fn parse_family(name: &str) -> Result<tidemark::scene::Family, Error> {
 }
 
 fn run_detect(args: &DetectArgs) -> Result<ExitCode> {
-    use tidemark::fiducial::{Detector, DetectorConfig, Dictionary, Gray, solve_square_bearings};
+    use tidemark::fiducial::{Detector, DetectorConfig, Dictionary, Gray};
     use tidemark::uncertainty::predict_covariance;
     let family = parse_family(&args.family)?;
     if !(args.marker_size.is_finite() && args.marker_size > 0.0) {
@@ -552,15 +552,9 @@ fn run_detect(args: &DetectArgs) -> Result<ExitCode> {
         };
         let mut found = Vec::new();
         for d in detector.detect(&gray, Some(&camera)) {
-            let bearings = d.corners.map(|c| camera.unproject(&c));
-            let pose = match bearings {
-                [Some(a), Some(b), Some(c), Some(e)] => {
-                    solve_square_bearings(&[a, b, c, e], args.marker_size)
-                        .ok()
-                        .map(|(best, _)| best.translation)
-                }
-                _ => None,
-            };
+            let pose = d
+                .pose(&camera, args.marker_size)
+                .map(|pose| pose.translation);
             let sigma = pose.map(|r| predict_covariance(&r, &noise, noise.lambda_i()));
             found.push(serde_json::json!({
                 "family": args.family,

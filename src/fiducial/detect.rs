@@ -61,6 +61,21 @@ pub struct Detection {
     pub margin: f64,
 }
 
+impl Detection {
+    /// The marker's pose from its corners: bearings through the camera
+    /// model, then the square-marker solve (`fiducial::pose`) for a marker
+    /// of this side; `None` if a corner lies outside the lens's field or the
+    /// solve fails.
+    pub fn pose(&self, camera: &KannalaBrandt, side: f64) -> Option<super::pose::MarkerPose> {
+        let b: Option<Vec<Vector3<f64>>> =
+            self.corners.iter().map(|c| camera.unproject(c)).collect();
+        let b = b?;
+        super::pose::solve_square_bearings(&[b[0], b[1], b[2], b[3]], side)
+            .ok()
+            .map(|(best, _)| best)
+    }
+}
+
 /// Detector settings.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DetectorConfig {
