@@ -92,6 +92,10 @@ struct RenderArgs {
     /// Caustics on the floor and tops, of this strength (e.g. 0.6).
     #[arg(long, allow_negative_numbers = true)]
     caustics: Option<f64>,
+    /// Samples a pixel in the fisheye remap: 4 (a 2×2 grid, antialiased) or
+    /// 1 (faster: on lavapipe about 16 frames/s against 11).
+    #[arg(long, default_value_t = 4)]
+    samples: u32,
     /// Seat the first N blocks of the structure before flying.
     #[arg(long, default_value_t = 0)]
     placed: usize,
@@ -680,6 +684,9 @@ fn run_render(args: &RenderArgs) -> Result<ExitCode> {
         Some(s) => parse_size(s)?,
         None => (scene.camera.width, scene.camera.height),
     };
+    if !matches!(args.samples, 1 | 4) {
+        return Err(Error::value("--samples", args.samples, "must be 1 or 4").into());
+    }
     if let Some(c) = args.caustics
         && !(c.is_finite() && c >= 0.0)
     {
@@ -717,6 +724,7 @@ fn render_frames(
     settings.height = height;
     settings.mono = !args.rgb;
     settings.seed = args.seed.unwrap_or(scene.seed);
+    settings.supersample = args.samples;
     settings.altitude = scene.altitude;
     if args.no_noise {
         settings.noise = SensorNoise::none();

@@ -381,6 +381,7 @@ fn render_refuses_bad_input_and_leaves_no_frames() {
         ),
         (vec!["--frames", "0"], vec!["--frames"]),
         (vec!["--fps", "-3"], vec!["--fps"]),
+        (vec!["--samples", "2"], vec!["--samples", "1 or 4"]),
     ] {
         let mut a = vec!["render", wall.as_str(), "--out", o_str];
         a.extend(args);
