@@ -34,6 +34,19 @@ fn shortest_side(m: &tidemark::render::MarkerTruth) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// A marker the detector must find: its shortest side at least 20 px,
+/// nothing in front of it, and it and its quiet zone (a cell round it)
+/// inside the image.
+fn in_clear_view(m: &tidemark::render::MarkerTruth, camera: &KannalaBrandt) -> bool {
+    let cell = m.side_px / 7.0;
+    let (w, h) = (camera.width as f64 - 1.0, camera.height as f64 - 1.0);
+    let inside = m
+        .corners_px
+        .iter()
+        .all(|c| c[0] >= cell && c[1] >= cell && c[0] <= w - cell && c[1] <= h - cell);
+    shortest_side(m) >= 20.0 && !m.occluded && inside
+}
+
 /// Scores detections against the truth: every detection must be a marker
 /// of the truth with its corners within `tolerance` px (else it is a false
 /// positive); returns (markers found, squared corner errors).
@@ -104,16 +117,7 @@ fn recall_and_corner_error_across_the_field_at_the_default_noise() {
             let (hits, e) = score(&d, &truth, 1.5, &what);
             errors.extend(e);
             for m in &truth.markers {
-                // Wholly in view: the marker and its quiet zone (a cell
-                // round it) inside the image, nothing in front of it.
-                let cell = m.side_px / 7.0;
-                let inside = m.corners_px.iter().all(|c| {
-                    c[0] >= cell
-                        && c[1] >= cell
-                        && c[0] <= camera.width as f64 - 1.0 - cell
-                        && c[1] <= camera.height as f64 - 1.0 - cell
-                });
-                if shortest_side(m) >= 20.0 && !m.occluded && inside {
+                if in_clear_view(m, &camera) {
                     eligible += 1;
                     worst_side = worst_side.min(shortest_side(m));
                     if hits.contains(&m.id) {
@@ -193,11 +197,7 @@ fn no_false_positives_over_a_thousand_frames() {
         detections += found.len();
         in_view += truth.markers.len();
         for m in &truth.markers {
-            let cell = m.side_px / 7.0;
-            let inside = m.corners_px.iter().all(|c| {
-                c[0] >= cell && c[1] >= cell && c[0] <= 359.0 - cell && c[1] <= 269.0 - cell
-            });
-            if shortest_side(m) >= 20.0 && !m.occluded && inside {
+            if in_clear_view(m, &camera) {
                 eligible += 1;
                 if found.iter().any(|d| d.id == m.id) {
                     recalled += 1;

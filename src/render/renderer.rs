@@ -372,8 +372,6 @@ pub struct Renderer {
     scratch: Vec<u8>,
     ranges: [(u32, u32); 6],
     markers: MarkerSet,
-    floor_z: f64,
-    floor_centre: Point3<f64>,
     in_flight: bool,
 }
 
@@ -908,8 +906,6 @@ impl Renderer {
             scratch: Vec::with_capacity(INSTANCE_BYTES as usize * max_instances),
             ranges: [(0, 0); 6],
             markers,
-            floor_z,
-            floor_centre,
             in_flight: false,
             settings,
         };
@@ -945,11 +941,6 @@ impl Renderer {
     /// The exposure in use.
     pub fn exposure(&self) -> f64 {
         self.exposure
-    }
-
-    /// Where the floor is drawn (its centre; height NaN when none).
-    pub fn floor(&self) -> (Point3<f64>, f64) {
-        (self.floor_centre, self.floor_z)
     }
 
     /// Renders the twin as the camera at `world_from_camera` sees it; `frame`
