@@ -12,7 +12,10 @@ pub mod io;
 pub mod rng;
 
 pub mod camera;
+pub mod control;
 pub mod fiducial;
+pub mod localization;
+pub mod mission;
 pub mod physics;
 pub mod planning;
 pub mod render;

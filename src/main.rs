@@ -3,11 +3,14 @@
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use tidemark::camera::{default_camera, load_camera};
 use tidemark::error::Error;
 use tidemark::io::write_atomic;
+use tidemark::localization::SourceKind;
+use tidemark::mission::{ControlNoise, MissionConfig, SweepConfig, sweep};
 use tidemark::planning::{Check, Plan, check, plan};
 use tidemark::scene::Scene;
 use tidemark::uncertainty::{
@@ -39,6 +42,73 @@ enum Command {
     /// Find markers in images: ids, corners, camera-frame positions and
     /// their predicted covariance.
     Detect(DetectArgs),
+    /// Run a mission headless: plan (or load) the scene's actions and carry
+    /// them out in the twin, localizing through the camera.
+    Run(RunArgs),
+    /// Run missions over seeds and control-noise levels in parallel and
+    /// print the success rate of each level.
+    Sweep(SweepArgs),
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// Scene file (RON).
+    scene: PathBuf,
+    /// Plan file (JSON) to carry out; default: plan the scene now.
+    #[arg(long)]
+    plan: Option<PathBuf>,
+    /// Where marker readings come from: rendered (frames through the
+    /// detector), projected (analytic corners with pixel noise) or oracle
+    /// (ground truth, for debugging).
+    #[arg(long, default_value = "rendered")]
+    localization: String,
+    /// none, realistic, rough, realistic*K, or key=value pairs (thrust,
+    /// thrust_add, current, drift, attitude, attitude_bias, depth, pixel),
+    /// optionally after a preset: "realistic,current=0.1".
+    #[arg(long, default_value = "realistic")]
+    control_noise: String,
+    /// Seed of the mission's randomness; default: the scene's.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Write the JSON report here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Write every camera frame here as PNG.
+    #[arg(long)]
+    frames: Option<PathBuf>,
+    /// Size of rendered frames WxH; default: the camera's.
+    #[arg(long)]
+    size: Option<String>,
+    /// Exit non-zero (1) when the mission fails.
+    #[arg(long)]
+    require_success: bool,
+    /// Call the mission off after this many simulated seconds; default 300
+    /// s plus 300 s an action.
+    #[arg(long, allow_negative_numbers = true)]
+    time_limit: Option<f64>,
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    /// Scene file (RON).
+    scene: PathBuf,
+    /// Noise levels, separated by ';' (each a --control-noise SPEC).
+    #[arg(long, default_value = "none;realistic;realistic*2;realistic*4;rough")]
+    control_noise: String,
+    /// Missions per level (seeds first-seed, first-seed + 1, ...).
+    #[arg(long, default_value_t = 10)]
+    seeds: u64,
+    #[arg(long, default_value_t = 1)]
+    first_seed: u64,
+    /// Localization source (as for `run`); default projected.
+    #[arg(long, default_value = "projected")]
+    localization: String,
+    /// Plan file (JSON); default: plan the scene now.
+    #[arg(long)]
+    plan: Option<PathBuf>,
+    /// Write the results here: CSV if the name ends in .csv, else JSON.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -826,6 +896,221 @@ fn encode_mp4(dir: &Path, fps: f64) {
     }
 }
 
+fn parse_source(text: &str) -> Result<SourceKind, Error> {
+    SourceKind::parse(text).ok_or_else(|| {
+        Error::value(
+            "--localization",
+            text,
+            "must be rendered, projected or oracle",
+        )
+    })
+}
+
+fn load_plan(path: &Option<PathBuf>, scene: &Scene) -> Result<Plan> {
+    Ok(match path {
+        Some(p) => Plan::load(p, scene)?,
+        None => plan(scene, scene.cluster_radius)?,
+    })
+}
+
+fn run_mission(args: &RunArgs) -> Result<ExitCode> {
+    let scene = Scene::load(&args.scene)?;
+    let source = parse_source(&args.localization)?;
+    let noise = ControlNoise::parse(&args.control_noise)?;
+    if let Some(out) = &args.report {
+        check_output(out, "--report")?;
+    }
+    let plan = if scene.hover.is_some() {
+        None
+    } else {
+        let p = load_plan(&args.plan, &scene)?;
+        let c = check(&scene, &p);
+        if !c.missing_slots.is_empty() || c.problems.iter().any(|p| p.contains("slot")) {
+            eprintln!(
+                "warning: the plan does not build the whole structure: {}",
+                c.problems.first().map(String::as_str).unwrap_or("")
+            );
+        }
+        Some(p)
+    };
+    let mut config = MissionConfig::new(source, noise, args.seed.unwrap_or(scene.seed));
+    config.frames = args.frames.clone();
+    if let Some(s) = &args.size {
+        config.frame_size = Some(parse_size(s)?);
+    }
+    if let Some(t) = args.time_limit {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(Error::value("--time-limit", t, "must be positive").into());
+        }
+        config.time_limit = Some(t);
+    }
+    let bar = if std::io::stderr().is_terminal() {
+        let b = ProgressBar::new_spinner();
+        b.set_style(ProgressStyle::with_template("{spinner} {msg}").expect("valid template"));
+        Some(b)
+    } else {
+        None
+    };
+    let report = tidemark::mission::run(&scene, plan.as_ref(), &config, &mut |p| {
+        if let Some(b) = &bar {
+            b.set_message(format!(
+                "t {:>6.0} s  action {}/{}  {:?}  {} marker(s) in view  C* {:.3}",
+                p.time, p.action, p.actions, p.phase, p.markers_in_view, p.certainty
+            ));
+            b.tick();
+        }
+    })?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    if let Some(out) = &args.report {
+        write_atomic(out, report.to_json().as_bytes())?;
+    }
+    print_report(&report);
+    if args.require_success && !report.success {
+        return Ok(ExitCode::from(1));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_report(r: &tidemark::mission::Report) {
+    println!(
+        "{}: {} ({} localization, control noise {}, seed {})",
+        r.scene,
+        if r.success { "success" } else { "FAILED" },
+        r.localization.name(),
+        r.control_noise.name,
+        r.seed
+    );
+    if let Some(f) = &r.failure {
+        println!("  why: {f}");
+    }
+    println!(
+        "  actions {}/{} done; blocks seated {}/{}; marker moves {}",
+        r.actions_done, r.actions_planned, r.blocks_seated, r.blocks_planned, r.marker_moves
+    );
+    println!(
+        "  camera ticks {}: two or more markers in view {:.1}%, no fix {:.1}%",
+        r.camera_ticks,
+        100.0 * r.two_in_view,
+        100.0 * r.no_fix
+    );
+    let e = &r.localization_error;
+    println!(
+        "  localization error: mean {:.1} mm, 95th percentile {:.1} mm, max {:.1} mm (horizontal mean {:.1} mm)",
+        1e3 * e.mean,
+        1e3 * e.p95,
+        1e3 * e.max,
+        1e3 * e.horizontal_mean
+    );
+    if let Some(h) = &r.hover {
+        let cm = |s: [f64; 3]| {
+            format!(
+                "x {:.2} cm, y {:.2} cm, z {:.2} cm",
+                100.0 * s[0],
+                100.0 * s[1],
+                100.0 * s[2]
+            )
+        };
+        println!("  hover {:.0} s, position std about the truth:", h.seconds);
+        println!(
+            "    one marker: {} ({} readings)",
+            cm(h.one_marker_std),
+            h.one_marker_samples
+        );
+        println!(
+            "    fused two:  {} ({} estimates)",
+            cm(h.fused_std),
+            h.fused_samples
+        );
+    }
+    println!(
+        "  simulated {:.1} s in {:.1} s wall: {:.1}x real time",
+        r.simulated_time, r.timing.wall_time, r.timing.real_time_factor
+    );
+}
+
+fn run_sweep(args: &SweepArgs) -> Result<ExitCode> {
+    let scene = Scene::load(&args.scene)?;
+    let source = parse_source(&args.localization)?;
+    let levels: Vec<ControlNoise> = args
+        .control_noise
+        .split(';')
+        .filter(|s| !s.trim().is_empty())
+        .map(ControlNoise::parse)
+        .collect::<Result<_, _>>()?;
+    if levels.is_empty() {
+        return Err(Error::value("--control-noise", &args.control_noise, "names no level").into());
+    }
+    if args.seeds == 0 {
+        return Err(Error::value("--seeds", 0, "must be at least 1").into());
+    }
+    if let Some(out) = &args.out {
+        check_output(out, "--out")?;
+    }
+    let plan = load_plan(&args.plan, &scene)?;
+    let config = SweepConfig {
+        levels,
+        seeds: args.seeds,
+        first_seed: args.first_seed,
+        localization: source,
+    };
+    let total = config.levels.len() as u64 * config.seeds;
+    let bar = ProgressBar::new(total);
+    if std::io::stderr().is_terminal() {
+        bar.set_style(
+            ProgressStyle::with_template("missions [{bar:40}] {pos}/{len}, {eta} left")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+    } else {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let result = sweep(&scene, &plan, &config, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    println!(
+        "{:<28} {:>8} {:>9} {:>17}  {:>8}",
+        "control noise", "missions", "success", "95% interval", "2 in view"
+    );
+    for l in &result.levels {
+        println!(
+            "{:<28} {:>8} {:>8.0}% {:>7.0}% – {:>4.0}%  {:>8.1}%",
+            l.noise.name,
+            l.missions,
+            100.0 * l.success_rate,
+            100.0 * l.interval[0],
+            100.0 * l.interval[1],
+            100.0 * l.mean_two_in_view
+        );
+    }
+    if let Some(out) = &args.out {
+        let text = if out.extension().is_some_and(|e| e == "csv") {
+            let mut t = String::from(
+                "control_noise,missions,successes,success_rate,ci_low,ci_high,mean_blocks_seated,mean_two_in_view,mean_localization_error\n",
+            );
+            for l in &result.levels {
+                t += &format!(
+                    "\"{}\",{},{},{},{},{},{},{},{}\n",
+                    l.noise.name,
+                    l.missions,
+                    l.successes,
+                    l.success_rate,
+                    l.interval[0],
+                    l.interval[1],
+                    l.mean_blocks_seated,
+                    l.mean_two_in_view,
+                    l.mean_localization_error
+                );
+            }
+            t
+        } else {
+            serde_json::to_string_pretty(&result)? + "\n"
+        };
+        write_atomic(out, text.as_bytes())?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 fn main() -> ExitCode {
     // Mesa's Vulkan drivers probe Wayland when the instance starts, and
     // libwayland complains on stderr when XDG_RUNTIME_DIR is unset (as on a
@@ -848,6 +1133,8 @@ fn main() -> ExitCode {
         Command::Check(args) => run_check(args),
         Command::Render(args) => run_render(args),
         Command::Detect(args) => run_detect(args),
+        Command::Run(args) => run_mission(args),
+        Command::Sweep(args) => run_sweep(args),
     };
     match result {
         Ok(code) => code,

@@ -283,7 +283,7 @@ fn the_gripper_takes_a_block_after_its_actuation_time_and_lets_go() {
     let p = VehicleParams::default();
     let slot_x = 5.0 * grid.pitch;
     let grasp = Vector3::new(slot_x, 0.0, g.seated_gap() + g.height + g.pin_height);
-    let jaws = Vector3::new(0.0, 0.0, -0.5 * p.size[2] - 0.02);
+    let jaws = Vector3::new(0.0, 0.0, -0.5 * p.size[2] - p.gripper_reach);
     let mut t = Twin::new(
         &p,
         &WaterParams::default(),

@@ -10,6 +10,12 @@
 use crate::scene::GridSpec;
 use nalgebra::Vector3;
 
+/// Half a block's side, in pitches: neighbours stand a tenth of the pitch
+/// apart (20 mm at 0.205 m, about the design's α), so a block lowered off
+/// its slot by as much as the cones correct meets its pin, not its
+/// neighbour's side.
+pub const BLOCK_HALF_SIDE: f64 = 0.45;
+
 /// Dimensions of a block and its connectors, m.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BlockGeometry {
@@ -43,7 +49,7 @@ impl BlockGeometry {
         let pin_height = 0.22 * p;
         let clearance = 0.003 * p;
         BlockGeometry {
-            half_side: 0.49 * p,
+            half_side: BLOCK_HALF_SIDE * p,
             height: grid.layer,
             pin_base,
             pin_tip,
@@ -92,16 +98,29 @@ impl BlockGeometry {
     /// cone; the square's corners fall on sector edges, so every sector is
     /// convex), and the pin on top.
     pub fn block_pieces(&self) -> Vec<Vec<Vector3<f64>>> {
-        let mut pieces = self.socketed_body(self.height);
+        let mut pieces = self.socketed_body(self.height, self.half_side);
         pieces.push(self.pin(self.height));
         pieces
     }
 
     /// A marker plate: the same socket underneath and the marker face at
-    /// `face_height` above what it stands on. Nothing stands on the face:
-    /// the gripper, shaped to the block footprint, takes a plate by its rim.
-    pub fn plate_pieces(&self, face_height: f64) -> Vec<Vec<Vector3<f64>>> {
-        self.socketed_body(self.plate_top(face_height))
+    /// `face_height` above what it stands on, `half_side` from its centre
+    /// to its sides (`plate_half_side`). Nothing stands on the face: the
+    /// gripper takes a plate by its rim.
+    pub fn plate_pieces(&self, face_height: f64, half_side: f64) -> Vec<Vec<Vector3<f64>>> {
+        self.socketed_body(self.plate_top(face_height), half_side)
+    }
+
+    /// Half the side of a plate carrying a marker of side `marker` (m):
+    /// the printed square with its white border and a rim of 3 mm, but
+    /// never thinner round the socket than a tenth of the pitch allows and
+    /// never wider than a block. Narrower than a block, so that a carried
+    /// plate hides less of the camera's view.
+    pub fn plate_half_side(&self, marker: f64) -> f64 {
+        let pitch = self.half_side / BLOCK_HALF_SIDE;
+        (0.575 * marker + 0.003)
+            .max(self.socket_mouth + 0.05 * pitch)
+            .min(self.half_side)
     }
 
     /// Height of a plate's face: as asked, but never through its socket.
@@ -109,10 +128,10 @@ impl BlockGeometry {
         face_height.max(self.socket_depth + 0.005)
     }
 
-    /// A body of the block's footprint and the given height, with the
-    /// socket underneath.
-    fn socketed_body(&self, height: f64) -> Vec<Vec<Vector3<f64>>> {
-        let (s, h, d) = (self.half_side, height, self.socket_depth);
+    /// A body of the given height and half side, with the socket
+    /// underneath.
+    fn socketed_body(&self, height: f64, half_side: f64) -> Vec<Vec<Vector3<f64>>> {
+        let (s, h, d) = (half_side, height, self.socket_depth);
         let (m, r) = (self.socket_mouth, self.socket_roof);
         let mut pieces = Vec::new();
         let mut top = Vec::new();

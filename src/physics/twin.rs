@@ -48,6 +48,19 @@ fn compound(pieces: &[Vec<Vector3<f64>>], density: f64) -> Collider {
         .build()
 }
 
+/// Mass of a marker plate, kg: an aluminium frame carrying the marker over
+/// a socket (the authors' Fig. 5 shows a frame, not a solid; its mass is
+/// not given, 3 kg is our assumption). It weighs 19 N in water.
+pub const PLATE_MASS: f64 = 3.0;
+
+/// The gripper's wrist: roll and pitch stiffness (N·m/rad), damping
+/// (N·m·s/rad) and the most torque it holds (N·m). Our values: stiff enough
+/// to carry a plate upright through a transit, soft enough to yield to the
+/// cones.
+pub const WRIST_STIFFNESS: f32 = 30.0;
+pub const WRIST_DAMPING: f32 = 3.0;
+pub const WRIST_TORQUE: f32 = 4.0;
+
 /// What a body of the twin is, for those who draw or inspect it.
 #[derive(Clone, Debug, PartialEq)]
 pub enum BodyKind {
@@ -56,6 +69,7 @@ pub enum BodyKind {
     /// marker `marker` of the scene (if any).
     Plate {
         face_height: f64,
+        half_side: f64,
         marker: Option<usize>,
     },
 }
@@ -114,6 +128,10 @@ pub struct Twin {
     gripper: f64,
     gripper_closing: bool,
     held: Option<(RigidBodyHandle, ImpulseJointHandle)>,
+    /// Height the held body was taken from (its frame's origin), m.
+    held_from: f64,
+    /// A block handed to the gripper, kept at the jaws until they close.
+    handed: Option<RigidBodyHandle>,
     /// Bodies the gripper can take, with the grasp point in their frame.
     graspable: Vec<(RigidBodyHandle, Vector3<f64>)>,
     /// The current's Gauss–Markov drift: its state, σ, correlation time and
@@ -127,6 +145,8 @@ pub struct Twin {
     /// Foundations added: the grid and the columns with a pin.
     foundations: Vec<(GridSpec, Vec<[i32; 2]>)>,
     seabed: bool,
+    /// Side of the markers the plates carry, m (sizes the plates).
+    pub marker_size: f64,
 }
 
 impl Twin {
@@ -194,6 +214,8 @@ impl Twin {
             gripper: 0.0,
             gripper_closing: false,
             held: None,
+            held_from: 0.0,
+            handed: None,
             graspable: Vec::new(),
             drift: Vector3::zeros(),
             drift_sigma: water.current_drift,
@@ -202,6 +224,7 @@ impl Twin {
             bodies: Vec::new(),
             foundations: Vec::new(),
             seabed: false,
+            marker_size: 0.1143,
         }
     }
 
@@ -212,6 +235,7 @@ impl Twin {
     pub fn from_scene(scene: &crate::scene::Scene, position: Vector3<f64>) -> Twin {
         let mut twin = Twin::new(&scene.vehicle, &scene.water, scene.physics_rate, position);
         twin.seed(scene.seed);
+        twin.marker_size = scene.marker_size;
         let trim = twin.hydro.neutral_volume() - twin.volume;
         twin.ballast = trim.clamp(0.0, scene.vehicle.ballast_capacity);
         twin.set_ballast(trim);
@@ -258,9 +282,70 @@ impl Twin {
         self.volume + self.ballast
     }
 
-    /// The gripper's jaws in the body frame: just under the hull.
-    fn jaws(&self) -> Vector3<f64> {
-        Vector3::new(0.0, 0.0, -0.5 * self.hydro.params.size[2] - 0.02)
+    /// The gripper's jaws in the body frame: `gripper_reach` under the
+    /// hull's underside, on the camera's axis.
+    pub fn jaws(&self) -> Vector3<f64> {
+        Vector3::new(
+            0.0,
+            0.0,
+            -0.5 * self.hydro.params.size[2] - self.hydro.params.gripper_reach,
+        )
+    }
+
+    /// A block handed to the gripper (the authors' blocks were fed by
+    /// hand): spawned with its grasp point at the jaws, level and turned
+    /// with the vehicle, and held as soon as the jaws have closed on it
+    /// (which takes the gripper's time, as for any grasp). Nothing happens
+    /// if the gripper already holds something.
+    pub fn hand_block(&mut self, grid: &GridSpec) -> Option<BlockId> {
+        if self.held.is_some() {
+            return None;
+        }
+        let geometry = BlockGeometry::for_grid(grid);
+        let (_, q) = self.pose();
+        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), q.euler_angles().2);
+        let jaws = self.world_point(self.vehicle, &self.jaws());
+        let base = jaws - Vector3::new(0.0, 0.0, geometry.height + geometry.pin_height);
+        let id = self.spawn_block(grid, base);
+        let r = rapier3d::math::Rotation::from_xyzw(
+            yaw.i as f32,
+            yaw.j as f32,
+            yaw.k as f32,
+            yaw.w as f32,
+        );
+        self.world.bodies[id.0].set_rotation(r, true);
+        self.gripper = 0.0;
+        self.gripper_closing = true;
+        self.handed = Some(id.0);
+        Some(id)
+    }
+
+    /// Where the held body's grasp point is against the jaws (world frame,
+    /// m) and how far the body is tilted from level (rad), if anything is
+    /// held (diagnostics).
+    pub fn held_offset(&self) -> Option<(Vector3<f64>, f64)> {
+        let (h, _) = self.held?;
+        let grasp = self.graspable.iter().find(|(b, _)| *b == h)?.1;
+        let jaws = self.world_point(self.vehicle, &self.jaws());
+        let at = self.world_point(h, &grasp);
+        let (_, q) = self.body_pose(BlockId(h));
+        let up = q * Vector3::z();
+        Some((at - jaws, up.z.clamp(-1.0, 1.0).acos()))
+    }
+
+    /// Air the ballast must add to carry what the gripper holds neutrally:
+    /// the load's weight in water over the water's density (m³); 0 when
+    /// nothing is held.
+    pub fn load_air(&self) -> f64 {
+        self.held.map_or(0.0, |(h, _)| {
+            let b = &self.world.bodies[h];
+            b.mass() as f64 * b.gravity_scale() as f64 / self.water_density
+        })
+    }
+
+    /// The ballast's setting that trims the bare vehicle neutral.
+    pub fn neutral_ballast(&self) -> f64 {
+        (self.hydro.neutral_volume() - self.volume).max(0.0)
     }
 
     /// Starts closing (`true`) or opening the gripper; either takes the
@@ -293,6 +378,27 @@ impl Twin {
         } else {
             (self.gripper - rate).max(0.0)
         };
+        if let Some(h) = self.handed {
+            // Until the jaws close, the hand keeps the block at them.
+            let base = self.world_point(self.vehicle, &self.jaws());
+            let lift = self
+                .graspable
+                .iter()
+                .find(|(b, _)| *b == h)
+                .map(|(_, p)| *p);
+            if let Some(lift) = lift {
+                let rot = *self.world.bodies[h].position();
+                let at = base - from_glam(rot.rotation * to_glam(&lift));
+                let v = self.world.bodies[self.vehicle].linvel();
+                let b = &mut self.world.bodies[h];
+                b.set_translation(to_glam(&at), true);
+                b.set_linvel(v, true);
+                b.set_angvel(rapier3d::math::Vector::ZERO, true);
+            }
+            if !self.gripper_closing {
+                self.handed = None;
+            }
+        }
         if self.gripper >= 1.0 && was < 1.0 && self.held.is_none() {
             let jaws = self.world_point(self.vehicle, &self.jaws());
             let range = self.hydro.params.gripper_range;
@@ -303,25 +409,90 @@ impl Twin {
                 .filter(|&(_, d)| d <= range)
                 .min_by(|a, b| a.1.total_cmp(&b.1));
             if let Some((h, _)) = best {
-                // Hold it where it is relative to the vehicle; no contacts
-                // between the two while held.
-                let rel = self.world.bodies[self.vehicle].position().inverse()
-                    * *self.world.bodies[h].position();
-                let joint = FixedJointBuilder::new()
-                    .local_frame1(rel)
-                    .contacts_enabled(false)
-                    .build();
+                // Hold it by its grasp point where it is relative to the
+                // vehicle, turned with it, through a compliant wrist: roll
+                // and pitch sprung towards the grasp's (WRIST_*), giving
+                // way under a jam's torque, so a load pressed onto the
+                // cones settles by its own weight and one lifted off a pin
+                // does not bind; no contacts between the two while held.
+                let vehicle = *self.world.bodies[self.vehicle].position();
+                let body = *self.world.bodies[h].position();
+                let grasp = self
+                    .graspable
+                    .iter()
+                    .find(|(b, _)| *b == h)
+                    .map(|(_, p)| *p)
+                    .unwrap_or_default();
+                // Held where it was taken; the handle then draws it onto
+                // the jaws once it is off its pin (see `centre_load`).
+                let anchor_world = body.transform_point(to_glam(&grasp));
+                let frame1 = rapier3d::math::Pose::from_parts(
+                    vehicle.inverse().transform_point(anchor_world),
+                    vehicle.rotation.inverse() * body.rotation,
+                );
+                self.held_from = from_glam(body.translation).z;
+                let frame2 = rapier3d::math::Pose::from_translation(to_glam(&grasp));
+                let locked = JointAxesMask::LIN_X
+                    | JointAxesMask::LIN_Y
+                    | JointAxesMask::LIN_Z
+                    | JointAxesMask::ANG_Z;
+                let mut builder = GenericJointBuilder::new(locked)
+                    .local_frame1(frame1)
+                    .local_frame2(frame2)
+                    .contacts_enabled(false);
+                for axis in [JointAxis::AngX, JointAxis::AngY] {
+                    builder = builder
+                        .motor_model(axis, MotorModel::ForceBased)
+                        .motor_position(axis, 0.0, WRIST_STIFFNESS, WRIST_DAMPING)
+                        .motor_max_force(axis, WRIST_TORQUE);
+                }
+                let joint = builder.build();
                 let j = self
                     .world
                     .impulse_joints
                     .insert(self.vehicle, h, joint, true);
                 self.held = Some((h, j));
+                self.handed = None;
             }
         }
         if self.gripper < 0.5
             && let Some((_, j)) = self.held.take()
         {
             self.world.impulse_joints.remove(j, true);
+        }
+        self.centre_load();
+    }
+
+    /// The authors' plates and blocks have a handle shaped to the gripper,
+    /// which corrects a grasp's offset (paper §VI.B: "error correction
+    /// during both pickup ... and placement"). Once the held body is off
+    /// its pin, its grasp point is drawn onto the jaws at 1 cm/s; before,
+    /// a sideways pull on a socket still on its pin would jam it.
+    fn centre_load(&mut self) {
+        let Some((h, j)) = self.held else {
+            return;
+        };
+        let g = self
+            .bodies
+            .iter()
+            .find(|b| b.id.0 == h)
+            .map(|b| BlockGeometry::for_grid(&b.grid));
+        let Some(g) = g else {
+            return;
+        };
+        let z = from_glam(self.world.bodies[h].position().translation).z;
+        if z < self.held_from + g.pin_height + 0.01 {
+            return;
+        }
+        let jaws = to_glam(&self.jaws());
+        let step = (0.01 * self.dt) as f32;
+        if let Some(joint) = self.world.impulse_joints.get_mut(j, false) {
+            let mut frame = joint.data.local_frame1;
+            let d = jaws - frame.translation;
+            if d.length() > 1e-6 {
+                frame.translation += d * (step / d.length()).min(1.0);
+                joint.data.set_local_frame1(frame);
+            }
         }
     }
 
@@ -330,10 +501,26 @@ impl Twin {
     /// (the planner's convention at yaw 0).
     pub fn camera_pose(&self) -> (Vector3<f64>, UnitQuaternion<f64>) {
         let (p, q) = self.pose();
-        let mount = Vector3::new(0.0, 0.0, -0.5 * self.hydro.params.size[2]);
-        let body_from_camera =
-            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let (mount, body_from_camera) = self.camera_mount();
         (p + q * mount, q * body_from_camera)
+    }
+
+    /// Where the camera sits on the vehicle: its position in the body frame
+    /// (the middle of the hull's underside) and `body_from_camera`.
+    pub fn camera_mount(&self) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        (
+            Vector3::new(0.0, 0.0, -0.5 * self.hydro.params.size[2]),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+        )
+    }
+
+    /// The vehicle's velocity in the world frame (linear, m/s) and its
+    /// angular velocity in the body frame (rad/s), as a DVL-less vehicle's
+    /// gyros give the latter.
+    pub fn velocities(&self) -> (Vector3<f64>, Vector3<f64>) {
+        let b = &self.world.bodies[self.vehicle];
+        let (_, q) = self.pose();
+        (from_glam(b.linvel()), q.inverse() * from_glam(b.angvel()))
     }
 
     /// A fixed foundation plate (top face at z = 0) spanning the given
@@ -414,7 +601,9 @@ impl Twin {
         face_height: f64,
     ) -> BlockId {
         let geometry = BlockGeometry::for_grid(grid);
-        // An aluminium plate, 2700 kg/m³.
+        // An aluminium frame (2700 kg/m³) of PLATE_MASS inside the envelope
+        // the collider has: the envelope sets the contacts, the metal its
+        // weight in water.
         let density = 2700.0;
         let body = RigidBodyBuilder::dynamic()
             .translation(to_glam(&position))
@@ -423,7 +612,9 @@ impl Twin {
             .angular_damping(2.0)
             .build();
         let handle = self.world.bodies.insert(body);
-        let c = compound(&geometry.plate_pieces(face_height), density);
+        let half_side = geometry.plate_half_side(self.marker_size);
+        let mut c = compound(&geometry.plate_pieces(face_height, half_side), density);
+        c.set_mass(PLATE_MASS as f32);
         self.world
             .colliders
             .insert_with_parent(c, handle, &mut self.world.bodies);
@@ -433,6 +624,7 @@ impl Twin {
             id: BlockId(handle),
             kind: BodyKind::Plate {
                 face_height: top,
+                half_side,
                 marker: None,
             },
             grid: grid.clone(),
@@ -512,6 +704,12 @@ impl Twin {
         )
     }
 
+    /// Turns a body to `q` where it stands (tests, scripted set-ups).
+    pub fn set_body_rotation(&mut self, id: BlockId, q: &UnitQuaternion<f64>) {
+        let r = rapier3d::math::Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32);
+        self.world.bodies[id.0].set_rotation(r, true);
+    }
+
     /// Where a block is against a slot of the grid.
     pub fn placement_error(&self, block: BlockId, grid: &GridSpec, slot: &Cell) -> PlacementError {
         let b = &self.world.bodies[block.0];
@@ -528,6 +726,19 @@ impl Twin {
             vertical: pos.z - target.z,
             tilt: (up.z as f64).clamp(-1.0, 1.0).acos(),
         }
+    }
+
+    /// Commands each thruster's force directly, N (a perturbed allocation,
+    /// say); missing entries are zero.
+    pub fn command_thrusters(&mut self, command: Vec<f64>) {
+        self.command = command;
+    }
+
+    /// Sets the current's Gauss–Markov drift: σ (m/s) and correlation
+    /// time (s).
+    pub fn set_current_drift(&mut self, sigma: f64, time: f64) {
+        self.drift_sigma = sigma;
+        self.drift_time = time.max(1e-3);
     }
 
     /// Commands a body wrench through the thruster allocation.

@@ -193,6 +193,25 @@ impl Thrusters {
         u.iter().map(|ui| ui * scale).collect()
     }
 
+    /// The largest force or torque the thrusters give along body axis `k`
+    /// (0–5: surge, sway, heave, roll, pitch, yaw) without any passing its
+    /// limit.
+    pub fn axis_limit(&self, k: usize) -> f64 {
+        let mut e = Wrench::zeros();
+        e[k] = 1.0;
+        let u = &self.allocation * e;
+        u.iter()
+            .filter(|ui| ui.abs() > 1e-12)
+            .map(|&ui| {
+                if ui > 0.0 {
+                    self.max / ui
+                } else {
+                    self.min / ui
+                }
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Advances the thrust of each thruster towards its command by `dt`.
     pub fn update(&mut self, command: &[f64], dt: f64) {
         let k = 1.0 - (-dt / self.time_constant).exp();

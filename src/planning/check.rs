@@ -130,7 +130,7 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
         match action {
             Action::PlaceBlock { slot } => {
                 let camera = world.camera_for_slot(slot);
-                let view = world.view(&camera, None);
+                let view = world.view_holding(&camera, None, Some(world.block_hang()));
                 let problem = if !world.is_slot(slot) {
                     Some("not a slot of the structure".to_string())
                 } else if world.placed.contains(slot) {
@@ -183,7 +183,7 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
                 }
                 world.lift(mk);
                 let camera = world.camera_for_marker(to);
-                let view = world.view(&camera, Some(mk));
+                let view = world.view_holding(&camera, Some(mk), Some(world.plate_hang()));
                 let problem = if !scene.on_foundation(to[0], to[1]) {
                     Some("off the foundation".to_string())
                 } else if world.placed.contains(to) {

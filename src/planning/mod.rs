@@ -204,10 +204,22 @@ impl Planner<'_> {
         out
     }
 
+    /// Whether marker `exclude` can be picked up from `c`: the others in
+    /// view and certain enough.
     fn covered(&self, c: &Cell, exclude: usize) -> bool {
+        self.covered_holding(c, exclude, None)
+    }
+
+    /// Whether marker `exclude` can be dropped at `c`: as `covered`, seen
+    /// past the plate hanging from the jaws.
+    fn drop_covered(&self, c: &Cell, exclude: usize) -> bool {
+        self.covered_holding(c, exclude, Some(self.world.plate_hang()))
+    }
+
+    fn covered_holding(&self, c: &Cell, exclude: usize, hang: Option<f64>) -> bool {
         let view = self
             .world
-            .view(&self.world.camera_for_marker(c), Some(exclude));
+            .view_holding(&self.world.camera_for_marker(c), Some(exclude), hang);
         view.visible.len() >= 2.min(self.scene.markers.len() - 1)
             && view.certainty >= self.scene.certainty
     }
@@ -263,7 +275,7 @@ impl Planner<'_> {
             let mut spots = self.spots_towards_goal(k, here, dist);
             spots.retain(|(d, _)| *d < current - 1e-9);
             for (_, c) in spots {
-                if visited.contains(&after(here, k, c)) || !self.covered(&c, k) {
+                if visited.contains(&after(here, k, c)) || !self.drop_covered(&c, k) {
                     continue;
                 }
                 let keeps = self.as_if(k, c, |p| {
@@ -301,7 +313,7 @@ impl Planner<'_> {
                 }
                 let spots = self.spots_towards_goal(helper, here, dist);
                 for (_, c) in spots {
-                    if visited.contains(&after(here, helper, c)) || !self.covered(&c, helper) {
+                    if visited.contains(&after(here, helper, c)) || !self.drop_covered(&c, helper) {
                         continue;
                     }
                     // Would the stuck marker then be covered?
@@ -578,13 +590,13 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
                 };
                 let mut up = None;
                 for c in &spots {
-                    if planner.covered(c, mk) && keeps_waiting(&mut planner, c) {
+                    if planner.drop_covered(c, mk) && keeps_waiting(&mut planner, c) {
                         up = Some(*c);
                         break;
                     }
                 }
                 let up = up
-                    .or_else(|| spots.iter().copied().find(|c| planner.covered(c, mk)))
+                    .or_else(|| spots.iter().copied().find(|c| planner.drop_covered(c, mk)))
                     .or(spots.first().copied());
                 let Some(up) = up else {
                     return Err(plan_error(

@@ -4,6 +4,7 @@
 //! predicted Σ (Algorithm 2), the fused Σ (Algorithm 1) and C* (Eq. 1).
 //! Planner and checker both judge coverage through this one place.
 
+use crate::physics::BlockGeometry;
 use crate::physics::{Occluder, Occluders};
 use crate::scene::{Cell, Scene};
 use crate::uncertainty::{
@@ -158,9 +159,65 @@ impl<'a> World<'a> {
         self.camera_above(&self.scene.marker_face(c))
     }
 
+    /// How far a held block hangs below the jaws: its body and the pin on
+    /// top, where the gripper takes it (m).
+    pub fn block_hang(&self) -> f64 {
+        let g = BlockGeometry::for_grid(&self.scene.grid);
+        g.height + g.pin_height
+    }
+
+    /// How far a held marker plate hangs below the jaws (m).
+    pub fn plate_hang(&self) -> f64 {
+        BlockGeometry::for_grid(&self.scene.grid).plate_top(self.scene.plate_height)
+    }
+
+    /// Whether the segment from the camera to `p` passes through a body
+    /// hanging `hang` m deep from the jaws, which are the scene's gripper
+    /// reach straight below the camera: a box of the block's footprint (or
+    /// the narrower plate's, for a plate's hang).
+    fn behind_load(&self, camera: &Vector3<f64>, p: &Vector3<f64>, hang: f64) -> bool {
+        let g = BlockGeometry::for_grid(&self.scene.grid);
+        let half = if (hang - self.plate_hang()).abs() < 1e-12 {
+            g.plate_half_side(self.scene.marker_size)
+        } else {
+            g.half_side
+        };
+        let top = camera.z - self.scene.vehicle.gripper_reach;
+        let lo = Vector3::new(camera.x - half, camera.y - half, top - hang);
+        let hi = Vector3::new(camera.x + half, camera.y + half, top);
+        let d = p - camera;
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        for k in 0..3 {
+            if d[k].abs() < 1e-12 {
+                if camera[k] < lo[k] || camera[k] > hi[k] {
+                    return false;
+                }
+                continue;
+            }
+            let (a, b) = ((lo[k] - camera[k]) / d[k], (hi[k] - camera[k]) / d[k]);
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+            if t0 > t1 {
+                return false;
+            }
+        }
+        true
+    }
+
     /// Whether the camera at `camera` sees marker `m` well enough to use it,
     /// and if so its relative position in the camera frame.
     pub fn sees(&self, camera: &Vector3<f64>, m: usize) -> Option<Vector3<f64>> {
+        self.sees_holding(camera, m, None)
+    }
+
+    /// As `sees`, with a body hanging `hang` m deep from the jaws (a
+    /// carried block or plate), which hides what lies behind it.
+    pub fn sees_holding(
+        &self,
+        camera: &Vector3<f64>,
+        m: usize,
+        hang: Option<f64>,
+    ) -> Option<Vector3<f64>> {
         let cell = self.markers[m]?;
         let scene = self.scene;
         let face = scene.marker_face(&cell);
@@ -181,6 +238,11 @@ impl<'a> World<'a> {
             if self.occluders.blocked(camera, &corner, Some(cell), 1e-4) {
                 return None;
             }
+            if let Some(h) = hang
+                && self.behind_load(camera, &corner, h)
+            {
+                return None;
+            }
         }
         Some(r)
     }
@@ -195,6 +257,16 @@ impl<'a> World<'a> {
     /// The markers in view from `camera` (all but `exclude`), their fused
     /// covariance and its certainty.
     pub fn view(&self, camera: &Vector3<f64>, exclude: Option<usize>) -> View {
+        self.view_holding(camera, exclude, None)
+    }
+
+    /// As `view`, with a body hanging `hang` m deep from the jaws.
+    pub fn view_holding(
+        &self,
+        camera: &Vector3<f64>,
+        exclude: Option<usize>,
+        hang: Option<f64>,
+    ) -> View {
         let noise = self.noise();
         let mut visible = Vec::new();
         let mut covs = Vec::new();
@@ -202,7 +274,7 @@ impl<'a> World<'a> {
             if Some(m) == exclude {
                 continue;
             }
-            if let Some(r) = self.sees(camera, m) {
+            if let Some(r) = self.sees_holding(camera, m, hang) {
                 visible.push(m);
                 covs.push(predict_covariance(&r, &noise, noise.lambda_i()));
             }

@@ -128,9 +128,9 @@ pub fn block(geometry: &BlockGeometry) -> Mesh {
 }
 
 /// A marker plate in its body frame.
-pub fn plate(geometry: &BlockGeometry, face_height: f64) -> Mesh {
+pub fn plate(geometry: &BlockGeometry, face_height: f64, half_side: f64) -> Mesh {
     let mut m = Mesh::default();
-    for piece in geometry.plate_pieces(face_height) {
+    for piece in geometry.plate_pieces(face_height, half_side) {
         m.add_hull(&piece, &Vector3::zeros());
     }
     m

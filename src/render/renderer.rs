@@ -424,14 +424,21 @@ impl Renderer {
             .or_else(|| twin.bodies().first().map(|b| b.grid.clone()))
             .unwrap_or_default();
         let geometry = BlockGeometry::for_grid(&grid);
-        let face_height = twin
+        let (face_height, plate_half) = twin
             .bodies()
             .iter()
             .find_map(|b| match b.kind {
-                BodyKind::Plate { face_height, .. } => Some(face_height),
+                BodyKind::Plate {
+                    face_height,
+                    half_side,
+                    ..
+                } => Some((face_height, half_side)),
                 _ => None,
             })
-            .unwrap_or(geometry.plate_top(0.0));
+            .unwrap_or((
+                geometry.plate_top(0.0),
+                geometry.plate_half_side(twin.marker_size),
+            ));
         let dict = Dictionary::of(markers.family);
         let printed = markers.side * dict.printed_cells() as f64 / dict.marker_cells() as f64;
         let mut foundation = Mesh::default();
@@ -464,7 +471,7 @@ impl Renderer {
             floor,
             foundation,
             mesh::block(&geometry),
-            mesh::plate(&geometry, face_height),
+            mesh::plate(&geometry, face_height, plate_half),
             mesh::marker_face(printed, face_height),
             if settings.vehicle {
                 mesh::vehicle_frame(twin.hull_size())

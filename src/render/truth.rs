@@ -107,6 +107,7 @@ pub fn frame_truth(
         let BodyKind::Plate {
             face_height,
             marker: Some(index),
+            ..
         } = b.kind
         else {
             continue;

@@ -172,6 +172,13 @@ pub struct SceneFile {
     /// Physics step rate, Hz (default 200).
     #[serde(default = "default_rate")]
     pub physics_rate: f64,
+    /// A station-keeping mission instead of building: `tidemark run` holds
+    /// the vehicle still for this many seconds at the working altitude over
+    /// the middle of the first two markers, and reports the spread of the
+    /// position estimates from one marker against the fused two (the
+    /// paper's hardware check, §VI.B).
+    #[serde(default)]
+    pub hover: Option<f64>,
 }
 
 /// A marker of the scene.
@@ -208,6 +215,8 @@ pub struct Scene {
     pub vehicle: VehicleParams,
     pub water: WaterParams,
     pub physics_rate: f64,
+    /// Seconds of station keeping, for a hover mission.
+    pub hover: Option<f64>,
 }
 
 impl Scene {
@@ -247,6 +256,9 @@ impl Scene {
         positive("cluster_radius", file.cluster_radius)?;
         positive("altitude", file.altitude)?;
         positive("physics_rate", file.physics_rate)?;
+        if let Some(h) = file.hover {
+            positive("hover", h)?;
+        }
         if !(file.certainty > 0.0 && file.certainty < 1.0) {
             return Err(err(
                 "certainty",
@@ -480,6 +492,7 @@ impl Scene {
             vehicle: file.vehicle,
             water: file.water,
             physics_rate: file.physics_rate,
+            hover: file.hover,
         };
         // The markers must cover each other where they start.
         crate::planning::check_start(&scene)?;

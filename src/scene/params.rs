@@ -37,6 +37,14 @@ pub struct VehicleParams {
     /// 12 s) and how far from its jaws a plate's face or a block's pin top may be (m).
     pub gripper_time: f64,
     pub gripper_range: f64,
+    /// How far below the hull's underside the jaws reach, on the camera's
+    /// axis (m); our choice, the authors do not give theirs. A load hangs
+    /// from the jaws and hides the nadir of the view: 0.5 m keeps the cone
+    /// it hides to about 10° from the axis, so markers one cell from the
+    /// target stay in sight; the camera stays at least 0.25 m above
+    /// markers one layer up while a block is let go (the noise model's
+    /// nearest calibrated range); the frame clears the layer it works on.
+    pub gripper_reach: f64,
     /// The thruster layout; default: the BlueROV2 Heavy's eight.
     pub thrusters: Option<Vec<ThrusterSpec>>,
 }
@@ -66,6 +74,7 @@ impl Default for VehicleParams {
             ballast_rate: 0.0005,
             gripper_time: 12.0,
             gripper_range: 0.03,
+            gripper_reach: 0.5,
             thrusters: None,
         }
     }
@@ -108,6 +117,7 @@ impl VehicleParams {
             ("ballast_rate", self.ballast_rate),
             ("gripper_time", self.gripper_time),
             ("gripper_range", self.gripper_range),
+            ("gripper_reach", self.gripper_reach),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(err(field, v, "must be positive"));

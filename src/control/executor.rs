@@ -1,0 +1,817 @@
+//! The executor: each planned action as a queue of motion primitives run
+//! on the believed state only.
+//!
+//! MOVEMARKER: transit at altitude over the marker, settle until the fused
+//! C* meets the scene's requirement, plunge to the plate's face, close the
+//! gripper on it (holding), trim the ballast for the load, ascend, transit
+//! over the destination, settle again (the carried marker masked), plunge
+//! until the plate's socket hangs just above the pin, open the gripper,
+//! trim back, ascend, and take the marker's new place into the map.
+//! PLACEBLOCK: a block is handed to the gripper where the vehicle is (the
+//! authors fed blocks by hand), then the same transit, settle, plunge,
+//! release and ascent over the slot.
+//!
+//! When no fix has arrived for 2 s outside a plunge, the vehicle stops and
+//! holds where it believes it is (the authors' rule), rising slowly after
+//! 10 s to widen its view, until a fix re-acquires it; 60 s without one
+//! fails the action.
+
+use super::{Controller, Goal, Nav};
+use crate::localization::{Estimate, MarkerMap};
+use crate::physics::{BlockGeometry, BlockId, PlacementError, Twin, Wrench};
+use crate::planning::Action;
+use crate::scene::{Cell, Scene};
+use nalgebra::Vector3;
+use std::collections::VecDeque;
+
+/// The executor's settings.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ExecutorConfig {
+    /// Act only when the fused C* meets this (the scene's requirement).
+    pub certainty: f64,
+    /// Settling before a plunge: believed horizontal error and speed below
+    /// these (m, m/s), for `settle_time` s.
+    pub settle_error: f64,
+    pub settle_speed: f64,
+    pub settle_time: f64,
+    /// Vertical speed of a plunge or an ascent over a target, m/s.
+    pub plunge_speed: f64,
+    /// A block or plate is pressed onto its seat before it is let go: the
+    /// plunge aims this far below the seated height (m), so the vehicle
+    /// pushes the load down the cones, which centre it, while the gripper
+    /// opens (the authors' "plunge while the gripper works").
+    pub press: f64,
+    /// No fix for this long (s) outside a plunge: stop and hold.
+    pub fix_timeout: f64,
+    /// Holding without a fix for this long fails the action, s.
+    pub lost_timeout: f64,
+    /// A transit or settle taking longer than this fails the action, s.
+    pub step_timeout: f64,
+    /// Transits with a load cross this high above the higher of their two
+    /// ends (m): what hangs from the jaws reaches below the working height.
+    pub transit_clearance: f64,
+}
+
+impl ExecutorConfig {
+    pub fn for_scene(scene: &Scene) -> ExecutorConfig {
+        ExecutorConfig {
+            certainty: scene.certainty,
+            settle_error: 0.5 * scene.acceptance,
+            settle_speed: 0.03,
+            settle_time: 1.0,
+            plunge_speed: 0.1,
+            press: -0.01,
+            fix_timeout: 2.0,
+            lost_timeout: 60.0,
+            step_timeout: 180.0,
+            transit_clearance: 0.3,
+        }
+    }
+}
+
+/// What the vehicle is doing, for reports and progress lines.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    Transit,
+    Settle,
+    Plunge,
+    Grasp,
+    Trim,
+    Ascend,
+    Release,
+    Verify,
+    Hold,
+    Idle,
+}
+
+/// How one action went.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ActionOutcome {
+    pub index: usize,
+    pub action: Action,
+    pub success: bool,
+    /// Why it failed, if it did.
+    pub reason: Option<String>,
+    /// Simulated seconds it took.
+    pub duration: f64,
+    /// The true error of the block or plate against its slot, once let go.
+    pub placement_error: Option<PlacementErrorRecord>,
+    /// C* of the fused estimate when the vehicle committed to the plunge
+    /// (pickup and drop for a move: the smaller).
+    pub certainty: Option<f64>,
+    /// Markers in view per camera tick during the action: mean and least.
+    pub markers_in_view_mean: f64,
+    pub markers_in_view_min: usize,
+    /// Camera ticks during the action and how many had two markers or more.
+    pub ticks: u64,
+    pub ticks_two_in_view: u64,
+    /// Seconds spent holding without a fix.
+    pub hold_time: f64,
+    /// The block or plate let go, in the twin.
+    #[serde(skip)]
+    pub body: Option<BlockId>,
+}
+
+/// A placement error for reports (metres, radians).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct PlacementErrorRecord {
+    pub lateral: f64,
+    pub vertical: f64,
+    pub tilt: f64,
+    pub seated: bool,
+}
+
+impl PlacementErrorRecord {
+    fn new(e: PlacementError) -> Self {
+        PlacementErrorRecord {
+            lateral: e.lateral,
+            vertical: e.vertical,
+            tilt: e.tilt,
+            seated: seated(&e),
+        }
+    }
+}
+
+/// A block or plate counts as seated on its connector within 5 mm of its
+/// slot sideways, 10 mm up or down, and 0.05 rad of level. The connectors'
+/// clearance is under a millimetre, so anything the cones caught lands
+/// well inside this sideways; one that missed its pin rests on the pin's
+/// tip, 45 mm or more high. The vertical allowance is wider than the
+/// lateral one because rapier lets a light plate pressed onto its seat
+/// sink a few millimetres into what it stands on (up to 6 mm seen).
+pub fn seated(e: &PlacementError) -> bool {
+    e.lateral <= SEATED && e.vertical.abs() <= 2.0 * SEATED && e.tilt <= 0.05
+}
+
+/// The lateral tolerance of `seated`, m.
+pub const SEATED: f64 = 0.005;
+
+#[derive(Clone, Debug, PartialEq)]
+enum Step {
+    /// Fly to a goal (climbing first to `z` if higher, then across, then
+    /// down), done when the belief is within the controller's tolerance.
+    Transit {
+        goal: Vector3<f64>,
+        leg: u8,
+        cruise: Option<f64>,
+    },
+    /// Hold the goal until C* and the believed error and speed allow the
+    /// plunge, for the settle time.
+    Settle {
+        goal: Vector3<f64>,
+        since: Option<f64>,
+    },
+    /// Move straight down (or up) to z at the plunge speed, blind if need
+    /// be, then dwell 1 s.
+    Plunge { z: f64, bottom: Option<f64> },
+    /// Close (or open) the gripper and hold while it works.
+    Gripper { close: bool, until: Option<f64> },
+    /// A block handed to the gripper, which then closes on it.
+    Handover { until: Option<f64> },
+    /// Trim the ballast: neutral plus what the load needs.
+    Trim { until: Option<f64> },
+    /// Marker `m` taken off the map.
+    Mask(usize),
+    /// Marker `m` put in the map at cell `c`, and the true placement of
+    /// what was let go recorded against `slot`.
+    Verify { marker: Option<usize>, slot: Cell },
+}
+
+/// Runs one action at a time.
+pub struct Executor {
+    pub config: ExecutorConfig,
+    pub controller: Controller,
+    steps: VecDeque<Step>,
+    started: f64,
+    step_started: f64,
+    goal: Goal,
+    phase: Phase,
+    outcome: Option<ActionOutcome>,
+    /// What the gripper let go of last (to verify) and what it holds.
+    released: Option<BlockId>,
+    holding: Option<BlockId>,
+    hold_since: Option<f64>,
+    hold_origin: Option<Vector3<f64>>,
+    markers_sum: u64,
+    /// Whether the running primitive has had its first period.
+    step_begun: bool,
+}
+
+/// The result of one control period.
+pub enum Status {
+    Running,
+    Done(ActionOutcome),
+}
+
+/// How much higher than its working height the vehicle takes a block
+/// handed over, m.
+const HANDOVER_LIFT: f64 = 0.1;
+
+/// The vehicle's centre that puts the camera `altitude` above `target`
+/// (the camera at the middle of the hull's underside, level).
+fn hover(twin: &Twin, target: &Vector3<f64>, altitude: f64) -> Vector3<f64> {
+    let (mount, _) = twin.camera_mount();
+    target + Vector3::new(0.0, 0.0, altitude) - mount
+}
+
+/// The vehicle's centre height that puts the jaws at height `z`.
+fn jaws_at(twin: &Twin, z: f64) -> f64 {
+    z - twin.jaws().z
+}
+
+impl Executor {
+    pub fn new(config: ExecutorConfig, controller: Controller, start: Vector3<f64>) -> Executor {
+        Executor {
+            config,
+            controller,
+            steps: VecDeque::new(),
+            started: 0.0,
+            step_started: 0.0,
+            goal: Goal {
+                position: start,
+                yaw: 0.0,
+            },
+            phase: Phase::Idle,
+            outcome: None,
+            released: None,
+            holding: None,
+            hold_since: None,
+            hold_origin: None,
+            markers_sum: 0,
+            step_begun: false,
+        }
+    }
+
+    /// The running primitive, for traces.
+    pub fn describe_step(&self) -> String {
+        format!("{:?}", self.steps.front())
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    pub fn goal(&self) -> &Goal {
+        &self.goal
+    }
+
+    /// Holds still at `position` (a hover mission, or between actions).
+    pub fn hold_at(&mut self, position: Vector3<f64>) {
+        self.goal.position = position;
+    }
+
+    /// Starts action `index` at time `now`.
+    pub fn start(&mut self, index: usize, action: &Action, scene: &Scene, twin: &Twin, now: f64) {
+        let g = BlockGeometry::for_grid(&scene.grid);
+        let alt = scene.altitude;
+        let layer = scene.grid.layer;
+        let mut steps = VecDeque::new();
+        match action {
+            Action::MoveMarker { marker, from, to } => {
+                let face = scene.marker_face(from);
+                let over = hover(twin, &face, alt);
+                steps.push_back(Step::Transit {
+                    goal: over,
+                    leg: 0,
+                    cruise: None,
+                });
+                steps.push_back(Step::Settle {
+                    goal: over,
+                    since: None,
+                });
+                steps.push_back(Step::Plunge {
+                    z: jaws_at(twin, face.z),
+                    bottom: None,
+                });
+                // The marker stops localizing once the jaws start to take it:
+                // from then on it moves with them.
+                steps.push_back(Step::Mask(*marker));
+                steps.push_back(Step::Gripper {
+                    close: true,
+                    until: None,
+                });
+                steps.push_back(Step::Trim { until: None });
+                steps.push_back(Step::Plunge {
+                    z: over.z,
+                    bottom: None,
+                });
+                let dest = hover(twin, &scene.marker_face(to), alt);
+                steps.push_back(Step::Transit {
+                    goal: dest,
+                    leg: 0,
+                    cruise: None,
+                });
+                steps.push_back(Step::Settle {
+                    goal: dest,
+                    since: None,
+                });
+                let top = g.plate_top(scene.plate_height);
+                let seat = to[2] as f64 * layer;
+                steps.push_back(Step::Plunge {
+                    z: jaws_at(twin, seat + top) - self.config.press,
+                    bottom: None,
+                });
+                steps.push_back(Step::Gripper {
+                    close: false,
+                    until: None,
+                });
+                steps.push_back(Step::Trim { until: None });
+                steps.push_back(Step::Plunge {
+                    z: dest.z,
+                    bottom: None,
+                });
+                steps.push_back(Step::Verify {
+                    marker: Some(*marker),
+                    slot: *to,
+                });
+            }
+            Action::PlaceBlock { slot } => {
+                // Empty over the slot, then the block is handed to the
+                // gripper there: it hangs into its own slot's column, clear
+                // of the neighbours once the vehicle has settled.
+                // The hand-over happens a little higher, so that the
+                // block, whose weight the vehicle feels all at once when
+                // the jaws close, does not sag onto its pin.
+                let top = scene.slot_center(slot) + Vector3::new(0.0, 0.0, 0.5 * layer);
+                let over = hover(twin, &top, alt);
+                let up = over + Vector3::new(0.0, 0.0, HANDOVER_LIFT);
+                steps.push_back(Step::Transit {
+                    goal: up,
+                    leg: 0,
+                    cruise: None,
+                });
+                steps.push_back(Step::Settle {
+                    goal: up,
+                    since: None,
+                });
+                steps.push_back(Step::Handover { until: None });
+                steps.push_back(Step::Trim { until: None });
+                steps.push_back(Step::Plunge {
+                    z: over.z,
+                    bottom: None,
+                });
+                steps.push_back(Step::Settle {
+                    goal: over,
+                    since: None,
+                });
+                let seat = slot[2] as f64 * layer;
+                steps.push_back(Step::Plunge {
+                    z: jaws_at(twin, seat + g.height + g.pin_height) - self.config.press,
+                    bottom: None,
+                });
+                steps.push_back(Step::Gripper {
+                    close: false,
+                    until: None,
+                });
+                steps.push_back(Step::Trim { until: None });
+                steps.push_back(Step::Plunge {
+                    z: over.z,
+                    bottom: None,
+                });
+                steps.push_back(Step::Verify {
+                    marker: None,
+                    slot: *slot,
+                });
+            }
+        }
+        self.steps = steps;
+        self.started = now;
+        self.step_started = now;
+        self.step_begun = false;
+        self.released = None;
+        self.hold_since = None;
+        self.markers_sum = 0;
+        self.outcome = Some(ActionOutcome {
+            index,
+            action: action.clone(),
+            success: false,
+            reason: None,
+            duration: 0.0,
+            placement_error: None,
+            certainty: None,
+            markers_in_view_mean: 0.0,
+            markers_in_view_min: usize::MAX,
+            ticks: 0,
+            ticks_two_in_view: 0,
+            hold_time: 0.0,
+            body: None,
+        });
+    }
+
+    /// Counts a camera tick's markers in view for the running action.
+    pub fn camera_tick(&mut self, markers: usize) {
+        if let Some(o) = self.outcome.as_mut() {
+            o.ticks += 1;
+            if markers >= 2 {
+                o.ticks_two_in_view += 1;
+            }
+            o.markers_in_view_min = o.markers_in_view_min.min(markers);
+            self.markers_sum += markers as u64;
+        }
+    }
+
+    fn finish(&mut self, now: f64, reason: Option<String>) -> Status {
+        let mut o = self.outcome.take().expect("an action is running");
+        o.duration = now - self.started;
+        o.success = reason.is_none();
+        o.reason = reason;
+        if o.ticks > 0 {
+            o.markers_in_view_mean = self.markers_sum as f64 / o.ticks as f64;
+        } else {
+            o.markers_in_view_min = 0;
+        }
+        self.steps.clear();
+        self.phase = Phase::Idle;
+        Status::Done(o)
+    }
+
+    fn next_step(&mut self, now: f64) {
+        self.steps.pop_front();
+        self.step_started = now;
+        self.step_begun = false;
+    }
+
+    /// One control period at `now`: advances the running action and
+    /// returns the wrench to command. `estimate` is the last fused fix.
+    #[allow(clippy::too_many_arguments)]
+    pub fn tick(
+        &mut self,
+        now: f64,
+        nav: &Nav,
+        estimate: Option<&Estimate>,
+        scene: &Scene,
+        twin: &mut Twin,
+        map: &mut MarkerMap,
+    ) -> (Wrench, Status) {
+        let status = self.advance(now, nav, estimate, scene, twin, map);
+        let seeing = nav.fix_age() < 0.5;
+        let wrench = self.controller.wrench(nav, &self.goal, seeing);
+        (wrench, status)
+    }
+
+    fn advance(
+        &mut self,
+        now: f64,
+        nav: &Nav,
+        estimate: Option<&Estimate>,
+        scene: &Scene,
+        twin: &mut Twin,
+        map: &mut MarkerMap,
+    ) -> Status {
+        let Some(step) = self.steps.front().cloned() else {
+            return if self.outcome.is_some() {
+                self.finish(now, None)
+            } else {
+                Status::Running
+            };
+        };
+        let blind_ok = matches!(
+            step,
+            Step::Plunge { .. } | Step::Gripper { .. } | Step::Handover { .. } | Step::Trim { .. }
+        );
+        // The authors' rule: no fix for 2 s, stop and hold.
+        if !blind_ok && nav.fix_age() > self.config.fix_timeout {
+            let since = *self.hold_since.get_or_insert(now);
+            let origin = *self.hold_origin.get_or_insert(nav.position);
+            self.phase = Phase::Hold;
+            let rise = ((now - since - 10.0) * 0.02).clamp(0.0, 0.5);
+            self.goal.position = origin + Vector3::new(0.0, 0.0, rise);
+            if now - since > self.config.lost_timeout {
+                return self.finish(
+                    now,
+                    Some(format!(
+                        "lost: no marker fix for {:.0} s",
+                        self.config.lost_timeout
+                    )),
+                );
+            }
+            return Status::Running;
+        }
+        if let Some(since) = self.hold_since.take() {
+            if let Some(o) = self.outcome.as_mut() {
+                o.hold_time += now - since;
+            }
+            self.hold_origin = None;
+            // Resume: the step's clock restarts.
+            self.step_started = now;
+            if let Some(Step::Transit { leg, .. }) = self.steps.front_mut() {
+                *leg = 0;
+            }
+        }
+        let elapsed = now - self.step_started;
+        let first = !self.step_begun;
+        let status = self.run_step(step, now, elapsed, nav, estimate, scene, twin, map);
+        if first && self.outcome.is_some() {
+            self.step_begun = true;
+        }
+        status
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn run_step(
+        &mut self,
+        step: Step,
+        now: f64,
+        elapsed: f64,
+        nav: &Nav,
+        estimate: Option<&Estimate>,
+        scene: &Scene,
+        twin: &mut Twin,
+        map: &mut MarkerMap,
+    ) -> Status {
+        match step {
+            Step::Transit { goal, leg, cruise } => {
+                self.phase = Phase::Transit;
+                if elapsed > self.config.step_timeout {
+                    return self.finish(now, Some("transit timed out".into()));
+                }
+                // Across at altitude: clear of what stands between, with
+                // whatever hangs from the jaws; fixed when the leg starts.
+                let cruise = match cruise {
+                    Some(c) => c,
+                    None => {
+                        let load = if twin.held().is_some() {
+                            self.config.transit_clearance
+                        } else {
+                            0.0
+                        };
+                        let c = goal.z.max(self.goal.position.z) + load;
+                        if let Some(Step::Transit { cruise, .. }) = self.steps.front_mut() {
+                            *cruise = Some(c);
+                        }
+                        c
+                    }
+                };
+                let target = match leg {
+                    0 => Vector3::new(nav.position.x, nav.position.y, cruise),
+                    1 => Vector3::new(goal.x, goal.y, cruise),
+                    _ => goal,
+                };
+                if leg == 0 && (goal.xy() - nav.position.xy()).norm() < 0.05 {
+                    // Already over the goal: straight there.
+                    self.set_leg(2);
+                    return Status::Running;
+                }
+                self.goal.position = self.approach(&target, nav);
+                if self.controller.reached(
+                    nav,
+                    &Goal {
+                        position: target,
+                        yaw: 0.0,
+                    },
+                ) && (self.goal.position - target).norm() < 1e-9
+                {
+                    if leg >= 2 {
+                        self.next_step(now);
+                    } else {
+                        self.set_leg(leg + 1);
+                    }
+                }
+                Status::Running
+            }
+            Step::Settle { goal, since } => {
+                self.phase = Phase::Settle;
+                self.goal.position = goal;
+                // On the half-second averages of the belief: the estimate's
+                // own jitter is not motion.
+                let e = goal - nav.mean_position;
+                let fresh = estimate.filter(|e| now - e.time < 0.5);
+                let certain = fresh.is_some_and(|est| est.certainty >= self.config.certainty);
+                let still = e.xy().norm() < self.config.settle_error
+                    && e.z.abs() < 0.03
+                    && nav.mean_velocity.norm() < self.config.settle_speed;
+                if elapsed > self.config.step_timeout {
+                    let c = estimate.map_or(0.0, |e| e.certainty);
+                    let why = if !certain {
+                        format!(
+                            "the certainty never reached {:.3} (last C* {c:.3}, {} marker(s))",
+                            self.config.certainty,
+                            estimate.map_or(0, |e| e.markers.len())
+                        )
+                    } else {
+                        format!(
+                            "the vehicle never settled over its goal (believed {:.1} mm off, {:.1} mm/s)",
+                            1e3 * e.norm(),
+                            1e3 * nav.velocity.norm()
+                        )
+                    };
+                    return self.finish(now, Some(why));
+                }
+                let ok = certain && still;
+                match (ok, since) {
+                    (true, None) => self.set_since(Some(now)),
+                    (true, Some(t)) if now - t >= self.config.settle_time => {
+                        let c = fresh.map_or(0.0, |e| e.certainty);
+                        if let Some(o) = self.outcome.as_mut() {
+                            o.certainty = Some(o.certainty.map_or(c, |old: f64| old.min(c)));
+                        }
+                        self.next_step(now);
+                    }
+                    (false, Some(_)) => self.set_since(None),
+                    _ => {}
+                }
+                Status::Running
+            }
+            Step::Plunge { z, bottom } => {
+                if z < self.goal.position.z - 1e-9 {
+                    self.phase = Phase::Plunge;
+                } else if z > self.goal.position.z + 1e-9 {
+                    self.phase = Phase::Ascend;
+                }
+                if !self.step_begun && z > self.goal.position.z {
+                    // Straight up from where the vehicle is: a sideways tug
+                    // while a socket is still on its pin would jam it.
+                    self.goal.position.x = nav.position.x;
+                    self.goal.position.y = nav.position.y;
+                }
+                let dz = z - self.goal.position.z;
+                let stepz = self.config.plunge_speed * self.controller.config.period;
+                self.goal.position.z += dz.clamp(-stepz, stepz);
+                if (self.goal.position.z - z).abs() < 1e-9 {
+                    // There when the believed height is, or when the
+                    // vehicle has come to rest on what it presses.
+                    let arrived = (nav.position.z - z).abs() < 0.02
+                        || (elapsed > 2.0 && nav.velocity.z.abs() < 0.005 && nav.position.z > z);
+                    match bottom {
+                        None if arrived => {
+                            if let Some(Step::Plunge { bottom, .. }) = self.steps.front_mut() {
+                                *bottom = Some(now);
+                            }
+                        }
+                        Some(t) if now - t >= 1.0 => self.next_step(now),
+                        _ => {}
+                    }
+                }
+                if elapsed > self.config.step_timeout {
+                    return self.finish(now, Some("plunge timed out".into()));
+                }
+                Status::Running
+            }
+            Step::Gripper { close, until } => {
+                self.phase = if close { Phase::Grasp } else { Phase::Release };
+                let gripper = twin.hydro.params.gripper_time;
+                match until {
+                    None => {
+                        twin.command_gripper(close);
+                        let wait = if close {
+                            gripper + 0.5
+                        } else {
+                            0.5 * gripper + 2.0
+                        };
+                        self.set_until(now + wait);
+                    }
+                    Some(t) if now >= t => {
+                        if close {
+                            match twin.held() {
+                                Some(b) => self.holding = Some(b),
+                                None => {
+                                    twin.command_gripper(false);
+                                    return self
+                                        .finish(now, Some("the gripper closed on nothing".into()));
+                                }
+                            }
+                        } else {
+                            self.released = self.holding.take();
+                        }
+                        self.next_step(now);
+                    }
+                    _ => {}
+                }
+                Status::Running
+            }
+            Step::Handover { until } => {
+                self.phase = Phase::Grasp;
+                match until {
+                    None => {
+                        if twin.hand_block(&scene.grid).is_none() {
+                            return self.finish(
+                                now,
+                                Some(
+                                    "a block was to be handed over, but the gripper holds one"
+                                        .into(),
+                                ),
+                            );
+                        }
+                        self.set_until(now + twin.hydro.params.gripper_time + 0.5);
+                    }
+                    Some(t) if now >= t => {
+                        match twin.held() {
+                            Some(b) => self.holding = Some(b),
+                            None => {
+                                return self
+                                    .finish(now, Some("the handed block was not held".into()));
+                            }
+                        }
+                        self.next_step(now);
+                    }
+                    _ => {}
+                }
+                Status::Running
+            }
+            Step::Trim { until } => {
+                self.phase = Phase::Trim;
+                let target = twin.neutral_ballast() + twin.load_air();
+                match until {
+                    None => {
+                        twin.set_ballast(target);
+                        let cap = twin.hydro.params.ballast_capacity;
+                        let need = (target.min(cap) - twin.ballast).abs();
+                        let rate = twin.hydro.params.ballast_rate;
+                        self.set_until(now + need / rate + 0.5);
+                    }
+                    Some(t) if now >= t => self.next_step(now),
+                    _ => {}
+                }
+                Status::Running
+            }
+            Step::Mask(m) => {
+                map.mask(m);
+                self.next_step(now);
+                Status::Running
+            }
+            Step::Verify { marker, slot } => {
+                self.phase = Phase::Verify;
+                if elapsed < 1.0 {
+                    return Status::Running;
+                }
+                let Some(id) = self.released.take() else {
+                    return self.finish(now, Some("nothing was let go".into()));
+                };
+                let e = PlacementErrorRecord::new(twin.placement_error(id, &scene.grid, &slot));
+                if let Some(o) = self.outcome.as_mut() {
+                    o.placement_error = Some(e);
+                    o.body = Some(id);
+                }
+                if let Some(m) = marker {
+                    map.set(scene, m, slot);
+                }
+                self.next_step(now);
+                if !e.seated && std::env::var_os("TIDEMARK_TRACE").is_some() {
+                    let target = scene.slot_center(&slot);
+                    for b in twin.bodies() {
+                        let (p, q) = twin.body_pose(b.id);
+                        if (p - target).norm() < 0.5 {
+                            eprintln!(
+                                "near: {:?} at {:?} tilt {:.4} (slot centre {:?})",
+                                b.kind,
+                                p.as_slice(),
+                                q.angle(),
+                                target.as_slice()
+                            );
+                        }
+                    }
+                }
+                if !e.seated {
+                    let what = match marker {
+                        Some(m) => format!("marker {m}"),
+                        None => "the block".to_string(),
+                    };
+                    return self.finish(
+                        now,
+                        Some(format!(
+                            "{what} did not seat at {slot:?}: {:.1} mm off, {:.1} mm high",
+                            1e3 * e.lateral,
+                            1e3 * e.vertical
+                        )),
+                    );
+                }
+                Status::Running
+            }
+        }
+    }
+
+    /// The goal moved towards `target` no faster than the cruise speed
+    /// allows (a carrot ahead of the believed position), so long transits
+    /// do not saturate into overshoot.
+    fn approach(&self, target: &Vector3<f64>, nav: &Nav) -> Vector3<f64> {
+        let d = target - nav.position;
+        let reach = 0.1;
+        if d.norm() <= reach {
+            *target
+        } else {
+            nav.position + d * (reach / d.norm())
+        }
+    }
+
+    fn set_leg(&mut self, l: u8) {
+        if let Some(Step::Transit { leg, .. }) = self.steps.front_mut() {
+            *leg = l;
+        }
+    }
+
+    fn set_since(&mut self, t: Option<f64>) {
+        if let Some(Step::Settle { since, .. }) = self.steps.front_mut() {
+            *since = t;
+        }
+    }
+
+    fn set_until(&mut self, t: f64) {
+        match self.steps.front_mut() {
+            Some(Step::Gripper { until, .. })
+            | Some(Step::Handover { until })
+            | Some(Step::Trim { until }) => *until = Some(t),
+            _ => {}
+        }
+    }
+}

@@ -1,0 +1,305 @@
+//! Control: the navigation filter that turns fused fixes (and the depth and
+//! attitude sensors) into the vehicle's believed state, the position
+//! controller acting on that belief only, and the executor turning each
+//! planned action into motion primitives.
+
+mod executor;
+
+pub use executor::{
+    ActionOutcome, Executor, ExecutorConfig, Phase, PlacementErrorRecord, SEATED, Status, seated,
+};
+
+use crate::physics::{Hydrodynamics, Thrusters, Wrench};
+use nalgebra::{UnitQuaternion, Vector3};
+
+/// PID gains on one axis, on a normalized output (−1…1 of the axis's
+/// thrust limit), as the authors' controller commanded its thrusters.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Pid {
+    pub p: f64,
+    pub i: f64,
+    pub d: f64,
+}
+
+/// The controller's gains and limits.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ControllerConfig {
+    /// The authors' gains (DESIGN.md): x, y P 2.5, I 0.001; z P 1.0, I
+    /// 0.05; yaw P 2.0, I 0.1, D 1.0. The D terms on x, y and z are ours:
+    /// the authors' vehicle had ArduSub's own damping loops under their
+    /// position loop, and without a rate term the lightly damped sway axis
+    /// (no linear damping) rings behind the thrusters' lag and the camera's
+    /// latency.
+    pub xy: Pid,
+    pub z: Pid,
+    pub yaw: Pid,
+    /// Roll and pitch held level from the attitude sensor (ArduSub's
+    /// stabilize loop; not the authors' numbers).
+    pub level: Pid,
+    /// Control period, s (the authors' 30 ms loop).
+    pub period: f64,
+    /// A goal is reached at |ex|, |ey| < 0.05 m, |ez| < 0.15 m, |eyaw| <
+    /// 0.05 rad (the authors' values).
+    pub tolerance: [f64; 4],
+    /// The integrators' bound, in normalized output.
+    pub integral_limit: f64,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        ControllerConfig {
+            xy: Pid {
+                p: 2.5,
+                i: 0.001,
+                d: 1.0,
+            },
+            z: Pid {
+                p: 1.0,
+                i: 0.05,
+                d: 0.8,
+            },
+            yaw: Pid {
+                p: 2.0,
+                i: 0.1,
+                d: 1.0,
+            },
+            level: Pid {
+                p: 2.0,
+                i: 0.0,
+                d: 1.0,
+            },
+            period: 0.03,
+            tolerance: [0.05, 0.05, 0.15, 0.05],
+            integral_limit: 0.1,
+        }
+    }
+}
+
+/// What the vehicle believes of its own state: position and velocity
+/// (world frame) from an α–β filter over the fused fixes in x and y and
+/// over the depth sensor in z; attitude and rates from the attitude sensor.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Nav {
+    pub position: Vector3<f64>,
+    pub velocity: Vector3<f64>,
+    pub attitude: UnitQuaternion<f64>,
+    /// Body angular rates, rad/s.
+    pub rates: Vector3<f64>,
+    /// Time of the last fix, s (−∞ before the first).
+    pub last_fix: f64,
+    pub time: f64,
+    /// The model's expected acceleration, world frame.
+    pub acceleration: Vector3<f64>,
+    /// Position and velocity averaged over about half a second.
+    pub mean_position: Vector3<f64>,
+    pub mean_velocity: Vector3<f64>,
+    initialized: bool,
+}
+
+impl Nav {
+    pub fn new() -> Nav {
+        Nav {
+            position: Vector3::zeros(),
+            velocity: Vector3::zeros(),
+            attitude: UnitQuaternion::identity(),
+            rates: Vector3::zeros(),
+            last_fix: f64::NEG_INFINITY,
+            time: 0.0,
+            acceleration: Vector3::zeros(),
+            mean_position: Vector3::zeros(),
+            mean_velocity: Vector3::zeros(),
+            initialized: false,
+        }
+    }
+
+    /// Whether any fix has arrived yet.
+    pub fn has_fix(&self) -> bool {
+        self.initialized
+    }
+
+    /// Seconds since the last fix.
+    pub fn fix_age(&self) -> f64 {
+        self.time - self.last_fix
+    }
+
+    /// Propagates to `time` under the acceleration the vehicle's own model
+    /// expects (`model_acceleration`); x and y velocity decay with a 2 s
+    /// time constant when no fix arrives (the believed motion must not run
+    /// away while blind).
+    pub fn predict(&mut self, time: f64) {
+        let dt = (time - self.time).max(0.0);
+        self.position += self.velocity * dt + 0.5 * self.acceleration * dt * dt;
+        self.velocity += self.acceleration * dt;
+        if self.fix_age() > 0.5 {
+            let k = (-dt / 2.0).exp();
+            self.velocity.x *= k;
+            self.velocity.y *= k;
+        }
+        // The half-second averages the executor settles on.
+        let k = 1.0 - (-dt / 0.5).exp();
+        self.mean_position += (self.position - self.mean_position) * k;
+        self.mean_velocity += (self.velocity - self.mean_velocity) * k;
+        self.time = time;
+    }
+
+    /// Sets the acceleration the vehicle expects from its commanded body
+    /// wrench, its damping at the believed velocity and its effective
+    /// (added) mass, world frame; z is left to the depth sensor.
+    pub fn model_acceleration(&mut self, hydro: &Hydrodynamics, command: &Wrench) {
+        let r = self.attitude;
+        let v_body = r.inverse() * self.velocity;
+        let nu = nalgebra::Vector6::new(v_body.x, v_body.y, v_body.z, 0.0, 0.0, 0.0);
+        let damping = hydro.damping(&nu);
+        let eff = hydro.effective_inertia();
+        let a_body = Vector3::new(
+            (command[0] + damping[0]) / eff[0],
+            (command[1] + damping[1]) / eff[1],
+            0.0,
+        );
+        let mut a = r * a_body;
+        a.z = 0.0;
+        self.acceleration = a;
+    }
+
+    /// A fused fix of the position (x and y are taken; z comes from depth).
+    pub fn fix(&mut self, position: &Vector3<f64>, time: f64) {
+        self.predict(time);
+        if !self.initialized {
+            self.position.x = position.x;
+            self.position.y = position.y;
+            self.mean_position = self.position;
+            self.velocity.x = 0.0;
+            self.velocity.y = 0.0;
+            self.initialized = true;
+        } else {
+            // α–β gains for a 14 Hz fix with centimetre noise: the position
+            // follows within a few fixes, the velocity is smoothed over ~1 s.
+            let dt = (time - self.last_fix).clamp(1e-3, 0.5);
+            let (alpha, beta) = (0.4, 0.1);
+            for k in 0..2 {
+                let r = position[k] - self.position[k];
+                self.position[k] += alpha * r;
+                self.velocity[k] += beta * r / dt;
+            }
+        }
+        self.last_fix = time;
+    }
+
+    /// A depth reading (the world's z of the vehicle's centre).
+    pub fn depth(&mut self, z: f64, dt: f64) {
+        let (alpha, beta) = (0.3, 0.03);
+        let r = z - self.position.z;
+        self.position.z += alpha * r;
+        self.velocity.z += beta * r / dt.max(1e-3);
+    }
+
+    /// An attitude reading with the gyros' rates.
+    pub fn attitude(&mut self, attitude: &UnitQuaternion<f64>, rates: &Vector3<f64>) {
+        self.attitude = *attitude;
+        self.rates = *rates;
+    }
+
+    pub fn yaw(&self) -> f64 {
+        self.attitude.euler_angles().2
+    }
+}
+
+impl Default for Nav {
+    fn default() -> Self {
+        Nav::new()
+    }
+}
+
+/// A goal pose: the vehicle's centre and its heading.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Goal {
+    pub position: Vector3<f64>,
+    pub yaw: f64,
+}
+
+fn wrap(a: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    (a + std::f64::consts::PI).rem_euclid(tau) - std::f64::consts::PI
+}
+
+/// The position controller: PID per world axis on the believed state,
+/// turned into the body frame by the measured heading; roll and pitch held
+/// level; thrust through the vehicle's allocation.
+#[derive(Clone, Debug)]
+pub struct Controller {
+    pub config: ControllerConfig,
+    /// Each body axis's thrust limit (N, N·m).
+    limits: [f64; 6],
+    integral: [f64; 4],
+    /// A constant feed-forward heave force (N), for a known load.
+    pub heave_feedforward: f64,
+}
+
+impl Controller {
+    pub fn new(config: ControllerConfig, thrusters: &Thrusters) -> Controller {
+        Controller {
+            config,
+            limits: std::array::from_fn(|k| thrusters.axis_limit(k)),
+            integral: [0.0; 4],
+            heave_feedforward: 0.0,
+        }
+    }
+
+    /// The position and heading errors of the belief against a goal.
+    pub fn errors(nav: &Nav, goal: &Goal) -> [f64; 4] {
+        let e = goal.position - nav.position;
+        [e.x, e.y, e.z, wrap(goal.yaw - nav.yaw())]
+    }
+
+    /// Whether the belief is within the authors' goal tolerance.
+    pub fn reached(&self, nav: &Nav, goal: &Goal) -> bool {
+        let e = Self::errors(nav, goal);
+        (0..4).all(|k| e[k].abs() < self.config.tolerance[k])
+    }
+
+    /// Clears the integrators (a new goal far from the last).
+    pub fn reset(&mut self) {
+        self.integral = [0.0; 4];
+    }
+
+    /// One control period: the body wrench to command. `integrate` false
+    /// freezes the integrators (while blind).
+    pub fn wrench(&mut self, nav: &Nav, goal: &Goal, integrate: bool) -> Wrench {
+        let c = &self.config;
+        let e = Self::errors(nav, goal);
+        let dt = c.period;
+        let lim = c.integral_limit;
+        let gains = [c.xy, c.xy, c.z, c.yaw];
+        if integrate {
+            for k in 0..4 {
+                // Conditional integration: not while the axis is saturated
+                // by its proportional term (no wind-up behind a jam).
+                if gains[k].i > 0.0 && (gains[k].p * e[k]).abs() < 1.0 {
+                    self.integral[k] = (self.integral[k] + gains[k].i * e[k] * dt).clamp(-lim, lim);
+                }
+            }
+        }
+        let rate = [
+            -nav.velocity.x,
+            -nav.velocity.y,
+            -nav.velocity.z,
+            -nav.rates.z,
+        ];
+        let u: [f64; 4] = std::array::from_fn(|k| {
+            (gains[k].p * e[k] + self.integral[k] + gains[k].d * rate[k]).clamp(-1.0, 1.0)
+        });
+        // World force → body frame by the measured attitude.
+        let f_world = Vector3::new(
+            u[0] * self.limits[0].min(self.limits[1]),
+            u[1] * self.limits[0].min(self.limits[1]),
+            u[2] * self.limits[2] + self.heave_feedforward,
+        );
+        let f = nav.attitude.inverse() * f_world;
+        let (roll, pitch, _) = nav.attitude.euler_angles();
+        let l = c.level;
+        let t_roll = (-l.p * roll - l.d * nav.rates.x).clamp(-1.0, 1.0) * self.limits[3];
+        let t_pitch = (-l.p * pitch - l.d * nav.rates.y).clamp(-1.0, 1.0) * self.limits[4];
+        let t_yaw = u[3] * self.limits[5];
+        Wrench::new(f.x, f.y, f.z, t_roll, t_pitch, t_yaw)
+    }
+}

@@ -1,0 +1,219 @@
+//! Localization: each camera tick, the markers seen (from rendered frames
+//! through the detector, from analytically projected corners with pixel
+//! noise, or from ground truth) become vehicle positions in the world, one
+//! per marker, each with its covariance from Algorithm 2 turned into the
+//! world frame, and are fused (Algorithm 1) into one estimate with its C*
+//! (Eq. 1). The marker map says where each marker is believed to be; a
+//! carried marker is masked.
+
+mod sensors;
+mod source;
+
+pub use sensors::{AttitudeSensor, DepthSensor};
+pub use source::{Observation, Oracle, Projected, Rendered, Source, SourceKind};
+
+use crate::scene::{Cell, Scene};
+use crate::uncertainty::{
+    Reading, ScaledNoise, certainty_from_lambda, fuse, largest_eigenvalue, predict_covariance,
+};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+
+/// A marker's solved face may lean this far from level before the reading
+/// is taken for the wrong solution of the planar ambiguity (rad): plates
+/// stand level on the connectors, and the attitude sensor is good to a
+/// fraction of this.
+pub const MAX_TILT: f64 = 0.7;
+
+/// Where each marker of the scene is believed to be: the face centre of a
+/// plate resting in a cell (the planner's model: a marker dropped on the
+/// error-correcting connectors sits where it was meant to, paper §III), or
+/// `None` while it is carried or its drop is not confirmed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MarkerMap {
+    pub faces: Vec<Option<Vector3<f64>>>,
+    pub cells: Vec<Option<Cell>>,
+}
+
+impl MarkerMap {
+    /// The markers at their scene starts.
+    pub fn new(scene: &Scene) -> MarkerMap {
+        MarkerMap {
+            faces: scene
+                .markers
+                .iter()
+                .map(|m| Some(scene.marker_face(&m.start)))
+                .collect(),
+            cells: scene.markers.iter().map(|m| Some(m.start)).collect(),
+        }
+    }
+
+    /// Masks marker `m` (picked up: it no longer localizes).
+    pub fn mask(&mut self, m: usize) {
+        self.faces[m] = None;
+        self.cells[m] = None;
+    }
+
+    /// Marker `m` now rests in cell `c`.
+    pub fn set(&mut self, scene: &Scene, m: usize, c: Cell) {
+        self.faces[m] = Some(scene.marker_face(&c));
+        self.cells[m] = Some(c);
+    }
+}
+
+/// One marker's reading of the vehicle's position.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MarkerReading {
+    pub marker: usize,
+    /// The marker's position in the camera frame, m.
+    pub relative: Vector3<f64>,
+    /// The vehicle's position this reading gives, and its covariance in the
+    /// world frame.
+    pub reading: Reading,
+}
+
+/// The fused estimate of one camera tick.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Estimate {
+    pub time: f64,
+    /// The vehicle's position (centre of gravity), world frame, and its
+    /// fused covariance.
+    pub position: Vector3<f64>,
+    pub covariance: Matrix3<f64>,
+    /// C* of the fused covariance at the scene's acceptance α.
+    pub certainty: f64,
+    /// The markers that contributed.
+    pub markers: Vec<usize>,
+}
+
+/// Turns observations into readings and fuses them.
+pub struct Localizer {
+    noise_scale: f64,
+    lambda_i: f64,
+    acceptance: f64,
+    /// The camera's mount in the body frame: position and `body_from_camera`.
+    mount: Vector3<f64>,
+    body_from_camera: UnitQuaternion<f64>,
+}
+
+impl Localizer {
+    /// For a scene's markers and noise model; `mount` and `body_from_camera`
+    /// place the camera on the vehicle (`Twin::camera_mount`).
+    pub fn new(
+        scene: &Scene,
+        mount: Vector3<f64>,
+        body_from_camera: UnitQuaternion<f64>,
+    ) -> Localizer {
+        let scale = scene.marker_size / scene.noise.marker_size;
+        let noise = ScaledNoise {
+            model: &scene.noise,
+            scale,
+        };
+        Localizer {
+            noise_scale: scale,
+            lambda_i: noise.lambda_i(),
+            acceptance: scene.acceptance,
+            mount,
+            body_from_camera,
+        }
+    }
+
+    /// Each observation of a marker the map knows, inside the noise model's
+    /// calibrated field, as a reading of the vehicle's position: the camera
+    /// is at the marker's mapped position less the measured attitude
+    /// applied to the relative position; Σ_r (Algorithm 2, in the camera
+    /// frame) is turned into the world frame by the same rotation.
+    pub fn readings(
+        &self,
+        scene: &Scene,
+        map: &MarkerMap,
+        observations: &[Observation],
+        world_from_body: &UnitQuaternion<f64>,
+    ) -> Vec<MarkerReading> {
+        let noise = ScaledNoise {
+            model: &scene.noise,
+            scale: self.noise_scale,
+        };
+        let world_from_camera = world_from_body * self.body_from_camera;
+        let r_wc = *world_from_camera.to_rotation_matrix().matrix();
+        let mut out = Vec::new();
+        // Where "up" is in the camera frame, by the attitude sensor: every
+        // marker lies face up on its plate.
+        let up = world_from_camera.inverse() * Vector3::z();
+        let limit = MAX_TILT.cos();
+        for o in observations {
+            let Some(face) = map.faces.get(o.marker).copied().flatten() else {
+                continue;
+            };
+            // The square's planar ambiguity: take the solution whose face
+            // is level; neither level, the reading is discarded.
+            let relative = match (o.normal, o.alternative) {
+                (None, _) => o.relative,
+                (Some(n), alt) => {
+                    let best = n.dot(&up);
+                    let other = alt.map(|(_, m)| m.dot(&up)).unwrap_or(f64::NEG_INFINITY);
+                    if best >= other && best >= limit {
+                        o.relative
+                    } else if let Some((t, _)) = alt.filter(|_| other >= limit) {
+                        t
+                    } else {
+                        if std::env::var_os("TIDEMARK_TRACE").is_some() {
+                            eprintln!("reject {}: tilt {best:.3} / {other:.3}", o.marker);
+                        }
+                        continue;
+                    }
+                }
+            };
+            if !noise.in_field(&relative) {
+                if std::env::var_os("TIDEMARK_TRACE").is_some() {
+                    eprintln!(
+                        "reject {}: out of field {:?}",
+                        o.marker,
+                        relative.as_slice()
+                    );
+                }
+                continue;
+            }
+            let sigma_c = predict_covariance(&relative, &noise, self.lambda_i);
+            let camera = face - r_wc * relative;
+            let position = camera - world_from_body * self.mount;
+            out.push(MarkerReading {
+                marker: o.marker,
+                relative,
+                reading: Reading {
+                    position,
+                    covariance: r_wc * sigma_c * r_wc.transpose(),
+                },
+            });
+        }
+        out
+    }
+
+    /// The fused estimate of a tick's readings, or `None` without any.
+    pub fn fuse(&self, time: f64, readings: &[MarkerReading]) -> Option<Estimate> {
+        let list: Vec<Reading> = readings.iter().map(|r| r.reading.clone()).collect();
+        let fused = fuse(&list).ok()?;
+        Some(Estimate {
+            time,
+            position: fused.position,
+            certainty: certainty_from_lambda(
+                largest_eigenvalue(&fused.covariance),
+                self.acceptance,
+            ),
+            covariance: fused.covariance,
+            markers: readings.iter().map(|r| r.marker).collect(),
+        })
+    }
+
+    /// Where a marker seen in this tick lies in the world, given the
+    /// vehicle's estimated position and measured attitude (to verify a
+    /// drop).
+    pub fn marker_position(
+        &self,
+        observation: &Observation,
+        position: &Vector3<f64>,
+        world_from_body: &UnitQuaternion<f64>,
+    ) -> Vector3<f64> {
+        let camera = position + world_from_body * self.mount;
+        camera + (world_from_body * self.body_from_camera) * observation.relative
+    }
+}

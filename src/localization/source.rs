@@ -1,0 +1,290 @@
+//! Where marker observations come from, behind one interface: `Rendered`
+//! (wgpu frames through the detector and the square-marker solve, the real
+//! loop), `Projected` (each visible marker's true corners projected through
+//! the camera model with Gaussian pixel noise, then the same solve: the
+//! paper's noise simulator) and `Oracle` (each visible marker's true
+//! relative position, for debugging). Visibility for the last two is the
+//! renderer's ground truth: face turned to the camera, all four corners on
+//! the sensor inside the lens's field, and no rapier ray to a corner
+//! blocked.
+
+use crate::camera::KannalaBrandt;
+use crate::fiducial::{
+    Detector, DetectorConfig, Dictionary, Gray, MarkerPose, solve_square_bearings,
+};
+use crate::physics::Twin;
+use crate::render::{Frame, MarkerSet, RenderError, Renderer, frame_truth};
+use crate::rng::{SimRng, gaussian};
+use nalgebra::{Vector2, Vector3};
+
+/// One marker seen in one camera tick.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Observation {
+    /// Index of the marker in the scene.
+    pub marker: usize,
+    /// Its centre in the camera frame, m.
+    pub relative: Vector3<f64>,
+    /// Its face's normal in the camera frame (the marker's z axis), where
+    /// the source solved for it.
+    pub normal: Option<Vector3<f64>>,
+    /// The other solution of the square's planar ambiguity, if distinct:
+    /// centre and normal.
+    pub alternative: Option<(Vector3<f64>, Vector3<f64>)>,
+}
+
+impl Observation {
+    fn from_solve(marker: usize, best: &MarkerPose, alternative: Option<&MarkerPose>) -> Self {
+        Observation {
+            marker,
+            relative: best.translation,
+            normal: Some(best.rotation * Vector3::z()),
+            alternative: alternative.map(|a| (a.translation, a.rotation * Vector3::z())),
+        }
+    }
+}
+
+/// Which source a mission localizes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SourceKind {
+    Rendered,
+    Projected,
+    Oracle,
+}
+
+impl SourceKind {
+    pub fn parse(text: &str) -> Option<SourceKind> {
+        match text {
+            "rendered" => Some(SourceKind::Rendered),
+            "projected" => Some(SourceKind::Projected),
+            "oracle" => Some(SourceKind::Oracle),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            SourceKind::Rendered => "rendered",
+            SourceKind::Projected => "projected",
+            SourceKind::Oracle => "oracle",
+        }
+    }
+}
+
+/// A camera: each tick, the markers it observes from the twin's state.
+pub trait Source {
+    fn kind(&self) -> SourceKind;
+
+    /// The observations of camera tick `frame` at `time`, the camera at
+    /// its pose in the twin now.
+    fn observe(
+        &mut self,
+        twin: &Twin,
+        frame: u64,
+        time: f64,
+    ) -> Result<Vec<Observation>, RenderError>;
+
+    /// The frame the last tick looked at, where there is one.
+    fn frame(&self) -> Option<&Frame> {
+        None
+    }
+}
+
+fn marker_index(markers: &MarkerSet, id: u32) -> Option<usize> {
+    markers.ids.iter().position(|&i| i == id)
+}
+
+/// Ground truth's markers in view and not hidden, with their true corner
+/// pixels and centres in the camera frame.
+fn visible(
+    twin: &Twin,
+    markers: &MarkerSet,
+    camera: &KannalaBrandt,
+    frame: u64,
+    time: f64,
+) -> Vec<(usize, [Vector2<f64>; 4], Vector3<f64>)> {
+    let (p, q) = twin.camera_pose();
+    let truth = frame_truth(twin, markers, camera, &p, &q, frame, time);
+    let camera_from_world = q.inverse();
+    truth
+        .markers
+        .iter()
+        .filter(|m| !m.occluded)
+        .filter_map(|m| {
+            let index = marker_index(markers, m.id)?;
+            let centre = m
+                .corners_world
+                .iter()
+                .map(|c| Vector3::from(*c))
+                .sum::<Vector3<f64>>()
+                / 4.0;
+            let px = m.corners_px.map(|c| Vector2::new(c[0], c[1]));
+            Some((index, px, camera_from_world * (centre - p)))
+        })
+        .collect()
+}
+
+/// Ground truth, for debugging: every visible marker's true position.
+pub struct Oracle {
+    pub markers: MarkerSet,
+    pub camera: KannalaBrandt,
+}
+
+impl Source for Oracle {
+    fn kind(&self) -> SourceKind {
+        SourceKind::Oracle
+    }
+
+    fn observe(
+        &mut self,
+        twin: &Twin,
+        frame: u64,
+        time: f64,
+    ) -> Result<Vec<Observation>, RenderError> {
+        Ok(visible(twin, &self.markers, &self.camera, frame, time)
+            .into_iter()
+            .map(|(marker, _, relative)| Observation {
+                marker,
+                relative,
+                normal: None,
+                alternative: None,
+            })
+            .collect())
+    }
+}
+
+/// The paper's simulator: true corners plus Gaussian noise of `sigma`
+/// pixels per coordinate, solved for the marker's pose.
+pub struct Projected {
+    pub markers: MarkerSet,
+    pub camera: KannalaBrandt,
+    pub sigma: f64,
+    rng: SimRng,
+}
+
+impl Projected {
+    pub fn new(markers: MarkerSet, camera: KannalaBrandt, sigma: f64, rng: SimRng) -> Projected {
+        Projected {
+            markers,
+            camera,
+            sigma,
+            rng,
+        }
+    }
+}
+
+impl Source for Projected {
+    fn kind(&self) -> SourceKind {
+        SourceKind::Projected
+    }
+
+    fn observe(
+        &mut self,
+        twin: &Twin,
+        frame: u64,
+        time: f64,
+    ) -> Result<Vec<Observation>, RenderError> {
+        let mut out = Vec::new();
+        for (marker, px, _) in visible(twin, &self.markers, &self.camera, frame, time) {
+            let mut bearings = [Vector3::zeros(); 4];
+            let mut ok = true;
+            for (b, c) in bearings.iter_mut().zip(px) {
+                let noisy = c + Vector2::new(
+                    self.sigma * gaussian(&mut self.rng),
+                    self.sigma * gaussian(&mut self.rng),
+                );
+                match self.camera.unproject(&noisy) {
+                    Some(v) => *b = v,
+                    None => ok = false,
+                }
+            }
+            if !ok {
+                continue;
+            }
+            if let Ok((best, alt)) = solve_square_bearings(&bearings, self.markers.side) {
+                out.push(Observation::from_solve(marker, &best, alt.as_ref()));
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// The real loop: a rendered frame through the detector; each detection of
+/// one of the scene's markers solved for its pose.
+pub struct Rendered {
+    pub renderer: Renderer,
+    detector: Detector,
+    frame: Option<Frame>,
+}
+
+impl Rendered {
+    pub fn new(renderer: Renderer) -> Rendered {
+        let dict = Dictionary::of(renderer.markers().family);
+        Rendered {
+            renderer,
+            detector: Detector::new(dict, DetectorConfig::default()),
+            frame: None,
+        }
+    }
+}
+
+impl Source for Rendered {
+    fn kind(&self) -> SourceKind {
+        SourceKind::Rendered
+    }
+
+    fn observe(
+        &mut self,
+        twin: &Twin,
+        frame: u64,
+        time: f64,
+    ) -> Result<Vec<Observation>, RenderError> {
+        let (p, q) = twin.camera_pose();
+        let image = self.renderer.render(twin, &p, &q, frame, time)?;
+        let camera = self.renderer.camera().clone();
+        let side = self.renderer.markers().side;
+        let gray: Vec<u8> = if image.channels == 1 {
+            image.pixels.clone()
+        } else {
+            image
+                .pixels
+                .chunks(image.channels as usize)
+                .map(|c| {
+                    crate::render::luminance([c[0] as f64, c[1] as f64, c[2] as f64]).round() as u8
+                })
+                .collect()
+        };
+        let detections = self.detector.detect(
+            &Gray {
+                width: image.width,
+                height: image.height,
+                pixels: &gray,
+            },
+            Some(&camera),
+        );
+        let mut out = Vec::new();
+        for d in &detections {
+            let Some(marker) = marker_index(self.renderer.markers(), d.id) else {
+                continue;
+            };
+            // A marker seen twice in one frame is not to be trusted.
+            if detections.iter().filter(|e| e.id == d.id).count() > 1 {
+                continue;
+            }
+            let bearings: Option<Vec<Vector3<f64>>> =
+                d.corners.iter().map(|c| camera.unproject(c)).collect();
+            let Some(b) = bearings else {
+                continue;
+            };
+            if let Ok((best, alt)) = solve_square_bearings(&[b[0], b[1], b[2], b[3]], side) {
+                out.push(Observation::from_solve(marker, &best, alt.as_ref()));
+            }
+        }
+        self.frame = Some(image);
+        Ok(out)
+    }
+
+    fn frame(&self) -> Option<&Frame> {
+        self.frame.as_ref()
+    }
+}
