@@ -909,6 +909,11 @@ fn parse_source(text: &str) -> Result<SourceKind, Error> {
 fn load_plan(path: &Option<PathBuf>, scene: &Scene) -> Result<Plan> {
     Ok(match path {
         Some(p) => Plan::load(p, scene)?,
+        // A hover mission builds nothing.
+        None if scene.hover.is_some() => Plan {
+            actions: Vec::new(),
+            summary: Default::default(),
+        },
         None => plan(scene, scene.cluster_radius)?,
     })
 }

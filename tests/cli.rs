@@ -501,3 +501,99 @@ fn detect_reads_rendered_frames_and_refuses_bad_images() {
         &["missing.png"],
     );
 }
+
+#[test]
+fn run_writes_a_report_and_require_success_sets_the_exit_code() {
+    let dir = scratch("run");
+    let report = dir.join("report.json");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron");
+    let o = tidemark(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--localization",
+        "projected",
+        "--time-limit",
+        "60",
+        "--report",
+        report.to_str().unwrap(),
+        "--require-success",
+    ]);
+    // Called off at 60 s: a failed mission, exit 1, and its report.
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&report).unwrap();
+    let r: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(r["success"], false);
+    assert!(r["failure"].as_str().unwrap().starts_with("time limit"));
+    assert_eq!(r["localization"], "projected");
+    assert!(r["actions"].as_array().is_some());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("FAILED") && out.contains("real time"), "{out}");
+}
+
+#[test]
+fn run_and_sweep_refuse_bad_input() {
+    let dir = scratch("run-bad");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron");
+    let scene = scene.to_str().unwrap();
+    let report = dir.join("r.json");
+    let report = report.to_str().unwrap();
+    let o = tidemark(&[
+        "run",
+        scene,
+        "--control-noise",
+        "choppy",
+        "--report",
+        report,
+    ]);
+    assert_refused(&o, &["--control-noise", "choppy"]);
+    let o = tidemark(&["run", scene, "--control-noise", "realistic,wind=2"]);
+    assert_refused(&o, &["unknown key 'wind'"]);
+    let o = tidemark(&["run", scene, "--localization", "sonar"]);
+    assert_refused(&o, &["--localization", "sonar"]);
+    let o = tidemark(&["run", scene, "--time-limit", "-5"]);
+    assert_refused(&o, &["--time-limit"]);
+    // A plan that does not fit its scene: a marker the scene lacks.
+    let plan = dir.join("plan.json");
+    std::fs::write(
+        &plan,
+        r#"{"actions": [{"kind": "move_marker", "marker": 7, "from": [0, 0, 0], "to": [1, 0, 0]}]}"#,
+    )
+    .unwrap();
+    let o = tidemark(&[
+        "run",
+        scene,
+        "--plan",
+        plan.to_str().unwrap(),
+        "--report",
+        report,
+    ]);
+    assert_refused(&o, &["plan.json", "marker"]);
+    assert!(!Path::new(report).exists(), "no report for refused input");
+    let o = tidemark(&["sweep", scene, "--seeds", "0"]);
+    assert_refused(&o, &["--seeds"]);
+    let o = tidemark(&["sweep", scene, "--control-noise", "none;rough,pixel=x"]);
+    assert_refused(&o, &["pixel=x", "not a number"]);
+}
+
+#[test]
+fn sweep_prints_rates_and_writes_csv() {
+    let dir = scratch("sweep");
+    let out = dir.join("s.csv");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/hover_fusion.ron");
+    let o = tidemark(&[
+        "sweep",
+        scene.to_str().unwrap(),
+        "--seeds",
+        "2",
+        "--control-noise",
+        "none;realistic",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 3, "{csv}");
+    assert!(lines[0].starts_with("control_noise,missions,successes,success_rate"));
+    assert!(lines[1].starts_with("\"none\",2,2,1,"), "{csv}");
+}

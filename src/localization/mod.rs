@@ -156,21 +156,11 @@ impl Localizer {
                     } else if let Some((t, _)) = alt.filter(|_| other >= limit) {
                         t
                     } else {
-                        if std::env::var_os("TIDEMARK_TRACE").is_some() {
-                            eprintln!("reject {}: tilt {best:.3} / {other:.3}", o.marker);
-                        }
                         continue;
                     }
                 }
             };
             if !noise.in_field(&relative) {
-                if std::env::var_os("TIDEMARK_TRACE").is_some() {
-                    eprintln!(
-                        "reject {}: out of field {:?}",
-                        o.marker,
-                        relative.as_slice()
-                    );
-                }
                 continue;
             }
             let sigma_c = predict_covariance(&relative, &noise, self.lambda_i);
@@ -190,7 +180,7 @@ impl Localizer {
 
     /// The fused estimate of a tick's readings, or `None` without any.
     pub fn fuse(&self, time: f64, readings: &[MarkerReading]) -> Option<Estimate> {
-        let list: Vec<Reading> = readings.iter().map(|r| r.reading.clone()).collect();
+        let list: Vec<Reading> = readings.iter().map(|r| r.reading).collect();
         let fused = fuse(&list).ok()?;
         Some(Estimate {
             time,

@@ -219,10 +219,14 @@ pub struct Rendered {
 
 impl Rendered {
     pub fn new(renderer: Renderer) -> Rendered {
+        Rendered::with_config(renderer, DetectorConfig::default())
+    }
+
+    pub fn with_config(renderer: Renderer, config: DetectorConfig) -> Rendered {
         let dict = Dictionary::of(renderer.markers().family);
         Rendered {
             renderer,
-            detector: Detector::new(dict, DetectorConfig::default()),
+            detector: Detector::new(dict, config),
             frame: None,
         }
     }

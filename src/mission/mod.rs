@@ -499,13 +499,6 @@ pub fn run(
                     twin.ballast,
                     twin.held_offset()
                 );
-                if let Ok(k) = std::env::var("TIDEMARK_TRACE_BODY")
-                    && let Ok(k) = k.parse::<usize>()
-                    && let Some(b) = twin.bodies().get(k)
-                {
-                    let (p, q) = twin.body_pose(b.id);
-                    eprintln!("body {k}: {:?} tilt {:.4}", p.as_slice(), q.angle());
-                }
             }
             progress(&Progress {
                 time: now,

@@ -494,8 +494,11 @@ impl Scene {
             physics_rate: file.physics_rate,
             hover: file.hover,
         };
-        // The markers must cover each other where they start.
-        crate::planning::check_start(&scene)?;
+        // The markers must cover each other where they start (a hover
+        // mission moves none).
+        if scene.hover.is_none() {
+            crate::planning::check_start(&scene)?;
+        }
         Ok(scene)
     }
 

@@ -1,0 +1,77 @@
+//! Missions end to end: the real-time factor of `scenes/two_hop.ron` at
+//! realistic control noise, with the camera at 14 Hz. The projected source
+//! runs the whole mission (median of three seeds); the rendered source, at
+//! the camera's full 1440×1080 and at 720×540, runs the mission's first
+//! `--seconds` simulated seconds (default 60), so that the figure comes
+//! back in minutes on a CPU. `cargo bench --bench mission [-- --seconds S]`.
+
+use std::path::Path;
+use std::time::Instant;
+use tidemark::localization::SourceKind;
+use tidemark::mission::{ControlNoise, MissionConfig, run};
+use tidemark::scene::Scene;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if !args.iter().any(|a| a == "--bench") {
+        println!("mission benchmark: run with `cargo bench --bench mission`");
+        return;
+    }
+    let seconds: f64 = args
+        .iter()
+        .position(|a| a == "--seconds")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(60.0);
+    let scene = Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/two_hop.ron"))
+        .expect("the bundled scene loads");
+    let noise = ControlNoise::realistic();
+
+    let mut rtf = Vec::new();
+    let mut sim = Vec::new();
+    for seed in 1..=3 {
+        let config = MissionConfig::new(SourceKind::Projected, noise.clone(), seed);
+        let t = Instant::now();
+        let r = run(&scene, None, &config, &mut |_| {}).expect("the mission runs");
+        let wall = t.elapsed().as_secs_f64();
+        rtf.push(r.simulated_time / wall);
+        sim.push(r.simulated_time);
+        println!(
+            "projected seed {seed}: {} in {:.0} s simulated, {wall:.2} s wall, {:.0}x real time",
+            if r.success { "success" } else { "failed" },
+            r.simulated_time,
+            r.simulated_time / wall
+        );
+    }
+    println!(
+        "two_hop, projected source, 14 Hz: median {:.0}x real time ({:.0} s simulated)",
+        median(rtf),
+        median(sim)
+    );
+
+    for size in [None, Some((720, 540))] {
+        let mut config = MissionConfig::new(SourceKind::Rendered, noise.clone(), 1);
+        config.frame_size = size;
+        config.time_limit = Some(seconds);
+        let t = Instant::now();
+        match run(&scene, None, &config, &mut |_| {}) {
+            Ok(r) => {
+                let wall = t.elapsed().as_secs_f64();
+                let (w, h) = size.unwrap_or((scene.camera.width, scene.camera.height));
+                println!(
+                    "two_hop, rendered source {w}x{h}, 14 Hz: {:.1}x real time ({:.0} s simulated in {wall:.1} s, {:.1} ms a camera tick, two markers in view {:.1}%)",
+                    r.simulated_time / wall,
+                    r.simulated_time,
+                    1e3 * wall / r.camera_ticks.max(1) as f64,
+                    100.0 * r.two_in_view
+                );
+            }
+            Err(e) => println!("rendered source: {e}"),
+        }
+    }
+}

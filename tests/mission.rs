@@ -1,0 +1,219 @@
+//! Missions in the twin: a plan carried out by the vehicle localizing only
+//! through its camera, and how much control noise it survives. These are
+//! the regression tests of control-noise tolerance: they must be able to
+//! fail, so the sweep is asserted to fall below half at `rough`.
+
+mod common;
+
+use std::path::Path;
+use tidemark::localization::SourceKind;
+use tidemark::mission::{ControlNoise, MissionConfig, Report, SweepConfig, run, sweep};
+use tidemark::planning::{Action, Plan, plan};
+use tidemark::scene::Scene;
+
+fn scene(name: &str) -> Scene {
+    Scene::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenes")
+            .join(name),
+    )
+    .unwrap()
+}
+
+fn level(spec: &str) -> ControlNoise {
+    ControlNoise::parse(spec).unwrap()
+}
+
+#[test]
+fn two_hop_with_the_projected_source_succeeds_for_ten_seeds_at_realistic_noise() {
+    let s = scene("two_hop.ron");
+    let p = plan(&s, s.cluster_radius).unwrap();
+    let config = SweepConfig {
+        levels: vec![level("realistic")],
+        seeds: 10,
+        first_seed: 1,
+        localization: SourceKind::Projected,
+    };
+    let result = sweep(&s, &p, &config, &|| {}).unwrap();
+    let l = &result.levels[0];
+    assert_eq!(l.missions, 10);
+    assert_eq!(l.successes, 10, "failures: {:?}", l.failures);
+    // Every block seated, and two markers or more in view on nearly every
+    // camera tick: only crossings at transit height with a plate hanging
+    // from the jaws, which hides the nadir, drop to one (about 1%).
+    assert!((l.mean_blocks_seated - 14.0).abs() < 1e-12);
+    assert!(l.mean_two_in_view > 0.98, "{}", l.mean_two_in_view);
+    // Localization is good to the centimetre the connectors need.
+    assert!(
+        l.mean_localization_error < 0.012,
+        "{}",
+        l.mean_localization_error
+    );
+}
+
+#[test]
+fn success_falls_with_control_noise_and_below_half_at_rough() {
+    let s = scene("two_hop.ron");
+    let p = plan(&s, s.cluster_radius).unwrap();
+    let specs = ["none", "realistic", "realistic*2", "realistic*3", "rough"];
+    let config = SweepConfig {
+        levels: specs.iter().map(|s| level(s)).collect(),
+        seeds: 4,
+        first_seed: 101,
+        localization: SourceKind::Projected,
+    };
+    let result = sweep(&s, &p, &config, &|| {}).unwrap();
+    let rates: Vec<f64> = result.levels.iter().map(|l| l.success_rate).collect();
+    for w in rates.windows(2) {
+        assert!(w[1] <= w[0], "success rose with noise: {rates:?}");
+    }
+    assert_eq!(rates[0], 1.0, "{:?}", result.levels[0].failures);
+    assert!(rates[4] < 0.5, "{rates:?}");
+    // The interval brackets the rate.
+    for l in &result.levels {
+        assert!(l.interval[0] <= l.success_rate && l.success_rate <= l.interval[1]);
+    }
+    // A failed mission says why, in words.
+    for l in &result.levels {
+        for (_, why) in &l.failures {
+            assert!(
+                why.starts_with("action ") || why.starts_with("time limit"),
+                "{why}"
+            );
+        }
+    }
+}
+
+fn short_wall(seed: u64, source: SourceKind, spec: &str, limit: f64) -> Report {
+    let s = scene("wall.ron");
+    let mut config = MissionConfig::new(source, level(spec), seed);
+    config.time_limit = Some(limit);
+    run(&s, None, &config, &mut |_| {}).unwrap()
+}
+
+#[test]
+fn the_same_scene_and_seed_give_the_same_report() {
+    let a = short_wall(7, SourceKind::Projected, "realistic", 150.0);
+    let b = short_wall(7, SourceKind::Projected, "realistic", 150.0);
+    let c = short_wall(8, SourceKind::Projected, "realistic", 150.0);
+    let strip = |r: &Report| {
+        let mut r = r.clone();
+        r.timing = Default::default();
+        r.to_json()
+    };
+    assert_eq!(strip(&a), strip(&b));
+    assert_ne!(strip(&a), strip(&c));
+    // Two actions done in 150 s; the time limit is reported as the failure.
+    assert!(a.actions_done >= 2, "{:?}", a.failure);
+    assert!(a.failure.as_deref().unwrap_or("").starts_with("time limit"));
+}
+
+#[test]
+fn with_the_oracle_and_no_noise_placements_are_exact_to_the_connector() {
+    let r = short_wall(1, SourceKind::Oracle, "none", 400.0);
+    assert!(r.actions_done >= 4, "{:?}", r.failure);
+    for o in r.actions.iter().filter(|o| o.success) {
+        let e = o.placement_error.expect("a placement was verified");
+        // Within the connector's clearance (0.6 mm) and level.
+        assert!(e.lateral < 0.002 && e.tilt < 0.01, "{o:?}");
+        assert!(o.certainty.unwrap() >= 0.92);
+    }
+    // The oracle's estimate is the truth but for the plate's seating.
+    assert!(
+        r.localization_error.max < 0.005,
+        "{:?}",
+        r.localization_error
+    );
+}
+
+#[test]
+fn holding_still_over_two_markers_the_spread_follows_the_lines_of_sight() {
+    let s = scene("hover_fusion.ron");
+    // Camera noise alone, in the image: each marker's reading scatters
+    // along its line of sight (the paper's Σ(r)); the markers lie 0.2 m to
+    // either side under a camera 0.6 m up, so mostly vertically.
+    let config = MissionConfig::new(SourceKind::Projected, level("pixel=1"), 3);
+    let r = run(&s, None, &config, &mut |_| {}).unwrap();
+    assert!(r.success, "{:?}", r.failure);
+    assert_eq!(r.two_in_view, 1.0);
+    let h = r.hover.expect("a hover mission reports its spread");
+    assert!(h.fused_samples > 500 && h.one_marker_samples >= 2 * h.fused_samples - 10);
+    let [x, y, z] = h.one_marker_std;
+    assert!(z > 2.0 * x && z > 2.0 * y && z < 0.01, "{h:?}");
+    // The fused estimates honour their certainty: C* bounds the share of
+    // them within α of the truth from below.
+    assert!(
+        r.localization_error.p95 < s.acceptance,
+        "{:?}",
+        r.localization_error
+    );
+    // With no noise at all the estimate does not scatter.
+    let config = MissionConfig::new(SourceKind::Projected, level("none"), 3);
+    let r = run(&s, None, &config, &mut |_| {}).unwrap();
+    let h = r.hover.unwrap();
+    let norm = |s: [f64; 3]| (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
+    assert!(
+        norm(h.fused_std) < 1e-4 && norm(h.one_marker_std) < 1e-4,
+        "{h:?}"
+    );
+}
+
+#[test]
+fn a_plan_is_carried_out_as_given() {
+    // A hand-written two-step plan: a block into a slot, a marker moved.
+    let s = scene("wall.ron");
+    let p = Plan {
+        actions: vec![
+            Action::PlaceBlock { slot: [3, 0, 0] },
+            Action::MoveMarker {
+                marker: 0,
+                from: [-1, 0, 0],
+                to: [-1, 1, 0],
+            },
+        ],
+        summary: Default::default(),
+    };
+    let config = MissionConfig::new(SourceKind::Projected, level("realistic"), 2);
+    let r = run(&s, Some(&p), &config, &mut |_| {}).unwrap();
+    assert!(r.success, "{:?}", r.failure);
+    assert_eq!(
+        (r.actions_done, r.blocks_seated, r.blocks_planned),
+        (2, 1, 1)
+    );
+    assert_eq!(r.actions[1].action, p.actions[1]);
+}
+
+#[test]
+fn a_grasp_that_misses_fails_the_mission_with_its_reason() {
+    // Far more attitude bias than any sensor has: the vehicle believes it
+    // is over the plate when it is not.
+    let r = short_wall(1, SourceKind::Projected, "attitude_bias=4deg", 400.0);
+    assert!(!r.success);
+    let why = r.failure.unwrap();
+    assert!(why.starts_with("action 0 "), "{why}");
+    assert_eq!(r.actions.len(), 1);
+    assert!(!r.actions[0].success);
+}
+
+#[test]
+fn two_hop_with_the_rendered_source_succeeds() {
+    // The real loop: wgpu frames at the camera's 1440×1080 through the
+    // detector, square-marker PnP and fusion, for the first four actions of
+    // the two-hop plan (three marker hops and a block: about five minutes
+    // simulated; on lavapipe the camera runs near real time, so the whole
+    // 35-action mission is left to `cargo bench --bench mission`).
+    let s = scene("two_hop.ron");
+    let _ = common::gpu();
+    let mut p = plan(&s, s.cluster_radius).unwrap();
+    p.actions.truncate(4);
+    let config = MissionConfig::new(SourceKind::Rendered, level("realistic"), 1);
+    let r = run(&s, Some(&p), &config, &mut |_| {}).unwrap();
+    assert!(r.success, "{:?}", r.failure);
+    assert_eq!((r.actions_done, r.blocks_seated), (4, 1));
+    assert!(r.two_in_view > 0.9, "{}", r.two_in_view);
+    assert!(
+        r.localization_error.mean < 0.015,
+        "{:?}",
+        r.localization_error
+    );
+}
