@@ -17,6 +17,13 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
+    // Mesa's Vulkan drivers complain when XDG_RUNTIME_DIR is unset (as on a
+    // headless machine); the binary points it at the temporary folder too.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        // SAFETY: nothing else runs yet; no other thread reads the
+        // environment.
+        unsafe { std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir()) };
+    }
     let args: Vec<String> = std::env::args().collect();
     if !args.iter().any(|a| a == "--bench") {
         println!("mission benchmark: run with `cargo bench --bench mission`");

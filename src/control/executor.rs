@@ -215,6 +215,16 @@ fn hover(twin: &Twin, target: &Vector3<f64>, altitude: f64) -> Vector3<f64> {
     target + Vector3::new(0.0, 0.0, altitude) - mount
 }
 
+/// A transit to `goal` and a settle there.
+fn arrive(steps: &mut VecDeque<Step>, goal: Vector3<f64>) {
+    steps.push_back(Step::Transit {
+        goal,
+        leg: 0,
+        cruise: None,
+    });
+    steps.push_back(Step::Settle { goal, since: None });
+}
+
 /// The vehicle's centre height that puts the jaws at height `z`.
 fn jaws_at(twin: &Twin, z: f64) -> f64 {
     z - twin.jaws().z
@@ -271,15 +281,7 @@ impl Executor {
             Action::MoveMarker { marker, from, to } => {
                 let face = scene.marker_face(from);
                 let over = hover(twin, &face, alt);
-                steps.push_back(Step::Transit {
-                    goal: over,
-                    leg: 0,
-                    cruise: None,
-                });
-                steps.push_back(Step::Settle {
-                    goal: over,
-                    since: None,
-                });
+                arrive(&mut steps, over);
                 steps.push_back(Step::Plunge {
                     z: jaws_at(twin, face.z),
                     bottom: None,
@@ -297,34 +299,9 @@ impl Executor {
                     bottom: None,
                 });
                 let dest = hover(twin, &scene.marker_face(to), alt);
-                steps.push_back(Step::Transit {
-                    goal: dest,
-                    leg: 0,
-                    cruise: None,
-                });
-                steps.push_back(Step::Settle {
-                    goal: dest,
-                    since: None,
-                });
-                let top = g.plate_top(scene.plate_height);
-                let seat = to[2] as f64 * layer;
-                steps.push_back(Step::Plunge {
-                    z: jaws_at(twin, seat + top) - self.config.press,
-                    bottom: None,
-                });
-                steps.push_back(Step::Gripper {
-                    close: false,
-                    until: None,
-                });
-                steps.push_back(Step::Trim { until: None });
-                steps.push_back(Step::Plunge {
-                    z: dest.z,
-                    bottom: None,
-                });
-                steps.push_back(Step::Verify {
-                    marker: Some(*marker),
-                    slot: *to,
-                });
+                arrive(&mut steps, dest);
+                let seat = to[2] as f64 * layer + g.plate_top(scene.plate_height);
+                self.release(&mut steps, jaws_at(twin, seat), dest.z, Some(*marker), *to);
             }
             Action::PlaceBlock { slot } => {
                 // Empty over the slot, then the block is handed to the
@@ -336,15 +313,7 @@ impl Executor {
                 let top = scene.slot_center(slot) + Vector3::new(0.0, 0.0, 0.5 * layer);
                 let over = hover(twin, &top, alt);
                 let up = over + Vector3::new(0.0, 0.0, HANDOVER_LIFT);
-                steps.push_back(Step::Transit {
-                    goal: up,
-                    leg: 0,
-                    cruise: None,
-                });
-                steps.push_back(Step::Settle {
-                    goal: up,
-                    since: None,
-                });
+                arrive(&mut steps, up);
                 steps.push_back(Step::Handover { until: None });
                 steps.push_back(Step::Trim { until: None });
                 steps.push_back(Step::Plunge {
@@ -355,24 +324,8 @@ impl Executor {
                     goal: over,
                     since: None,
                 });
-                let seat = slot[2] as f64 * layer;
-                steps.push_back(Step::Plunge {
-                    z: jaws_at(twin, seat + g.height + g.pin_height) - self.config.press,
-                    bottom: None,
-                });
-                steps.push_back(Step::Gripper {
-                    close: false,
-                    until: None,
-                });
-                steps.push_back(Step::Trim { until: None });
-                steps.push_back(Step::Plunge {
-                    z: over.z,
-                    bottom: None,
-                });
-                steps.push_back(Step::Verify {
-                    marker: None,
-                    slot: *slot,
-                });
+                let seat = slot[2] as f64 * layer + g.height + g.pin_height;
+                self.release(&mut steps, jaws_at(twin, seat), over.z, None, *slot);
             }
         }
         self.steps = steps;
@@ -397,6 +350,33 @@ impl Executor {
             hold_time: 0.0,
             body: None,
         });
+    }
+
+    /// The end of every action: down until the load's jaws are at
+    /// `seated_jaws` (less the press), open the gripper while holding, trim
+    /// back, up to `back_z`, verify what was let go against `slot`.
+    fn release(
+        &self,
+        steps: &mut VecDeque<Step>,
+        seated_jaws: f64,
+        back_z: f64,
+        marker: Option<usize>,
+        slot: Cell,
+    ) {
+        steps.push_back(Step::Plunge {
+            z: seated_jaws - self.config.press,
+            bottom: None,
+        });
+        steps.push_back(Step::Gripper {
+            close: false,
+            until: None,
+        });
+        steps.push_back(Step::Trim { until: None });
+        steps.push_back(Step::Plunge {
+            z: back_z,
+            bottom: None,
+        });
+        steps.push_back(Step::Verify { marker, slot });
     }
 
     /// Counts a camera tick's markers in view for the running action.

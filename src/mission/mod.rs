@@ -173,27 +173,14 @@ pub struct Progress {
     pub certainty: f64,
 }
 
-/// Where the vehicle starts: over the middle of the markers, the camera at
-/// the working altitude over the highest.
-fn start_position(scene: &Scene, twin: &Twin) -> Vector3<f64> {
+/// The vehicle's centre over the middle of the scene's first `count`
+/// markers, the camera at the working altitude over the highest of them:
+/// where a mission starts (all markers) and where a hover holds (two).
+fn over_markers(scene: &Scene, twin: &Twin, count: usize) -> Vector3<f64> {
     let faces: Vec<Vector3<f64>> = scene
         .markers
         .iter()
-        .map(|m| scene.marker_face(&m.start))
-        .collect();
-    let n = faces.len().max(1) as f64;
-    let mid = faces.iter().sum::<Vector3<f64>>() / n;
-    let top = faces.iter().map(|f| f.z).fold(0.0, f64::max);
-    let (mount, _) = twin.camera_mount();
-    Vector3::new(mid.x, mid.y, top + scene.altitude) - mount
-}
-
-/// Where a hover mission holds: over the middle of the first two markers.
-fn hover_position(scene: &Scene, twin: &Twin) -> Vector3<f64> {
-    let faces: Vec<Vector3<f64>> = scene
-        .markers
-        .iter()
-        .take(2)
+        .take(count)
         .map(|m| scene.marker_face(&m.start))
         .collect();
     let n = faces.len().max(1) as f64;
@@ -217,7 +204,7 @@ fn build_twin(scene: &Scene, noise: &ControlNoise, seed: u64) -> Twin {
     twin.current += Vector3::new(heading.cos(), heading.sin(), 0.0) * noise.current;
     let drift = scene.water.current_drift.hypot(noise.drift);
     twin.set_current_drift(drift, scene.water.current_drift_time);
-    let start = start_position(scene, &twin);
+    let start = over_markers(scene, &twin, usize::MAX);
     twin.place_vehicle(&start, &nalgebra::UnitQuaternion::identity());
     twin
 }
@@ -313,7 +300,7 @@ pub fn run(
     let (start, _) = twin.pose();
     let mut executor = Executor::new(ExecutorConfig::for_scene(scene), controller, start);
     if scene.hover.is_some() {
-        let hold = hover_position(scene, &twin);
+        let hold = over_markers(scene, &twin, 2);
         executor.hold_at(hold);
     }
     // One step so the broad phase knows every body before the first look.
