@@ -196,26 +196,27 @@ fn a_grasp_that_misses_fails_the_mission_with_its_reason() {
 }
 
 #[test]
-fn two_hop_with_the_rendered_source_carries_out_its_first_hop() {
+fn two_hop_with_the_rendered_source_carries_out_its_first_four_actions() {
     // The real loop: wgpu frames at the camera's 1440×1080 through the
-    // detector, square-marker PnP and fusion, for the first action of the
-    // two-hop plan (a marker hop: about a minute simulated; lavapipe runs
-    // the camera near real time). The whole mission with this source is not
-    // yet reached: at its second hop the detector misses a dim marker 54°
-    // off the axis that the projected source counts (see the issue note).
+    // detector, square-marker PnP and fusion, for the first four actions of
+    // the two-hop plan (three marker hops and a block: four minutes
+    // simulated; lavapipe runs the camera near real time, so the whole
+    // 35-action mission is left to a long run, see the issue note).
     let s = scene("two_hop.ron");
     let _ = common::gpu();
     let mut p = plan(&s, s.cluster_radius).unwrap();
-    p.actions.truncate(1);
+    p.actions.truncate(4);
     let config = MissionConfig::new(SourceKind::Rendered, level("realistic"), 1);
     let r = run(&s, Some(&p), &config, &mut |_| {}).unwrap();
     assert!(r.success, "{:?}", r.failure);
-    assert_eq!(r.actions_done, 1);
-    let e = r.actions[0].placement_error.unwrap();
-    assert!(e.seated && e.lateral < 0.002, "{e:?}");
+    assert_eq!((r.actions_done, r.blocks_seated), (4, 1));
+    for o in &r.actions {
+        let e = o.placement_error.unwrap();
+        assert!(e.seated && e.lateral < 0.002, "{o:?}");
+    }
     // The detector finds fewer markers than the projected source counts
-    // (about 90% of ticks with two against 99%).
-    assert!(r.two_in_view > 0.85, "{}", r.two_in_view);
+    // (about 94% of ticks with two against 99%).
+    assert!(r.two_in_view > 0.9, "{}", r.two_in_view);
     assert!(
         r.localization_error.mean < 0.015,
         "{:?}",

@@ -91,7 +91,9 @@ pub struct DetectorConfig {
 impl Default for DetectorConfig {
     fn default() -> Self {
         DetectorConfig {
-            min_contrast: 20.0,
+            // 12 grey levels: a marker 0.8 m off under the lamp reads white
+            // at about 25 DN.
+            min_contrast: 12.0,
             min_side: 10.0,
             max_hamming: None,
         }
@@ -399,15 +401,20 @@ impl Detector {
         let threshold = 0.5 * (b + wv);
         // The border must read black and the quiet zone white all round:
         // a marker partly hidden (behind a block, off a plate) fails here.
+        // A sixth of the quiet zone may read grey: on a plate seen far off
+        // the axis the zone is under two pixels wide on its foreshortened
+        // sides, and blends with the border.
         let stray = black.iter().filter(|&&v| v > threshold).count();
         let grey = white.iter().filter(|&&v| v < threshold).count();
-        if stray > 1 || grey * 10 > white.len() {
+        if stray > 1 || grey * 6 > white.len() {
             return None;
         }
         // The quiet zone's brightness follows the light smoothly (the lamp
         // falls off across a marker by a third at working range): fit a
-        // plane in cell coordinates; a side darker than the plane says (a
-        // block face standing in for a hidden strip of the marker) fails.
+        // plane in cell coordinates; a side darker than the plane by 15% of
+        // the contrast says (a block face standing in for a hidden strip of
+        // the marker) fails. (8% rejected far, foreshortened markers on
+        // plates with a narrow rim.)
         if let Some(plane) = fit_plane(&ring) {
             for side in 0..4 {
                 let r: Vec<f64> = ring
@@ -415,7 +422,7 @@ impl Detector {
                     .filter(|s| s.0 == side)
                     .map(|&(_, u, v, value)| value - (plane[0] + plane[1] * u + plane[2] * v))
                     .collect();
-                if !r.is_empty() && r.iter().sum::<f64>() / (r.len() as f64) < -0.08 * (wv - b) {
+                if !r.is_empty() && r.iter().sum::<f64>() / (r.len() as f64) < -0.15 * (wv - b) {
                     return None;
                 }
             }
