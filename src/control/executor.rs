@@ -727,21 +727,6 @@ impl Executor {
                     map.set(scene, m, slot);
                 }
                 self.next_step(now);
-                if !e.seated && std::env::var_os("TIDEMARK_TRACE").is_some() {
-                    let target = scene.slot_center(&slot);
-                    for b in twin.bodies() {
-                        let (p, q) = twin.body_pose(b.id);
-                        if (p - target).norm() < 0.5 {
-                            eprintln!(
-                                "near: {:?} at {:?} tilt {:.4} (slot centre {:?})",
-                                b.kind,
-                                p.as_slice(),
-                                q.angle(),
-                                target.as_slice()
-                            );
-                        }
-                    }
-                }
                 if !e.seated {
                     let what = match marker {
                         Some(m) => format!("marker {m}"),

@@ -257,11 +257,6 @@ impl Controller {
         (0..4).all(|k| e[k].abs() < self.config.tolerance[k])
     }
 
-    /// Clears the integrators (a new goal far from the last).
-    pub fn reset(&mut self) {
-        self.integral = [0.0; 4];
-    }
-
     /// One control period: the body wrench to command. `integrate` false
     /// freezes the integrators (while blind).
     pub fn wrench(&mut self, nav: &Nav, goal: &Goal, integrate: bool) -> Wrench {

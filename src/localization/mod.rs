@@ -193,17 +193,4 @@ impl Localizer {
             markers: readings.iter().map(|r| r.marker).collect(),
         })
     }
-
-    /// Where a marker seen in this tick lies in the world, given the
-    /// vehicle's estimated position and measured attitude (to verify a
-    /// drop).
-    pub fn marker_position(
-        &self,
-        observation: &Observation,
-        position: &Vector3<f64>,
-        world_from_body: &UnitQuaternion<f64>,
-    ) -> Vector3<f64> {
-        let camera = position + world_from_body * self.mount;
-        camera + (world_from_body * self.body_from_camera) * observation.relative
-    }
 }

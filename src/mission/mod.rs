@@ -338,58 +338,12 @@ pub fn run(
             let measured = attitude.read(&q);
             let readings = localizer.readings(scene, &map, &observations, &measured);
             in_view = readings.len();
-            if trace && in_view < 2 {
-                let (cp, cq) = twin.camera_pose();
-                let truth = crate::render::frame_truth(
-                    &twin,
-                    &marker_set(scene),
-                    &scene.camera,
-                    &cp,
-                    &cq,
-                    frame,
-                    now,
-                );
-                eprintln!(
-                    "truth: {:?}",
-                    truth
-                        .markers
-                        .iter()
-                        .map(|m| (m.id, m.occluded, m.off_axis_deg))
-                        .collect::<Vec<_>>()
-                );
-                eprintln!(
-                    "few {now:.2} {:?} {} map {:?} seen {:?} obs {:?}",
-                    executor.phase(),
-                    in_view,
-                    map.cells,
-                    readings.iter().map(|r| r.marker).collect::<Vec<_>>(),
-                    observations
-                        .iter()
-                        .map(|o| (o.marker, o.relative.as_slice().to_vec()))
-                        .collect::<Vec<_>>()
-                );
-            }
             executor.camera_tick(readings.len());
             ticks += 1;
             if readings.len() >= 2 {
                 two += 1;
             }
             if let Some(e) = localizer.fuse(now, &readings) {
-                if trace && (e.position - truth).norm() > 0.05 {
-                    eprintln!(
-                        "bad {now:.2} {:?} fused err {:?} readings {:?}",
-                        executor.phase(),
-                        (e.position - truth).as_slice(),
-                        readings
-                            .iter()
-                            .map(|r| (
-                                r.marker,
-                                (r.reading.position - truth).as_slice().to_vec(),
-                                r.relative.as_slice().to_vec()
-                            ))
-                            .collect::<Vec<_>>()
-                    );
-                }
                 nav.fix(&e.position, now);
                 errors.push(e.position - truth);
                 if let Some(h) = scene.hover
@@ -514,14 +468,6 @@ pub fn run(
         twin.step();
     }
 
-    if trace {
-        for (id, slot) in &blocks {
-            eprintln!(
-                "block {slot:?}: {:?}",
-                twin.placement_error(*id, &scene.grid, slot)
-            );
-        }
-    }
     let seated = blocks
         .iter()
         .filter(|(id, slot)| crate::control::seated(&twin.placement_error(*id, &scene.grid, slot)))

@@ -704,12 +704,6 @@ impl Twin {
         )
     }
 
-    /// Turns a body to `q` where it stands (tests, scripted set-ups).
-    pub fn set_body_rotation(&mut self, id: BlockId, q: &UnitQuaternion<f64>) {
-        let r = rapier3d::math::Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32);
-        self.world.bodies[id.0].set_rotation(r, true);
-    }
-
     /// Where a block is against a slot of the grid.
     pub fn placement_error(&self, block: BlockId, grid: &GridSpec, slot: &Cell) -> PlacementError {
         let b = &self.world.bodies[block.0];
