@@ -51,7 +51,8 @@ struct VertexIn {
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) world: vec3<f32>,
-    @location(1) normal: vec3<f32>,
+    // Every mesh is flat shaded: one normal a triangle, not interpolated.
+    @location(1) @interpolate(flat) normal: vec3<f32>,
     @location(2) uv: vec2<f32>,
     @location(3) @interpolate(flat) albedo: vec4<f32>,
 };
@@ -82,7 +83,8 @@ fn caustic(p: vec2<f32>, t: f32) -> f32 {
 fn shade(in: VertexOut, albedo: vec3<f32>) -> vec4<f32> {
     let to_camera = look.camera.xyz - in.world;
     let d = length(to_camera);
-    var n = normalize(in.normal);
+    // Unit already: the instance transforms are rigid.
+    var n = in.normal;
     if dot(n, to_camera) < 0.0 {
         n = -n;
     }

@@ -1,9 +1,9 @@
-// Fisheye remap pass: for every output pixel, its bearing through the
-// Kannala–Brandt model (src/camera/kb.rs itself, tabulated once per camera:
-// solving θ_d = θ(1 + k1θ² + …) per pixel in the shader cost 50 ms a frame on
-// lavapipe), the cube faces sampled along it at 2×2 sub-pixel points (their
-// bearings from the table's screen derivatives), averaged, then the
-// sensor's noise.
+// Fisheye remap pass: for every output pixel, where its bearing through the
+// Kannala–Brandt model meets the cube faces (src/camera/kb.rs itself,
+// tabulated once per camera, as the cube turns with the camera: solving
+// θ_d = θ(1 + k1θ² + …) per pixel in the shader cost 50 ms a frame on
+// lavapipe, choosing the face per sample 7 ms), the faces sampled at 2×2
+// sub-pixel points, averaged, then the sensor's noise.
 // Pixel (i, j) is centred at image coordinates (i, j), as in OpenCV.
 // The lens comes in a storage buffer (see faces.wgsl).
 
@@ -12,7 +12,7 @@ struct Lens {
     k: vec4<f32>,       // k1..k4
     field: vec4<f32>,   // x: max θ (rad); y: tan of a face's half-angle; z: samples a pixel (1 or 4)
     noise: vec4<f32>,   // x: read noise, DN; y: full well, e⁻ (0: no shot noise); z: DN full scale
-    seed: vec4<u32>,    // x, y: seed; z: frame; w: 1 to add noise
+    seed: vec4<u32>,    // xyz: this frame's noise key per channel (from the seed and frame); w: 1 to add noise
 };
 
 // Samples per output pixel: 1, or 4 on a 2×2 grid (set with the pipeline,
@@ -22,7 +22,8 @@ override SAMPLES: u32 = 4u;
 @group(0) @binding(0) var<storage, read> lens: Lens;
 @group(0) @binding(1) var faces: texture_2d_array<f32>;
 @group(0) @binding(2) var face_sampler: sampler;
-@group(0) @binding(3) var bearings: texture_2d<f32>;
+@group(0) @binding(3) var centres: texture_2d<f32>;
+@group(0) @binding(4) var slopes: texture_2d<f32>;
 
 @vertex
 fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
@@ -32,52 +33,37 @@ fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
     return vec4<f32>(x, y, 0.0, 1.0);
 }
 
-// Radiance along bearing d from the cube faces, layers +X −X +Y −Y +Z −Z,
-// each face's frame as the camera's turned (x right, y down, z out).
-fn sample_faces(d: vec3<f32>) -> vec3<f32> {
-    let a = abs(d);
-    var layer = 4;
-    var q = d;
-    if a.x >= a.y && a.x >= a.z {
-        if d.x > 0.0 { layer = 0; q = vec3<f32>(-d.z, d.y, d.x); } else { layer = 1; q = vec3<f32>(d.z, d.y, -d.x); }
-    } else if a.y >= a.z {
-        if d.y > 0.0 { layer = 2; q = vec3<f32>(d.x, -d.z, d.y); } else { layer = 3; q = vec3<f32>(d.x, d.z, -d.y); }
-    } else if d.z < 0.0 {
-        layer = 5;
-        q = vec3<f32>(-d.x, d.y, -d.z);
-    }
-    let uv = vec2<f32>(0.5, 0.5) + 0.5 * q.xy / (q.z * lens.field.y);
-    return textureSampleLevel(faces, face_sampler, uv, layer, 0.0).rgb;
+fn sample_face(uv: vec2<f32>, face: i32) -> vec3<f32> {
+    return textureSampleLevel(faces, face_sampler, uv, face, 0.0).rgb;
 }
 
 fn shade(frag: vec2<f32>) -> vec3<f32> {
-    // The pixel's bearing and θ, unprojected once per camera by camera/
-    // (f64, Kannala–Brandt solved by Newton's method) into a table; θ is
-    // continued past the valid field (10 where the model folds) so the
-    // field's edge is antialiased too.
-    let bt = textureLoad(bearings, vec2<i32>(frag), 0);
-    let b = bt.xyz;
-    let t = bt.w;
-    // The bearing and θ of the 2×2 sub-pixel samples (±¼ pixel) from the
-    // pixel's own by their screen derivatives: one unprojection a pixel.
-    let bx = dpdx(b);
-    let by = dpdy(b);
-    let tx = dpdx(t);
-    let ty = dpdy(t);
+    // Where the pixel's centre samples the faces and its θ, from the
+    // tables camera/ fills once per camera (f64, Kannala–Brandt solved by
+    // Newton's method); θ is continued past the valid field (10 where the
+    // model folds) so the field's edge is antialiased too.
+    let c = textureLoad(centres, vec2<i32>(frag), 0);
+    let t = c.w;
+    let face = i32(c.z);
     if SAMPLES < 2u {
         // One sample at the pixel's centre (the faces are antialiased).
         var one = vec3<f32>(0.0);
         if t <= lens.field.x {
-            one = sample_faces(b);
+            one = sample_face(c.xy, face);
         }
         return one;
     }
+    // The 2×2 sub-samples (±¼ pixel) on the centre's face, placed by the
+    // table's derivatives of (u, v); their θ from θ's screen derivatives.
+    let j = textureLoad(slopes, vec2<i32>(frag), 0);
+    let tx = dpdx(t);
+    let ty = dpdy(t);
     var sum = vec3<f32>(0.0);
     for (var s = 0; s < 4; s = s + 1) {
         let o = vec2<f32>(f32(s & 1) - 0.5, f32(s >> 1u) - 0.5) * 0.5;
         let ts = t + o.x * tx + o.y * ty;
         if ts >= 0.0 && ts <= lens.field.x {
-            sum = sum + sample_faces(normalize(b + o.x * bx + o.y * by));
+            sum = sum + sample_face(c.xy + o.x * j.xy + o.y * j.zw, face);
         }
     }
     return sum * 0.25;
@@ -89,13 +75,21 @@ fn pcg(v: u32) -> u32 {
     return (word >> 22u) ^ word;
 }
 
-// A standard normal draw for this pixel, channel and frame (Box–Muller).
+// A standard normal draw for this pixel and channel: the eight bytes of two
+// PCG hashes of the pixel under the frame's key (mixed from the seed and
+// frame number on the CPU, once a frame), summed (Irwin–Hall, n = 8) and
+// scaled to unit variance. Its tails stop at ±4.9σ and its excess kurtosis
+// is −0.15; a Box–Muller draw (log, cos, sqrt and three more hashes) cost
+// 14 ms a 1440×1080 frame on lavapipe, this about a third of that.
+fn bytes(h: u32) -> u32 {
+    return (h & 255u) + ((h >> 8u) & 255u) + ((h >> 16u) & 255u) + (h >> 24u);
+}
+
 fn gaussian(px: vec2<u32>, channel: u32) -> f32 {
-    var h = pcg(px.x ^ pcg(px.y ^ pcg(lens.seed.z ^ pcg(lens.seed.x ^ pcg(lens.seed.y ^ channel)))));
-    let h2 = pcg(h ^ 0x9e3779b9u);
-    let u1 = (f32(h >> 8u) + 1.0) / 16777217.0;
-    let u2 = f32(h2 >> 8u) / 16777216.0;
-    return sqrt(-2.0 * log(u1)) * cos(6.2831853 * u2);
+    let h1 = pcg(px.y ^ pcg(px.x ^ lens.seed[channel]));
+    let h2 = pcg(h1 ^ 0x9e3779b9u);
+    // Each byte: mean 127.5, variance (256² − 1)/12; eight: σ = 209.02.
+    return (f32(bytes(h1) + bytes(h2)) - 1020.0) * (1.0 / 209.0203);
 }
 
 // The sensor: the signal s (0..1 of full scale) with shot noise (Poisson,

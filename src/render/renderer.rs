@@ -242,34 +242,86 @@ fn face_coverage(camera: &KannalaBrandt, size: u32) -> Vec<(usize, [u32; 4])> {
 /// folds): far outside any valid field.
 const NO_THETA: f32 = 10.0;
 
-/// Each pixel's unit bearing and θ (RGBA32F rows), from the camera model;
-/// θ is continued past the valid field up to where the model folds.
-fn bearing_table(camera: &KannalaBrandt) -> Vec<u8> {
+/// A pixel's unit bearing and θ, continued past the valid field up to
+/// where the model folds (`limit`); `None` beyond.
+fn pixel_bearing(
+    camera: &KannalaBrandt,
+    x: f64,
+    y: f64,
+    limit: f64,
+) -> Option<(Vector3<f64>, f64)> {
+    let mx = (x - camera.cx) / camera.fx;
+    let my = (y - camera.cy) / camera.fy;
+    let td = (mx * mx + my * my).sqrt();
+    let t = camera.undistort_theta_within(td, limit)?;
+    if td <= 1e-300 {
+        return Some((Vector3::z(), 0.0));
+    }
+    let s = t.sin() / td;
+    Some((Vector3::new(mx * s, my * s, t.cos()), t))
+}
+
+/// Texture coordinates on face `face` (0..1 across the drawn face, its
+/// margin included) of a camera-frame direction; the same projection as the
+/// faces' clip matrices.
+fn face_uv(face: usize, d: &Vector3<f64>, tan: f64) -> [f64; 2] {
+    let q = face_rotation(face) * d;
+    [0.5 + 0.5 * q.x / (q.z * tan), 0.5 + 0.5 * q.y / (q.z * tan)]
+}
+
+/// The fisheye pass's two per-pixel tables, made once per camera (the cube
+/// is fixed to the camera, so where each output pixel samples never
+/// changes): RGBA32F (u, v, face, θ) of the pixel's centre, and RGBA32F
+/// (∂u/∂x, ∂v/∂x, ∂u/∂y, ∂v/∂y) on that face, per output pixel, from which
+/// the 2×2 sub-samples are placed without crossing to another face (the
+/// faces' margin holds them at a seam). Pixels past where the model folds
+/// get θ = `NO_THETA`.
+fn lookup_tables(camera: &KannalaBrandt, face_size: u32) -> (Vec<u8>, Vec<u8>) {
     use rayon::prelude::*;
     let (w, h) = (camera.width as usize, camera.height as usize);
     let limit = camera.monotonic_limit();
-    let rows: Vec<Vec<u8>> = (0..h)
+    let tan = face_tan(face_size);
+    let rows: Vec<(Vec<u8>, Vec<u8>)> = (0..h)
         .into_par_iter()
         .map(|y| {
-            let mut row = Vec::with_capacity(16 * w);
+            let (mut centre, mut slope) = (Vec::with_capacity(16 * w), Vec::with_capacity(16 * w));
             for x in 0..w {
-                let mx = (x as f64 - camera.cx) / camera.fx;
-                let my = (y as f64 - camera.cy) / camera.fy;
-                let td = (mx * mx + my * my).sqrt();
-                let v = match camera.undistort_theta_within(td, limit) {
-                    Some(t) if td > 1e-300 => {
-                        let s = t.sin() / td;
-                        [(mx * s) as f32, (my * s) as f32, t.cos() as f32, t as f32]
-                    }
-                    Some(_) => [0.0, 0.0, 1.0, 0.0],
-                    None => [0.0, 0.0, 1.0, NO_THETA],
+                let (px, py) = (x as f64, y as f64);
+                let Some((d, t)) = pixel_bearing(camera, px, py, limit) else {
+                    push_f32(&mut centre, &[0.5, 0.5, 4.0, NO_THETA]);
+                    push_f32(&mut slope, &[0.0; 4]);
+                    continue;
                 };
-                push_f32(&mut row, &v);
+                let f = face_of(&d);
+                let uv = face_uv(f, &d, tan);
+                // Central differences over one pixel, each side's bearing
+                // projected onto the centre's face.
+                let mut j = [0.0f32; 4];
+                for (k, (dx, dy)) in [(0.5, 0.0), (0.0, 0.5)].into_iter().enumerate() {
+                    let a = pixel_bearing(camera, px + dx, py + dy, limit);
+                    let b = pixel_bearing(camera, px - dx, py - dy, limit);
+                    if let (Some((a, _)), Some((b, _))) = (a, b) {
+                        let (ua, ub) = (face_uv(f, &a, tan), face_uv(f, &b, tan));
+                        j[2 * k] = (ua[0] - ub[0]) as f32;
+                        j[2 * k + 1] = (ua[1] - ub[1]) as f32;
+                    }
+                }
+                push_f32(
+                    &mut centre,
+                    &[uv[0] as f32, uv[1] as f32, f as f32, t as f32],
+                );
+                push_f32(&mut slope, &j);
             }
-            row
+            (centre, slope)
         })
         .collect();
-    rows.concat()
+    let mut centre = Vec::with_capacity(16 * w * h);
+    let mut slope = Vec::with_capacity(16 * w * h);
+    for (c, s) in rows {
+        centre.extend_from_slice(&c);
+        slope.extend_from_slice(&s);
+    }
+    (centre, slope)
 }
 
 fn push_f32(out: &mut Vec<u8>, values: &[f32]) {
@@ -723,6 +775,7 @@ impl Renderer {
                 texture_entry(1, array, true),
                 sampler_entry(2),
                 texture_entry(3, wgpu::TextureViewDimension::D2, false),
+                texture_entry(4, wgpu::TextureViewDimension::D2, false),
             ],
         });
         let face_group = bind_group(
@@ -748,26 +801,25 @@ impl Renderer {
             ],
         );
         let face_sampler = linear_sampler(device, "faces", false);
-        // Every output pixel's bearing and θ, from the camera model.
-        let bearing_texture = texture(
-            device,
-            "bearings",
-            [w, h, 1],
-            1,
-            1,
-            wgpu::TextureFormat::Rgba32Float,
-            wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-        );
-        upload(
-            &gpu.queue,
-            &bearing_texture,
-            0,
-            0,
-            &bearing_table(&camera),
-            [w, h],
-            16,
-        );
-        let bearing_view = bearing_texture.create_view(&Default::default());
+        // Where every output pixel samples the faces, from the camera model.
+        let (centre_table, slope_table) = lookup_tables(&camera, face_size);
+        let table = |label: &str, data: &[u8]| {
+            let t = texture(
+                device,
+                label,
+                [w, h, 1],
+                1,
+                1,
+                wgpu::TextureFormat::Rgba32Float,
+                wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            );
+            upload(&gpu.queue, &t, 0, 0, data, [w, h], 16);
+            t
+        };
+        let centre_texture = table("lookup centres", &centre_table);
+        let slope_texture = table("lookup slopes", &slope_table);
+        let centre_view = centre_texture.create_view(&Default::default());
+        let slope_view = slope_texture.create_view(&Default::default());
         let remap_group = bind_group(
             device,
             "remap",
@@ -776,7 +828,8 @@ impl Renderer {
                 lens_uniform.as_entire_binding(),
                 wgpu::BindingResource::TextureView(&face_array_view),
                 wgpu::BindingResource::Sampler(&face_sampler),
-                wgpu::BindingResource::TextureView(&bearing_view),
+                wgpu::BindingResource::TextureView(&centre_view),
+                wgpu::BindingResource::TextureView(&slope_view),
             ],
         );
         let face_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -1030,7 +1083,9 @@ impl Renderer {
             pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
             pass.set_scissor_rect(rect[0], rect[1], rect[2], rect[3]);
             // Nearest first (vehicle, markers, plates, blocks, foundation,
-            // floor): the depth test then spares most hidden fragments.
+            // floor). Lavapipe shades a hidden fragment all the same (it
+            // runs the whole shader under a mask); a GPU's early depth test
+            // spares it.
             for (k, m) in self.meshes.iter().enumerate().rev() {
                 let (first, count) = self.ranges[k];
                 if m.index_count == 0 || count == 0 {
@@ -1299,17 +1354,25 @@ impl Renderer {
             &mut lens,
             &[n.read_noise as f32, n.full_well as f32, 255.0, 0.0],
         );
-        let seed = self.settings.seed;
-        for v in [
-            seed as u32,
-            (seed >> 32) as u32,
-            frame as u32 ^ ((frame >> 32) as u32).rotate_left(16),
-            u32::from(!n.is_none()),
-        ] {
+        for v in noise_keys(self.settings.seed, frame) {
             lens.extend_from_slice(&v.to_le_bytes());
         }
+        lens.extend_from_slice(&u32::from(!n.is_none()).to_le_bytes());
         q.write_buffer(&self.lens_uniform, 0, &lens);
     }
+}
+
+/// The sensor noise's key for each channel of a frame: the seed and frame
+/// number mixed by SplitMix64 (Steele, Lea & Flood 2014), so that the
+/// shader hashes each pixel only against this key.
+fn noise_keys(seed: u64, frame: u64) -> [u32; 3] {
+    let mix = |mut z: u64| {
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    };
+    let base = mix(seed ^ mix(frame.wrapping_add(0x9e37_79b9_7f4a_7c15)));
+    [0u64, 1, 2].map(|c| (mix(base.wrapping_add(c)) >> 32) as u32)
 }
 
 /// A bind group whose entries are bound 0, 1, 2, … in order.
@@ -1341,8 +1404,8 @@ struct Stage<'a> {
     format: wgpu::TextureFormat,
 }
 
-/// A render pipeline with `vs_main` of `module` as its vertex stage, no
-/// culling and no blending.
+/// A render pipeline with `vs_main` of `module` as its vertex stage, back
+/// faces culled and no blending.
 #[allow(clippy::too_many_arguments)]
 fn pipeline(
     device: &wgpu::Device,
@@ -1364,7 +1427,10 @@ fn pipeline(
             buffers,
         },
         primitive: wgpu::PrimitiveState {
-            cull_mode: None,
+            // Every mesh is closed or seen from its front (floor, marker
+            // faces): back faces are never what the camera sees, and
+            // culling them halves the fragments of every solid.
+            cull_mode: Some(wgpu::Face::Back),
             ..Default::default()
         },
         depth_stencil,
