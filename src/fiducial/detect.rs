@@ -172,10 +172,16 @@ impl Detector {
             let Some(quad) = self.quad(&region) else {
                 continue;
             };
-            let Some(mut d) = self.decode(image, &quad, camera) else {
+            let Some((mut d, contrast)) = self.decode(image, &quad, camera) else {
                 continue;
             };
-            let Some(corners) = refine(image, &d.corners, self.dict.marker_cells(), camera) else {
+            let Some(corners) = refine(
+                image,
+                &d.corners,
+                self.dict.marker_cells(),
+                camera,
+                contrast,
+            ) else {
                 continue;
             };
             // With a camera, the corners must be the image of a square: a
@@ -319,7 +325,7 @@ impl Detector {
         image: &Gray,
         quad: &[Vector2<f64>; 4],
         camera: Option<&KannalaBrandt>,
-    ) -> Option<Detection> {
+    ) -> Option<(Detection, f64)> {
         let m = self.dict.marker_cells() as f64;
         let square = [
             Vector2::new(0.0, 0.0),
@@ -453,12 +459,15 @@ impl Detector {
             quad[(k + 2) % 4],
             quad[(k + 3) % 4],
         ];
-        Some(Detection {
-            id,
-            corners,
-            hamming: best,
-            margin: margin / (n * n) as f64,
-        })
+        Some((
+            Detection {
+                id,
+                corners,
+                hamming: best,
+                margin: margin / (n * n) as f64,
+            },
+            wv - b,
+        ))
     }
 }
 
@@ -655,12 +664,18 @@ fn apply(h: &Matrix3<f64>, p: &Vector2<f64>) -> Option<Vector2<f64>> {
 /// Corners refined on the image: along each side, the half-way crossings
 /// from the black border to the quiet zone, fitted and intersected. Sides
 /// are great circles of bearings under the camera model, or image lines.
+/// `contrast` is the marker's black-to-white step as decoding read it.
 fn refine(
     image: &Gray,
     corners: &[Vector2<f64>; 4],
     cells: usize,
     camera: Option<&KannalaBrandt>,
+    contrast: f64,
 ) -> Option<[Vector2<f64>; 4]> {
+    // A scan counts where it steps by 10 grey levels, or by 40% of the
+    // marker's own contrast where that is smaller (a far marker at the
+    // lamp's edge reads white at 25 DN), never under 4.
+    let min_step = (0.4 * contrast).clamp(4.0, 10.0);
     let mut c = *corners;
     for _ in 0..2 {
         let centre = c.iter().sum::<Vector2<f64>>() / 4.0;
@@ -684,13 +699,35 @@ fn refine(
                 let p = a + along * t;
                 let inner = p - normal * reach;
                 let outer = p + normal * reach;
+                // Each point of the scan averages three samples along the
+                // edge, ¾ pixel apart, against the sensor's noise.
+                let across = along / len * 0.75;
                 let profile: Option<Vec<f64>> = (0..=steps)
-                    .map(|j| image.sample(&(inner + (outer - inner) * (j as f64 / steps as f64))))
+                    .map(|j| {
+                        let q = inner + (outer - inner) * (j as f64 / steps as f64);
+                        Some(
+                            (image.sample(&(q - across))?
+                                + image.sample(&q)?
+                                + image.sample(&(q + across))?)
+                                / 3.0,
+                        )
+                    })
                     .collect();
                 let Some(profile) = profile else { continue };
-                let lo = profile[..4].iter().sum::<f64>() / 4.0;
-                let hi = profile[steps - 3..].iter().sum::<f64>() / 4.0;
-                if hi - lo < 10.0 {
+                // The border's black and the quiet zone's white: the darkest
+                // of the inner half and the brightest of the outer. Far off
+                // the axis the cells are foreshortened across a side, and
+                // the scan's ends reach past the zone (into a darker floor)
+                // and past the border (into white data).
+                let lo = profile[..=steps / 2]
+                    .iter()
+                    .copied()
+                    .fold(f64::INFINITY, f64::min);
+                let hi = profile[steps / 2..]
+                    .iter()
+                    .copied()
+                    .fold(f64::NEG_INFINITY, f64::max);
+                if hi - lo < min_step {
                     continue;
                 }
 
