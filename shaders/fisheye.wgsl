@@ -25,12 +25,11 @@ override SAMPLES: u32 = 4u;
 @group(0) @binding(3) var centres: texture_2d<f32>;
 @group(0) @binding(4) var slopes: texture_2d<f32>;
 
+// The output comes in tiles (clip-space corners), drawn by two pipelines:
+// one sample a pixel where that equals the 2×2 average, 2×2 elsewhere.
 @vertex
-fn vs_main(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
-    // One triangle that covers the screen.
-    let x = f32((i << 1u) & 2u) * 2.0 - 1.0;
-    let y = f32(i & 2u) * 2.0 - 1.0;
-    return vec4<f32>(x, y, 0.0, 1.0);
+fn vs_main(@location(0) corner: vec2<f32>) -> @builtin(position) vec4<f32> {
+    return vec4<f32>(corner, 0.0, 1.0);
 }
 
 fn sample_face(uv: vec2<f32>, face: i32) -> vec3<f32> {

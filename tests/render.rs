@@ -413,6 +413,50 @@ fn the_golden_frame_still_looks_the_same() {
 }
 
 #[test]
+fn one_sample_where_a_pixel_spans_a_texel_and_a_quarter_stays_within_grey_levels_of_two_by_two() {
+    // The wall as the survey sees it at the camera's full size, without
+    // noise: 2×2 everywhere against the default split.
+    let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scene");
+    let mut survey = Survey::new(&scene, 8);
+    let (p, q) = survey.advance_to(1.0);
+    let frame = |spread: f64| {
+        let mut s = RenderSettings::for_camera(&scene.camera);
+        s.noise = SensorNoise::none();
+        s.altitude = scene.altitude;
+        s.single_sample_spread = spread;
+        let markers = survey.markers.clone();
+        Renderer::new(gpu(), &scene.camera, s, &survey.twin, markers, 16)
+            .expect("renderer")
+            .render(&survey.twin, &p, &q, 0, 1.0)
+            .expect("frame")
+    };
+    let all = frame(0.0);
+    let split = frame(RenderSettings::for_camera(&scene.camera).single_sample_spread);
+    let mut diffs: Vec<u8> = all
+        .pixels
+        .iter()
+        .zip(&split.pixels)
+        .map(|(a, b)| a.abs_diff(*b))
+        .collect();
+    let changed = diffs.iter().filter(|&&d| d > 0).count() as f64 / diffs.len() as f64;
+    let mean = diffs.iter().map(|&d| d as f64).sum::<f64>() / diffs.len() as f64;
+    diffs.sort_unstable();
+    let p999 = diffs[diffs.len() * 999 / 1000];
+    let max = diffs[diffs.len() - 1];
+    eprintln!(
+        "changed {changed:.4}, mean |Δ| {mean:.4} DN, 99.9th percentile {p999} DN, max {max} DN"
+    );
+    // Measured: 0.9% of pixels change, mean 0.018 DN, 99.9th percentile
+    // 4 DN; the largest (23 DN) are texel-sharp edges that 2×2 would have
+    // softened. With a spread of 1 the largest change is 1 DN.
+    assert!(changed > 0.0, "the split took one sample nowhere");
+    assert!(
+        changed < 0.03 && mean < 0.05 && p999 <= 6 && max <= 40,
+        "{changed:.4} changed, mean |Δ| {mean:.4} DN, 99.9th percentile {p999}, max {max}"
+    );
+}
+
+#[test]
 fn pixels_outside_the_lens_field_are_black_and_sizes_are_checked() {
     let twin = lone_marker();
     let mut s = clean_settings();

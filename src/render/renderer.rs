@@ -26,6 +26,11 @@ pub struct RenderSettings {
     pub msaa: u32,
     /// Samples per output pixel in the remap (1, or 4 on a 2×2 grid).
     pub supersample: u32,
+    /// With 2×2: the tiles whose pixels each span at most this many face
+    /// texels (and lie inside the field) take one sample a pixel, which
+    /// there is within a fraction of a grey level of the 2×2 average
+    /// (tests/render.rs measures it); 0: 2×2 everywhere.
+    pub single_sample_spread: f64,
     pub water: WaterLook,
     pub noise: SensorNoise,
     /// Seed of the sensor noise.
@@ -49,6 +54,7 @@ impl RenderSettings {
             face_size: None,
             msaa: 1,
             supersample: 4,
+            single_sample_spread: 1.25,
             water: WaterLook::default(),
             noise: SensorNoise::default(),
             seed: 0,
@@ -275,21 +281,34 @@ fn face_uv(face: usize, d: &Vector3<f64>, tan: f64) -> [f64; 2] {
 /// (∂u/∂x, ∂v/∂x, ∂u/∂y, ∂v/∂y) on that face, per output pixel, from which
 /// the 2×2 sub-samples are placed without crossing to another face (the
 /// faces' margin holds them at a seam). Pixels past where the model folds
-/// get θ = `NO_THETA`.
-fn lookup_tables(camera: &KannalaBrandt, face_size: u32) -> (Vec<u8>, Vec<u8>) {
+/// get θ = `NO_THETA`. The third table says, per pixel, whether one sample
+/// at its centre stands in for the 2×2 average: where a pixel spans at most
+/// `spread` face texels (the largest singular value of the Jacobian, in
+/// texels a pixel), so the ±¼-pixel sub-samples fall within ±¼·`spread`
+/// texel, often inside one bilinear cell, where the average of four
+/// symmetric samples of a bilinear function is its centre value; and well
+/// inside the field.
+fn lookup_tables(
+    camera: &KannalaBrandt,
+    face_size: u32,
+    spread: f64,
+) -> (Vec<u8>, Vec<u8>, Vec<bool>) {
     use rayon::prelude::*;
     let (w, h) = (camera.width as usize, camera.height as usize);
     let limit = camera.monotonic_limit();
     let tan = face_tan(face_size);
-    let rows: Vec<(Vec<u8>, Vec<u8>)> = (0..h)
+    let texels = face_size as f64;
+    let rows: Vec<(Vec<u8>, Vec<u8>, Vec<bool>)> = (0..h)
         .into_par_iter()
         .map(|y| {
             let (mut centre, mut slope) = (Vec::with_capacity(16 * w), Vec::with_capacity(16 * w));
+            let mut single = Vec::with_capacity(w);
             for x in 0..w {
                 let (px, py) = (x as f64, y as f64);
                 let Some((d, t)) = pixel_bearing(camera, px, py, limit) else {
                     push_f32(&mut centre, &[0.5, 0.5, 4.0, NO_THETA]);
                     push_f32(&mut slope, &[0.0; 4]);
+                    single.push(false);
                     continue;
                 };
                 let f = face_of(&d);
@@ -311,17 +330,50 @@ fn lookup_tables(camera: &KannalaBrandt, face_size: u32) -> (Vec<u8>, Vec<u8>) {
                     &[uv[0] as f32, uv[1] as f32, f as f32, t as f32],
                 );
                 push_f32(&mut slope, &j);
+                let m = nalgebra::Matrix2::new(j[0], j[2], j[1], j[3]).map(|v| v as f64 * texels);
+                let span = m.singular_values().max();
+                // A pixel spans about 1/f rad: two pixels' worth of θ
+                // inside the field's edge.
+                single
+                    .push(span <= spread && t + 2.0 / camera.fx.min(camera.fy) < camera.max_theta);
             }
-            (centre, slope)
+            (centre, slope, single)
         })
         .collect();
     let mut centre = Vec::with_capacity(16 * w * h);
     let mut slope = Vec::with_capacity(16 * w * h);
-    for (c, s) in rows {
+    let mut single = Vec::with_capacity(w * h);
+    for (c, s, o) in rows {
         centre.extend_from_slice(&c);
         slope.extend_from_slice(&s);
+        single.extend_from_slice(&o);
     }
-    (centre, slope)
+    (centre, slope, single)
+}
+
+/// Side of the tiles the fisheye pass is split into, pixels.
+const REMAP_TILE: usize = 16;
+
+/// The output in tiles, as two lists of triangles (clip-space x, y): the
+/// tiles where one sample a pixel serves every pixel, and the rest.
+fn remap_tiles(single: &[bool], width: usize, height: usize) -> [Vec<f32>; 2] {
+    let mut out = [Vec::new(), Vec::new()];
+    let ndc = |x: usize, y: usize| {
+        [
+            2.0 * x as f32 / width as f32 - 1.0,
+            1.0 - 2.0 * y as f32 / height as f32,
+        ]
+    };
+    for ty in (0..height).step_by(REMAP_TILE) {
+        for tx in (0..width).step_by(REMAP_TILE) {
+            let (x1, y1) = ((tx + REMAP_TILE).min(width), (ty + REMAP_TILE).min(height));
+            let one = (ty..y1).all(|y| (tx..x1).all(|x| single[y * width + x]));
+            let (a, b, c, d) = (ndc(tx, ty), ndc(x1, ty), ndc(x1, y1), ndc(tx, y1));
+            // Counter-clockwise in clip space (y up), as the pipelines cull.
+            out[usize::from(!one)].extend([a, d, c, a, c, b].iter().flatten());
+        }
+    }
+    out
 }
 
 fn push_f32(out: &mut Vec<u8>, values: &[f32]) {
@@ -400,7 +452,10 @@ pub struct Renderer {
     faces: Vec<(usize, [u32; 4])>,
     face_pipeline: wgpu::RenderPipeline,
     marker_pipeline: wgpu::RenderPipeline,
-    remap_pipeline: wgpu::RenderPipeline,
+    /// The fisheye pass with one sample a pixel and with 2×2, and the tiles
+    /// each draws (vertex buffer, vertices).
+    remap_pipelines: [wgpu::RenderPipeline; 2],
+    remap_tiles: [(wgpu::Buffer, u32); 2],
     face_uniforms: wgpu::Buffer,
     look_uniform: wgpu::Buffer,
     lens_uniform: wgpu::Buffer,
@@ -802,7 +857,26 @@ impl Renderer {
         );
         let face_sampler = linear_sampler(device, "faces", false);
         // Where every output pixel samples the faces, from the camera model.
-        let (centre_table, slope_table) = lookup_tables(&camera, face_size);
+        let (centre_table, slope_table, single) =
+            lookup_tables(&camera, face_size, settings.single_sample_spread);
+        let [mut one_tiles, mut four_tiles] = remap_tiles(&single, w as usize, h as usize);
+        if settings.supersample < 4 {
+            one_tiles.append(&mut four_tiles);
+        }
+        let tiles = [one_tiles, four_tiles].map(|t| {
+            let count = (t.len() / 2) as u32;
+            let mut bytes = Vec::with_capacity(4 * t.len().max(2));
+            push_f32(&mut bytes, &t);
+            bytes.resize(bytes.len().max(8), 0);
+            let buffer = buffer_init(
+                device,
+                &gpu.queue,
+                "remap tiles",
+                &bytes,
+                wgpu::BufferUsages::VERTEX,
+            );
+            (buffer, count)
+        });
         let table = |label: &str, data: &[u8]| {
             let t = texture(
                 device,
@@ -918,20 +992,32 @@ impl Renderer {
                 bind_group_layouts: &[Some(&remap_layout)],
                 immediate_size: 0,
             });
-        let remap_pipeline = pipeline(
-            device,
-            "remap",
-            &remap_pipeline_layout,
-            &remap_shader,
-            &[],
-            Stage {
-                entry: if settings.mono { "fs_mono" } else { "fs_rgb" },
-                constants: &[("SAMPLES", if settings.supersample >= 4 { 4.0 } else { 1.0 })],
-                format: out_format,
-            },
-            None,
-            1,
-        );
+        // One sample a pixel where that is the 2×2 average, 2×2 elsewhere.
+        let tile_layout = wgpu::VertexBufferLayout {
+            array_stride: 8,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &[wgpu::VertexAttribute {
+                format: wgpu::VertexFormat::Float32x2,
+                offset: 0,
+                shader_location: 0,
+            }],
+        };
+        let remap_pipelines = [1.0, 4.0].map(|samples| {
+            pipeline(
+                device,
+                "remap",
+                &remap_pipeline_layout,
+                &remap_shader,
+                &[Some(tile_layout.clone())],
+                Stage {
+                    entry: if settings.mono { "fs_mono" } else { "fs_rgb" },
+                    constants: &[("SAMPLES", samples)],
+                    format: out_format,
+                },
+                None,
+                1,
+            )
+        });
 
         let exposure = settings.water.exposure_for(settings.altitude);
         let renderer = Renderer {
@@ -942,7 +1028,8 @@ impl Renderer {
             faces,
             face_pipeline,
             marker_pipeline,
-            remap_pipeline,
+            remap_pipelines,
+            remap_tiles: tiles,
             face_uniforms,
             look_uniform,
             lens_uniform,
@@ -1146,9 +1233,14 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_pipeline(&self.remap_pipeline);
             pass.set_bind_group(0, &self.remap_group, &[]);
-            pass.draw(0..3, 0..1);
+            for (pipeline, (tiles, count)) in self.remap_pipelines.iter().zip(&self.remap_tiles) {
+                if *count > 0 {
+                    pass.set_pipeline(pipeline);
+                    pass.set_vertex_buffer(0, tiles.slice(..));
+                    pass.draw(0..*count, 0..1);
+                }
+            }
         }
         let (w, h) = (self.settings.width, self.settings.height);
         encoder.copy_texture_to_buffer(
