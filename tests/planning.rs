@@ -117,6 +117,35 @@ fn the_wall_plan_is_complete_feasible_and_deterministic() {
 }
 
 #[test]
+fn a_marker_beyond_the_scene_range_is_not_in_view() {
+    // Markers in cells (-1, 0), (1, -1) and (0, 1) of 0.205 m, faces 0.25 m
+    // up; the camera 0.6 m above the faces over cell (3, 0): the markers
+    // are 1.02, 0.755 and 0.88 m away.
+    let text = |range: &str| {
+        format!(
+            "(structure: Wall(length: 6, height: 1), markers: (start: [(-1, 0, 0), (1, -1, 0), (0, 1, 0)]{range}), altitude: 0.6)"
+        )
+    };
+    let at = |scene: &Scene| {
+        let world = tidemark::planning::World::new(scene);
+        let camera =
+            scene.marker_face(&[3, 0, 0]) + nalgebra::Vector3::new(0.0, 0.0, scene.altitude);
+        (0..3).filter(|&m| world.sees(&camera, m).is_some()).count()
+    };
+    let path = root().join("tests/data/range.ron");
+    let all = Scene::parse(&text(""), &path).unwrap();
+    let far = Scene::parse(&text(", range: 2.0"), &path).unwrap();
+    let near = Scene::parse(&text(", range: 0.95"), &path).unwrap();
+    assert_eq!(at(&all), 3);
+    assert_eq!(at(&far), 3);
+    assert_eq!(at(&near), 2, "the marker 1.02 m away is beyond 0.95 m");
+    // So short a range that the markers do not cover each other where they
+    // start: the scene is refused.
+    let e = Scene::parse(&text(", range: 0.5"), &path).unwrap_err();
+    assert!(e.to_string().contains("markers.start"), "{e}");
+}
+
+#[test]
 fn a_layer_in_two_parts_is_built_by_walking_across_the_gap() {
     let scene = Scene::parse(
         "(structure: Slots([(0,0,0),(1,0,0),(2,0,0),(3,0,0),(4,0,0),(9,0,0),(10,0,0),(11,0,0),(12,0,0),(13,0,0)]), markers: (start: [(-1, 0, 0), (1, -1, 0), (0, 1, 0)]), altitude: 0.6, cluster_radius: 0.5)",

@@ -169,6 +169,10 @@ fn bad_scenes_name_file_field_and_reason() {
         &["`grid.pitch`"],
     );
     assert_err(
+        "(structure: Wall(length: 4, height: 1), markers: (start: [(-1, 0, 0), (0, -1, 0), (-1, -1, 0)], range: 0.0))",
+        &["`markers.range`", "positive"],
+    );
+    assert_err(
         "(structure: Wall(length: 4, height: 1), markers: (start: [(-1, 0, 0), (0, -1, 0), (-1, -1, 0)], ids: [1, 1, 2]))",
         &["`markers.ids`", "twice"],
     );

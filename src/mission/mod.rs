@@ -431,7 +431,7 @@ pub fn run(
             if trace {
                 let (p, _) = twin.pose();
                 eprintln!(
-                    "t {now:7.2} {} goal {:?} nav {:?} v {:?} truth {:?} ballast {:.4} held {:?}",
+                    "t {now:7.2} action {current} seen {in_view} {} goal {:?} nav {:?} v {:?} truth {:?} ballast {:.4} held {:?}",
                     executor.describe_step(),
                     executor.goal().position.as_slice(),
                     nav.position.as_slice(),

@@ -223,7 +223,7 @@ impl<'a> World<'a> {
         let face = scene.marker_face(&cell);
         let noise = self.noise();
         let r = camera_from_world(&(face - camera));
-        if !noise.in_field(&r) {
+        if !noise.in_field(&r) || scene.marker_range.is_some_and(|max| r.norm() > max) {
             return None;
         }
         let h = 0.5 * scene.marker_size;

@@ -97,6 +97,10 @@ pub struct MarkerSpec {
     pub size: f64,
     /// Height of the marker face above what the plate rests on, m.
     pub plate_height: f64,
+    /// Farthest the camera uses a marker from (camera to face centre), m:
+    /// where the rendered frames' detector still finds it. `None`: as far
+    /// as the noise model's calibrated field reaches.
+    pub range: Option<f64>,
 }
 
 impl Default for MarkerSpec {
@@ -109,6 +113,7 @@ impl Default for MarkerSpec {
             // The face stands 2 cm above the tops of the blocks of its own
             // layer (0.230 m), so its neighbours do not hide it.
             plate_height: 0.25,
+            range: None,
         }
     }
 }
@@ -206,6 +211,8 @@ pub struct Scene {
     pub family: Family,
     pub marker_size: f64,
     pub plate_height: f64,
+    /// See `MarkerSpec::range`.
+    pub marker_range: Option<f64>,
     pub camera: KannalaBrandt,
     pub noise: NoiseModel,
     pub certainty: f64,
@@ -253,6 +260,9 @@ impl Scene {
         positive("grid.layer", file.grid.layer)?;
         positive("markers.size", file.markers.size)?;
         positive("markers.plate_height", file.markers.plate_height)?;
+        if let Some(r) = file.markers.range {
+            positive("markers.range", r)?;
+        }
         positive("cluster_radius", file.cluster_radius)?;
         positive("altitude", file.altitude)?;
         positive("physics_rate", file.physics_rate)?;
@@ -482,6 +492,7 @@ impl Scene {
             markers,
             family,
             marker_size: file.markers.size,
+            marker_range: file.markers.range,
             plate_height: file.markers.plate_height,
             camera,
             noise,
