@@ -26,7 +26,8 @@ override SAMPLES: u32 = 4u;
 @group(0) @binding(4) var slopes: texture_2d<f32>;
 
 // The output comes in tiles (clip-space corners), drawn by two pipelines:
-// one sample a pixel where that equals the 2×2 average, 2×2 elsewhere.
+// one sample a pixel where a pixel spans at most 1.25 face texels (there
+// within a few grey levels of the 2×2 average), 2×2 elsewhere.
 @vertex
 fn vs_main(@location(0) corner: vec2<f32>) -> @builtin(position) vec4<f32> {
     return vec4<f32>(corner, 0.0, 1.0);
