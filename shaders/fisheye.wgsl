@@ -7,10 +7,9 @@
 // Pixel (i, j) is centred at image coordinates (i, j), as in OpenCV.
 // The lens comes in a storage buffer (see faces.wgsl).
 
+// (The lens model itself is in the per-pixel tables.)
 struct Lens {
-    f: vec4<f32>,       // fx, fy, cx, cy
-    k: vec4<f32>,       // k1..k4
-    field: vec4<f32>,   // x: max θ (rad); y: tan of a face's half-angle; z: samples a pixel (1 or 4)
+    field: vec4<f32>,   // x: max θ (rad)
     noise: vec4<f32>,   // x: read noise, DN; y: full well, e⁻ (0: no shot noise); z: DN full scale
     seed: vec4<u32>,    // xyz: this frame's noise key per channel (from the seed and frame); w: 1 to add noise
 };

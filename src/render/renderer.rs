@@ -774,7 +774,7 @@ impl Renderer {
         };
         let face_uniforms = uniform("faces", FACE_STRIDE * 6);
         let look_uniform = uniform("look", 7 * 16);
-        let lens_uniform = uniform("lens", 5 * 16);
+        let lens_uniform = uniform("lens", 3 * 16);
 
         // Pipelines.
         let face_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -1428,20 +1428,9 @@ impl Renderer {
         push_f32(&mut look, &f3(w.ambient, w.caustics));
         push_f32(&mut look, &[time as f32, self.exposure as f32, 0.0, 0.0]);
         q.write_buffer(&self.look_uniform, 0, &look);
-        let c = &self.camera;
         let n = &self.settings.noise;
-        let mut lens = Vec::with_capacity(80);
-        push_f32(
-            &mut lens,
-            &[c.fx as f32, c.fy as f32, c.cx as f32, c.cy as f32],
-        );
-        push_f32(&mut lens, &c.k.map(|k| k as f32));
-        let samples = if self.settings.supersample >= 4 {
-            4.0
-        } else {
-            1.0
-        };
-        push_f32(&mut lens, &[c.max_theta as f32, s as f32, samples, 0.0]);
+        let mut lens = Vec::with_capacity(48);
+        push_f32(&mut lens, &[self.camera.max_theta as f32, 0.0, 0.0, 0.0]);
         push_f32(
             &mut lens,
             &[n.read_noise as f32, n.full_well as f32, 255.0, 0.0],
