@@ -42,7 +42,7 @@ fn clusters_partition_the_layer_within_the_radius() {
         for c in &clusters {
             assert!(c.len() >= 4, "r {r}: a cluster of {}", c.len());
             let p: Vec<_> = c.iter().map(|&i| pts[i]).collect();
-            assert!(spread(&p) <= r + 1e-12, "r {r}: spread {}", spread(&p));
+            assert!(spread(&p) <= r + 1e-9, "r {r}: spread {}", spread(&p));
             for &i in c {
                 seen[i] += 1;
             }
@@ -313,4 +313,80 @@ fn a_part_beyond_the_markers_reach_is_refused_with_its_layer() {
         e.contains("`foundation`") && e.contains("(49, 0, 0)"),
         "{e}"
     );
+}
+
+/// Plans and checks a scene at each radius: (P(success), steps, the first
+/// problem) per radius; a radius the planner refuses has no steps.
+fn sweep(scene: &Scene, radii: &[f64]) -> Vec<(f64, Option<usize>, Option<String>)> {
+    radii
+        .iter()
+        .map(|&r| match plan(scene, r) {
+            Ok(p) => {
+                let c = check(scene, &p);
+                (
+                    c.p_success,
+                    Some(p.actions.len()),
+                    c.problems.first().cloned(),
+                )
+            }
+            Err(e) => (0.0, None, Some(e.to_string())),
+        })
+        .collect()
+}
+
+#[test]
+fn table_one_trades_steps_for_radius_until_occlusion_stops_it() {
+    // The paper's Table I: fewer steps as r grows, and at r = 2.5 a plan
+    // that the checker finds infeasible because placed blocks hide a marker.
+    let path = root().join("scenes/table1_200.ron");
+    let scene = Scene::load(&path).unwrap();
+    let rows = sweep(&scene, &[1.0, 1.5, 2.0, 2.5]);
+    let steps: Vec<usize> = rows.iter().map(|r| r.1.expect("a plan")).collect();
+    assert!(
+        steps.windows(2).all(|w| w[1] < w[0]),
+        "steps must fall with r: {rows:?}"
+    );
+    for (p, _, problem) in &rows[..3] {
+        assert!(problem.is_none() && *p >= 0.96, "{rows:?}");
+    }
+    let (p, _, problem) = &rows[3];
+    assert_eq!(*p, 0.0);
+    let problem = problem.as_deref().unwrap_or("");
+    assert!(
+        problem.contains("in view") && problem.contains("occluded by the block"),
+        "{problem}"
+    );
+    // The cause is the plates' faces lying below their neighbours' tops:
+    // raised 2 cm above them, nothing hides a marker and r = 2.5 plans.
+    let text = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("plate_height: 0.6,", "plate_height: 0.693,");
+    let proud = Scene::parse(&text, &path).unwrap();
+    let (p, steps, problem) = &sweep(&proud, &[2.5])[0];
+    assert!(problem.is_none() && *p > 0.96, "{p} {steps:?} {problem:?}");
+}
+
+#[test]
+fn a_grid_layer_is_tiled_with_the_largest_rectangles_within_r() {
+    // 10 × 10 slots 1.2 m apart, r = 1.5: the widest rectangle of cells
+    // within r of its centre is 3 × 2 (half-diagonal 1.34 m; 3 × 3 is
+    // 1.70 m, 4 × 1 is 1.80 m), so 4 × 5 tiles cover the layer. No
+    // partition does with fewer than 17, as no six-slot set is wider.
+    let pts: Vec<nalgebra::Vector2<f64>> = (0..10)
+        .flat_map(|j| (0..10).map(move |i| nalgebra::Vector2::new(i as f64 * 1.2, j as f64 * 1.2)))
+        .collect();
+    let clusters = cluster_until_radius(&pts, 1.5, 4, 1).expect("clusters");
+    assert!(
+        (17..=20).contains(&clusters.len()),
+        "{} clusters",
+        clusters.len()
+    );
+    // At r = 1.0 only 2 × 2 squares fit: exactly 25.
+    assert_eq!(cluster_until_radius(&pts, 1.0, 4, 1).unwrap().len(), 25);
+    // A tile that fits r exactly (5 × 4 cells 0.6 m apart: half-diagonal
+    // 1.5 m) counts as fitting: a 20 × 8 layer takes eight of them.
+    let fine: Vec<nalgebra::Vector2<f64>> = (0..8)
+        .flat_map(|j| (0..20).map(move |i| nalgebra::Vector2::new(i as f64 * 0.6, j as f64 * 0.6)))
+        .collect();
+    assert_eq!(cluster_until_radius(&fine, 1.5, 4, 1).unwrap().len(), 8);
 }

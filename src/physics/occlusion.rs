@@ -4,7 +4,7 @@
 //! crosses and is tested with parry3d against the boxes in them.
 
 use nalgebra::Vector3;
-use parry3d::bounding_volume::Aabb;
+use parry3d::bounding_volume::{Aabb, BoundingVolume};
 use parry3d::math::Vector;
 use parry3d::query::{Ray, RayCast};
 
@@ -102,6 +102,33 @@ impl Occluders {
         ))
     }
 
+    /// Whether the box `lo`..`hi` overlaps a block or plate (or reaches
+    /// below the foundation's top, z = 0).
+    pub fn overlaps(&self, lo: &Vector3<f64>, hi: &Vector3<f64>) -> bool {
+        if lo.z < 0.0 {
+            return true;
+        }
+        let cell = |v: f64, s: f64, o: f64| (v / s + o).floor() as i32;
+        let (i0, i1) = (cell(lo.x, self.pitch, 0.5), cell(hi.x, self.pitch, 0.5));
+        let (j0, j1) = (cell(lo.y, self.pitch, 0.5), cell(hi.y, self.pitch, 0.5));
+        let (k0, k1) = (cell(lo.z, self.layer, 0.0), cell(hi.z, self.layer, 0.0));
+        let target = Aabb::new(vec(lo), vec(hi));
+        for k in k0..=k1 {
+            for j in j0..=j1 {
+                for i in i0..=i1 {
+                    let c = [i, j, k];
+                    if self
+                        .aabb(c, self.get(c))
+                        .is_some_and(|b| b.intersects(&target))
+                    {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
     /// Whether the open segment from `from` to `to` passes through a block
     /// or plate, ignoring the cell `ignore` (the target's own plate). The
     /// last `end_clearance` metres before `to` are not tested, so a point
@@ -113,10 +140,22 @@ impl Occluders {
         ignore: Option<[i32; 3]>,
         end_clearance: f64,
     ) -> bool {
+        self.first_hit(from, to, ignore, end_clearance).is_some()
+    }
+
+    /// As `blocked`, naming the first cell along the segment whose block or
+    /// plate it passes through, and what is there.
+    pub fn first_hit(
+        &self,
+        from: &Vector3<f64>,
+        to: &Vector3<f64>,
+        ignore: Option<[i32; 3]>,
+        end_clearance: f64,
+    ) -> Option<([i32; 3], Occluder)> {
         let d = to - from;
         let len = d.norm();
         if len <= end_clearance {
-            return false;
+            return None;
         }
         let dir = d / len;
         let max_t = len - end_clearance;
@@ -135,7 +174,7 @@ impl Occluders {
         for a in 0..3 {
             if dir[a].abs() < 1e-15 {
                 if from[a] < lo[a] || from[a] > hi[a] {
-                    return false;
+                    return None;
                 }
             } else {
                 let (ta, tb) = ((lo[a] - from[a]) / dir[a], (hi[a] - from[a]) / dir[a]);
@@ -144,7 +183,7 @@ impl Occluders {
             }
         }
         if t0 > t1 {
-            return false;
+            return None;
         }
         let ray = Ray::new(vec(from), vec(&dir));
         // Grid coordinates: cell i covers [i − ½, i + ½) in x/p, k covers
@@ -177,7 +216,7 @@ impl Occluders {
                     .aabb(cell, what)
                     .is_some_and(|aabb| aabb.intersects_local_ray(&ray, max_t as f32))
                 {
-                    return true;
+                    return Some((cell, what));
                 }
             }
             // Next cell along the ray.
@@ -192,7 +231,7 @@ impl Occluders {
             cell[a] += step[a];
             t_max[a] += t_delta[a];
         }
-        false
+        None
     }
 }
 

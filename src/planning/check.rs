@@ -4,7 +4,7 @@
 //! predicted P(success) is the product over steps (pickup and drop both
 //! count for a move). Infeasible steps are flagged with the reason.
 
-use super::world::{View, World};
+use super::world::{Unseen, View, World};
 use super::{Action, Plan};
 use crate::scene::{Cell, Scene};
 use serde::Serialize;
@@ -69,20 +69,46 @@ struct Need {
     coverage: Option<f64>,
 }
 
+/// A view and, for each marker not in it (bar the one excluded), why not.
+struct Seen {
+    view: View,
+    unseen: Vec<(usize, Unseen)>,
+}
+
+fn seen(
+    world: &World<'_>,
+    camera: &nalgebra::Vector3<f64>,
+    exclude: Option<usize>,
+    hang: Option<f64>,
+) -> Seen {
+    let view = world.view_holding(camera, exclude, hang);
+    let unseen = (0..world.markers.len())
+        .filter(|&m| Some(m) != exclude && !view.visible.contains(&m))
+        .filter_map(|m| world.look(camera, m, hang).err().map(|why| (m, why)))
+        .collect();
+    Seen { view, unseen }
+}
+
 fn step(
     action: usize,
     kind: StepKind,
     cell: Cell,
     camera: nalgebra::Vector3<f64>,
-    view: View,
+    seen: Seen,
     mut infeasible: Option<String>,
     need: Need,
 ) -> StepCheck {
+    let Seen { view, unseen } = seen;
     if infeasible.is_none() && view.visible.len() < need.in_view {
+        let why: Vec<String> = unseen
+            .iter()
+            .map(|(m, why)| format!("marker {m} {why}"))
+            .collect();
         infeasible = Some(format!(
-            "{} marker(s) in view; {} are needed",
+            "{} marker(s) in view; {} are needed ({})",
             view.visible.len(),
-            need.in_view
+            need.in_view,
+            why.join("; ")
         ));
     }
     if let Some(required) = need
@@ -130,7 +156,7 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
         match action {
             Action::PlaceBlock { slot } => {
                 let camera = world.camera_for_slot(slot);
-                let view = world.view_holding(&camera, None, Some(world.block_hang()));
+                let view = seen(&world, &camera, None, Some(world.block_hang()));
                 let problem = if !world.is_slot(slot) {
                     Some("not a slot of the structure".to_string())
                 } else if world.placed.contains(slot) {
@@ -160,7 +186,7 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
                 let mk = *marker;
                 let at = world.markers.get(mk).copied().flatten();
                 let camera = world.camera_for_marker(from);
-                let view = world.view(&camera, Some(mk));
+                let view = seen(&world, &camera, Some(mk), None);
                 let problem = (at != Some(*from)).then(|| match at {
                     Some(c) => format!(
                         "marker {mk} is at ({}, {}, {}), not at `from`",
@@ -183,7 +209,7 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
                 }
                 world.lift(mk);
                 let camera = world.camera_for_marker(to);
-                let view = world.view_holding(&camera, Some(mk), Some(world.plate_hang()));
+                let view = seen(&world, &camera, Some(mk), Some(world.plate_hang()));
                 let problem = if !scene.on_foundation(to[0], to[1]) {
                     Some("off the foundation".to_string())
                 } else if world.placed.contains(to) {

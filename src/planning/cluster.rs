@@ -132,7 +132,13 @@ pub fn kmeans(points: &[Vector2<f64>], k: usize, seed: u64) -> Vec<Vec<usize>> {
             d2[i] = d2[i].min((p - points[next]).norm_squared());
         }
     }
-    let assign_all = |centres: &[Vector2<f64>]| -> Vec<usize> { nearest_centres(points, centres) };
+    lloyd(points, centres)
+}
+
+/// Lloyd's iterations from the given centres; of the partitions passed
+/// through (the first is the centres' own Voronoi cells), the one with the
+/// smallest largest spread.
+fn lloyd(points: &[Vector2<f64>], mut centres: Vec<Vector2<f64>>) -> Vec<Vec<usize>> {
     let group = |assign: &[usize], k: usize| -> Vec<Vec<usize>> {
         let mut members = vec![Vec::new(); k];
         for (i, &c) in assign.iter().enumerate() {
@@ -141,7 +147,7 @@ pub fn kmeans(points: &[Vector2<f64>], k: usize, seed: u64) -> Vec<Vec<usize>> {
         members.retain(|m| !m.is_empty());
         members
     };
-    let mut assign = assign_all(&centres);
+    let mut assign = nearest_centres(points, &centres);
     let mut best = group(&assign, centres.len());
     let mut best_spread = max_spread(points, &best);
     for _ in 0..50 {
@@ -157,7 +163,7 @@ pub fn kmeans(points: &[Vector2<f64>], k: usize, seed: u64) -> Vec<Vec<usize>> {
                 centres[c] = centroid(points, m);
             }
         }
-        let next = assign_all(&centres);
+        let next = nearest_centres(points, &centres);
         if next == assign {
             break;
         }
@@ -170,6 +176,80 @@ pub fn kmeans(points: &[Vector2<f64>], k: usize, seed: u64) -> Vec<Vec<usize>> {
         }
     }
     best
+}
+
+/// The spacing of a layer laid on a grid: the smallest positive difference
+/// between the x or the y coordinates of two points (`None` if all points
+/// share one position).
+fn grid_pitch(points: &[Vector2<f64>]) -> Option<f64> {
+    let mut best = f64::INFINITY;
+    for axis in 0..2 {
+        let mut v: Vec<f64> = points.iter().map(|p| p[axis]).collect();
+        v.sort_by(f64::total_cmp);
+        for w in v.windows(2) {
+            let d = w[1] - w[0];
+            if d > 1e-9 && d < best {
+                best = d;
+            }
+        }
+    }
+    best.is_finite().then_some(best)
+}
+
+/// Starting centres from rectangular lattices: for every tile of a × b grid
+/// cells whose full spread is within r (only the largest b for each a),
+/// the layer's extent is cut into as few such tiles as cover it, the cuts
+/// spread evenly (tile sides differ by at most one cell), and each tile's
+/// slots make one cluster. On a grid these are fixed points of Lloyd's
+/// iteration that farthest-point starts seldom reach: k-means from them
+/// tiles a 10 × 10 layer at r = 1.5 pitches·1.25 in 3 × 2 tiles, where
+/// farthest-point starts settle into 3 × 3 squares that are too wide.
+fn lattice_starts(points: &[Vector2<f64>], r: f64) -> Vec<Vec<Vector2<f64>>> {
+    let Some(p) = grid_pitch(points) else {
+        return Vec::new();
+    };
+    let (mut lo, mut hi) = (
+        Vector2::repeat(f64::INFINITY),
+        Vector2::repeat(f64::NEG_INFINITY),
+    );
+    for q in points {
+        lo = lo.inf(q);
+        hi = hi.sup(q);
+    }
+    let cells = |axis: usize| ((hi[axis] - lo[axis]) / p).round() as usize + 1;
+    let (w, h) = (cells(0), cells(1));
+    // A full a × b tile's spread is half its diagonal between cell centres.
+    let fits =
+        |a: usize, b: usize| 0.5 * p * (((a - 1) * (a - 1) + (b - 1) * (b - 1)) as f64).sqrt() <= r;
+    // Index of the tile, along one axis, of cell `i` when `len` cells are
+    // cut into `tiles` tiles as evenly as possible.
+    let tile_of = |i: usize, len: usize, tiles: usize| (i * tiles) / len;
+    let mut starts = Vec::new();
+    for a in 1..=w {
+        if !fits(a, 1) {
+            break;
+        }
+        let b = (1..=h).take_while(|&b| fits(a, b)).last().unwrap_or(1);
+        let (nx, ny) = (w.div_ceil(a), h.div_ceil(b));
+        if nx * ny > points.len() {
+            continue;
+        }
+        let mut sums = vec![(Vector2::zeros(), 0usize); nx * ny];
+        for q in points {
+            let i = (((q.x - lo.x) / p).round() as usize).min(w - 1);
+            let j = (((q.y - lo.y) / p).round() as usize).min(h - 1);
+            let t = tile_of(j, h, ny) * nx + tile_of(i, w, nx);
+            sums[t].0 += q;
+            sums[t].1 += 1;
+        }
+        starts.push(
+            sums.into_iter()
+                .filter(|s| s.1 > 0)
+                .map(|(s, n)| s / n as f64)
+                .collect(),
+        );
+    }
+    starts
 }
 
 /// Spread of `members` plus, optionally, one more point, without allocating.
@@ -336,8 +416,9 @@ fn repair(
 }
 
 /// CLUSTERUNTILRADIUS(l, r): the smallest k whose k-means clusters all have
-/// spread ≤ r (binary search over k, a few seeded restarts each), repaired
-/// so each has at least m slots; larger k are tried if the repair fails.
+/// spread ≤ r (binary search over k, a few seeded restarts each, and
+/// k-means from lattice starts on grid layers), repaired so each has at
+/// least m slots; larger k are tried if the repair fails.
 /// Deterministic for a given seed. `None` when no clustering satisfies both.
 pub fn cluster_until_radius(
     points: &[Vector2<f64>],
@@ -352,6 +433,9 @@ pub fn cluster_until_radius(
     if n < m {
         return None;
     }
+    // A tile of a regular grid can fit r exactly (4 × 5 cells of 0.6 m at
+    // r = 1.5): rounding in its centroid must not count it too wide.
+    let r = r * (1.0 + 1e-12);
     const RESTARTS: u64 = 4;
     // k-means, then the spread brought within r by moving boundary slots
     // (which may open a cluster or two).
@@ -368,10 +452,18 @@ pub fn cluster_until_radius(
         found.sort_by_key(|c| c.len());
         found
     };
+    // k-means from lattice starts: on a grid layer they usually give the
+    // fewest clusters; the farthest-point search below must beat them.
+    let lattice: Option<Vec<Vec<usize>>> = lattice_starts(points, r)
+        .into_iter()
+        .filter_map(|centres| shrink(points, lloyd(points, centres), r))
+        .filter_map(|c| repair(points, c, r, m))
+        .min_by_key(|c| c.len());
+    let bound = lattice.as_ref().map_or(usize::MAX, |c| c.len());
     // Region growing gives a feasible partition quickly; its size bounds
     // the smallest k from above.
     let grown = grow(points, r);
-    let (mut lo, mut hi) = (1usize, grown.len().max(1));
+    let (mut lo, mut hi) = (1usize, grown.len().max(1).min(bound));
     while lo < hi {
         let mid = (lo + hi) / 2;
         if fitting(mid).is_empty() {
@@ -380,15 +472,20 @@ pub fn cluster_until_radius(
             hi = mid;
         }
     }
-    for k in lo..=n {
+    for k in lo..bound.min(n + 1) {
         for candidate in fitting(k) {
-            if let Some(repaired) = repair(points, candidate, r, m) {
+            if let Some(repaired) = repair(points, candidate, r, m)
+                && repaired.len() < bound
+            {
                 return Some(repaired);
             }
         }
         if k > lo + 8 {
             break;
         }
+    }
+    if lattice.is_some() {
+        return lattice;
     }
     // k-means rarely tiles a regular grid exactly; fall back on the grown
     // clusters before giving up.

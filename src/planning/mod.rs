@@ -13,7 +13,7 @@ mod world;
 pub use check::{Check, StepCheck, StepKind, check};
 pub use cluster::{cluster_until_radius, farthest_members, kmeans, spread};
 pub use tour::find_tour;
-pub use world::{View, World};
+pub use world::{Unseen, View, World};
 
 use crate::error::Error;
 use crate::scene::{Cell, Scene};
@@ -207,21 +207,63 @@ impl Planner<'_> {
     /// Whether marker `exclude` can be picked up from `c`: the others in
     /// view and certain enough.
     fn covered(&self, c: &Cell, exclude: usize) -> bool {
-        self.covered_holding(c, exclude, None)
+        self.covered_holding(c, exclude, None, self.scene.certainty)
+    }
+
+    /// As `covered`, with C* at least `need`.
+    fn covered_to(&self, c: &Cell, exclude: usize, need: f64) -> bool {
+        self.covered_holding(c, exclude, None, need)
     }
 
     /// Whether marker `exclude` can be dropped at `c`: as `covered`, seen
     /// past the plate hanging from the jaws.
     fn drop_covered(&self, c: &Cell, exclude: usize) -> bool {
-        self.covered_holding(c, exclude, Some(self.world.plate_hang()))
+        self.drop_covered_to(c, exclude, self.scene.certainty)
     }
 
-    fn covered_holding(&self, c: &Cell, exclude: usize, hang: Option<f64>) -> bool {
+    /// As `drop_covered`, with C* at least `need`.
+    fn drop_covered_to(&self, c: &Cell, exclude: usize, need: f64) -> bool {
+        self.covered_holding(c, exclude, Some(self.world.plate_hang()), need)
+    }
+
+    fn covered_holding(&self, c: &Cell, exclude: usize, hang: Option<f64>, need: f64) -> bool {
         let view = self
             .world
             .view_holding(&self.world.camera_for_marker(c), Some(exclude), hang);
-        view.visible.len() >= 2.min(self.scene.markers.len() - 1)
-            && view.certainty >= self.scene.certainty
+        view.visible.len() >= 2.min(self.scene.markers.len() - 1) && view.certainty >= need
+    }
+
+    /// The certainties a walk's hops are held to, strictest first, for each
+    /// try at a walk: a hop to the very edge of coverage risks up to
+    /// 1 − requirement at both ends, and the plan's P(success) is the
+    /// product over every end, so a hop is first held to a hundred, then to
+    /// ten times less risk than the scene requires, where such a hop makes
+    /// progress, and only then to the requirement itself. A walk that gets
+    /// stuck is tried again from its start with the strictest level
+    /// dropped (a cautious walk can corner itself where a bolder one gets
+    /// through).
+    fn walk_tries(&self) -> [Vec<f64>; 3] {
+        let c = self.scene.certainty;
+        let (a, b) = (1.0 - 0.01 * (1.0 - c), 1.0 - 0.1 * (1.0 - c));
+        [vec![a, b, c], vec![b, c], vec![c]]
+    }
+
+    /// WALKTOCOVERAGE with the tries of `walk_tries`: the first that
+    /// arrives; the world and the plan are rolled back after one that fails.
+    fn walk_cautiously(&mut self, destinations: &[Cell]) -> Result<(), String> {
+        let mut why = String::new();
+        for needs in self.walk_tries() {
+            let (world, done) = (self.world.clone(), self.actions.len());
+            match self.walk(destinations, &needs) {
+                Ok(()) => return Ok(()),
+                Err(e) => {
+                    why = e;
+                    self.world = world;
+                    self.actions.truncate(done);
+                }
+            }
+        }
+        Err(why)
     }
 
     /// Evaluates `f` as if marker `k` rested in `c`, then puts it back.
@@ -256,36 +298,39 @@ impl Planner<'_> {
     /// One hop of the rear-most marker that can make progress: to the rest
     /// spot nearest its goal whose drop is covered by the others (pickup too)
     /// and that leaves every marker still on its way covered for its next
-    /// pickup.
+    /// pickup, all at the first level of `needs` at which such a hop exists.
     fn progress_move(
         &mut self,
         here: &[Cell],
         goal: &[Cell],
         dist: &dyn Fn(usize, &Cell) -> f64,
         visited: &HashSet<Vec<Cell>>,
+        needs: &[f64],
     ) -> bool {
         let m = here.len();
         let mut order: Vec<usize> = (0..m).filter(|&k| here[k] != goal[k]).collect();
         order.sort_by(|&a, &b| dist(b, &here[b]).total_cmp(&dist(a, &here[a])));
-        for k in order {
-            if !self.covered(&here[k], k) {
-                continue;
-            }
-            let current = dist(k, &here[k]);
-            let mut spots = self.spots_towards_goal(k, here, dist);
-            spots.retain(|(d, _)| *d < current - 1e-9);
-            for (_, c) in spots {
-                if visited.contains(&after(here, k, c)) || !self.drop_covered(&c, k) {
+        for &need in needs {
+            for &k in &order {
+                if !self.covered_to(&here[k], k, need) {
                     continue;
                 }
-                let keeps = self.as_if(k, c, |p| {
-                    (0..m)
-                        .filter(|&q| q != k && here[q] != goal[q])
-                        .all(|q| p.covered(&here[q], q))
-                });
-                if keeps {
-                    self.move_marker(k, c);
-                    return true;
+                let current = dist(k, &here[k]);
+                let mut spots = self.spots_towards_goal(k, here, dist);
+                spots.retain(|(d, _)| *d < current - 1e-9);
+                for (_, c) in spots {
+                    if visited.contains(&after(here, k, c)) || !self.drop_covered_to(&c, k, need) {
+                        continue;
+                    }
+                    let keeps = self.as_if(k, c, |p| {
+                        (0..m)
+                            .filter(|&q| q != k && here[q] != goal[q])
+                            .all(|q| p.covered_to(&here[q], q, need))
+                    });
+                    if keeps {
+                        self.move_marker(k, c);
+                        return true;
+                    }
                 }
             }
         }
@@ -329,7 +374,7 @@ impl Planner<'_> {
 
     /// WALKTOCOVERAGE: hop markers one at a time to their destinations,
     /// each pickup and drop inside the required certainty from the others.
-    fn walk(&mut self, destinations: &[Cell]) -> Result<(), String> {
+    fn walk(&mut self, destinations: &[Cell], needs: &[f64]) -> Result<(), String> {
         let m = self.scene.markers.len();
         let targets: Vec<Vector2<f64>> = destinations.iter().map(|c| xy(self.scene, c)).collect();
         let budget = 50 * m + 4 * self.scene.slots.len();
@@ -355,7 +400,7 @@ impl Planner<'_> {
                 (xy(scene, c) - xy(scene, &goal[k])).norm()
                     + (c[2] - goal[k][2]).abs() as f64 * 1e-6
             };
-            let mut moved = self.progress_move(&here, &goal, &dist, &visited);
+            let mut moved = self.progress_move(&here, &goal, &dist, &visited, needs);
             if !moved {
                 moved = self.enabling_move(&here, &goal, &dist, &visited);
             }
@@ -498,7 +543,7 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
                 .iter()
                 .map(|&i| cells[i])
                 .collect();
-            if let Err(why) = planner.walk(&dest) {
+            if let Err(why) = planner.walk_cautiously(&dest) {
                 let c = cells[members[0]];
                 let component = comp[members[0]];
                 let n = comp.iter().filter(|&&x| x == component).count();
@@ -536,6 +581,7 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
             // layer up, and a block where it stood.
             // Lift first a marker whose pickup the others cover.
             let mut waiting = dest.clone();
+            let mut lifted: Vec<usize> = Vec::new();
             while !waiting.is_empty() {
                 let pick = (0..waiting.len())
                     .find(|&w| {
@@ -588,11 +634,45 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
                             .all(|w| p.world.marker_at(w).is_none_or(|other| p.covered(w, other)))
                     })
                 };
+                // Of the valid spots in the best tier, the one whose drop
+                // and the next pickups of the markers lifted so far (this
+                // one too), the walk's first hops, are best covered (the
+                // least C* of them): the nearest block may leave the three
+                // in a line, whose bearings from the camera fuse poorly.
+                // Ties go to the nearest.
+                let valid: Vec<Cell> = spots
+                    .iter()
+                    .copied()
+                    .filter(|c| planner.drop_covered(c, mk) && keeps_waiting(&mut planner, c))
+                    .collect();
+                let best_tier = valid.first().map(tier);
                 let mut up = None;
-                for c in &spots {
-                    if planner.drop_covered(c, mk) && keeps_waiting(&mut planner, c) {
+                let mut best_score = f64::NEG_INFINITY;
+                for c in valid.iter().filter(|c| Some(tier(c)) == best_tier) {
+                    // The drop there, seen past the plate in the jaws.
+                    let drop = planner
+                        .world
+                        .view_holding(
+                            &planner.world.camera_for_marker(c),
+                            Some(mk),
+                            Some(planner.world.plate_hang()),
+                        )
+                        .certainty;
+                    let score = drop.min(planner.as_if(mk, *c, |p| {
+                        lifted
+                            .iter()
+                            .chain(std::iter::once(&mk))
+                            .map(|&q| {
+                                let at = p.world.markers[q].expect("resting");
+                                p.world
+                                    .view(&p.world.camera_for_marker(&at), Some(q))
+                                    .certainty
+                            })
+                            .fold(f64::INFINITY, f64::min)
+                    }));
+                    if score > best_score + 1e-12 {
+                        best_score = score;
                         up = Some(*c);
-                        break;
                     }
                 }
                 let up = up
@@ -606,6 +686,7 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
                     ));
                 };
                 planner.move_marker(mk, up);
+                lifted.push(mk);
                 planner.place(*d);
             }
         }

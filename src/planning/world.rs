@@ -44,6 +44,50 @@ impl Hasher for CellHasher {
 pub type CellSet = HashSet<Cell, BuildHasherDefault<CellHasher>>;
 pub type CellMap<V> = HashMap<(i32, i32), V, BuildHasherDefault<CellHasher>>;
 
+/// Why the camera cannot use a marker from a pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Unseen {
+    /// It hangs from the jaws.
+    Carried,
+    /// Its position lies outside the field the noise model was calibrated
+    /// over.
+    OutsideNoiseField,
+    /// Farther than the scene's `markers.range` (the distance, m).
+    BeyondRange(f64),
+    /// A corner lies outside the lens's valid field.
+    OutsideLens,
+    /// A corner projects off the sensor.
+    OffSensor,
+    /// A corner is hidden by the block or plate in cell `at`.
+    Hidden { at: Cell, what: Occluder },
+    /// A corner is hidden by the load hanging from the jaws.
+    BehindLoad,
+}
+
+impl std::fmt::Display for Unseen {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Unseen::Carried => write!(f, "carried"),
+            Unseen::OutsideNoiseField => write!(f, "outside the noise model's field"),
+            Unseen::BeyondRange(d) => write!(f, "{d:.2} m away, beyond markers.range"),
+            Unseen::OutsideLens => write!(f, "outside the lens's field"),
+            Unseen::OffSensor => write!(f, "off the sensor"),
+            Unseen::Hidden { at, what } => write!(
+                f,
+                "occluded by the {} at ({}, {}, {})",
+                match what {
+                    Occluder::Plate => "marker plate",
+                    _ => "block",
+                },
+                at[0],
+                at[1],
+                at[2]
+            ),
+            Unseen::BehindLoad => write!(f, "behind the load in the jaws"),
+        }
+    }
+}
+
 /// What the camera makes of the markers from one pose.
 #[derive(Clone, Debug, PartialEq)]
 pub struct View {
@@ -171,11 +215,10 @@ impl<'a> World<'a> {
         BlockGeometry::for_grid(&self.scene.grid).plate_top(self.scene.plate_height)
     }
 
-    /// Whether the segment from the camera to `p` passes through a body
-    /// hanging `hang` m deep from the jaws, which are the scene's gripper
-    /// reach straight below the camera: a box of the block's footprint (or
-    /// the narrower plate's, for a plate's hang).
-    fn behind_load(&self, camera: &Vector3<f64>, p: &Vector3<f64>, hang: f64) -> bool {
+    /// The box a body hanging `hang` m deep from the jaws fills, with the
+    /// camera at `camera`: the block's footprint, or the narrower plate's
+    /// for a plate's hang.
+    pub fn load_box(&self, camera: &Vector3<f64>, hang: f64) -> (Vector3<f64>, Vector3<f64>) {
         let g = BlockGeometry::for_grid(&self.scene.grid);
         let half = if (hang - self.plate_hang()).abs() < 1e-12 {
             g.plate_half_side(self.scene.marker_size)
@@ -183,8 +226,26 @@ impl<'a> World<'a> {
             g.half_side
         };
         let top = camera.z - self.scene.vehicle.gripper_reach;
-        let lo = Vector3::new(camera.x - half, camera.y - half, top - hang);
-        let hi = Vector3::new(camera.x + half, camera.y + half, top);
+        (
+            Vector3::new(camera.x - half, camera.y - half, top - hang),
+            Vector3::new(camera.x + half, camera.y + half, top),
+        )
+    }
+
+    /// Whether a body hanging `hang` m deep from the jaws, with the camera
+    /// at `camera`, stays `margin` m clear of every block and plate.
+    pub fn load_clear(&self, camera: &Vector3<f64>, hang: f64, margin: f64) -> bool {
+        let (lo, hi) = self.load_box(camera, hang);
+        let m = Vector3::repeat(margin);
+        !self.occluders.overlaps(&(lo - m), &(hi + m))
+    }
+
+    /// Whether the segment from the camera to `p` passes through a body
+    /// hanging `hang` m deep from the jaws, which are the scene's gripper
+    /// reach straight below the camera: a box of the block's footprint (or
+    /// the narrower plate's, for a plate's hang).
+    fn behind_load(&self, camera: &Vector3<f64>, p: &Vector3<f64>, hang: f64) -> bool {
+        let (lo, hi) = self.load_box(camera, hang);
         let d = p - camera;
         let (mut t0, mut t1) = (0.0f64, 1.0f64);
         for k in 0..3 {
@@ -218,33 +279,50 @@ impl<'a> World<'a> {
         m: usize,
         hang: Option<f64>,
     ) -> Option<Vector3<f64>> {
-        let cell = self.markers[m]?;
+        self.look(camera, m, hang).ok()
+    }
+
+    /// Marker `m` from the camera at `camera`: its position in the camera
+    /// frame, or why it cannot be used.
+    pub fn look(
+        &self,
+        camera: &Vector3<f64>,
+        m: usize,
+        hang: Option<f64>,
+    ) -> Result<Vector3<f64>, Unseen> {
+        let cell = self.markers[m].ok_or(Unseen::Carried)?;
         let scene = self.scene;
         let face = scene.marker_face(&cell);
         let noise = self.noise();
         let r = camera_from_world(&(face - camera));
-        if !noise.in_field(&r) || scene.marker_range.is_some_and(|max| r.norm() > max) {
-            return None;
+        if !noise.in_field(&r) {
+            return Err(Unseen::OutsideNoiseField);
+        }
+        if let Some(max) = scene.marker_range
+            && r.norm() > max
+        {
+            return Err(Unseen::BeyondRange(r.norm()));
         }
         let h = 0.5 * scene.marker_size;
         for (dx, dy) in [(-h, h), (h, h), (h, -h), (-h, -h)] {
             let corner = face + Vector3::new(dx, dy, 0.0);
             let px = scene
                 .camera
-                .project(&camera_from_world(&(corner - camera)))?;
+                .project(&camera_from_world(&(corner - camera)))
+                .ok_or(Unseen::OutsideLens)?;
             if !scene.camera.contains(&px) {
-                return None;
+                return Err(Unseen::OffSensor);
             }
-            if self.occluders.blocked(camera, &corner, Some(cell), 1e-4) {
-                return None;
+            if let Some((at, what)) = self.occluders.first_hit(camera, &corner, Some(cell), 1e-4) {
+                return Err(Unseen::Hidden { at, what });
             }
             if let Some(h) = hang
                 && self.behind_load(camera, &corner, h)
             {
-                return None;
+                return Err(Unseen::BehindLoad);
             }
         }
-        Some(r)
+        Ok(r)
     }
 
     pub fn noise(&self) -> ScaledNoise<'_> {
