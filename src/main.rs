@@ -378,6 +378,17 @@ fn print_check(scene: &Scene, radius: Option<f64>, c: &Check) {
         c.p_success,
         100.0 * c.two_in_view
     );
+    if c.marker_moves > 0 {
+        let first = c
+            .blind_crossings
+            .first()
+            .map(|a| format!(" (first blind: action {a})"))
+            .unwrap_or_default();
+        println!(
+            "crossings        {} of {} marker moves fly with two markers in view past the plate{first}",
+            c.crossings, c.marker_moves
+        );
+    }
     if let Some(w) = c.worst.map(|i| &c.steps[i]) {
         println!(
             "worst step       action {} ({:?} at ({}, {}, {})): C* {:.4} with {} marker(s) in view",
@@ -412,6 +423,10 @@ struct CheckReport<'a> {
     marker_moves: usize,
     p_success: f64,
     two_in_view: f64,
+    /// Marker moves flown with two markers in view past the plate, and the
+    /// actions of the others.
+    crossings: usize,
+    blind_crossings: &'a [usize],
     worst_step: Option<&'a tidemark::planning::StepCheck>,
     feasible: bool,
     problems: &'a [String],
@@ -429,6 +444,8 @@ fn report<'a>(scene: &'a Scene, radius: Option<f64>, c: &'a Check) -> CheckRepor
         marker_moves: c.marker_moves,
         p_success: c.p_success,
         two_in_view: c.two_in_view,
+        crossings: c.crossings,
+        blind_crossings: &c.blind_crossings,
         worst_step: c.worst.map(|i| &c.steps[i]),
         feasible: c.feasible(),
         problems: &c.problems,

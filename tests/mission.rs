@@ -38,11 +38,15 @@ fn two_hop_with_the_projected_source_succeeds_for_ten_seeds_at_realistic_noise()
     let l = &result.levels[0];
     assert_eq!(l.missions, 10);
     assert_eq!(l.successes, 10, "failures: {:?}", l.failures);
-    // Every block seated, and two markers or more in view on nearly every
-    // camera tick: only crossings at transit height with a plate hanging
-    // from the jaws, which hides the nadir, drop to one (about 1%).
+    // Every block seated, and two markers or more in view on all but a
+    // few camera ticks in ten thousand: the planner's hops all have a
+    // crossing that keeps two markers in view past the plate in the jaws,
+    // and the vehicle flies it. What is left are moments at the bottom of a
+    // pickup, where a marker at the near edge of the noise model's field
+    // drops out of it with the pose's noise (at most 21 ticks, 1.5 s, of
+    // about 32 000 a mission).
     assert!((l.mean_blocks_seated - 14.0).abs() < 1e-12);
-    assert!(l.mean_two_in_view > 0.98, "{}", l.mean_two_in_view);
+    assert!(l.mean_two_in_view > 0.9995, "{}", l.mean_two_in_view);
     // Localization is good to the centimetre the connectors need.
     assert!(
         l.mean_localization_error < 0.012,
@@ -201,7 +205,7 @@ fn two_hop_with_the_rendered_source_carries_out_its_first_four_actions() {
     // detector, square-marker PnP and fusion, for the first four actions of
     // the two-hop plan (three marker hops and a block: four minutes
     // simulated; lavapipe runs the camera near real time, so the whole
-    // 35-action mission is left to a long run, see the issue note).
+    // 38-action mission is left to a long run, see the issue note).
     let s = scene("two_hop.ron");
     let _ = common::gpu();
     let mut p = plan(&s, s.cluster_radius).unwrap();

@@ -390,3 +390,31 @@ fn a_grid_layer_is_tiled_with_the_largest_rectangles_within_r() {
         .collect();
     assert_eq!(cluster_until_radius(&fine, 1.5, 4, 1).unwrap().len(), 8);
 }
+
+#[test]
+fn a_hop_whose_plate_would_hide_a_marker_on_the_way_is_a_blind_crossing() {
+    // two_hop's markers start at (1, −1), (2, 1) and (1, 1). Carrying the
+    // one at (1, 1) to (3, 0) passes a cell's width from the one at (2, 1),
+    // which the plate in the jaws hides from a camera almost above it, and
+    // no side offset within reach keeps both others in view; a hop to
+    // (0, 1) leads away from them.
+    let scene = Scene::load(&root().join("scenes/two_hop.ron")).unwrap();
+    let hop = |to: [i32; 3]| {
+        checked(
+            &scene,
+            vec![Action::MoveMarker {
+                marker: 2,
+                from: [1, 1, 0],
+                to,
+            }],
+        )
+    };
+    let away = hop([0, 1, 0]);
+    assert_eq!((away.crossings, away.blind_crossings.clone()), (1, vec![]));
+    let past = hop([3, 0, 0]);
+    assert_eq!((past.crossings, past.blind_crossings.clone()), (0, vec![0]));
+    // The planner's own hops all have a crossing.
+    let c = check(&scene, &plan(&scene, scene.cluster_radius).unwrap());
+    assert!(c.feasible(), "{:?}", c.problems);
+    assert_eq!(c.crossings, c.marker_moves, "{:?}", c.blind_crossings);
+}

@@ -18,10 +18,10 @@
 
 use super::{Controller, Goal, Nav};
 use crate::localization::{Estimate, MarkerMap};
-use crate::physics::{BlockGeometry, BlockId, PlacementError, Twin, Wrench};
-use crate::planning::Action;
+use crate::physics::{BlockGeometry, BlockId, BodyKind, PlacementError, Twin, Wrench};
+use crate::planning::{Action, World};
 use crate::scene::{Cell, Scene};
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 use std::collections::VecDeque;
 
 /// The executor's settings.
@@ -47,8 +47,9 @@ pub struct ExecutorConfig {
     pub lost_timeout: f64,
     /// A transit or settle taking longer than this fails the action, s.
     pub step_timeout: f64,
-    /// Transits with a load cross this high above the higher of their two
-    /// ends (m): what hangs from the jaws reaches below the working height.
+    /// Transits with a load cross at most this high above the higher of
+    /// their two ends (m): what hangs from the jaws reaches below the
+    /// working height. Lower where the route found keeps the load clear.
     pub transit_clearance: f64,
 }
 
@@ -64,7 +65,7 @@ impl ExecutorConfig {
             fix_timeout: 2.0,
             lost_timeout: 60.0,
             step_timeout: 180.0,
-            transit_clearance: 0.3,
+            transit_clearance: World::new(scene).transit_rise(),
         }
     }
 }
@@ -149,12 +150,17 @@ pub const SEATED: f64 = 0.005;
 
 #[derive(Clone, Debug, PartialEq)]
 enum Step {
-    /// Fly to a goal (climbing first to `z` if higher, then across, then
-    /// down), done when the belief is within the controller's tolerance.
+    /// Fly to a goal (climbing first to the cruise height if higher, then
+    /// across, then down), done when the belief is within the controller's
+    /// tolerance. Legs: 0 climb (and shift aside), 1 cross, 2 descend.
     Transit {
         goal: Vector3<f64>,
+        /// Where the plan has the transit start (over a pickup), if it
+        /// starts at a working pose: a loaded route is chosen from there.
+        start: Option<Vector3<f64>>,
         leg: u8,
         cruise: Option<f64>,
+        route: Option<Route>,
     },
     /// Hold the goal until C* and the believed error and speed allow the
     /// plunge, for the settle time.
@@ -178,6 +184,30 @@ enum Step {
     Verify { marker: Option<usize>, slot: Cell },
 }
 
+/// Where a transit crosses: it climbs from where it starts to `shift`
+/// beside `from` (x, y, at cruise height), crosses to `land` beside the
+/// goal and comes down to the goal from there.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Route {
+    from: Vector3<f64>,
+    shift: Vector2<f64>,
+    land: Vector2<f64>,
+}
+
+impl Route {
+    fn straight(from: &Vector3<f64>) -> Route {
+        Route {
+            from: *from,
+            shift: Vector2::zeros(),
+            land: Vector2::zeros(),
+        }
+    }
+
+    fn is_straight(&self) -> bool {
+        self.shift.norm() < 1e-12 && self.land.norm() < 1e-12
+    }
+}
+
 /// Runs one action at a time.
 pub struct Executor {
     pub config: ExecutorConfig,
@@ -196,6 +226,8 @@ pub struct Executor {
     markers_sum: u64,
     /// Whether the running primitive has had its first period.
     step_begun: bool,
+    /// The slots the vehicle has seated blocks in, its record of the build.
+    built: Vec<Cell>,
 }
 
 /// The result of one control period.
@@ -216,11 +248,13 @@ fn hover(twin: &Twin, target: &Vector3<f64>, altitude: f64) -> Vector3<f64> {
 }
 
 /// A transit to `goal` and a settle there.
-fn arrive(steps: &mut VecDeque<Step>, goal: Vector3<f64>) {
+fn arrive(steps: &mut VecDeque<Step>, start: Option<Vector3<f64>>, goal: Vector3<f64>) {
     steps.push_back(Step::Transit {
         goal,
+        start,
         leg: 0,
         cruise: None,
+        route: None,
     });
     steps.push_back(Step::Settle { goal, since: None });
 }
@@ -250,6 +284,7 @@ impl Executor {
             hold_origin: None,
             markers_sum: 0,
             step_begun: false,
+            built: Vec::new(),
         }
     }
 
@@ -281,7 +316,7 @@ impl Executor {
             Action::MoveMarker { marker, from, to } => {
                 let face = scene.marker_face(from);
                 let over = hover(twin, &face, alt);
-                arrive(&mut steps, over);
+                arrive(&mut steps, None, over);
                 steps.push_back(Step::Plunge {
                     z: jaws_at(twin, face.z),
                     bottom: None,
@@ -299,7 +334,7 @@ impl Executor {
                     bottom: None,
                 });
                 let dest = hover(twin, &scene.marker_face(to), alt);
-                arrive(&mut steps, dest);
+                arrive(&mut steps, Some(over), dest);
                 let seat = to[2] as f64 * layer + g.plate_top(scene.plate_height);
                 self.release(&mut steps, jaws_at(twin, seat), dest.z, Some(*marker), *to);
             }
@@ -313,7 +348,7 @@ impl Executor {
                 let top = scene.slot_center(slot) + Vector3::new(0.0, 0.0, 0.5 * layer);
                 let over = hover(twin, &top, alt);
                 let up = over + Vector3::new(0.0, 0.0, HANDOVER_LIFT);
-                arrive(&mut steps, up);
+                arrive(&mut steps, None, up);
                 steps.push_back(Step::Handover { until: None });
                 steps.push_back(Step::Trim { until: None });
                 steps.push_back(Step::Plunge {
@@ -475,8 +510,9 @@ impl Executor {
             self.hold_origin = None;
             // Resume: the step's clock restarts.
             self.step_started = now;
-            if let Some(Step::Transit { leg, .. }) = self.steps.front_mut() {
+            if let Some(Step::Transit { leg, route, .. }) = self.steps.front_mut() {
                 *leg = 0;
+                *route = None;
             }
         }
         let elapsed = now - self.step_started;
@@ -501,46 +537,86 @@ impl Executor {
         map: &mut MarkerMap,
     ) -> Status {
         match step {
-            Step::Transit { goal, leg, cruise } => {
+            Step::Transit {
+                goal,
+                start,
+                leg,
+                cruise,
+                route,
+            } => {
                 self.phase = Phase::Transit;
                 if elapsed > self.config.step_timeout {
                     return self.finish(now, Some("transit timed out".into()));
                 }
-                // Across at altitude: clear of what stands between, with
-                // whatever hangs from the jaws; fixed when the leg starts.
-                let cruise = match cruise {
-                    Some(c) => c,
-                    None => {
-                        let load = if twin.held().is_some() {
-                            self.config.transit_clearance
-                        } else {
-                            0.0
+                // Across at altitude, clear of what stands between with
+                // whatever hangs from the jaws, by a route that keeps two
+                // markers in view past it; fixed when the leg starts.
+                let (cruise, route) = match (cruise, route) {
+                    (Some(c), Some(r)) => (c, r),
+                    _ => {
+                        // Resumed after a hold: at the height chosen before.
+                        let (base, rise) = match cruise {
+                            Some(c) => (c, 0.0),
+                            None => (
+                                goal.z.max(self.goal.position.z),
+                                self.config.transit_clearance,
+                            ),
                         };
-                        let c = goal.z.max(self.goal.position.z) + load;
-                        if let Some(Step::Transit { cruise, .. }) = self.steps.front_mut() {
+                        let (c, r) = match self.load_hang(scene, twin) {
+                            Some(hang) => {
+                                // From the planned start on a first try
+                                // (the vehicle is within centimetres of it),
+                                // from where it is after a hold.
+                                let from = match (start, cruise) {
+                                    (Some(s), None) => s,
+                                    _ => nav.position,
+                                };
+                                self.route(scene, twin, map, hang, &from, base, rise, &goal)
+                            }
+                            None => (
+                                base,
+                                Route::straight(&Vector3::new(
+                                    nav.position.x,
+                                    nav.position.y,
+                                    base,
+                                )),
+                            ),
+                        };
+                        if let Some(Step::Transit { cruise, route, .. }) = self.steps.front_mut() {
                             *cruise = Some(c);
+                            *route = Some(r);
                         }
-                        c
+                        (c, r)
                     }
                 };
                 let target = match leg {
-                    0 => Vector3::new(nav.position.x, nav.position.y, cruise),
-                    1 => Vector3::new(goal.x, goal.y, cruise),
+                    0 => Vector3::new(
+                        route.from.x + route.shift.x,
+                        route.from.y + route.shift.y,
+                        cruise,
+                    ),
+                    1 => Vector3::new(goal.x + route.land.x, goal.y + route.land.y, cruise),
                     _ => goal,
                 };
-                if leg == 0 && (goal.xy() - nav.position.xy()).norm() < 0.05 {
+                if leg == 0 && (goal.xy() - nav.position.xy()).norm() < 0.05 && route.is_straight()
+                {
                     // Already over the goal: straight there.
                     self.set_leg(2);
                     return Status::Running;
                 }
                 self.goal.position = self.approach(&target, nav);
+                // A loaded crossing holds to its height before it goes on
+                // (the goal tolerance allows 15 cm in heave): lower, the
+                // load hides what its route was chosen to keep in view.
+                let level = self.holding.is_none() || (nav.position.z - target.z).abs() < 0.03;
                 if self.controller.reached(
                     nav,
                     &Goal {
                         position: target,
                         yaw: 0.0,
                     },
-                ) && (self.goal.position - target).norm() < 1e-9
+                ) && level
+                    && (self.goal.position - target).norm() < 1e-9
                 {
                     if leg >= 2 {
                         self.next_step(now);
@@ -725,6 +801,8 @@ impl Executor {
                 }
                 if let Some(m) = marker {
                     map.set(scene, m, slot);
+                } else if e.seated {
+                    self.built.push(slot);
                 }
                 self.next_step(now);
                 if !e.seated {
@@ -742,6 +820,85 @@ impl Executor {
                     );
                 }
                 Status::Running
+            }
+        }
+    }
+
+    /// How far what the jaws hold hangs below them (m), or `None` when
+    /// they hold nothing (the vehicle knows what it took: a block or a
+    /// plate).
+    fn load_hang(&self, scene: &Scene, twin: &Twin) -> Option<f64> {
+        let held = self.holding?;
+        let world = World::new(scene);
+        let plate = twin
+            .bodies()
+            .iter()
+            .any(|b| b.id == held && matches!(b.kind, BodyKind::Plate { .. }));
+        Some(if plate {
+            world.plate_hang()
+        } else {
+            world.block_hang()
+        })
+    }
+
+    /// The world as the vehicle believes it: the blocks it has seated and
+    /// the markers where its map has them (a carried one nowhere).
+    fn believed_world<'s>(&self, scene: &'s Scene, map: &MarkerMap) -> World<'s> {
+        let mut world = World::new(scene);
+        for (k, cell) in map.cells.iter().enumerate() {
+            world.lift(k);
+            if let Some(c) = cell {
+                world.drop_marker(k, *c);
+            }
+        }
+        for slot in &self.built {
+            world.place(*slot);
+        }
+        world
+    }
+
+    /// A loaded transit's cruise height and route from `from` to `goal`
+    /// (vehicle positions), by [`World::crossing`] in the world as the
+    /// vehicle believes it; failing that, straight across `max_rise` above
+    /// the higher end. A resumed transit (`max_rise` 0) keeps its height.
+    #[allow(clippy::too_many_arguments)]
+    fn route(
+        &self,
+        scene: &Scene,
+        twin: &Twin,
+        map: &MarkerMap,
+        hang: f64,
+        from: &Vector3<f64>,
+        base: f64,
+        max_rise: f64,
+        goal: &Vector3<f64>,
+    ) -> (f64, Route) {
+        let world = self.believed_world(scene, map);
+        let (mount, _) = twin.camera_mount();
+        let start = Vector3::new(from.x, from.y, from.z.max(base));
+        let crossing = if max_rise > 0.0 {
+            world.crossing(&(from + mount), &(goal + mount), hang)
+        } else {
+            None
+        };
+        match crossing {
+            Some(c) => {
+                let cruise = c.cruise - mount.z;
+                (
+                    cruise,
+                    Route {
+                        from: Vector3::new(start.x, start.y, cruise),
+                        shift: c.shift,
+                        land: c.land,
+                    },
+                )
+            }
+            None => {
+                let cruise = base + max_rise;
+                (
+                    cruise,
+                    Route::straight(&Vector3::new(start.x, start.y, cruise)),
+                )
             }
         }
     }

@@ -30,6 +30,9 @@ pub struct Occluders {
     min: [i32; 3],
     dims: [i32; 3],
     cells: Vec<Occluder>,
+    /// Occupied cells in each layer: nothing above the highest occupied
+    /// layer can hide anything.
+    per_layer: Vec<u32>,
 }
 
 fn vec(v: &Vector3<f64>) -> Vector {
@@ -59,6 +62,7 @@ impl Occluders {
             min: [min[0], min[1], 0],
             dims,
             cells: vec![Occluder::Empty; (dims[0] * dims[1] * dims[2]) as usize],
+            per_layer: vec![0; dims[2] as usize],
         }
     }
 
@@ -75,6 +79,12 @@ impl Occluders {
     /// there).
     pub fn set(&mut self, c: [i32; 3], what: Occluder) {
         if let Some(i) = self.index(c) {
+            let k = (c[2] - self.min[2]) as usize;
+            match (self.cells[i] == Occluder::Empty, what == Occluder::Empty) {
+                (true, false) => self.per_layer[k] += 1,
+                (false, true) => self.per_layer[k] -= 1,
+                _ => {}
+            }
             self.cells[i] = what;
         }
     }
@@ -168,7 +178,11 @@ impl Occluders {
         let hi = [
             (self.min[0] + self.dims[0]) as f64 * self.pitch - 0.5 * self.pitch,
             (self.min[1] + self.dims[1]) as f64 * self.pitch - 0.5 * self.pitch,
-            self.dims[2] as f64 * self.layer,
+            // Nothing stands above the top of the highest occupied layer.
+            self.per_layer
+                .iter()
+                .rposition(|&n| n > 0)
+                .map_or(0.0, |k| (k + 1) as f64 * self.layer),
         ];
         let (mut t0, mut t1) = (0.0f64, max_t);
         for a in 0..3 {

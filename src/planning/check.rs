@@ -50,6 +50,11 @@ pub struct Check {
     pub worst: Option<usize>,
     /// Share of steps with at least two markers in view.
     pub two_in_view: f64,
+    /// Marker moves whose carried plate can be flown from pickup to drop
+    /// with two markers in view past it all the way ([`World::crossing`]),
+    /// and the actions of those that cannot.
+    pub crossings: usize,
+    pub blind_crossings: Vec<usize>,
     /// Slots the plan leaves empty.
     pub missing_slots: Vec<Cell>,
     /// Infeasible steps and end-of-plan problems, in order.
@@ -152,6 +157,7 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
         in_view: 2.min(scene.markers.len() - 1),
         coverage: Some(required),
     };
+    let (mut crossings, mut blind_crossings) = (0, Vec::new());
     for (n, action) in plan.actions.iter().enumerate() {
         match action {
             Action::PlaceBlock { slot } => {
@@ -209,6 +215,14 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
                 }
                 world.lift(mk);
                 let camera = world.camera_for_marker(to);
+                if world
+                    .crossing(&world.camera_for_marker(from), &camera, world.plate_hang())
+                    .is_some()
+                {
+                    crossings += 1;
+                } else {
+                    blind_crossings.push(n);
+                }
                 let view = seen(&world, &camera, Some(mk), Some(world.plate_hang()));
                 let problem = if !scene.on_foundation(to[0], to[1]) {
                     Some("off the foundation".to_string())
@@ -307,6 +321,8 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
         },
         p_success: if problems.is_empty() { p_success } else { 0.0 },
         worst,
+        crossings,
+        blind_crossings,
         missing_slots,
         problems,
         steps,

@@ -13,7 +13,7 @@ mod world;
 pub use check::{Check, StepCheck, StepKind, check};
 pub use cluster::{cluster_until_radius, farthest_members, kmeans, spread};
 pub use tour::find_tour;
-pub use world::{Unseen, View, World};
+pub use world::{Crossing, Unseen, View, World};
 
 use crate::error::Error;
 use crate::scene::{Cell, Scene};
@@ -153,6 +153,8 @@ struct Planner<'a> {
     world: World<'a>,
     actions: Vec<Action>,
     radius: f64,
+    /// Whether hops must have a crossing with two markers in view.
+    cross: bool,
 }
 
 impl Planner<'_> {
@@ -242,19 +244,48 @@ impl Planner<'_> {
     /// stuck is tried again from its start with the strictest level
     /// dropped (a cautious walk can corner itself where a bolder one gets
     /// through).
-    fn walk_tries(&self) -> [Vec<f64>; 3] {
+    ///
+    /// Each try but the last also asks of every hop that the plate can be
+    /// flown from pickup to drop with two markers in view past it
+    /// ([`World::crossing`]); the last lets the vehicle fly blind stretches.
+    fn walk_tries(&self) -> [(Vec<f64>, bool); 4] {
         let c = self.scene.certainty;
         let (a, b) = (1.0 - 0.01 * (1.0 - c), 1.0 - 0.1 * (1.0 - c));
-        [vec![a, b, c], vec![b, c], vec![c]]
+        [
+            (vec![a, b, c], true),
+            (vec![b, c], true),
+            (vec![c], true),
+            (vec![b, c], false),
+        ]
+    }
+
+    /// Whether marker `k` could be flown from where it rests to `to` with
+    /// two markers in view past it all the way.
+    fn crossable(&mut self, k: usize, to: &Cell) -> bool {
+        let from = self.world.markers[k].expect("a resting marker");
+        let (a, b) = (
+            self.world.camera_for_marker(&from),
+            self.world.camera_for_marker(to),
+        );
+        self.world.lift(k);
+        let ok = self
+            .world
+            .crossing(&a, &b, self.world.plate_hang())
+            .is_some();
+        self.world.drop_marker(k, from);
+        ok
     }
 
     /// WALKTOCOVERAGE with the tries of `walk_tries`: the first that
     /// arrives; the world and the plan are rolled back after one that fails.
     fn walk_cautiously(&mut self, destinations: &[Cell]) -> Result<(), String> {
         let mut why = String::new();
-        for needs in self.walk_tries() {
+        for (needs, cross) in self.walk_tries() {
             let (world, done) = (self.world.clone(), self.actions.len());
-            match self.walk(destinations, &needs) {
+            self.cross = cross;
+            let walked = self.walk(destinations, &needs);
+            self.cross = false;
+            match walked {
                 Ok(()) => return Ok(()),
                 Err(e) => {
                     why = e;
@@ -327,7 +358,7 @@ impl Planner<'_> {
                             .filter(|&q| q != k && here[q] != goal[q])
                             .all(|q| p.covered_to(&here[q], q, need))
                     });
-                    if keeps {
+                    if keeps && (!self.cross || self.crossable(k, &c)) {
                         self.move_marker(k, c);
                         return true;
                     }
@@ -362,7 +393,9 @@ impl Planner<'_> {
                         continue;
                     }
                     // Would the stuck marker then be covered?
-                    if self.as_if(helper, c, |p| p.covered(&here[stuck], stuck)) {
+                    if self.as_if(helper, c, |p| p.covered(&here[stuck], stuck))
+                        && (!self.cross || self.crossable(helper, &c))
+                    {
                         self.move_marker(helper, c);
                         return true;
                     }
@@ -485,6 +518,7 @@ pub fn check_start(scene: &Scene) -> Result<(), Error> {
         world: World::new(scene),
         actions: Vec::new(),
         radius: scene.cluster_radius,
+        cross: false,
     };
     for (k, marker) in scene.markers.iter().enumerate() {
         let start = marker.start;
@@ -511,6 +545,7 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
         world: World::new(scene),
         actions: Vec::new(),
         radius,
+        cross: false,
     };
     check_start(scene)?;
     let mut clusters_total = 0;
@@ -646,8 +681,7 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
                     .filter(|c| planner.drop_covered(c, mk) && keeps_waiting(&mut planner, c))
                     .collect();
                 let best_tier = valid.first().map(tier);
-                let mut up = None;
-                let mut best_score = f64::NEG_INFINITY;
+                let mut scored: Vec<(f64, Cell)> = Vec::new();
                 for c in valid.iter().filter(|c| Some(tier(c)) == best_tier) {
                     // The drop there, seen past the plate in the jaws.
                     let drop = planner
@@ -670,10 +704,25 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
                             })
                             .fold(f64::INFINITY, f64::min)
                     }));
-                    if score > best_score + 1e-12 {
-                        best_score = score;
-                        up = Some(*c);
-                    }
+                    scored.push((score, *c));
+                }
+                // Best first (a stable sort: ties stay nearest first); the
+                // first the plate can be flown to with two markers in view,
+                // failing that the best.
+                scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+                let mut up = scored
+                    .iter()
+                    .map(|&(_, c)| c)
+                    .find(|c| planner.crossable(mk, c));
+                if up.is_none() {
+                    // A valid spot of a lower tier the plate can be flown
+                    // to, failing that the best of the best tier.
+                    up = valid
+                        .iter()
+                        .copied()
+                        .filter(|c| Some(tier(c)) != best_tier)
+                        .find(|c| planner.crossable(mk, c))
+                        .or(scored.first().map(|&(_, c)| c));
                 }
                 let up = up
                     .or_else(|| spots.iter().copied().find(|c| planner.drop_covered(c, mk)))

@@ -10,7 +10,7 @@ use crate::scene::{Cell, Scene};
 use crate::uncertainty::{
     ScaledNoise, certainty_from_lambda, fuse_covariances, largest_eigenvalue, predict_covariance,
 };
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Vector2, Vector3};
 use std::collections::{HashMap, HashSet};
 use std::hash::{BuildHasherDefault, Hasher};
 
@@ -86,6 +86,26 @@ impl std::fmt::Display for Unseen {
             Unseen::BehindLoad => write!(f, "behind the load in the jaws"),
         }
     }
+}
+
+/// How a loaded transit crosses between two working poses (camera
+/// positions): it climbs from where it starts to `shift` beside the start
+/// at camera height `cruise`, crosses to `land` beside the goal and comes
+/// down to the goal from there.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Crossing {
+    pub cruise: f64,
+    pub shift: Vector2<f64>,
+    pub land: Vector2<f64>,
+}
+
+/// Points every `step` m along the segment from `a` to `b`, both ends
+/// included.
+fn along(a: &Vector3<f64>, b: &Vector3<f64>, step: f64) -> Vec<Vector3<f64>> {
+    let n = ((b - a).norm() / step).ceil().max(1.0) as usize;
+    (0..=n)
+        .map(|k| a + (b - a) * (k as f64 / n as f64))
+        .collect()
 }
 
 /// What the camera makes of the markers from one pose.
@@ -244,8 +264,10 @@ impl<'a> World<'a> {
     /// hanging `hang` m deep from the jaws, which are the scene's gripper
     /// reach straight below the camera: a box of the block's footprint (or
     /// the narrower plate's, for a plate's hang).
-    fn behind_load(&self, camera: &Vector3<f64>, p: &Vector3<f64>, hang: f64) -> bool {
+    fn behind_load(&self, camera: &Vector3<f64>, p: &Vector3<f64>, hang: f64, margin: f64) -> bool {
         let (lo, hi) = self.load_box(camera, hang);
+        let m = Vector3::new(margin, margin, 0.0);
+        let (lo, hi) = (lo - m, hi + m);
         let d = p - camera;
         let (mut t0, mut t1) = (0.0f64, 1.0f64);
         for k in 0..3 {
@@ -290,6 +312,18 @@ impl<'a> World<'a> {
         m: usize,
         hang: Option<f64>,
     ) -> Result<Vector3<f64>, Unseen> {
+        self.look_past(camera, m, hang, 0.0)
+    }
+
+    /// As `look`, with the hanging load taken `margin` m wider on each
+    /// side, so that a camera a little off its path still sees past it.
+    fn look_past(
+        &self,
+        camera: &Vector3<f64>,
+        m: usize,
+        hang: Option<f64>,
+        margin: f64,
+    ) -> Result<Vector3<f64>, Unseen> {
         let cell = self.markers[m].ok_or(Unseen::Carried)?;
         let scene = self.scene;
         let face = scene.marker_face(&cell);
@@ -313,16 +347,112 @@ impl<'a> World<'a> {
             if !scene.camera.contains(&px) {
                 return Err(Unseen::OffSensor);
             }
-            if let Some((at, what)) = self.occluders.first_hit(camera, &corner, Some(cell), 1e-4) {
-                return Err(Unseen::Hidden { at, what });
-            }
+            // The load first: a box test, where the occluders take a walk
+            // through the grid.
             if let Some(h) = hang
-                && self.behind_load(camera, &corner, h)
+                && self.behind_load(camera, &corner, h, margin)
             {
                 return Err(Unseen::BehindLoad);
             }
+            if let Some((at, what)) = self.occluders.first_hit(camera, &corner, Some(cell), 1e-4) {
+                return Err(Unseen::Hidden { at, what });
+            }
         }
         Ok(r)
+    }
+
+    /// How high a loaded transit may climb above the higher of its two
+    /// ends to clear what stands between (m): 0.3 m at the hardware's
+    /// 0.23 m layers, in proportion elsewhere.
+    pub fn transit_rise(&self) -> f64 {
+        0.3 * self.scene.grid.layer / 0.230
+    }
+
+    /// A loaded transit from the camera at `from` to the camera at `goal`
+    /// (both working poses) that keeps two markers in view past the load
+    /// hanging `hang` m from the jaws, and the load 1 cm clear of every
+    /// block and plate, all the way: the load hides a cone below the
+    /// camera that widens with height, so crossing straight at a generous
+    /// height, or coming straight down over a goal beside a marker, loses
+    /// that marker. From the higher end up in quarter-pitch steps to
+    /// `transit_rise` above it, and at each height of side offsets for the
+    /// shift and for the landing point (a quarter-pitch grid out to 1.5
+    /// pitches, nearest first), the first whose climb, cross and descent
+    /// pass, checked every quarter pitch and with the load taken an eighth
+    /// of a pitch wider each side (the vehicle strays from the straight
+    /// line by a few centimetres). The two ends themselves are not
+    /// checked (the plan's drop and pickup views are). `None` when no such
+    /// crossing exists.
+    pub fn crossing(
+        &self,
+        from: &Vector3<f64>,
+        goal: &Vector3<f64>,
+        hang: f64,
+    ) -> Option<Crossing> {
+        let step = 0.25 * self.scene.grid.pitch;
+        let need = 2.min(self.markers.len().saturating_sub(1));
+        let fine = |camera: &Vector3<f64>| {
+            self.load_clear(camera, hang, 0.01)
+                && (0..self.markers.len())
+                    .filter(|&m| self.look_past(camera, m, Some(hang), 0.5 * step).is_ok())
+                    .take(need)
+                    .count()
+                    >= need
+        };
+        let all_fine = |points: &[Vector3<f64>]| points.iter().all(fine);
+        let reach = 6i32;
+        let mut offsets: Vec<Vector2<f64>> = (-reach..=reach)
+            .flat_map(|j| (-reach..=reach).map(move |i| Vector2::new(i as f64, j as f64) * step))
+            .filter(|d| d.norm() <= reach as f64 * step + 1e-9)
+            .collect();
+        offsets.sort_by(|a, b| {
+            a.norm()
+                .total_cmp(&b.norm())
+                .then(a.x.total_cmp(&b.x))
+                .then(a.y.total_cmp(&b.y))
+        });
+        let at = |p: &Vector3<f64>, d: &Vector2<f64>| p + Vector3::new(d.x, d.y, 0.0);
+        let base = from.z.max(goal.z);
+        let rises = (self.transit_rise() / step).round() as usize;
+        for rise in 0..=rises {
+            let cruise = base + rise as f64 * step;
+            let start = Vector3::new(from.x, from.y, cruise);
+            let top = Vector3::new(goal.x, goal.y, cruise);
+            let lands: Vec<Vector2<f64>> = offsets
+                .iter()
+                .filter(|d| {
+                    let path = along(&at(&top, d), goal, step);
+                    all_fine(&path[..path.len() - 1])
+                })
+                .take(8)
+                .copied()
+                .collect();
+            if lands.is_empty() {
+                continue;
+            }
+            let shifts: Vec<Vector2<f64>> = offsets
+                .iter()
+                .filter(|d| all_fine(&along(from, &at(&start, d), step)[1..]))
+                .take(8)
+                .copied()
+                .collect();
+            let mut pairs: Vec<(Vector2<f64>, Vector2<f64>)> = shifts
+                .iter()
+                .flat_map(|s| lands.iter().map(move |l| (*s, *l)))
+                .collect();
+            pairs.sort_by(|a, b| (a.0.norm() + a.1.norm()).total_cmp(&(b.0.norm() + b.1.norm())));
+            if let Some((shift, land)) = pairs
+                .into_iter()
+                .find(|(s, l)| all_fine(&along(&at(&start, s), &at(&top, l), step)))
+            {
+                return Some(Crossing {
+                    cruise,
+                    shift,
+                    land,
+                });
+            }
+        }
+        None
     }
 
     pub fn noise(&self) -> ScaledNoise<'_> {
