@@ -3,7 +3,8 @@
 // tabulated once per camera, as the cube turns with the camera: solving
 // θ_d = θ(1 + k1θ² + …) per pixel in the shader cost 50 ms a frame on
 // lavapipe, choosing the face per sample 7 ms), the faces sampled at 2×2
-// sub-pixel points, averaged, then the sensor's noise.
+// sub-pixel points (or fewer where those average the same), averaged, then
+// the sensor's noise.
 // Pixel (i, j) is centred at image coordinates (i, j), as in OpenCV.
 // The lens comes in a storage buffer (see faces.wgsl).
 
@@ -14,8 +15,9 @@ struct Lens {
     seed: vec4<u32>,    // xyz: this frame's noise key per channel (from the seed and frame); w: 1 to add noise
 };
 
-// Samples per output pixel: 1, or 4 on a 2×2 grid (set with the pipeline,
-// so the other path is compiled out).
+// Samples per output pixel: 1, 2 along the pixel's longer axis on the
+// face, or 4 on a 2×2 grid (set with the pipeline, so the other paths are
+// compiled out).
 override SAMPLES: u32 = 4u;
 
 @group(0) @binding(0) var<storage, read> lens: Lens;
@@ -24,9 +26,10 @@ override SAMPLES: u32 = 4u;
 @group(0) @binding(3) var centres: texture_2d<f32>;
 @group(0) @binding(4) var slopes: texture_2d<f32>;
 
-// The output comes in tiles (clip-space corners), drawn by two pipelines:
+// The output comes in tiles (clip-space corners), drawn by three pipelines:
 // one sample a pixel where a pixel spans at most 1.25 face texels (there
-// within a few grey levels of the 2×2 average), 2×2 elsewhere.
+// within a few grey levels of the 2×2 average), two where it spans at most
+// 1.25 across its longer axis and 2.5 along it, 2×2 elsewhere.
 @vertex
 fn vs_main(@location(0) corner: vec2<f32>) -> @builtin(position) vec4<f32> {
     return vec4<f32>(corner, 0.0, 1.0);
@@ -52,9 +55,28 @@ fn shade(frag: vec2<f32>) -> vec3<f32> {
         }
         return one;
     }
+    let j = textureLoad(slopes, vec2<i32>(frag), 0);
+    if SAMPLES == 2u {
+        // Two samples ±¼ pixel along the pixel's longer axis on the face:
+        // the eigenvector of JᵀJ (J = the table's (u, v) derivatives) with
+        // the larger eigenvalue, of the two forms of it the longer (the
+        // other vanishes when J is diagonal). Such tiles lie well inside
+        // the field.
+        let a = dot(j.xy, j.xy);
+        let c2 = dot(j.zw, j.zw);
+        let b = dot(j.xy, j.zw);
+        let h = 0.5 * (a - c2);
+        let l = 0.5 * (a + c2) + sqrt(h * h + b * b);
+        let v1 = vec2<f32>(b, l - a);
+        let v2 = vec2<f32>(l - c2, b);
+        var v = select(v1, v2, dot(v2, v2) > dot(v1, v1));
+        let n = length(v);
+        v = select(vec2<f32>(1.0, 0.0), v / max(n, 1e-30), n > 1e-20);
+        let o = 0.25 * (v.x * j.xy + v.y * j.zw);
+        return 0.5 * (sample_face(c.xy + o, face) + sample_face(c.xy - o, face));
+    }
     // The 2×2 sub-samples (±¼ pixel) on the centre's face, placed by the
     // table's derivatives of (u, v); their θ from θ's screen derivatives.
-    let j = textureLoad(slopes, vec2<i32>(frag), 0);
     let tx = dpdx(t);
     let ty = dpdy(t);
     var sum = vec3<f32>(0.0);

@@ -29,7 +29,9 @@ pub struct RenderSettings {
     /// With 2×2: the tiles whose pixels each span at most this many face
     /// texels (and lie inside the field) take one sample a pixel, which
     /// there is within a fraction of a grey level of the 2×2 average
-    /// (tests/render.rs measures it); 0: 2×2 everywhere.
+    /// (tests/render.rs measures it); those whose pixels span at most this
+    /// across and twice this along their longer axis take two samples
+    /// along it; 0: 2×2 everywhere.
     pub single_sample_spread: f64,
     pub water: WaterLook,
     pub noise: SensorNoise,
@@ -281,34 +283,38 @@ fn face_uv(face: usize, d: &Vector3<f64>, tan: f64) -> [f64; 2] {
 /// (∂u/∂x, ∂v/∂x, ∂u/∂y, ∂v/∂y) on that face, per output pixel, from which
 /// the 2×2 sub-samples are placed without crossing to another face (the
 /// faces' margin holds them at a seam). Pixels past where the model folds
-/// get θ = `NO_THETA`. The third table says, per pixel, whether one sample
-/// at its centre stands in for the 2×2 average: where a pixel spans at most
-/// `spread` face texels (the largest singular value of the Jacobian, in
-/// texels a pixel), so the ±¼-pixel sub-samples fall within ±¼·`spread`
-/// texel, often inside one bilinear cell, where the average of four
-/// symmetric samples of a bilinear function is its centre value; and well
-/// inside the field.
+/// get θ = `NO_THETA`. The third table says, per pixel, how few samples
+/// stand in for the 2×2 average (0: one, 1: two, 2: 2×2): one at its
+/// centre where a pixel spans at most `spread` face texels (the largest
+/// singular value of the Jacobian, in texels a pixel), so the ±¼-pixel
+/// sub-samples fall within ±¼·`spread` texel, often inside one bilinear
+/// cell, where the average of four symmetric samples of a bilinear function
+/// is its centre value; two, ±¼ pixel along the pixel's longer axis (the
+/// Jacobian's first right singular vector), where it spans at most
+/// `spread` across that axis and 2·`spread` along it, as the cube faces
+/// squeeze a pixel one way near their edges: the 2×2 pairs across the
+/// axis then average to points on it; both only well inside the field.
 fn lookup_tables(
     camera: &KannalaBrandt,
     face_size: u32,
     spread: f64,
-) -> (Vec<u8>, Vec<u8>, Vec<bool>) {
+) -> (Vec<u8>, Vec<u8>, Vec<u8>) {
     use rayon::prelude::*;
     let (w, h) = (camera.width as usize, camera.height as usize);
     let limit = camera.monotonic_limit();
     let tan = face_tan(face_size);
     let texels = face_size as f64;
-    let rows: Vec<(Vec<u8>, Vec<u8>, Vec<bool>)> = (0..h)
+    let rows: Vec<(Vec<u8>, Vec<u8>, Vec<u8>)> = (0..h)
         .into_par_iter()
         .map(|y| {
             let (mut centre, mut slope) = (Vec::with_capacity(16 * w), Vec::with_capacity(16 * w));
-            let mut single = Vec::with_capacity(w);
+            let mut class = Vec::with_capacity(w);
             for x in 0..w {
                 let (px, py) = (x as f64, y as f64);
                 let Some((d, t)) = pixel_bearing(camera, px, py, limit) else {
                     push_f32(&mut centre, &[0.5, 0.5, 4.0, NO_THETA]);
                     push_f32(&mut slope, &[0.0; 4]);
-                    single.push(false);
+                    class.push(2);
                     continue;
                 };
                 let f = face_of(&d);
@@ -331,33 +337,43 @@ fn lookup_tables(
                 );
                 push_f32(&mut slope, &j);
                 let m = nalgebra::Matrix2::new(j[0], j[2], j[1], j[3]).map(|v| v as f64 * texels);
-                let span = m.singular_values().max();
+                let sv = m.singular_values();
+                let (long, short) = (sv.max(), sv.min());
                 // A pixel spans about 1/f rad: two pixels' worth of θ
                 // inside the field's edge.
-                single
-                    .push(span <= spread && t + 2.0 / camera.fx.min(camera.fy) < camera.max_theta);
+                let inside = t + 2.0 / camera.fx.min(camera.fy) < camera.max_theta;
+                class.push(if !inside {
+                    2
+                } else if long <= spread {
+                    0
+                } else if short <= spread && long <= 2.0 * spread {
+                    1
+                } else {
+                    2
+                });
             }
-            (centre, slope, single)
+            (centre, slope, class)
         })
         .collect();
     let mut centre = Vec::with_capacity(16 * w * h);
     let mut slope = Vec::with_capacity(16 * w * h);
-    let mut single = Vec::with_capacity(w * h);
+    let mut class = Vec::with_capacity(w * h);
     for (c, s, o) in rows {
         centre.extend_from_slice(&c);
         slope.extend_from_slice(&s);
-        single.extend_from_slice(&o);
+        class.extend_from_slice(&o);
     }
-    (centre, slope, single)
+    (centre, slope, class)
 }
 
 /// Side of the tiles the fisheye pass is split into, pixels.
 const REMAP_TILE: usize = 16;
 
-/// The output in tiles, as two lists of triangles (clip-space x, y): the
-/// tiles where one sample a pixel serves every pixel, and the rest.
-fn remap_tiles(single: &[bool], width: usize, height: usize) -> [Vec<f32>; 2] {
-    let mut out = [Vec::new(), Vec::new()];
+/// The output in tiles, as three lists of triangles (clip-space x, y): the
+/// tiles where one sample a pixel serves every pixel, those where two do,
+/// and the rest.
+fn remap_tiles(class: &[u8], width: usize, height: usize) -> [Vec<f32>; 3] {
+    let mut out = [Vec::new(), Vec::new(), Vec::new()];
     let ndc = |x: usize, y: usize| {
         [
             2.0 * x as f32 / width as f32 - 1.0,
@@ -367,10 +383,13 @@ fn remap_tiles(single: &[bool], width: usize, height: usize) -> [Vec<f32>; 2] {
     for ty in (0..height).step_by(REMAP_TILE) {
         for tx in (0..width).step_by(REMAP_TILE) {
             let (x1, y1) = ((tx + REMAP_TILE).min(width), (ty + REMAP_TILE).min(height));
-            let one = (ty..y1).all(|y| (tx..x1).all(|x| single[y * width + x]));
+            let k = (ty..y1)
+                .flat_map(|y| (tx..x1).map(move |x| class[y * width + x]))
+                .max()
+                .unwrap_or(2);
             let (a, b, c, d) = (ndc(tx, ty), ndc(x1, ty), ndc(x1, y1), ndc(tx, y1));
             // Counter-clockwise in clip space (y up), as the pipelines cull.
-            out[usize::from(!one)].extend([a, d, c, a, c, b].iter().flatten());
+            out[k as usize].extend([a, d, c, a, c, b].iter().flatten());
         }
     }
     out
@@ -452,10 +471,10 @@ pub struct Renderer {
     faces: Vec<(usize, [u32; 4])>,
     face_pipeline: wgpu::RenderPipeline,
     marker_pipeline: wgpu::RenderPipeline,
-    /// The fisheye pass with one sample a pixel and with 2×2, and the tiles
-    /// each draws (vertex buffer, vertices).
-    remap_pipelines: [wgpu::RenderPipeline; 2],
-    remap_tiles: [(wgpu::Buffer, u32); 2],
+    /// The fisheye pass with one sample a pixel, two and 2×2, and the
+    /// tiles each draws (vertex buffer, vertices).
+    remap_pipelines: [wgpu::RenderPipeline; 3],
+    remap_tiles: [(wgpu::Buffer, u32); 3],
     face_uniforms: wgpu::Buffer,
     look_uniform: wgpu::Buffer,
     lens_uniform: wgpu::Buffer,
@@ -857,13 +876,15 @@ impl Renderer {
         );
         let face_sampler = linear_sampler(device, "faces", false);
         // Where every output pixel samples the faces, from the camera model.
-        let (centre_table, slope_table, single) =
+        let (centre_table, slope_table, class) =
             lookup_tables(&camera, face_size, settings.single_sample_spread);
-        let [mut one_tiles, mut four_tiles] = remap_tiles(&single, w as usize, h as usize);
+        let [mut one_tiles, mut two_tiles, mut four_tiles] =
+            remap_tiles(&class, w as usize, h as usize);
         if settings.supersample < 4 {
+            one_tiles.append(&mut two_tiles);
             one_tiles.append(&mut four_tiles);
         }
-        let tiles = [one_tiles, four_tiles].map(|t| {
+        let tiles = [one_tiles, two_tiles, four_tiles].map(|t| {
             let count = (t.len() / 2) as u32;
             let mut bytes = Vec::with_capacity(4 * t.len().max(2));
             push_f32(&mut bytes, &t);
@@ -992,7 +1013,8 @@ impl Renderer {
                 bind_group_layouts: &[Some(&remap_layout)],
                 immediate_size: 0,
             });
-        // One sample a pixel where that is the 2×2 average, 2×2 elsewhere.
+        // One sample a pixel where that is the 2×2 average, two along the
+        // longer axis where those are, 2×2 elsewhere.
         let tile_layout = wgpu::VertexBufferLayout {
             array_stride: 8,
             step_mode: wgpu::VertexStepMode::Vertex,
@@ -1002,7 +1024,7 @@ impl Renderer {
                 shader_location: 0,
             }],
         };
-        let remap_pipelines = [1.0, 4.0].map(|samples| {
+        let remap_pipelines = [1.0, 2.0, 4.0].map(|samples| {
             pipeline(
                 device,
                 "remap",
