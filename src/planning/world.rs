@@ -418,6 +418,18 @@ impl<'a> World<'a> {
             let cruise = base + rise as f64 * step;
             let start = Vector3::new(from.x, from.y, cruise);
             let top = Vector3::new(goal.x, goal.y, cruise);
+            // Straight, the first pair the search below would try, first.
+            let down = along(&top, goal, step);
+            if all_fine(&down[..down.len() - 1])
+                && all_fine(&along(from, &start, step)[1..])
+                && all_fine(&along(&start, &top, step))
+            {
+                return Some(Crossing {
+                    cruise,
+                    shift: Vector2::zeros(),
+                    land: Vector2::zeros(),
+                });
+            }
             let lands: Vec<Vector2<f64>> = offsets
                 .iter()
                 .filter(|d| {
