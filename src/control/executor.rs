@@ -65,7 +65,7 @@ impl ExecutorConfig {
             fix_timeout: 2.0,
             lost_timeout: 60.0,
             step_timeout: 180.0,
-            transit_clearance: World::new(scene).transit_rise(),
+            transit_clearance: World::transit_rise(scene),
         }
     }
 }
@@ -185,19 +185,19 @@ enum Step {
 }
 
 /// Where a transit crosses: it climbs from where it starts to `shift`
-/// beside `from` (x, y, at cruise height), crosses to `land` beside the
-/// goal and comes down to the goal from there.
+/// beside `from` (x, y) at cruise height, crosses to `land` beside the goal
+/// and comes down to the goal from there.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Route {
-    from: Vector3<f64>,
+    from: Vector2<f64>,
     shift: Vector2<f64>,
     land: Vector2<f64>,
 }
 
 impl Route {
-    fn straight(from: &Vector3<f64>) -> Route {
+    fn straight(from: Vector2<f64>) -> Route {
         Route {
-            from: *from,
+            from,
             shift: Vector2::zeros(),
             land: Vector2::zeros(),
         }
@@ -205,6 +205,36 @@ impl Route {
 
     fn is_straight(&self) -> bool {
         self.shift.norm() < 1e-12 && self.land.norm() < 1e-12
+    }
+}
+
+/// A loaded transit's cruise height and route from `from` to `goal`
+/// (vehicle positions; the camera sits `mount` from the vehicle's centre),
+/// by [`World::crossing`] in `world`, the world as the vehicle believes it;
+/// failing that, straight across `max_rise` above `base`, the higher end. A
+/// resumed transit (`max_rise` 0) keeps its height.
+fn loaded_route(
+    world: &World<'_>,
+    mount: &Vector3<f64>,
+    hang: f64,
+    from: &Vector3<f64>,
+    base: f64,
+    max_rise: f64,
+    goal: &Vector3<f64>,
+) -> (f64, Route) {
+    let crossing = (max_rise > 0.0)
+        .then(|| world.crossing(&(from + mount), &(goal + mount), hang))
+        .flatten();
+    match crossing {
+        Some(c) => (
+            c.cruise - mount.z,
+            Route {
+                from: from.xy(),
+                shift: c.shift,
+                land: c.land,
+            },
+        ),
+        None => (base + max_rise, Route::straight(from.xy())),
     }
 }
 
@@ -562,8 +592,8 @@ impl Executor {
                                 self.config.transit_clearance,
                             ),
                         };
-                        let (c, r) = match self.load_hang(scene, twin) {
-                            Some(hang) => {
+                        let (c, r) = match self.held_plate(twin) {
+                            Some(plate) => {
                                 // From the planned start on a first try
                                 // (the vehicle is within centimetres of it),
                                 // from where it is after a hold.
@@ -571,16 +601,16 @@ impl Executor {
                                     (Some(s), None) => s,
                                     _ => nav.position,
                                 };
-                                self.route(scene, twin, map, hang, &from, base, rise, &goal)
+                                let world = self.believed_world(scene, map);
+                                let hang = if plate {
+                                    world.plate_hang()
+                                } else {
+                                    world.block_hang()
+                                };
+                                let (mount, _) = twin.camera_mount();
+                                loaded_route(&world, &mount, hang, &from, base, rise, &goal)
                             }
-                            None => (
-                                base,
-                                Route::straight(&Vector3::new(
-                                    nav.position.x,
-                                    nav.position.y,
-                                    base,
-                                )),
-                            ),
+                            None => (base, Route::straight(nav.position.xy())),
                         };
                         if let Some(Step::Transit { cruise, route, .. }) = self.steps.front_mut() {
                             *cruise = Some(c);
@@ -824,21 +854,15 @@ impl Executor {
         }
     }
 
-    /// How far what the jaws hold hangs below them (m), or `None` when
-    /// they hold nothing (the vehicle knows what it took: a block or a
-    /// plate).
-    fn load_hang(&self, scene: &Scene, twin: &Twin) -> Option<f64> {
+    /// Whether what the jaws hold is a marker plate (or else a block);
+    /// `None` when they hold nothing. The vehicle knows what it took.
+    fn held_plate(&self, twin: &Twin) -> Option<bool> {
         let held = self.holding?;
-        let world = World::new(scene);
-        let plate = twin
-            .bodies()
-            .iter()
-            .any(|b| b.id == held && matches!(b.kind, BodyKind::Plate { .. }));
-        Some(if plate {
-            world.plate_hang()
-        } else {
-            world.block_hang()
-        })
+        Some(
+            twin.bodies()
+                .iter()
+                .any(|b| b.id == held && matches!(b.kind, BodyKind::Plate { .. })),
+        )
     }
 
     /// The world as the vehicle believes it: the blocks it has seated and
@@ -855,52 +879,6 @@ impl Executor {
             world.place(*slot);
         }
         world
-    }
-
-    /// A loaded transit's cruise height and route from `from` to `goal`
-    /// (vehicle positions), by [`World::crossing`] in the world as the
-    /// vehicle believes it; failing that, straight across `max_rise` above
-    /// the higher end. A resumed transit (`max_rise` 0) keeps its height.
-    #[allow(clippy::too_many_arguments)]
-    fn route(
-        &self,
-        scene: &Scene,
-        twin: &Twin,
-        map: &MarkerMap,
-        hang: f64,
-        from: &Vector3<f64>,
-        base: f64,
-        max_rise: f64,
-        goal: &Vector3<f64>,
-    ) -> (f64, Route) {
-        let world = self.believed_world(scene, map);
-        let (mount, _) = twin.camera_mount();
-        let start = Vector3::new(from.x, from.y, from.z.max(base));
-        let crossing = if max_rise > 0.0 {
-            world.crossing(&(from + mount), &(goal + mount), hang)
-        } else {
-            None
-        };
-        match crossing {
-            Some(c) => {
-                let cruise = c.cruise - mount.z;
-                (
-                    cruise,
-                    Route {
-                        from: Vector3::new(start.x, start.y, cruise),
-                        shift: c.shift,
-                        land: c.land,
-                    },
-                )
-            }
-            None => {
-                let cruise = base + max_rise;
-                (
-                    cruise,
-                    Route::straight(&Vector3::new(start.x, start.y, cruise)),
-                )
-            }
-        }
     }
 
     /// The goal moved towards `target` no faster than the cruise speed

@@ -364,8 +364,8 @@ impl<'a> World<'a> {
     /// How high a loaded transit may climb above the higher of its two
     /// ends to clear what stands between (m): 0.3 m at the hardware's
     /// 0.23 m layers, in proportion elsewhere.
-    pub fn transit_rise(&self) -> f64 {
-        0.3 * self.scene.grid.layer / 0.230
+    pub fn transit_rise(scene: &Scene) -> f64 {
+        0.3 * scene.grid.layer / 0.230
     }
 
     /// A loaded transit from the camera at `from` to the camera at `goal`
@@ -413,7 +413,7 @@ impl<'a> World<'a> {
         });
         let at = |p: &Vector3<f64>, d: &Vector2<f64>| p + Vector3::new(d.x, d.y, 0.0);
         let base = from.z.max(goal.z);
-        let rises = (self.transit_rise() / step).round() as usize;
+        let rises = (Self::transit_rise(self.scene) / step).round() as usize;
         for rise in 0..=rises {
             let cruise = base + rise as f64 * step;
             let start = Vector3::new(from.x, from.y, cruise);
