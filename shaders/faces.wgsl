@@ -2,9 +2,11 @@
 // camera, lit by the vehicle's lamp and the light from above, seen through
 // water. Output: linear radiance times exposure, per channel.
 //
-// Per-frame values come in read-only storage buffers, not uniforms: Mesa's
+// The face's matrix comes in a read-only storage buffer (with a dynamic
+// offset), the look in a uniform buffer that no branch reads: Mesa's
 // lavapipe inlines uniform values that reach control flow and compiles a
-// new shader variant whenever they change (tens of seconds a frame).
+// new shader variant whenever they change (tens of seconds a frame), so the
+// normal is flipped by a select, never an `if`.
 
 struct Face {
     // clip_from_world of this face.
@@ -32,7 +34,7 @@ override PRINT_BLACK: f32 = 0.04;
 override PRINT_WHITE: f32 = 0.85;
 
 @group(0) @binding(0) var<storage, read> face: Face;
-@group(0) @binding(1) var<storage, read> look: Look;
+@group(0) @binding(1) var<uniform> look: Look;
 @group(1) @binding(0) var marker_faces: texture_2d_array<f32>;
 @group(1) @binding(1) var marker_sampler: sampler;
 
@@ -50,7 +52,9 @@ struct VertexIn {
 
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
-    @location(0) world: vec3<f32>,
+    // The camera seen from the surface (affine in the surface's position,
+    // so interpolated exactly).
+    @location(0) to_camera: vec3<f32>,
     // Every mesh is flat shaded: one normal a triangle, not interpolated.
     @location(1) @interpolate(flat) normal: vec3<f32>,
     @location(2) uv: vec2<f32>,
@@ -63,7 +67,7 @@ fn vs_main(v: VertexIn) -> VertexOut {
     let world = model * vec4<f32>(v.position, 1.0);
     var out: VertexOut;
     out.clip = face.clip_from_world * world;
-    out.world = world.xyz;
+    out.to_camera = look.camera.xyz - world.xyz;
     out.normal = (model * vec4<f32>(v.normal, 0.0)).xyz;
     out.uv = v.uv;
     out.albedo = v.albedo;
@@ -81,13 +85,10 @@ fn caustic(p: vec2<f32>, t: f32) -> f32 {
 
 // The radiance reaching the camera from a fragment of the given albedo.
 fn shade(in: VertexOut, albedo: vec3<f32>) -> vec4<f32> {
-    let to_camera = look.camera.xyz - in.world;
+    let to_camera = in.to_camera;
     let d = length(to_camera);
     // Unit already: the instance transforms are rigid.
-    var n = in.normal;
-    if dot(n, to_camera) < 0.0 {
-        n = -n;
-    }
+    let n = select(in.normal, -in.normal, dot(in.normal, to_camera) < 0.0);
     // Transmittance along the line of sight (attenuation given in base 2);
     // the lamp sits at the camera, so its light travels the same path out.
     let t = exp2(-look.attenuation.rgb * d);
@@ -107,7 +108,7 @@ fn shade(in: VertexOut, albedo: vec3<f32>) -> vec4<f32> {
     // Light from above, brighter on what faces up, with optional caustics.
     var sky = look.ambient.rgb * (0.55 + 0.45 * n.z);
     if CAUSTICS {
-        sky = sky * (1.0 + look.ambient.w * caustic(in.world.xy, look.misc.x) * max(n.z, 0.0));
+        sky = sky * (1.0 + look.ambient.w * caustic(look.camera.xy - to_camera.xy, look.misc.x) * max(n.z, 0.0));
     }
     let radiance = albedo * (lamp + sky);
     // Seen through water: attenuated, and veiled by backscatter.

@@ -4,32 +4,44 @@
 // θ_d = θ(1 + k1θ² + …) per pixel in the shader cost 50 ms a frame on
 // lavapipe, choosing the face per sample 7 ms), the faces sampled at 2×2
 // sub-pixel points (or fewer where those average the same), averaged, then
-// the sensor's noise.
+// the sensor's noise. Everything about a pixel that does not change from
+// frame to frame is in the tables, down to where its samples go and which
+// of them fall inside the lens's field: on lavapipe the arithmetic that
+// placed them here (an eigenvector, screen derivatives) cost more than the
+// samples themselves.
 // Pixel (i, j) is centred at image coordinates (i, j), as in OpenCV.
 // The lens comes in a storage buffer (see faces.wgsl).
 
-// (The lens model itself is in the per-pixel tables.)
 struct Lens {
-    field: vec4<f32>,   // x: max θ (rad)
     noise: vec4<f32>,   // x: read noise, DN; y: full well, e⁻ (0: no shot noise); z: DN full scale
     seed: vec4<u32>,    // xyz: this frame's noise key per channel (from the seed and frame); w: 1 to add noise
 };
 
-// Samples per output pixel: 1, 2 along the pixel's longer axis on the
-// face, or 4 on a 2×2 grid (set with the pipeline, so the other paths are
-// compiled out).
+// Samples per output pixel: 0 (tiles wholly outside the field: black, then
+// the sensor's noise), 1, 2 along the pixel's longer axis on the face, or 4
+// on a 2×2 grid (set with the pipeline, so the other paths are compiled
+// out: lavapipe runs both sides of a branch).
 override SAMPLES: u32 = 4u;
 
 @group(0) @binding(0) var<storage, read> lens: Lens;
 @group(0) @binding(1) var faces: texture_2d_array<f32>;
 @group(0) @binding(2) var face_sampler: sampler;
-@group(0) @binding(3) var centres: texture_2d<f32>;
-@group(0) @binding(4) var slopes: texture_2d<f32>;
+// Per pixel: x: u, v of its centre on its face, 16-bit fixed point each
+// (1/65535 of the face); y: bits 0–2 the face, bit 8 set where the centre
+// lies inside the field, bits 9–12 the same for the 2×2 sub-samples.
+@group(0) @binding(3) var centres: texture_2d<u32>;
+// Per pixel: the offset (u, v) of its two samples, ±¼ pixel along its
+// longer axis on the face.
+@group(0) @binding(4) var pairs: texture_2d<f32>;
+// Per pixel: a quarter pixel's step on the face in x (xy) and in y (zw):
+// the 2×2 sub-samples lie at centre ± xy ± zw.
+@group(0) @binding(5) var quads: texture_2d<f32>;
 
-// The output comes in tiles (clip-space corners), drawn by three pipelines:
+// The output comes in 16-pixel tiles (clip-space corners), drawn by four
+// pipelines: nothing but noise where a tile lies wholly outside the field;
 // one sample a pixel where a pixel spans at most 1.25 face texels (there
-// within a few grey levels of the 2×2 average), two where it spans at most
-// 1.25 across its longer axis and 2.5 along it, 2×2 elsewhere.
+// within a few grey levels of the 2×2 average); two where it spans at most
+// 1.25 across its longer axis and 2.5 along it; 2×2 elsewhere.
 @vertex
 fn vs_main(@location(0) corner: vec2<f32>) -> @builtin(position) vec4<f32> {
     return vec4<f32>(corner, 0.0, 1.0);
@@ -39,53 +51,34 @@ fn sample_face(uv: vec2<f32>, face: i32) -> vec3<f32> {
     return textureSampleLevel(faces, face_sampler, uv, face, 0.0).rgb;
 }
 
+fn inside(bits: u32, k: u32) -> f32 {
+    return f32((bits >> k) & 1u);
+}
+
 fn shade(frag: vec2<f32>) -> vec3<f32> {
-    // Where the pixel's centre samples the faces and its θ, from the
-    // tables camera/ fills once per camera (f64, Kannala–Brandt solved by
-    // Newton's method); θ is continued past the valid field (10 where the
-    // model folds) so the field's edge is antialiased too.
-    let c = textureLoad(centres, vec2<i32>(frag), 0);
-    let t = c.w;
-    let face = i32(c.z);
-    if SAMPLES < 2u {
-        // One sample at the pixel's centre (the faces are antialiased).
-        var one = vec3<f32>(0.0);
-        if t <= lens.field.x {
-            one = sample_face(c.xy, face);
-        }
-        return one;
+    if SAMPLES == 0u {
+        return vec3<f32>(0.0);
     }
-    let j = textureLoad(slopes, vec2<i32>(frag), 0);
+    let at = vec2<i32>(frag);
+    let c = textureLoad(centres, at, 0);
+    let uv = vec2<f32>(f32(c.x & 0xffffu), f32(c.x >> 16u)) * (1.0 / 65535.0);
+    let face = i32(c.y & 7u);
+    let bits = c.y >> 8u;
+    if SAMPLES == 1u {
+        return inside(bits, 0u) * sample_face(uv, face);
+    }
     if SAMPLES == 2u {
-        // Two samples ±¼ pixel along the pixel's longer axis on the face:
-        // the eigenvector of JᵀJ (J = the table's (u, v) derivatives) with
-        // the larger eigenvalue, of the two forms of it the longer (the
-        // other vanishes when J is diagonal). Such tiles lie well inside
-        // the field.
-        let a = dot(j.xy, j.xy);
-        let c2 = dot(j.zw, j.zw);
-        let b = dot(j.xy, j.zw);
-        let h = 0.5 * (a - c2);
-        let l = 0.5 * (a + c2) + sqrt(h * h + b * b);
-        let v1 = vec2<f32>(b, l - a);
-        let v2 = vec2<f32>(l - c2, b);
-        var v = select(v1, v2, dot(v2, v2) > dot(v1, v1));
-        let n = length(v);
-        v = select(vec2<f32>(1.0, 0.0), v / max(n, 1e-30), n > 1e-20);
-        let o = 0.25 * (v.x * j.xy + v.y * j.zw);
-        return 0.5 * (sample_face(c.xy + o, face) + sample_face(c.xy - o, face));
+        // Such tiles lie inside the field but for pixels wholly outside it.
+        let o = textureLoad(pairs, at, 0).xy;
+        return (0.5 * inside(bits, 0u)) * (sample_face(uv + o, face) + sample_face(uv - o, face));
     }
-    // The 2×2 sub-samples (±¼ pixel) on the centre's face, placed by the
-    // table's derivatives of (u, v); their θ from θ's screen derivatives.
-    let tx = dpdx(t);
-    let ty = dpdy(t);
+    // 2×2, each sub-sample counted where it lies inside the field, so the
+    // field's edge is antialiased too.
+    let q = textureLoad(quads, at, 0);
     var sum = vec3<f32>(0.0);
-    for (var s = 0; s < 4; s = s + 1) {
-        let o = vec2<f32>(f32(s & 1) - 0.5, f32(s >> 1u) - 0.5) * 0.5;
-        let ts = t + o.x * tx + o.y * ty;
-        if ts >= 0.0 && ts <= lens.field.x {
-            sum = sum + sample_face(c.xy + o.x * j.xy + o.y * j.zw, face);
-        }
+    for (var s = 0u; s < 4u; s = s + 1u) {
+        let d = vec2<f32>(f32(s & 1u) * 2.0 - 1.0, f32(s >> 1u) * 2.0 - 1.0);
+        sum = sum + inside(bits, 1u + s) * sample_face(uv + d.x * q.xy + d.y * q.zw, face);
     }
     return sum * 0.25;
 }

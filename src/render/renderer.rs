@@ -246,10 +246,6 @@ fn face_coverage(camera: &KannalaBrandt, size: u32) -> Vec<(usize, [u32; 4])> {
     out
 }
 
-/// θ past which the table marks a pixel as beyond the model (where θ_d
-/// folds): far outside any valid field.
-const NO_THETA: f32 = 10.0;
-
 /// A pixel's unit bearing and θ, continued past the valid field up to
 /// where the model folds (`limit`); `None` beyond.
 fn pixel_bearing(
@@ -277,16 +273,44 @@ fn face_uv(face: usize, d: &Vector3<f64>, tan: f64) -> [f64; 2] {
     [0.5 + 0.5 * q.x / (q.z * tan), 0.5 + 0.5 * q.y / (q.z * tan)]
 }
 
-/// The fisheye pass's two per-pixel tables, made once per camera (the cube
-/// is fixed to the camera, so where each output pixel samples never
-/// changes): RGBA32F (u, v, face, θ) of the pixel's centre, and RGBA32F
-/// (∂u/∂x, ∂v/∂x, ∂u/∂y, ∂v/∂y) on that face, per output pixel, from which
-/// the 2×2 sub-samples are placed without crossing to another face (the
-/// faces' margin holds them at a seam). Pixels past where the model folds
-/// get θ = `NO_THETA`. The third table says, per pixel, how few samples
-/// stand in for the 2×2 average (0: one, 1: two, 2: 2×2): one at its
-/// centre where a pixel spans at most `spread` face texels (the largest
-/// singular value of the Jacobian, in texels a pixel), so the ±¼-pixel
+/// The fisheye pass's per-pixel tables, made once per camera (the cube is
+/// fixed to the camera, so where each output pixel samples never changes).
+struct RemapTables {
+    /// Per pixel, two u32: (u, v) of its centre on its face in 16-bit fixed
+    /// point (1/65535 of the face: 0.03 texel on a face of 2000), and the
+    /// face | inside bits << 8 (bit 0 the centre, bits 1–4 the 2×2
+    /// sub-samples at (∓¼, ∓¼), x fastest, inside the lens's field).
+    centres: Vec<u8>,
+    /// Per pixel, two f32: the offset on the face of its two samples, ±¼
+    /// pixel along its longer axis there.
+    pairs: Vec<u8>,
+    /// Per pixel, four f32: a quarter pixel's step on the face in x (u, v)
+    /// and in y.
+    quads: Vec<u8>,
+    /// Per pixel, how few samples stand in for the 2×2 average
+    /// (`RemapClass`).
+    class: Vec<u8>,
+}
+
+/// The fisheye pass's per-tile choices, in rising order of cost (a tile
+/// takes its dearest pixel's).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+enum RemapClass {
+    /// Wholly outside the field: black, and the sensor's noise.
+    Outside = 0,
+    /// One sample at the centre.
+    One = 1,
+    /// Two, ±¼ pixel along the pixel's longer axis.
+    Two = 2,
+    /// The 2×2 sub-samples.
+    Four = 3,
+}
+
+/// Where each output pixel samples the cube faces, from the camera model
+/// (Kannala–Brandt solved by Newton's method in f64), and how few samples
+/// stand in for the 2×2 average there: one at its centre where a pixel
+/// spans at most `spread` face texels (the largest singular value of the
+/// Jacobian of (u, v) over the pixel, in texels a pixel), so the ±¼-pixel
 /// sub-samples fall within ±¼·`spread` texel, often inside one bilinear
 /// cell, where the average of four symmetric samples of a bilinear function
 /// is its centre value; two, ±¼ pixel along the pixel's longer axis (the
@@ -294,86 +318,112 @@ fn face_uv(face: usize, d: &Vector3<f64>, tan: f64) -> [f64; 2] {
 /// `spread` across that axis and 2·`spread` along it, as the cube faces
 /// squeeze a pixel one way near their edges: the 2×2 pairs across the
 /// axis then average to points on it; both only well inside the field.
-fn lookup_tables(
-    camera: &KannalaBrandt,
-    face_size: u32,
-    spread: f64,
-) -> (Vec<u8>, Vec<u8>, Vec<u8>) {
+/// The Jacobian comes from central differences over one pixel, each side's
+/// bearing projected onto the centre's face, so the sub-samples never cross
+/// to another face (the faces' margin holds them at a seam). Whether a
+/// (sub-)sample lies inside the field is decided by its own bearing's θ.
+fn lookup_tables(camera: &KannalaBrandt, face_size: u32, spread: f64) -> RemapTables {
     use rayon::prelude::*;
     let (w, h) = (camera.width as usize, camera.height as usize);
     let limit = camera.monotonic_limit();
     let tan = face_tan(face_size);
     let texels = face_size as f64;
-    let rows: Vec<(Vec<u8>, Vec<u8>, Vec<u8>)> = (0..h)
+    let within = |x: f64, y: f64| {
+        pixel_bearing(camera, x, y, limit).is_some_and(|(_, t)| t <= camera.max_theta)
+    };
+    let fixed = |u: f64| (u.clamp(0.0, 1.0) * 65535.0).round() as u32;
+    let rows: Vec<RemapTables> = (0..h)
         .into_par_iter()
         .map(|y| {
-            let (mut centre, mut slope) = (Vec::with_capacity(16 * w), Vec::with_capacity(16 * w));
-            let mut class = Vec::with_capacity(w);
+            let mut row = RemapTables {
+                centres: Vec::with_capacity(8 * w),
+                pairs: Vec::with_capacity(8 * w),
+                quads: Vec::with_capacity(16 * w),
+                class: Vec::with_capacity(w),
+            };
             for x in 0..w {
                 let (px, py) = (x as f64, y as f64);
-                let Some((d, t)) = pixel_bearing(camera, px, py, limit) else {
-                    push_f32(&mut centre, &[0.5, 0.5, 4.0, NO_THETA]);
-                    push_f32(&mut slope, &[0.0; 4]);
-                    class.push(2);
+                let mut bits = u32::from(within(px, py));
+                for (k, (dx, dy)) in [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)]
+                    .into_iter()
+                    .enumerate()
+                {
+                    bits |= u32::from(within(px + dx, py + dy)) << (1 + k);
+                }
+                let bearing = pixel_bearing(camera, px, py, limit);
+                let (Some((d, t)), true) = (bearing, bits != 0) else {
+                    row.centres.extend_from_slice(&0u32.to_le_bytes());
+                    row.centres.extend_from_slice(&0u32.to_le_bytes());
+                    push_f32(&mut row.pairs, &[0.0; 2]);
+                    push_f32(&mut row.quads, &[0.0; 4]);
+                    row.class.push(RemapClass::Outside as u8);
                     continue;
                 };
                 let f = face_of(&d);
                 let uv = face_uv(f, &d, tan);
-                // Central differences over one pixel, each side's bearing
-                // projected onto the centre's face.
-                let mut j = [0.0f32; 4];
+                let mut j = [0.0f64; 4];
                 for (k, (dx, dy)) in [(0.5, 0.0), (0.0, 0.5)].into_iter().enumerate() {
                     let a = pixel_bearing(camera, px + dx, py + dy, limit);
                     let b = pixel_bearing(camera, px - dx, py - dy, limit);
                     if let (Some((a, _)), Some((b, _))) = (a, b) {
                         let (ua, ub) = (face_uv(f, &a, tan), face_uv(f, &b, tan));
-                        j[2 * k] = (ua[0] - ub[0]) as f32;
-                        j[2 * k + 1] = (ua[1] - ub[1]) as f32;
+                        j[2 * k] = ua[0] - ub[0];
+                        j[2 * k + 1] = ua[1] - ub[1];
                     }
                 }
-                push_f32(
-                    &mut centre,
-                    &[uv[0] as f32, uv[1] as f32, f as f32, t as f32],
-                );
-                push_f32(&mut slope, &j);
-                let m = nalgebra::Matrix2::new(j[0], j[2], j[1], j[3]).map(|v| v as f64 * texels);
-                let sv = m.singular_values();
-                let (long, short) = (sv.max(), sv.min());
+                let packed = fixed(uv[0]) | fixed(uv[1]) << 16;
+                row.centres.extend_from_slice(&packed.to_le_bytes());
+                row.centres
+                    .extend_from_slice(&(f as u32 | bits << 8).to_le_bytes());
+                // J's columns are (u, v) over x and over y.
+                let m = nalgebra::Matrix2::new(j[0], j[2], j[1], j[3]);
+                let svd = m.svd(false, true);
+                let sv = svd.singular_values;
+                let major = if sv[0] >= sv[1] { 0 } else { 1 };
+                let axis = svd.v_t.map_or(Vector2::x(), |v| v.row(major).transpose());
+                let o = 0.25 * m * axis;
+                push_f32(&mut row.pairs, &[o.x as f32, o.y as f32]);
+                push_f32(&mut row.quads, &j.map(|v| (0.25 * v) as f32));
+                let (long, short) = (sv.max() * texels, sv.min() * texels);
                 // A pixel spans about 1/f rad: two pixels' worth of θ
                 // inside the field's edge.
-                let inside = t + 2.0 / camera.fx.min(camera.fy) < camera.max_theta;
-                class.push(if !inside {
-                    2
+                let deep = t + 2.0 / camera.fx.min(camera.fy) < camera.max_theta;
+                let class = if !deep {
+                    RemapClass::Four
                 } else if long <= spread {
-                    0
+                    RemapClass::One
                 } else if short <= spread && long <= 2.0 * spread {
-                    1
+                    RemapClass::Two
                 } else {
-                    2
-                });
+                    RemapClass::Four
+                };
+                row.class.push(class as u8);
             }
-            (centre, slope, class)
+            row
         })
         .collect();
-    let mut centre = Vec::with_capacity(16 * w * h);
-    let mut slope = Vec::with_capacity(16 * w * h);
-    let mut class = Vec::with_capacity(w * h);
-    for (c, s, o) in rows {
-        centre.extend_from_slice(&c);
-        slope.extend_from_slice(&s);
-        class.extend_from_slice(&o);
+    let mut all = RemapTables {
+        centres: Vec::with_capacity(8 * w * h),
+        pairs: Vec::with_capacity(8 * w * h),
+        quads: Vec::with_capacity(16 * w * h),
+        class: Vec::with_capacity(w * h),
+    };
+    for r in rows {
+        all.centres.extend_from_slice(&r.centres);
+        all.pairs.extend_from_slice(&r.pairs);
+        all.quads.extend_from_slice(&r.quads);
+        all.class.extend_from_slice(&r.class);
     }
-    (centre, slope, class)
+    all
 }
 
 /// Side of the tiles the fisheye pass is split into, pixels.
 const REMAP_TILE: usize = 16;
 
-/// The output in tiles, as three lists of triangles (clip-space x, y): the
-/// tiles where one sample a pixel serves every pixel, those where two do,
-/// and the rest.
-fn remap_tiles(class: &[u8], width: usize, height: usize) -> [Vec<f32>; 3] {
-    let mut out = [Vec::new(), Vec::new(), Vec::new()];
+/// The output in tiles, as four lists of triangles (clip-space x, y), one
+/// per `RemapClass`: the dearest class of a tile's pixels.
+fn remap_tiles(class: &[u8], width: usize, height: usize) -> [Vec<f32>; 4] {
+    let mut out = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
     let ndc = |x: usize, y: usize| {
         [
             2.0 * x as f32 / width as f32 - 1.0,
@@ -386,7 +436,7 @@ fn remap_tiles(class: &[u8], width: usize, height: usize) -> [Vec<f32>; 3] {
             let k = (ty..y1)
                 .flat_map(|y| (tx..x1).map(move |x| class[y * width + x]))
                 .max()
-                .unwrap_or(2);
+                .unwrap_or(RemapClass::Four as u8);
             let (a, b, c, d) = (ndc(tx, ty), ndc(x1, ty), ndc(x1, y1), ndc(tx, y1));
             // Counter-clockwise in clip space (y up), as the pipelines cull.
             out[k as usize].extend([a, d, c, a, c, b].iter().flatten());
@@ -471,10 +521,10 @@ pub struct Renderer {
     faces: Vec<(usize, [u32; 4])>,
     face_pipeline: wgpu::RenderPipeline,
     marker_pipeline: wgpu::RenderPipeline,
-    /// The fisheye pass with one sample a pixel, two and 2×2, and the
-    /// tiles each draws (vertex buffer, vertices).
-    remap_pipelines: [wgpu::RenderPipeline; 3],
-    remap_tiles: [(wgpu::Buffer, u32); 3],
+    /// The fisheye pass for each `RemapClass` (none, one sample a pixel,
+    /// two and 2×2), and the tiles each draws (vertex buffer, vertices).
+    remap_pipelines: [wgpu::RenderPipeline; 4],
+    remap_tiles: [(wgpu::Buffer, u32); 4],
     face_uniforms: wgpu::Buffer,
     look_uniform: wgpu::Buffer,
     lens_uniform: wgpu::Buffer,
@@ -792,8 +842,13 @@ impl Renderer {
             })
         };
         let face_uniforms = uniform("faces", FACE_STRIDE * 6);
-        let look_uniform = uniform("look", 7 * 16);
-        let lens_uniform = uniform("lens", 3 * 16);
+        let look_uniform = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("look"),
+            size: 7 * 16,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let lens_uniform = uniform("lens", 2 * 16);
 
         // Pipelines.
         let face_shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -835,7 +890,16 @@ impl Renderer {
             label: Some("face"),
             entries: &[
                 uniform_entry(0, true, wgpu::ShaderStages::VERTEX),
-                uniform_entry(1, false, wgpu::ShaderStages::FRAGMENT),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
             ],
         });
         let marker_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
@@ -848,8 +912,18 @@ impl Renderer {
                 uniform_entry(0, false, wgpu::ShaderStages::FRAGMENT),
                 texture_entry(1, array, true),
                 sampler_entry(2),
-                texture_entry(3, wgpu::TextureViewDimension::D2, false),
+                wgpu::BindGroupLayoutEntry {
+                    binding: 3,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Uint,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
                 texture_entry(4, wgpu::TextureViewDimension::D2, false),
+                texture_entry(5, wgpu::TextureViewDimension::D2, false),
             ],
         });
         let face_group = bind_group(
@@ -876,15 +950,15 @@ impl Renderer {
         );
         let face_sampler = linear_sampler(device, "faces", false);
         // Where every output pixel samples the faces, from the camera model.
-        let (centre_table, slope_table, class) =
-            lookup_tables(&camera, face_size, settings.single_sample_spread);
-        let [mut one_tiles, mut two_tiles, mut four_tiles] =
-            remap_tiles(&class, w as usize, h as usize);
+        let tables = lookup_tables(&camera, face_size, settings.single_sample_spread);
+        let mut tiles = remap_tiles(&tables.class, w as usize, h as usize);
         if settings.supersample < 4 {
-            one_tiles.append(&mut two_tiles);
-            one_tiles.append(&mut four_tiles);
+            // One sample everywhere (where inside the field).
+            let [_, one, two, four] = &mut tiles;
+            one.append(two);
+            one.append(four);
         }
-        let tiles = [one_tiles, two_tiles, four_tiles].map(|t| {
+        let tiles = tiles.map(|t| {
             let count = (t.len() / 2) as u32;
             let mut bytes = Vec::with_capacity(4 * t.len().max(2));
             push_f32(&mut bytes, &t);
@@ -898,23 +972,37 @@ impl Renderer {
             );
             (buffer, count)
         });
-        let table = |label: &str, data: &[u8]| {
+        let table = |label: &str, data: &[u8], format, texel| {
             let t = texture(
                 device,
                 label,
                 [w, h, 1],
                 1,
                 1,
-                wgpu::TextureFormat::Rgba32Float,
+                format,
                 wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
             );
-            upload(&gpu.queue, &t, 0, 0, data, [w, h], 16);
-            t
+            upload(&gpu.queue, &t, 0, 0, data, [w, h], texel);
+            t.create_view(&Default::default())
         };
-        let centre_texture = table("lookup centres", &centre_table);
-        let slope_texture = table("lookup slopes", &slope_table);
-        let centre_view = centre_texture.create_view(&Default::default());
-        let slope_view = slope_texture.create_view(&Default::default());
+        let centre_view = table(
+            "remap centres",
+            &tables.centres,
+            wgpu::TextureFormat::Rg32Uint,
+            8,
+        );
+        let pair_view = table(
+            "remap pairs",
+            &tables.pairs,
+            wgpu::TextureFormat::Rg32Float,
+            8,
+        );
+        let quad_view = table(
+            "remap quads",
+            &tables.quads,
+            wgpu::TextureFormat::Rgba32Float,
+            16,
+        );
         let remap_group = bind_group(
             device,
             "remap",
@@ -924,7 +1012,8 @@ impl Renderer {
                 wgpu::BindingResource::TextureView(&face_array_view),
                 wgpu::BindingResource::Sampler(&face_sampler),
                 wgpu::BindingResource::TextureView(&centre_view),
-                wgpu::BindingResource::TextureView(&slope_view),
+                wgpu::BindingResource::TextureView(&pair_view),
+                wgpu::BindingResource::TextureView(&quad_view),
             ],
         );
         let face_pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -1013,8 +1102,9 @@ impl Renderer {
                 bind_group_layouts: &[Some(&remap_layout)],
                 immediate_size: 0,
             });
-        // One sample a pixel where that is the 2×2 average, two along the
-        // longer axis where those are, 2×2 elsewhere.
+        // Nothing but noise outside the field, one sample a pixel where that
+        // is the 2×2 average, two along the longer axis where those are,
+        // 2×2 elsewhere.
         let tile_layout = wgpu::VertexBufferLayout {
             array_stride: 8,
             step_mode: wgpu::VertexStepMode::Vertex,
@@ -1024,7 +1114,7 @@ impl Renderer {
                 shader_location: 0,
             }],
         };
-        let remap_pipelines = [1.0, 2.0, 4.0].map(|samples| {
+        let remap_pipelines = [0.0, 1.0, 2.0, 4.0].map(|samples| {
             pipeline(
                 device,
                 "remap",
@@ -1451,8 +1541,7 @@ impl Renderer {
         push_f32(&mut look, &[time as f32, self.exposure as f32, 0.0, 0.0]);
         q.write_buffer(&self.look_uniform, 0, &look);
         let n = &self.settings.noise;
-        let mut lens = Vec::with_capacity(48);
-        push_f32(&mut lens, &[self.camera.max_theta as f32, 0.0, 0.0, 0.0]);
+        let mut lens = Vec::with_capacity(32);
         push_f32(
             &mut lens,
             &[n.read_noise as f32, n.full_well as f32, 255.0, 0.0],
