@@ -235,6 +235,10 @@ struct CalibrateArgs {
     /// Acceptance radius of the foundation, m.
     #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
     alpha: f64,
+    /// Nearest depth of the grids, m (the paper's setting: 0.25; the
+    /// shipped model: 0.15).
+    #[arg(long, default_value_t = 0.25, allow_negative_numbers = true)]
+    near: f64,
     /// Where to write the model (JSON).
     #[arg(long)]
     out: PathBuf,
@@ -276,7 +280,7 @@ fn run_calibrate(args: &CalibrateArgs) -> Result<()> {
         Some(path) => load_camera(path)?,
         None => default_camera(),
     };
-    let mut config = CalibrationConfig::paper(camera);
+    let mut config = CalibrationConfig::paper(camera).with_near(args.near)?;
     config.marker_size = args.marker_size;
     config.pixel_noise = args.pixel_noise;
     config.samples = args.samples;

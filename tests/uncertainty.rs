@@ -282,6 +282,10 @@ fn the_shipped_model_meets_its_figures() {
         assert!(ratio > 0.97 && ratio < 2.0, "{r:?}: ratio {ratio}");
     }
     assert!(model.predict(&Vector3::new(0.0, 0.0, 3.0)).is_none());
+    // Calibrated from 0.15 m deep (`--near 0.15`): the plates beside one
+    // being grasped lie about 0.25 m below the camera, inside the field.
+    assert!(model.predict(&Vector3::new(0.2, 0.0, 0.16)).is_some());
+    assert!(model.predict(&Vector3::new(0.2, 0.0, 0.14)).is_none());
 }
 
 #[test]

@@ -129,6 +129,23 @@ impl CalibrationConfig {
         }
     }
 
+    /// The same grids with their nearest depth at `z` m (the paper's
+    /// setting starts at 0.25 m; a vehicle that grasps a plate beside
+    /// others sees them nearer than that).
+    pub fn with_near(mut self, z: f64) -> Result<Self, Error> {
+        let far = self.training.hi[2];
+        if !(z > 0.0 && z < far) {
+            return Err(Error::value(
+                "--near",
+                z,
+                format!("must lie between 0 and the grid's far depth, {far} m"),
+            ));
+        }
+        self.training.lo[2] = z;
+        self.test.lo[2] = z;
+        Ok(self)
+    }
+
     fn check(&self) -> Result<(), Error> {
         require_positive("--marker-size", self.marker_size)?;
         require_positive("--pixel-noise", self.pixel_noise)?;
