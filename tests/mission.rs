@@ -38,15 +38,14 @@ fn two_hop_with_the_projected_source_succeeds_for_ten_seeds_at_realistic_noise()
     let l = &result.levels[0];
     assert_eq!(l.missions, 10);
     assert_eq!(l.successes, 10, "failures: {:?}", l.failures);
-    // Every block seated, and two markers or more in view on all but a
-    // few camera ticks in ten thousand: the planner's hops all have a
-    // crossing that keeps two markers in view past the plate in the jaws,
-    // and the vehicle flies it. What is left are moments at the bottom of a
-    // pickup, where a marker at the near edge of the noise model's field
-    // drops out of it with the pose's noise (at most 21 ticks, 1.5 s, of
-    // about 32 000 a mission).
+    // Every block seated, and two markers or more in view on every camera
+    // tick of every mission (about 33 000 a mission): the planner's hops
+    // all have a crossing that keeps two markers in view past the plate in
+    // the jaws, with a quarter pitch to spare for the vehicle's straying,
+    // and the vehicle flies it; the noise model's field reaches the plates
+    // beside one being grasped.
     assert!((l.mean_blocks_seated - 14.0).abs() < 1e-12);
-    assert!(l.mean_two_in_view > 0.9995, "{}", l.mean_two_in_view);
+    assert_eq!(l.mean_two_in_view, 1.0);
     // Localization is good to the centimetre the connectors need.
     assert!(
         l.mean_localization_error < 0.012,

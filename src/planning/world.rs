@@ -368,6 +368,10 @@ impl<'a> World<'a> {
         0.3 * scene.grid.layer / 0.230
     }
 
+    /// How far the vehicle may stray from a crossing's line, m, as a
+    /// crossing allows for it (see `crossing`).
+    pub const STRAY: f64 = 0.05;
+
     /// A loaded transit from the camera at `from` to the camera at `goal`
     /// (both working poses) that keeps two markers in view past the load
     /// hanging `hang` m from the jaws, and the load 1 cm clear of every
@@ -378,9 +382,13 @@ impl<'a> World<'a> {
     /// `transit_rise` above it, and at each height of side offsets for the
     /// shift and for the landing point (a quarter-pitch grid out to 1.5
     /// pitches, nearest first), the first whose climb, cross and descent
-    /// pass, checked every quarter pitch and with the load taken an eighth
-    /// of a pitch wider each side (the vehicle strays from the straight
-    /// line by a few centimetres). The two ends themselves are not
+    /// pass, checked every quarter pitch and with the load taken
+    /// `World::STRAY` m, at least an eighth of a pitch, wider each side where
+    /// some crossing allows it, an eighth of a pitch where none does (the
+    /// vehicle strays from the straight line by a few centimetres, and
+    /// tilts as it goes: with an eighth of two_hop's 0.205 m pitch, 2.6 cm,
+    /// a marker at the edge of the load's shadow still dropped out for a
+    /// tick or two in one mission of five). The two ends themselves are not
     /// checked (the plan's drop and pickup views are). `None` when no such
     /// crossing exists.
     pub fn crossing(
@@ -389,12 +397,29 @@ impl<'a> World<'a> {
         goal: &Vector3<f64>,
         hang: f64,
     ) -> Option<Crossing> {
+        let least = 0.125 * self.scene.grid.pitch;
+        let wide = Self::STRAY.max(least);
+        self.crossing_with(from, goal, hang, wide).or_else(|| {
+            (wide > least)
+                .then(|| self.crossing_with(from, goal, hang, least))
+                .flatten()
+        })
+    }
+
+    /// `crossing` with the load taken `margin` m wider each side.
+    fn crossing_with(
+        &self,
+        from: &Vector3<f64>,
+        goal: &Vector3<f64>,
+        hang: f64,
+        margin: f64,
+    ) -> Option<Crossing> {
         let step = 0.25 * self.scene.grid.pitch;
         let need = 2.min(self.markers.len().saturating_sub(1));
         let fine = |camera: &Vector3<f64>| {
             self.load_clear(camera, hang, 0.01)
                 && (0..self.markers.len())
-                    .filter(|&m| self.look_past(camera, m, Some(hang), 0.5 * step).is_ok())
+                    .filter(|&m| self.look_past(camera, m, Some(hang), margin).is_ok())
                     .take(need)
                     .count()
                     >= need
