@@ -1758,6 +1758,60 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_remap_tables_decode_to_each_pixels_bearing_and_field() {
+        let cam = scaled_camera(&crate::camera::default_camera(), 360, 270);
+        let size = 2 * cam.fx.ceil() as u32;
+        let tables = lookup_tables(&cam, size, 1.25);
+        let tan = face_tan(size);
+        let word = |b: &[u8], i: usize| u32::from_le_bytes(b[4 * i..4 * i + 4].try_into().unwrap());
+        let (mut inside, mut outside) = (0, 0);
+        for y in (0..270).step_by(3) {
+            for x in (0..360).step_by(3) {
+                let i = y * 360 + x;
+                let (uv, bits) = (
+                    word(&tables.centres, 2 * i),
+                    word(&tables.centres, 2 * i + 1),
+                );
+                let face = (bits & 7) as usize;
+                let field = bits >> 8;
+                let centre_in = cam.unproject(&Vector2::new(x as f64, y as f64)).is_some();
+                assert_eq!(field & 1 == 1, centre_in, "pixel ({x}, {y})");
+                if !centre_in {
+                    outside += 1;
+                    continue;
+                }
+                inside += 1;
+                // The centre's face coordinates, back to a direction: the
+                // pixel's own bearing to the fixed point's 1/65535 of a face.
+                let u = (uv & 0xffff) as f64 / 65535.0;
+                let v = (uv >> 16) as f64 / 65535.0;
+                let q = Vector3::new((2.0 * u - 1.0) * tan, (2.0 * v - 1.0) * tan, 1.0);
+                let d = face_rotation(face).transpose() * q.normalize();
+                let truth = cam.unproject(&Vector2::new(x as f64, y as f64)).unwrap();
+                assert_eq!(face, face_of(&truth));
+                assert!(
+                    d.angle(&truth) < 2.0 * tan / 65535.0,
+                    "pixel ({x}, {y}): {:e} rad",
+                    d.angle(&truth)
+                );
+                // Deep inside the field every sub-sample is inside too.
+                if cam.max_theta - truth.z.acos() > 0.05 {
+                    assert_eq!(field, 0b11111, "pixel ({x}, {y})");
+                }
+            }
+        }
+        assert!(inside > 5000 && outside > 100, "{inside} {outside}");
+        // Every tile is drawn by exactly one of the four pipelines.
+        let tiles = remap_tiles(&tables.class, 360, 270);
+        let drawn: usize = tiles.iter().map(|t| t.len() / 12).sum();
+        assert_eq!(
+            drawn,
+            360usize.div_ceil(REMAP_TILE) * 270usize.div_ceil(REMAP_TILE)
+        );
+        assert!(!tiles[RemapClass::Outside as usize].is_empty());
+    }
+
+    #[test]
     fn every_direction_falls_inside_the_face_chosen_for_it() {
         for f in 0..6 {
             let r = face_rotation(f);
