@@ -37,8 +37,8 @@ override SAMPLES: u32 = 4u;
 // the 2×2 sub-samples lie at centre ± xy ± zw.
 @group(0) @binding(5) var quads: texture_2d<f32>;
 
-// The output comes in 16-pixel tiles (clip-space corners), drawn by four
-// pipelines: nothing but noise where a tile lies wholly outside the field;
+// The output comes in 16-pixel tiles (clip-space corners; neighbours of a
+// class merged into rectangles), drawn by four pipelines: nothing but noise where a tile lies wholly outside the field;
 // one sample a pixel where a pixel spans at most 1.25 face texels (there
 // within a few grey levels of the 2×2 average); two where it spans at most
 // 1.25 across its longer axis and 2.5 along it; 2×2 elsewhere.

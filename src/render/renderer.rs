@@ -421,8 +421,38 @@ fn lookup_tables(camera: &KannalaBrandt, face_size: u32, spread: f64) -> RemapTa
 const REMAP_TILE: usize = 16;
 
 /// The output in tiles, as four lists of triangles (clip-space x, y), one
-/// per `RemapClass`: the dearest class of a tile's pixels.
+/// per `RemapClass`: the dearest class of a tile's pixels. Neighbouring
+/// tiles of a class along a row are drawn as one rectangle, and runs that
+/// repeat in the rows below as one taller rectangle: a rasterizer on the
+/// CPU shades the 4×4 blocks of a triangle that covers whole bins of its
+/// own (lavapipe's are 64 pixels) without testing each block's coverage.
 fn remap_tiles(class: &[u8], width: usize, height: usize) -> [Vec<f32>; 4] {
+    let t = REMAP_TILE;
+    let (cols, rows) = (width.div_ceil(t), height.div_ceil(t));
+    let mut tile_class = vec![0u8; cols * rows];
+    for (k, c) in tile_class.iter_mut().enumerate() {
+        let (tx, ty) = ((k % cols) * t, (k / cols) * t);
+        let (x1, y1) = ((tx + t).min(width), (ty + t).min(height));
+        *c = (ty..y1)
+            .flat_map(|y| (tx..x1).map(move |x| class[y * width + x]))
+            .max()
+            .unwrap_or(RemapClass::Four as u8);
+    }
+    // Runs of one class along each row of tiles: (first, end, class).
+    let runs: Vec<Vec<(usize, usize, u8)>> = (0..rows)
+        .map(|r| {
+            let row = &tile_class[r * cols..(r + 1) * cols];
+            let mut out = Vec::new();
+            let mut start = 0;
+            for i in 1..=cols {
+                if i == cols || row[i] != row[start] {
+                    out.push((start, i, row[start]));
+                    start = i;
+                }
+            }
+            out
+        })
+        .collect();
     let mut out = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
     let ndc = |x: usize, y: usize| {
         [
@@ -430,16 +460,28 @@ fn remap_tiles(class: &[u8], width: usize, height: usize) -> [Vec<f32>; 4] {
             1.0 - 2.0 * y as f32 / height as f32,
         ]
     };
-    for ty in (0..height).step_by(REMAP_TILE) {
-        for tx in (0..width).step_by(REMAP_TILE) {
-            let (x1, y1) = ((tx + REMAP_TILE).min(width), (ty + REMAP_TILE).min(height));
-            let k = (ty..y1)
-                .flat_map(|y| (tx..x1).map(move |x| class[y * width + x]))
-                .max()
-                .unwrap_or(RemapClass::Four as u8);
-            let (a, b, c, d) = (ndc(tx, ty), ndc(x1, ty), ndc(x1, y1), ndc(tx, y1));
+    let mut taken: Vec<Vec<bool>> = runs.iter().map(|r| vec![false; r.len()]).collect();
+    for r in 0..rows {
+        for (k, &run) in runs[r].iter().enumerate() {
+            if taken[r][k] {
+                continue;
+            }
+            // The same run in the rows below joins it.
+            let mut last = r;
+            while last + 1 < rows {
+                match runs[last + 1].iter().position(|&o| o == run) {
+                    Some(j) if !taken[last + 1][j] => {
+                        taken[last + 1][j] = true;
+                        last += 1;
+                    }
+                    _ => break,
+                }
+            }
+            let (x0, x1) = (run.0 * t, (run.1 * t).min(width));
+            let (y0, y1) = (r * t, ((last + 1) * t).min(height));
+            let (a, b, c, d) = (ndc(x0, y0), ndc(x1, y0), ndc(x1, y1), ndc(x0, y1));
             // Counter-clockwise in clip space (y up), as the pipelines cull.
-            out[k as usize].extend([a, d, c, a, c, b].iter().flatten());
+            out[run.2 as usize].extend([a, d, c, a, c, b].iter().flatten());
         }
     }
     out
@@ -1801,13 +1843,25 @@ mod tests {
             }
         }
         assert!(inside > 5000 && outside > 100, "{inside} {outside}");
-        // Every tile is drawn by exactly one of the four pipelines.
+        // Every pixel is drawn once, by the pipeline of its tile's dearest
+        // class.
         let tiles = remap_tiles(&tables.class, 360, 270);
-        let drawn: usize = tiles.iter().map(|t| t.len() / 12).sum();
-        assert_eq!(
-            drawn,
-            360usize.div_ceil(REMAP_TILE) * 270usize.div_ceil(REMAP_TILE)
-        );
+        let mut cover = vec![0u8; 360 * 270];
+        for (k, list) in tiles.iter().enumerate() {
+            for rect in list.chunks(12) {
+                // The first and third corners: (x0, y0) and (x1, y1).
+                let px = |i: usize| ((rect[i] + 1.0) * 0.5 * 360.0).round() as usize;
+                let py = |i: usize| ((1.0 - rect[i]) * 0.5 * 270.0).round() as usize;
+                let (x0, y0, x1, y1) = (px(0), py(1), px(4), py(5));
+                for y in y0..y1 {
+                    for x in x0..x1 {
+                        cover[y * 360 + x] += 1;
+                        assert!(tables.class[y * 360 + x] <= k as u8);
+                    }
+                }
+            }
+        }
+        assert!(cover.iter().all(|&c| c == 1));
         assert!(!tiles[RemapClass::Outside as usize].is_empty());
     }
 
