@@ -203,8 +203,9 @@ fn two_hop_with_the_rendered_source_carries_out_its_first_four_actions() {
     // The real loop: wgpu frames at the camera's 1440×1080 through the
     // detector, square-marker PnP and fusion, for the first four actions of
     // the two-hop plan (three marker hops and a block: four minutes
-    // simulated; lavapipe runs the camera near real time, so the whole
-    // 38-action mission is left to a long run, see the issue note).
+    // simulated; lavapipe runs the camera at about 1.3× real time, so the
+    // whole 38-action mission, about half an hour, is left to a long run,
+    // see the issue note).
     let s = scene("two_hop.ron");
     let _ = common::gpu();
     let mut p = plan(&s, s.cluster_radius).unwrap();
