@@ -332,6 +332,8 @@ fn lookup_tables(camera: &KannalaBrandt, face_size: u32, spread: f64) -> RemapTa
         pixel_bearing(camera, x, y, limit).is_some_and(|(_, t)| t <= camera.max_theta)
     };
     let fixed = |u: f64| (u.clamp(0.0, 1.0) * 65535.0).round() as u32;
+    // A pixel spans about 1/f rad of θ.
+    let edge = 2.0 / camera.fx.min(camera.fy);
     let rows: Vec<RemapTables> = (0..h)
         .into_par_iter()
         .map(|y| {
@@ -343,14 +345,26 @@ fn lookup_tables(camera: &KannalaBrandt, face_size: u32, spread: f64) -> RemapTa
             };
             for x in 0..w {
                 let (px, py) = (x as f64, y as f64);
-                let mut bits = u32::from(within(px, py));
-                for (k, (dx, dy)) in [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)]
-                    .into_iter()
-                    .enumerate()
-                {
-                    bits |= u32::from(within(px + dx, py + dy)) << (1 + k);
-                }
                 let bearing = pixel_bearing(camera, px, py, limit);
+                // Which samples lie inside the field: each by its own
+                // bearing within a few pixels' θ of the field's edge, all
+                // or none as the centre farther in or out.
+                let bits = match bearing {
+                    Some((_, t)) if t + edge < camera.max_theta => 0b11111,
+                    Some((_, t)) if t - edge > camera.max_theta => 0,
+                    None => 0,
+                    Some((_, t)) => {
+                        let mut bits = u32::from(t <= camera.max_theta);
+                        for (k, (dx, dy)) in
+                            [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)]
+                                .into_iter()
+                                .enumerate()
+                        {
+                            bits |= u32::from(within(px + dx, py + dy)) << (1 + k);
+                        }
+                        bits
+                    }
+                };
                 let (Some((d, t)), true) = (bearing, bits != 0) else {
                     row.centres.extend_from_slice(&0u32.to_le_bytes());
                     row.centres.extend_from_slice(&0u32.to_le_bytes());
@@ -385,9 +399,8 @@ fn lookup_tables(camera: &KannalaBrandt, face_size: u32, spread: f64) -> RemapTa
                 push_f32(&mut row.pairs, &[o.x as f32, o.y as f32]);
                 push_f32(&mut row.quads, &j.map(|v| (0.25 * v) as f32));
                 let (long, short) = (sv.max() * texels, sv.min() * texels);
-                // A pixel spans about 1/f rad: two pixels' worth of θ
-                // inside the field's edge.
-                let deep = t + 2.0 / camera.fx.min(camera.fy) < camera.max_theta;
+                // Two pixels' worth of θ inside the field's edge.
+                let deep = t + edge < camera.max_theta;
                 let class = if !deep {
                     RemapClass::Four
                 } else if long <= spread {
