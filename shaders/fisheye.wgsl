@@ -38,10 +38,11 @@ override SAMPLES: u32 = 4u;
 @group(0) @binding(5) var quads: texture_2d<f32>;
 
 // The output comes in 16-pixel tiles (clip-space corners; neighbours of a
-// class merged into rectangles), drawn by four pipelines: nothing but noise where a tile lies wholly outside the field;
-// one sample a pixel where a pixel spans at most 1.25 face texels (there
-// within a few grey levels of the 2×2 average); two where it spans at most
-// 1.25 across its longer axis and 2.5 along it; 2×2 elsewhere.
+// class merged into rectangles), drawn by four pipelines: nothing but noise
+// where a tile lies wholly outside the field; one sample a pixel where a
+// pixel spans at most 1.25 face texels (there within a few grey levels of
+// the 2×2 average); two where it spans at most 1.25 across its longer axis
+// and 2.5 along it; 2×2 elsewhere.
 @vertex
 fn vs_main(@location(0) corner: vec2<f32>) -> @builtin(position) vec4<f32> {
     return vec4<f32>(corner, 0.0, 1.0);
