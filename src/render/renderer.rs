@@ -292,9 +292,27 @@ struct RemapTables {
     class: Vec<u8>,
 }
 
+impl RemapTables {
+    fn with_pixels(n: usize) -> Self {
+        RemapTables {
+            centres: Vec::with_capacity(8 * n),
+            pairs: Vec::with_capacity(8 * n),
+            quads: Vec::with_capacity(16 * n),
+            class: Vec::with_capacity(n),
+        }
+    }
+
+    fn append(&mut self, other: &RemapTables) {
+        self.centres.extend_from_slice(&other.centres);
+        self.pairs.extend_from_slice(&other.pairs);
+        self.quads.extend_from_slice(&other.quads);
+        self.class.extend_from_slice(&other.class);
+    }
+}
+
 /// The fisheye pass's per-tile choices, in rising order of cost (a tile
 /// takes its dearest pixel's).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(Clone, Copy)]
 enum RemapClass {
     /// Wholly outside the field: black, and the sensor's noise.
     Outside = 0,
@@ -337,12 +355,7 @@ fn lookup_tables(camera: &KannalaBrandt, face_size: u32, spread: f64) -> RemapTa
     let rows: Vec<RemapTables> = (0..h)
         .into_par_iter()
         .map(|y| {
-            let mut row = RemapTables {
-                centres: Vec::with_capacity(8 * w),
-                pairs: Vec::with_capacity(8 * w),
-                quads: Vec::with_capacity(16 * w),
-                class: Vec::with_capacity(w),
-            };
+            let mut row = RemapTables::with_pixels(w);
             for x in 0..w {
                 let (px, py) = (x as f64, y as f64);
                 let bearing = pixel_bearing(camera, px, py, limit);
@@ -415,17 +428,9 @@ fn lookup_tables(camera: &KannalaBrandt, face_size: u32, spread: f64) -> RemapTa
             row
         })
         .collect();
-    let mut all = RemapTables {
-        centres: Vec::with_capacity(8 * w * h),
-        pairs: Vec::with_capacity(8 * w * h),
-        quads: Vec::with_capacity(16 * w * h),
-        class: Vec::with_capacity(w * h),
-    };
-    for r in rows {
-        all.centres.extend_from_slice(&r.centres);
-        all.pairs.extend_from_slice(&r.pairs);
-        all.quads.extend_from_slice(&r.quads);
-        all.class.extend_from_slice(&r.class);
+    let mut all = RemapTables::with_pixels(w * h);
+    for r in &rows {
+        all.append(r);
     }
     all
 }
