@@ -17,6 +17,22 @@ use tidemark::uncertainty::{
     CalibrationConfig, NoiseModel, Validation, calibrate, eigenvector_svg, validate,
 };
 
+/// `println!` for results: when standard output is a pipe its reader has
+/// closed (`tidemark plan … | head`), the program stops quietly with the
+/// status a shell gives a process that SIGPIPE ended (141), as other
+/// command-line tools do, instead of panicking. Files it was asked for are
+/// already written by then.
+macro_rules! say {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout(), $($t)*)
+            && e.kind() == std::io::ErrorKind::BrokenPipe
+        {
+            std::process::exit(141);
+        }
+    }};
+}
+
 #[derive(Parser)]
 #[command(
     name = "tidemark",
@@ -86,6 +102,10 @@ struct RunArgs {
     /// s plus 300 s an action.
     #[arg(long, allow_negative_numbers = true)]
     time_limit: Option<f64>,
+    /// Seconds from a frame's exposure to its fix, 0 up to one camera
+    /// period; default one period (1/14 s).
+    #[arg(long, allow_negative_numbers = true)]
+    camera_latency: Option<f64>,
 }
 
 #[derive(Args)]
@@ -351,7 +371,7 @@ fn run_validate(args: &ValidateArgs) -> Result<()> {
         write_atomic(plot, eigenvector_svg(&cases).as_bytes())?;
     }
     if args.json {
-        println!(
+        say!(
             "{}",
             serde_json::to_string_pretty(&validation).context("serializing the validation")?
         );
@@ -362,7 +382,7 @@ fn run_validate(args: &ValidateArgs) -> Result<()> {
 }
 
 fn print_check(scene: &Scene, radius: Option<f64>, c: &Check) {
-    println!(
+    say!(
         "scene            {} ({}): {} slots in {} layers, {} markers",
         scene.name,
         scene.file.display(),
@@ -373,11 +393,13 @@ fn print_check(scene: &Scene, radius: Option<f64>, c: &Check) {
     let r = radius
         .map(|r| format!("radius {r} m: "))
         .unwrap_or_default();
-    println!(
+    say!(
         "plan             {r}{} steps ({} blocks, {} marker moves)",
-        c.actions, c.blocks, c.marker_moves
+        c.actions,
+        c.blocks,
+        c.marker_moves
     );
-    println!(
+    say!(
         "predicted        P(success) {:.4}; two markers in view at {:.1}% of steps",
         c.p_success,
         100.0 * c.two_in_view
@@ -388,13 +410,14 @@ fn print_check(scene: &Scene, radius: Option<f64>, c: &Check) {
             .first()
             .map(|a| format!(" (first blind: action {a})"))
             .unwrap_or_default();
-        println!(
+        say!(
             "crossings        {} of {} marker moves fly with two markers in view past the plate{first}",
-            c.crossings, c.marker_moves
+            c.crossings,
+            c.marker_moves
         );
     }
     if let Some(w) = c.worst.map(|i| &c.steps[i]) {
-        println!(
+        say!(
             "worst step       action {} ({:?} at ({}, {}, {})): C* {:.4} with {} marker(s) in view",
             w.action,
             w.kind,
@@ -406,14 +429,14 @@ fn print_check(scene: &Scene, radius: Option<f64>, c: &Check) {
         );
     }
     if c.feasible() {
-        println!("feasible         yes");
+        say!("feasible         yes");
     } else {
-        println!("feasible         no: {} problem(s)", c.problems.len());
+        say!("feasible         no: {} problem(s)", c.problems.len());
         for p in c.problems.iter().take(10) {
-            println!("                 {p}");
+            say!("                 {p}");
         }
         if c.problems.len() > 10 {
-            println!("                 … and {} more", c.problems.len() - 10);
+            say!("                 … and {} more", c.problems.len() - 10);
         }
     }
 }
@@ -477,16 +500,16 @@ fn run_plan(args: &PlanArgs) -> Result<ExitCode> {
             rows.push(row);
         }
         if args.json {
-            println!("{}", serde_json::to_string_pretty(&rows)?);
+            say!("{}", serde_json::to_string_pretty(&rows)?);
         } else {
-            println!("{:>8}  {:>14}  {:>8}  note", "r", "P(success)", "# steps");
+            say!("{:>8}  {:>14}  {:>8}  note", "r", "P(success)", "# steps");
             for row in &rows {
                 let steps = row["steps"]
                     .as_u64()
                     .map(|s| s.to_string())
                     .unwrap_or_else(|| "-".into());
                 let note = row["problem"].as_str().unwrap_or("");
-                println!(
+                say!(
                     "{:>8}  {:>14.4}  {:>8}  {}",
                     row["radius"],
                     row["p_success"].as_f64().unwrap_or(0.0),
@@ -504,7 +527,7 @@ fn run_plan(args: &PlanArgs) -> Result<ExitCode> {
         write_atomic(out, p.to_json().as_bytes())?;
     }
     if args.json {
-        println!(
+        say!(
             "{}",
             serde_json::to_string_pretty(&report(&scene, Some(radius), &c))?
         );
@@ -523,7 +546,7 @@ fn run_check(args: &CheckArgs) -> Result<ExitCode> {
             step_checks: Some(&c.steps),
             ..report(&scene, None, &c)
         };
-        println!("{}", serde_json::to_string_pretty(&full)?);
+        say!("{}", serde_json::to_string_pretty(&full)?);
     } else {
         print_check(&scene, None, &c);
     }
@@ -536,8 +559,8 @@ fn run_check(args: &CheckArgs) -> Result<ExitCode> {
 
 fn print_validation(model: &NoiseModel, v: &Validation, name: &str) {
     let pct = |x: f64| format!("{:.1}%", 100.0 * x);
-    println!("noise model      {name}");
-    println!(
+    say!("noise model      {name}");
+    say!(
         "                 camera {}x{} fx {:.2}, marker {} m, pixel noise {} px, λ_i {:e} m², α {} m",
         model.camera.width,
         model.camera.height,
@@ -547,42 +570,46 @@ fn print_validation(model: &NoiseModel, v: &Validation, name: &str) {
         model.lambda_i,
         model.alpha
     );
-    println!(
+    say!(
         "held-out cases   {} × {} draws (seed {})",
-        v.cases, v.samples, v.seed
+        v.cases,
+        v.samples,
+        v.seed
     );
-    println!(
+    say!(
         "conservative     {} of cases have C*(predicted) ≤ C*(measured)   (paper: 98.3%)",
         pct(v.conservative_fraction)
     );
-    println!(
+    say!(
         "largest shortfall {:.2} points of C* where not                    (paper: at most 3.4%)",
         100.0 * v.max_shortfall
     );
-    println!(
+    say!(
         "λ* ratio         predicted / measured: median {:.3}, 95th percentile {:.3}",
-        v.median_lambda_ratio, v.p95_lambda_ratio
+        v.median_lambda_ratio,
+        v.p95_lambda_ratio
     );
-    println!(
+    say!(
         "eigenvector      angle to r: median {:.2}°, 95th percentile {:.2}°   (paper: within 4° on hardware)",
-        v.median_eigvec_angle_deg, v.p95_eigvec_angle_deg
+        v.median_eigvec_angle_deg,
+        v.p95_eigvec_angle_deg
     );
-    println!(
+    say!(
         "eigenvalues      measured λ1/λ2: median {:.1}                      (paper: about an order of magnitude)",
         v.median_eigenvalue_ratio
     );
-    println!(
+    say!(
         "λ_i bound        {} of cases have measured λ2 ≤ λ_i; the largest λ2 is {:.2e} m²",
         pct(v.lambda_i_bound_fraction),
         v.max_second_eigenvalue
     );
-    println!(
+    say!(
         "exact sphere     {} of cases have C*(predicted) ≤ P(inside α | measured Σ), median margin {:.3}",
         pct(v.exact_conservative_fraction),
         v.median_exact_margin
     );
     let w = &v.two_worst;
-    println!(
+    say!(
         "two worst fused  predicted C* {} vs measured {}                 (paper: 59% vs 99%)",
         pct(w.predicted_fused_certainty),
         pct(w.measured_fused_certainty)
@@ -670,11 +697,11 @@ fn run_detect(args: &DetectArgs) -> Result<ExitCode> {
     }
     for r in &reports {
         if args.json {
-            println!("{r}");
+            say!("{r}");
             continue;
         }
         let list = r["detections"].as_array().map(Vec::as_slice).unwrap_or(&[]);
-        println!(
+        say!(
             "{}: {} marker(s)",
             r["image"].as_str().unwrap_or(""),
             list.len()
@@ -703,7 +730,7 @@ fn run_detect(args: &DetectArgs) -> Result<ExitCode> {
                     s[2][2].as_f64().unwrap_or(0.0)
                 )
             };
-            println!(
+            say!(
                 "  id {} corners ({:.2}, {:.2}) ({:.2}, {:.2}) ({:.2}, {:.2}) ({:.2}, {:.2}) {pos}{sd}",
                 d["id"],
                 c[0][0].as_f64().unwrap_or(0.0),
@@ -872,7 +899,7 @@ fn render_frames(
         written.discard();
         return Err(e);
     }
-    println!(
+    say!(
         "wrote {frames} frame(s) and sidecars to {}",
         args.out.display()
     );
@@ -908,7 +935,7 @@ fn encode_mp4(dir: &Path, fps: f64) {
         .status();
     match status {
         Ok(s) if s.success() && std::fs::rename(&tmp, dir.join("video.mp4")).is_ok() => {
-            println!("wrote {}", dir.join("video.mp4").display())
+            say!("wrote {}", dir.join("video.mp4").display())
         }
         _ => {
             let _ = std::fs::remove_file(&tmp);
@@ -970,6 +997,20 @@ fn run_mission(args: &RunArgs) -> Result<ExitCode> {
         }
         config.time_limit = Some(t);
     }
+    if let Some(l) = args.camera_latency {
+        if !(l.is_finite() && (0.0..=1.0 / config.camera_rate).contains(&l)) {
+            return Err(Error::value(
+                "--camera-latency",
+                l,
+                format!(
+                    "must lie between 0 and one camera period ({:.4} s)",
+                    1.0 / config.camera_rate
+                ),
+            )
+            .into());
+        }
+        config.camera_latency = Some(l);
+    }
     let bar = if std::io::stderr().is_terminal() {
         let b = ProgressBar::new_spinner();
         b.set_style(ProgressStyle::with_template("{spinner} {msg}").expect("valid template"));
@@ -1000,7 +1041,7 @@ fn run_mission(args: &RunArgs) -> Result<ExitCode> {
 }
 
 fn print_report(r: &tidemark::mission::Report) {
-    println!(
+    say!(
         "{}: {} ({} localization, control noise {}, seed {})",
         r.scene,
         if r.success { "success" } else { "FAILED" },
@@ -1009,20 +1050,24 @@ fn print_report(r: &tidemark::mission::Report) {
         r.seed
     );
     if let Some(f) = &r.failure {
-        println!("  why: {f}");
+        say!("  why: {f}");
     }
-    println!(
+    say!(
         "  actions {}/{} done; blocks seated {}/{}; marker moves {}",
-        r.actions_done, r.actions_planned, r.blocks_seated, r.blocks_planned, r.marker_moves
+        r.actions_done,
+        r.actions_planned,
+        r.blocks_seated,
+        r.blocks_planned,
+        r.marker_moves
     );
-    println!(
+    say!(
         "  camera ticks {}: two or more markers in view {:.1}%, no fix {:.1}%",
         r.camera_ticks,
         100.0 * r.two_in_view,
         100.0 * r.no_fix
     );
     let e = &r.localization_error;
-    println!(
+    say!(
         "  localization error: mean {:.1} mm, 95th percentile {:.1} mm, max {:.1} mm (horizontal mean {:.1} mm)",
         1e3 * e.mean,
         1e3 * e.p95,
@@ -1038,21 +1083,23 @@ fn print_report(r: &tidemark::mission::Report) {
                 100.0 * s[2]
             )
         };
-        println!("  hover {:.0} s, position std about the truth:", h.seconds);
-        println!(
+        say!("  hover {:.0} s, position std about the truth:", h.seconds);
+        say!(
             "    one marker: {} ({} readings)",
             cm(h.one_marker_std),
             h.one_marker_samples
         );
-        println!(
+        say!(
             "    fused two:  {} ({} estimates)",
             cm(h.fused_std),
             h.fused_samples
         );
     }
-    println!(
+    say!(
         "  simulated {:.1} s in {:.1} s wall: {:.1}x real time",
-        r.simulated_time, r.timing.wall_time, r.timing.real_time_factor
+        r.simulated_time,
+        r.timing.wall_time,
+        r.timing.real_time_factor
     );
 }
 
@@ -1094,12 +1141,16 @@ fn run_sweep(args: &SweepArgs) -> Result<ExitCode> {
     }
     let result = sweep(&scene, &plan, &config, &|| bar.inc(1))?;
     bar.finish_and_clear();
-    println!(
+    say!(
         "{:<28} {:>8} {:>9} {:>17}  {:>8}",
-        "control noise", "missions", "success", "95% interval", "2 in view"
+        "control noise",
+        "missions",
+        "success",
+        "95% interval",
+        "2 in view"
     );
     for l in &result.levels {
-        println!(
+        say!(
             "{:<28} {:>8} {:>8.0}% {:>7.0}% – {:>4.0}%  {:>8.1}%",
             l.noise.name,
             l.missions,

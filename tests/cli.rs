@@ -552,6 +552,11 @@ fn run_and_sweep_refuse_bad_input() {
     assert_refused(&o, &["--localization", "sonar"]);
     let o = tidemark(&["run", scene, "--time-limit", "-5"]);
     assert_refused(&o, &["--time-limit"]);
+    // A fix cannot arrive before its frame, nor after the next frame's.
+    for latency in ["-0.01", "0.2", "NaN"] {
+        let o = tidemark(&["run", scene, "--camera-latency", latency]);
+        assert_refused(&o, &["--camera-latency", "one camera period"]);
+    }
     // A plan that does not fit its scene: a marker the scene lacks.
     let plan = dir.join("plan.json");
     std::fs::write(
@@ -596,4 +601,30 @@ fn sweep_prints_rates_and_writes_csv() {
     assert_eq!(lines.len(), 3, "{csv}");
     assert!(lines[0].starts_with("control_noise,missions,successes,success_rate"));
     assert!(lines[1].starts_with("\"none\",2,2,1,"), "{csv}");
+}
+
+#[test]
+fn output_into_a_pipe_closed_early_ends_quietly() {
+    // `tidemark plan … | head -1`: the reader goes away after a line. The
+    // program stops with SIGPIPE's shell status, and says nothing on
+    // standard error (it used to panic there).
+    use std::io::Read;
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/two_hop.ron");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_tidemark"))
+        .args(["plan", scene])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("the binary runs");
+    drop(child.stdout.take());
+    let mut err = String::new();
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(141), "stderr: {err}");
+    assert!(err.is_empty(), "{err}");
 }

@@ -552,3 +552,43 @@ fn caustics_move_with_time_and_only_then() {
     );
     assert_ne!(a.pixels, c.pixels);
 }
+
+#[test]
+fn a_rendered_source_processes_frames_in_the_order_it_exposed_them() {
+    // The mission exposes the next frame before it processes the last (the
+    // camera's latency, during which the device renders): the same two
+    // frames of the wall's survey, processed one at a time and with the
+    // second exposed first, give the same observations.
+    use tidemark::localization::{Rendered, Source};
+    let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scene");
+    let source = |survey: &Survey| {
+        let mut s = RenderSettings::for_camera(&scene.camera);
+        s.altitude = scene.altitude;
+        let markers = survey.markers.clone();
+        Rendered::new(
+            Renderer::new(gpu(), &scene.camera, s, &survey.twin, markers, 16).expect("renderer"),
+        )
+    };
+    let (t0, t1) = (0.0, 2.0);
+    let mut survey = Survey::new(&scene, 8);
+    let mut at_once = source(&survey);
+    survey.advance_to(t0);
+    let first = at_once.observe(&survey.twin, 0, t0).expect("frame 0");
+    survey.advance_to(t1);
+    let second = at_once.observe(&survey.twin, 1, t1).expect("frame 1");
+    assert!(
+        first.len() >= 2 && second.len() >= 2,
+        "{first:?} {second:?}"
+    );
+    assert_ne!(first, second);
+
+    let mut survey = Survey::new(&scene, 8);
+    let mut late = source(&survey);
+    survey.advance_to(t0);
+    late.expose(&survey.twin, 0, t0).expect("frame 0");
+    survey.advance_to(t1);
+    late.expose(&survey.twin, 1, t1).expect("frame 1");
+    assert_eq!(late.process().expect("frame 0"), first);
+    assert_eq!(late.process().expect("frame 1"), second);
+    assert!(late.process().is_err(), "nothing is left to process");
+}

@@ -708,8 +708,8 @@ impl Executor {
                 if !self.step_begun && z > self.goal.position.z {
                     // Straight up from where the vehicle is: a sideways tug
                     // while a socket is still on its pin would jam it.
-                    self.goal.position.x = nav.position.x;
-                    self.goal.position.y = nav.position.y;
+                    self.goal.position.x = nav.mean_position.x;
+                    self.goal.position.y = nav.mean_position.y;
                 }
                 let dz = z - self.goal.position.z;
                 let stepz = self.config.plunge_speed * self.controller.config.period;

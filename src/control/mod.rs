@@ -10,7 +10,8 @@ pub use executor::{
 };
 
 use crate::physics::{Hydrodynamics, Thrusters, Wrench};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use std::collections::VecDeque;
 
 /// PID gains on one axis, on a normalized output (−1…1 of the axis's
 /// thrust limit), as the authors' controller commanded its thrusters.
@@ -94,6 +95,9 @@ pub struct Nav {
     pub mean_position: Vector3<f64>,
     pub mean_velocity: Vector3<f64>,
     initialized: bool,
+    /// Camera exposures whose fixes have not arrived, oldest first: when,
+    /// and the believed x and y then (moved with every correction since).
+    exposures: VecDeque<(f64, Vector2<f64>)>,
 }
 
 impl Nav {
@@ -109,6 +113,7 @@ impl Nav {
             mean_position: Vector3::zeros(),
             mean_velocity: Vector3::zeros(),
             initialized: false,
+            exposures: VecDeque::new(),
         }
     }
 
@@ -161,12 +166,41 @@ impl Nav {
         self.acceleration = a;
     }
 
-    /// A fused fix of the position (x and y are taken; z comes from depth).
+    /// A fused fix of the position (x and y are taken; z comes from depth)
+    /// of a frame exposed at `time`, taken at once.
     pub fn fix(&mut self, position: &Vector3<f64>, time: f64) {
+        self.expose(time);
+        self.fix_exposed(Some(position), time);
+    }
+
+    /// A camera exposure at `time`: the belief then (propagated to it
+    /// without touching the state), against which its fix is weighed when
+    /// it arrives.
+    pub fn expose(&mut self, time: f64) {
+        let dt = (time - self.time).max(0.0);
+        let then = self.position + (self.velocity * dt + 0.5 * self.acceleration * dt * dt);
+        self.exposures.push_back((time, then.xy()));
+    }
+
+    /// The fix of the oldest exposure still out, arriving at `time`
+    /// (`None`: its frame gave none). A delayed measurement: its residual
+    /// is taken against the belief at the exposure and the α–β correction
+    /// is applied now; the position's correction also moves the beliefs
+    /// of the exposures still out, so that it is not counted again.
+    pub fn fix_exposed(&mut self, position: Option<&Vector3<f64>>, time: f64) {
+        let Some((exposed, then)) = self.exposures.pop_front() else {
+            return;
+        };
+        let Some(position) = position else {
+            return;
+        };
         self.predict(time);
         if !self.initialized {
-            self.position.x = position.x;
-            self.position.y = position.y;
+            // Where the fix puts the vehicle, moved on as it believes it
+            // moved since the exposure.
+            let moved = self.position.xy() - then;
+            self.position.x = position.x + moved.x;
+            self.position.y = position.y + moved.y;
             self.mean_position = self.position;
             self.velocity.x = 0.0;
             self.velocity.y = 0.0;
@@ -174,15 +208,18 @@ impl Nav {
         } else {
             // α–β gains for a 14 Hz fix with centimetre noise: the position
             // follows within a few fixes, the velocity is smoothed over ~1 s.
-            let dt = (time - self.last_fix).clamp(1e-3, 0.5);
+            let dt = (exposed - self.last_fix).clamp(1e-3, 0.5);
             let (alpha, beta) = (0.4, 0.1);
             for k in 0..2 {
-                let r = position[k] - self.position[k];
+                let r = position[k] - then[k];
                 self.position[k] += alpha * r;
                 self.velocity[k] += beta * r / dt;
+                for (_, later) in self.exposures.iter_mut() {
+                    later[k] += alpha * r;
+                }
             }
         }
-        self.last_fix = time;
+        self.last_fix = exposed;
     }
 
     /// A depth reading (the world's z of the vehicle's centre).
@@ -296,5 +333,102 @@ impl Controller {
         let t_pitch = (-l.p * pitch - l.d * nav.rates.y).clamp(-1.0, 1.0) * self.limits[4];
         let t_yaw = u[3] * self.limits[5];
         Wrench::new(f.x, f.y, f.z, t_roll, t_pitch, t_yaw)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A vehicle gliding at a constant 0.1 m/s in x, fixed without noise at
+    /// 14 Hz, each fix arriving a period after its exposure. Weighed
+    /// against the belief at the exposure, the belief converges on the
+    /// truth now; taken as if current, it trails it by the distance covered
+    /// in the latency (α–β filters follow a ramp without lag only when the
+    /// measurement is of now).
+    #[test]
+    fn a_delayed_fix_weighed_at_its_exposure_leaves_no_lag_behind_a_glide() {
+        let (v, period) = (0.1, 1.0 / 14.0);
+        let truth = |t: f64| Vector3::new(v * t, 0.0, 0.0);
+        let mut delayed = Nav::new();
+        let mut naive = Nav::new();
+        let mut pending: Option<(f64, Vector3<f64>)> = None;
+        for n in 0..600 {
+            let now = n as f64 * period;
+            delayed.expose(now);
+            if let Some((_, z)) = pending {
+                delayed.fix_exposed(Some(&z), now);
+                naive.fix(&z, now);
+            }
+            pending = Some((now, truth(now)));
+        }
+        let now = 599.0 * period;
+        assert!(
+            (delayed.position.x - truth(now).x).abs() < 1e-6,
+            "{}",
+            delayed.position.x - truth(now).x
+        );
+        assert!((delayed.velocity.x - v).abs() < 1e-6);
+        // The naive filter's lag: it believes where the vehicle was a period
+        // ago.
+        let lag = truth(now).x - naive.position.x;
+        assert!((lag - v * period).abs() < 1e-4, "{lag}");
+        assert_eq!(delayed.last_fix, 598.0 * period);
+    }
+
+    /// A vehicle at rest 10 cm from where its first fix put it. Both
+    /// filters close the step. The delayed one overshoots more, as any loop
+    /// with a delay does (its velocity comes from older residuals): 35 mm
+    /// against 16. Counting a correction twice (once applied, and again in
+    /// the next residual, taken against a belief from before it) would make
+    /// that 53 mm.
+    #[test]
+    fn delayed_fixes_close_a_step_as_fixes_at_once_do() {
+        let period = 1.0 / 14.0;
+        let run = |delayed: bool| {
+            let mut nav = Nav::new();
+            nav.fix(&Vector3::zeros(), 0.0);
+            let z = Vector3::new(0.1, 0.0, 0.0);
+            let mut worst = 0.0f64;
+            for n in 1..200 {
+                let now = n as f64 * period;
+                if delayed {
+                    nav.expose(now);
+                    if n > 1 {
+                        nav.fix_exposed(Some(&z), now);
+                    }
+                } else {
+                    nav.fix(&z, now);
+                }
+                worst = worst.max(nav.position.x - 0.1);
+            }
+            (nav.position.x, worst)
+        };
+        let (at_once, overshoot_at_once) = run(false);
+        let (late, overshoot_late) = run(true);
+        assert!(
+            (at_once - 0.1).abs() < 1e-4 && (late - 0.1).abs() < 1e-4,
+            "{at_once} {late}"
+        );
+        assert!(
+            overshoot_late < 2.5 * overshoot_at_once,
+            "{overshoot_late} against {overshoot_at_once}"
+        );
+    }
+
+    /// A frame without a fix is let go: the next fix is weighed against its
+    /// own exposure, not the one before.
+    #[test]
+    fn an_exposure_without_a_fix_is_dropped_in_order() {
+        let mut nav = Nav::new();
+        nav.expose(0.0);
+        nav.fix_exposed(Some(&Vector3::new(1.0, 2.0, 0.0)), 0.07);
+        assert_eq!((nav.position.x, nav.position.y), (1.0, 2.0));
+        nav.expose(0.1);
+        nav.expose(0.2);
+        nav.fix_exposed(None, 0.17);
+        nav.fix_exposed(Some(&Vector3::new(1.0, 2.0, 0.0)), 0.27);
+        assert_eq!(nav.last_fix, 0.2);
+        assert!(nav.exposures.is_empty());
     }
 }

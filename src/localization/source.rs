@@ -16,6 +16,7 @@ use crate::physics::Twin;
 use crate::render::{Frame, MarkerSet, RenderError, Renderer, frame_truth};
 use crate::rng::{SimRng, gaussian};
 use nalgebra::{Vector2, Vector3};
+use std::collections::VecDeque;
 
 /// One marker seen in one camera tick.
 #[derive(Clone, Debug, PartialEq)]
@@ -71,23 +72,42 @@ impl SourceKind {
     }
 }
 
-/// A camera: each tick, the markers it observes from the twin's state.
+/// A camera: each tick it exposes a frame of the twin as it is then, and
+/// later hands over the markers it made out in it. Between the two a
+/// source may work on the frame while the twin moves on (the renderer
+/// draws it on its own threads): that is the camera's latency, which the
+/// mission sets.
 pub trait Source {
     fn kind(&self) -> SourceKind;
 
-    /// The observations of camera tick `frame` at `time`, the camera at
-    /// its pose in the twin now.
+    /// Exposes camera tick `frame` at `time`, the camera at its pose in
+    /// the twin now.
+    fn expose(&mut self, twin: &Twin, frame: u64, time: f64) -> Result<(), RenderError>;
+
+    /// The observations of the oldest frame exposed and not yet processed.
+    fn process(&mut self) -> Result<Vec<Observation>, RenderError>;
+
+    /// Exposes a frame and processes it at once: what the camera makes
+    /// out of the twin as it is now.
     fn observe(
         &mut self,
         twin: &Twin,
         frame: u64,
         time: f64,
-    ) -> Result<Vec<Observation>, RenderError>;
+    ) -> Result<Vec<Observation>, RenderError> {
+        self.expose(twin, frame, time)?;
+        self.process()
+    }
 
-    /// The frame the last tick looked at, where there is one.
+    /// The frame `process` last looked at, where there is one.
     fn frame(&self) -> Option<&Frame> {
         None
     }
+}
+
+/// What `process` has to hand over for no frame exposed.
+fn nothing_exposed() -> RenderError {
+    RenderError::Readback("no camera frame was exposed".into())
 }
 
 fn marker_index(markers: &MarkerSet, id: u32) -> Option<usize> {
@@ -128,6 +148,17 @@ fn visible(
 pub struct Oracle {
     pub markers: MarkerSet,
     pub camera: KannalaBrandt,
+    exposed: VecDeque<Vec<Observation>>,
+}
+
+impl Oracle {
+    pub fn new(markers: MarkerSet, camera: KannalaBrandt) -> Oracle {
+        Oracle {
+            markers,
+            camera,
+            exposed: VecDeque::new(),
+        }
+    }
 }
 
 impl Source for Oracle {
@@ -135,13 +166,8 @@ impl Source for Oracle {
         SourceKind::Oracle
     }
 
-    fn observe(
-        &mut self,
-        twin: &Twin,
-        frame: u64,
-        time: f64,
-    ) -> Result<Vec<Observation>, RenderError> {
-        Ok(visible(twin, &self.markers, &self.camera, frame, time)
+    fn expose(&mut self, twin: &Twin, frame: u64, time: f64) -> Result<(), RenderError> {
+        let seen = visible(twin, &self.markers, &self.camera, frame, time)
             .into_iter()
             .map(|(marker, _, relative)| Observation {
                 marker,
@@ -149,7 +175,13 @@ impl Source for Oracle {
                 normal: None,
                 alternative: None,
             })
-            .collect())
+            .collect();
+        self.exposed.push_back(seen);
+        Ok(())
+    }
+
+    fn process(&mut self) -> Result<Vec<Observation>, RenderError> {
+        self.exposed.pop_front().ok_or_else(nothing_exposed)
     }
 }
 
@@ -160,6 +192,7 @@ pub struct Projected {
     pub camera: KannalaBrandt,
     pub sigma: f64,
     rng: SimRng,
+    exposed: VecDeque<Vec<Observation>>,
 }
 
 impl Projected {
@@ -169,6 +202,7 @@ impl Projected {
             camera,
             sigma,
             rng,
+            exposed: VecDeque::new(),
         }
     }
 }
@@ -178,12 +212,7 @@ impl Source for Projected {
         SourceKind::Projected
     }
 
-    fn observe(
-        &mut self,
-        twin: &Twin,
-        frame: u64,
-        time: f64,
-    ) -> Result<Vec<Observation>, RenderError> {
+    fn expose(&mut self, twin: &Twin, frame: u64, time: f64) -> Result<(), RenderError> {
         let mut out = Vec::new();
         for (marker, px, _) in visible(twin, &self.markers, &self.camera, frame, time) {
             let mut bearings = [Vector3::zeros(); 4];
@@ -205,15 +234,27 @@ impl Source for Projected {
                 out.push(Observation::from_solve(marker, &best, alt.as_ref()));
             }
         }
-        Ok(out)
+        self.exposed.push_back(out);
+        Ok(())
+    }
+
+    fn process(&mut self) -> Result<Vec<Observation>, RenderError> {
+        self.exposed.pop_front().ok_or_else(nothing_exposed)
     }
 }
 
 /// The real loop: a rendered frame through the detector; each detection of
-/// one of the scene's markers solved for its pose.
+/// one of the scene's markers solved for its pose. A frame renders from
+/// `expose` on, on the device (lavapipe's own threads on a CPU), while the
+/// caller goes on; `process` reads it back and detects in it. Exposing the
+/// next frame first reads back the one before, so that it can be
+/// processed while the next renders.
 pub struct Rendered {
     pub renderer: Renderer,
     detector: Detector,
+    /// Frames read back and not yet processed, oldest first (the frame in
+    /// flight, if any, comes after them).
+    collected: VecDeque<Frame>,
     frame: Option<Frame>,
 }
 
@@ -227,6 +268,7 @@ impl Rendered {
         Rendered {
             renderer,
             detector: Detector::new(dict, config),
+            collected: VecDeque::new(),
             frame: None,
         }
     }
@@ -237,14 +279,20 @@ impl Source for Rendered {
         SourceKind::Rendered
     }
 
-    fn observe(
-        &mut self,
-        twin: &Twin,
-        frame: u64,
-        time: f64,
-    ) -> Result<Vec<Observation>, RenderError> {
+    fn expose(&mut self, twin: &Twin, frame: u64, time: f64) -> Result<(), RenderError> {
+        if self.renderer.in_flight() {
+            self.collected.push_back(self.renderer.collect()?);
+        }
         let (p, q) = twin.camera_pose();
-        let image = self.renderer.render(twin, &p, &q, frame, time)?;
+        self.renderer.submit(twin, &p, &q, frame, time)
+    }
+
+    fn process(&mut self) -> Result<Vec<Observation>, RenderError> {
+        let image = match self.collected.pop_front() {
+            Some(f) => f,
+            None if self.renderer.in_flight() => self.renderer.collect()?,
+            None => return Err(nothing_exposed()),
+        };
         let camera = self.renderer.camera().clone();
         let side = self.renderer.markers().side;
         let gray: Vec<u8> = if image.channels == 1 {

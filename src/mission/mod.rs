@@ -25,8 +25,9 @@ use crate::planning::{Action, Plan};
 use crate::render::{Gpu, MarkerSet, RenderError, RenderSettings, Renderer};
 use crate::rng::{gaussian, stream, uniform};
 use crate::scene::Scene;
-use nalgebra::Vector3;
+use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
+use std::collections::VecDeque;
 use std::path::PathBuf;
 
 /// Why a mission could not run at all (a failed mission is a report).
@@ -46,6 +47,13 @@ pub struct MissionConfig {
     pub seed: u64,
     /// Camera ticks per second (the authors localized at about 14 Hz).
     pub camera_rate: f64,
+    /// Seconds from a frame's exposure to its fix reaching the vehicle,
+    /// at most one camera period; default one period. The authors'
+    /// localization ran at about 14 Hz because that is how fast their
+    /// computer detected and fused a frame, so a fix arrives about a
+    /// period after its exposure. The twin renders a frame while it moves
+    /// on through that period.
+    pub camera_latency: Option<f64>,
     /// Write every camera frame here as PNG (the camera's video).
     pub frames: Option<PathBuf>,
     /// Size of rendered frames (the camera's intrinsics scaled); default
@@ -63,6 +71,7 @@ impl MissionConfig {
             noise,
             seed,
             camera_rate: 14.0,
+            camera_latency: None,
             frames: None,
             frame_size: None,
             time_limit: None,
@@ -241,6 +250,15 @@ fn marker_set(scene: &Scene) -> MarkerSet {
     }
 }
 
+/// A camera frame exposed whose fix has not arrived: what the vehicle and
+/// the truth were then.
+struct Exposure {
+    frame: u64,
+    time: f64,
+    truth: Vector3<f64>,
+    attitude: UnitQuaternion<f64>,
+}
+
 /// Runs a mission: the plan's actions (or the scene's hover) in the twin.
 /// `progress` is called about once a simulated second.
 pub fn run(
@@ -270,10 +288,7 @@ pub fn run(
             noise.pixel,
             stream(seed, 0x7069_7865),
         )),
-        SourceKind::Oracle => Box::new(Oracle {
-            markers: marker_set(scene),
-            camera: scene.camera.clone(),
-        }),
+        SourceKind::Oracle => Box::new(Oracle::new(marker_set(scene), scene.camera.clone())),
     };
     let mut video = match (&config.frames, config.localization) {
         (Some(_), SourceKind::Projected | SourceKind::Oracle) => {
@@ -313,6 +328,16 @@ pub fn run(
         .unwrap_or(300.0 + 300.0 * actions.len() as f64);
     let end_hover = scene.hover.map(|h| h + 5.0);
     let camera_period = 1.0 / config.camera_rate;
+    let latency = config.camera_latency.unwrap_or(camera_period);
+    if !(0.0..=camera_period + 1e-12).contains(&latency) {
+        return Err(Error::value(
+            "camera latency",
+            latency,
+            format!("must lie between 0 and one camera period ({camera_period:.4} s)"),
+        )
+        .into());
+    }
+    let mut exposures: VecDeque<Exposure> = VecDeque::new();
     let mut next_camera = twin.time;
     let mut next_control = twin.time;
     let mut next_progress = twin.time;
@@ -333,48 +358,57 @@ pub fn run(
         let now = twin.time;
         if now >= next_camera - 1e-9 {
             next_camera += camera_period;
-            let observations = source.observe(&twin, frame, now)?;
+            source.expose(&twin, frame, now)?;
             let (truth, q) = twin.pose();
-            let measured = attitude.read(&q);
-            let readings = localizer.readings(scene, &map, &observations, &measured);
+            exposures.push_back(Exposure {
+                frame,
+                time: now,
+                truth,
+                attitude: attitude.read(&q),
+            });
+            nav.expose(now);
+            if let (Some(dir), Some(r)) = (&config.frames, &mut video) {
+                let (p, q) = twin.camera_pose();
+                let png = r.render(&twin, &p, &q, frame, now)?.png();
+                crate::io::write_atomic(&dir.join(format!("frame_{frame:06}.png")), &png)?;
+            }
+            frame += 1;
+        }
+        while let Some(exposed) = exposures.front()
+            && now >= exposed.time + latency - 1e-9
+        {
+            let exposed = exposures.pop_front().expect("an exposure is out");
+            let observations = source.process()?;
+            let readings = localizer.readings(scene, &map, &observations, &exposed.attitude);
             in_view = readings.len();
             executor.camera_tick(readings.len());
             ticks += 1;
             if readings.len() >= 2 {
                 two += 1;
             }
-            if let Some(e) = localizer.fuse(now, &readings) {
-                nav.fix(&e.position, now);
-                errors.push(e.position - truth);
+            let fused = localizer.fuse(exposed.time, &readings);
+            nav.fix_exposed(fused.as_ref().map(|e| &e.position), now);
+            if let Some(e) = fused {
+                errors.push(e.position - exposed.truth);
                 if let Some(h) = scene.hover
-                    && now > 5.0
-                    && now <= h + 5.0
+                    && exposed.time > 5.0
+                    && exposed.time <= h + 5.0
                 {
                     for r in &readings {
-                        hover_single.push((r.marker, r.reading.position - truth));
+                        hover_single.push((r.marker, r.reading.position - exposed.truth));
                     }
                     if readings.len() >= 2 {
-                        hover_fused.push(e.position - truth);
+                        hover_fused.push(e.position - exposed.truth);
                     }
                 }
                 estimate = Some(e);
             } else {
                 none += 1;
             }
-            if let Some(dir) = &config.frames {
-                let png = match (&mut video, source.frame()) {
-                    (Some(r), _) => {
-                        let (p, q) = twin.camera_pose();
-                        Some(r.render(&twin, &p, &q, frame, now)?.png())
-                    }
-                    (None, Some(f)) => Some(f.png()),
-                    (None, None) => None,
-                };
-                if let Some(png) = png {
-                    crate::io::write_atomic(&dir.join(format!("frame_{frame:06}.png")), &png)?;
-                }
+            if let (Some(dir), Some(f)) = (&config.frames, source.frame()) {
+                let name = format!("frame_{:06}.png", exposed.frame);
+                crate::io::write_atomic(&dir.join(name), &f.png())?;
             }
-            frame += 1;
         }
         if now >= next_control - 1e-9 {
             next_control += period;

@@ -1441,6 +1441,11 @@ impl Renderer {
         Ok(())
     }
 
+    /// Whether a frame was submitted and not yet collected.
+    pub fn in_flight(&self) -> bool {
+        self.in_flight
+    }
+
     /// Waits for the frame `submit` started and reads it back.
     pub fn collect(&mut self) -> Result<Frame, RenderError> {
         if !self.in_flight {
