@@ -166,9 +166,9 @@ impl Detector {
         if w < 8 || h < 8 || image.pixels.len() < w * h {
             return Vec::new();
         }
-        let dark = self.threshold(image);
+        let mut dark = self.threshold(image);
         let mut out: Vec<Detection> = Vec::new();
-        for region in regions(&dark, w, h) {
+        for region in regions(&mut dark, w, h) {
             let Some(quad) = self.quad(&region) else {
                 continue;
             };
@@ -202,20 +202,23 @@ impl Detector {
         out
     }
 
-    /// Dark pixels: below the midpoint of the local black and white (the
-    /// min and max over the 3×3 tiles around), where those differ enough.
-    fn threshold(&self, image: &Gray) -> Vec<bool> {
+    /// Dark pixels (1, else 0): below the midpoint of the local black and
+    /// white (the min and max over the 3×3 tiles around), where those
+    /// differ enough.
+    fn threshold(&self, image: &Gray) -> Vec<u8> {
         let (w, h) = (image.width as usize, image.height as usize);
         let (tw, th) = (w.div_ceil(TILE), h.div_ceil(TILE));
         let mut lo = vec![255u8; tw * th];
         let mut hi = vec![0u8; tw * th];
-        for y in 0..h {
-            let row = &image.pixels[y * w..(y + 1) * w];
+        // A row at a time, a tile's width at a time (no division a pixel).
+        for (y, row) in image.pixels[..w * h].chunks_exact(w).enumerate() {
             let ty = y / TILE;
-            for (x, &v) in row.iter().enumerate() {
-                let t = ty * tw + x / TILE;
-                lo[t] = lo[t].min(v);
-                hi[t] = hi[t].max(v);
+            let (lo, hi) = (&mut lo[ty * tw..][..tw], &mut hi[ty * tw..][..tw]);
+            for ((chunk, l), u) in row.chunks(TILE).zip(lo).zip(hi) {
+                let (a, b) = chunk
+                    .iter()
+                    .fold((*l, *u), |(a, b), &v| (a.min(v), b.max(v)));
+                (*l, *u) = (a, b);
             }
         }
         let mut mid = vec![-1i16; tw * th];
@@ -233,11 +236,17 @@ impl Detector {
                 }
             }
         }
-        let mut dark = vec![false; w * h];
-        for y in 0..h {
-            for x in 0..w {
-                let m = mid[(y / TILE) * tw + x / TILE];
-                dark[y * w + x] = m >= 0 && (image.at(x, y) as i16) < m;
+        let mut dark = vec![0u8; w * h];
+        for (y, (row, out)) in image.pixels[..w * h]
+            .chunks_exact(w)
+            .zip(dark.chunks_exact_mut(w))
+            .enumerate()
+        {
+            let mids = &mid[(y / TILE) * tw..][..tw];
+            for ((chunk, out), &m) in row.chunks(TILE).zip(out.chunks_mut(TILE)).zip(mids) {
+                for (d, &v) in out.iter_mut().zip(chunk) {
+                    *d = u8::from(m >= 0 && (v as i16) < m);
+                }
             }
         }
         dark
@@ -510,16 +519,16 @@ struct Region {
 }
 
 /// 4-connected regions of dark pixels, too small or too large ones dropped.
-fn regions(dark: &[bool], w: usize, h: usize) -> Vec<Region> {
-    let mut seen = vec![false; w * h];
+fn regions(dark: &mut [u8], w: usize, h: usize) -> Vec<Region> {
+    // 1: dark and in no region yet; 2: dark and taken into one; 0: light.
     let mut out = Vec::new();
     let mut stack = Vec::new();
     let mut pixels = Vec::new();
-    for start in 0..w * h {
-        if !dark[start] || seen[start] {
-            continue;
-        }
-        seen[start] = true;
+    let mut next = 0;
+    while let Some(offset) = dark[next..].iter().position(|&d| d == 1) {
+        let start = next + offset;
+        next = start + 1;
+        dark[start] = 2;
         stack.push(start);
         pixels.clear();
         let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
@@ -531,8 +540,8 @@ fn regions(dark: &[bool], w: usize, h: usize) -> Vec<Region> {
             y0 = y0.min(y);
             y1 = y1.max(y);
             let mut visit = |q: usize| {
-                if dark[q] && !seen[q] {
-                    seen[q] = true;
+                if dark[q] == 1 {
+                    dark[q] = 2;
                     stack.push(q);
                 }
             };
@@ -560,7 +569,9 @@ fn regions(dark: &[bool], w: usize, h: usize) -> Vec<Region> {
         }
         let boundary: Vec<Vector2<f64>> = pixels
             .iter()
-            .filter(|&&p| !dark[p - 1] || !dark[p + 1] || !dark[p - w] || !dark[p + w])
+            .filter(|&&p| {
+                dark[p - 1] == 0 || dark[p + 1] == 0 || dark[p - w] == 0 || dark[p + w] == 0
+            })
             .map(|&p| Vector2::new((p % w) as f64, (p / w) as f64))
             .collect();
         out.push(Region { boundary });
