@@ -199,30 +199,29 @@ fn a_grasp_that_misses_fails_the_mission_with_its_reason() {
 }
 
 #[test]
-fn two_hop_with_the_rendered_source_carries_out_its_first_four_actions() {
-    // The real loop: wgpu frames at the camera's 1440×1080 through the
-    // detector, square-marker PnP and fusion, for the first four actions of
-    // the two-hop plan (three marker hops and a block: four minutes
-    // simulated; lavapipe runs the camera at about 1.3× real time, so the
-    // whole 38-action mission, about half an hour, is left to a long run,
-    // see the issue note).
+fn two_hop_with_the_rendered_source_succeeds() {
+    // The real loop for the whole mission: wgpu frames at the camera's
+    // 1440×1080 through the detector, square-marker PnP and fusion, each
+    // fix a camera period after its frame, all 38 actions of the two-hop
+    // plan (about 2300 s simulated). Lavapipe runs it at about 1.45× real
+    // time on two cores: the longest test of the suite, about 27 minutes.
     let s = scene("two_hop.ron");
     let _ = common::gpu();
-    let mut p = plan(&s, s.cluster_radius).unwrap();
-    p.actions.truncate(4);
     let config = MissionConfig::new(SourceKind::Rendered, level("realistic"), 1);
-    let r = run(&s, Some(&p), &config, &mut |_| {}).unwrap();
+    let r = run(&s, None, &config, &mut |_| {}).unwrap();
     assert!(r.success, "{:?}", r.failure);
-    assert_eq!((r.actions_done, r.blocks_seated), (4, 1));
+    assert_eq!((r.actions_done, r.blocks_seated), (38, 14));
     for o in &r.actions {
         let e = o.placement_error.unwrap();
         assert!(e.seated && e.lateral < 0.002, "{o:?}");
     }
-    // The detector finds fewer markers than the projected source counts
-    // (about 94% of ticks with two against 99%).
-    assert!(r.two_in_view > 0.9, "{}", r.two_in_view);
+    // The detector finds fewer markers than the projected source counts,
+    // on the far side of three marker hops (97.5% of ticks with two, where
+    // the projected source has every one).
+    assert!(r.two_in_view > 0.95, "{}", r.two_in_view);
+    assert!(r.no_fix < 0.001, "{}", r.no_fix);
     assert!(
-        r.localization_error.mean < 0.015,
+        r.localization_error.mean < 0.012 && r.localization_error.p95 < 0.02,
         "{:?}",
         r.localization_error
     );

@@ -295,22 +295,24 @@ impl Source for Rendered {
         };
         let camera = self.renderer.camera().clone();
         let side = self.renderer.markers().side;
-        let gray: Vec<u8> = if image.channels == 1 {
-            image.pixels.clone()
+        let luminance: Vec<u8>;
+        let gray: &[u8] = if image.channels == 1 {
+            &image.pixels
         } else {
-            image
+            luminance = image
                 .pixels
                 .chunks(image.channels as usize)
                 .map(|c| {
                     crate::render::luminance([c[0] as f64, c[1] as f64, c[2] as f64]).round() as u8
                 })
-                .collect()
+                .collect();
+            &luminance
         };
         let detections = self.detector.detect(
             &Gray {
                 width: image.width,
                 height: image.height,
-                pixels: &gray,
+                pixels: gray,
             },
             Some(&camera),
         );
