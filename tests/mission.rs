@@ -204,7 +204,7 @@ fn two_hop_with_the_rendered_source_succeeds() {
     // 1440×1080 through the detector, square-marker PnP and fusion, each
     // fix a camera period after its frame, all 38 actions of the two-hop
     // plan (about 2300 s simulated). Lavapipe runs it at about 1.45× real
-    // time on two cores: the longest test of the suite, about 27 minutes.
+    // time on two cores: the longest test of the suite, about 28 minutes.
     let s = scene("two_hop.ron");
     let _ = common::gpu();
     let config = MissionConfig::new(SourceKind::Rendered, level("realistic"), 1);

@@ -1,6 +1,7 @@
 //! Missions: the closed loop of DESIGN.md run headless. Each physics step
 //! the twin advances; each camera tick (14 Hz, the authors' rate) the
-//! chosen source observes the markers and the localizer fuses them; each
+//! chosen source exposes a frame, and a camera period later (its latency)
+//! the localizer fuses the markers made out in it; each
 //! control period (30 ms) the executor advances the running action and the
 //! controller commands the thrusters, through the control noise. The
 //! report says per action what happened and overall how the mission went;
@@ -142,6 +143,8 @@ pub struct Report {
     pub scene: String,
     pub localization: SourceKind,
     pub control_noise: ControlNoise,
+    /// Seconds from a frame's exposure to its fix.
+    pub camera_latency: f64,
     pub seed: u64,
     pub success: bool,
     /// Why it failed: the first failed action and its reason, or the time
@@ -515,6 +518,7 @@ pub fn run(
         scene: scene.name.clone(),
         localization: config.localization,
         control_noise: noise.clone(),
+        camera_latency: latency,
         seed,
         success: failure.is_none(),
         failure,
