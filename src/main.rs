@@ -129,6 +129,9 @@ struct SweepArgs {
     /// Write the results here: CSV if the name ends in .csv, else JSON.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Seconds from a frame's exposure to its fix (as for `run`).
+    #[arg(long, allow_negative_numbers = true)]
+    camera_latency: Option<f64>,
 }
 
 #[derive(Args)]
@@ -966,6 +969,22 @@ fn load_plan(path: &Option<PathBuf>, scene: &Scene) -> Result<Plan> {
     })
 }
 
+/// `--camera-latency`, checked: from 0 to one camera period at `rate`.
+fn camera_latency(value: Option<f64>, rate: f64) -> Result<Option<f64>> {
+    match value {
+        Some(l) if !(l.is_finite() && (0.0..=1.0 / rate).contains(&l)) => Err(Error::value(
+            "--camera-latency",
+            l,
+            format!(
+                "must lie between 0 and one camera period ({:.4} s)",
+                1.0 / rate
+            ),
+        )
+        .into()),
+        _ => Ok(value),
+    }
+}
+
 fn run_mission(args: &RunArgs) -> Result<ExitCode> {
     let scene = Scene::load(&args.scene)?;
     let source = parse_source(&args.localization)?;
@@ -997,20 +1016,7 @@ fn run_mission(args: &RunArgs) -> Result<ExitCode> {
         }
         config.time_limit = Some(t);
     }
-    if let Some(l) = args.camera_latency {
-        if !(l.is_finite() && (0.0..=1.0 / config.camera_rate).contains(&l)) {
-            return Err(Error::value(
-                "--camera-latency",
-                l,
-                format!(
-                    "must lie between 0 and one camera period ({:.4} s)",
-                    1.0 / config.camera_rate
-                ),
-            )
-            .into());
-        }
-        config.camera_latency = Some(l);
-    }
+    config.camera_latency = camera_latency(args.camera_latency, config.camera_rate)?;
     let bar = if std::io::stderr().is_terminal() {
         let b = ProgressBar::new_spinner();
         b.set_style(ProgressStyle::with_template("{spinner} {msg}").expect("valid template"));
@@ -1127,6 +1133,7 @@ fn run_sweep(args: &SweepArgs) -> Result<ExitCode> {
         seeds: args.seeds,
         first_seed: args.first_seed,
         localization: source,
+        camera_latency: camera_latency(args.camera_latency, tidemark::mission::CAMERA_RATE)?,
     };
     let total = config.levels.len() as u64 * config.seeds;
     let bar = ProgressBar::new(total);

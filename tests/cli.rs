@@ -554,8 +554,10 @@ fn run_and_sweep_refuse_bad_input() {
     assert_refused(&o, &["--time-limit"]);
     // A fix cannot arrive before its frame, nor after the next frame's.
     for latency in ["-0.01", "0.2", "NaN"] {
-        let o = tidemark(&["run", scene, "--camera-latency", latency]);
-        assert_refused(&o, &["--camera-latency", "one camera period"]);
+        for command in ["run", "sweep"] {
+            let o = tidemark(&[command, scene, "--camera-latency", latency]);
+            assert_refused(&o, &["--camera-latency", "one camera period"]);
+        }
     }
     // A plan that does not fit its scene: a marker the scene lacks.
     let plan = dir.join("plan.json");

@@ -33,6 +33,7 @@ fn two_hop_with_the_projected_source_succeeds_for_ten_seeds_at_realistic_noise()
         seeds: 10,
         first_seed: 1,
         localization: SourceKind::Projected,
+        camera_latency: None,
     };
     let result = sweep(&s, &p, &config, &|| {}).unwrap();
     let l = &result.levels[0];
@@ -64,6 +65,7 @@ fn success_falls_with_control_noise_and_below_half_at_rough() {
         seeds: 4,
         first_seed: 101,
         localization: SourceKind::Projected,
+        camera_latency: None,
     };
     let result = sweep(&s, &p, &config, &|| {}).unwrap();
     let rates: Vec<f64> = result.levels.iter().map(|l| l.success_rate).collect();

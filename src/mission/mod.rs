@@ -40,6 +40,10 @@ pub enum MissionError {
     Input(#[from] Error),
 }
 
+/// Camera ticks per second by default: the authors localized at about
+/// 14 Hz.
+pub const CAMERA_RATE: f64 = 14.0;
+
 /// How a mission runs.
 #[derive(Clone, Debug)]
 pub struct MissionConfig {
@@ -71,7 +75,7 @@ impl MissionConfig {
             localization,
             noise,
             seed,
-            camera_rate: 14.0,
+            camera_rate: CAMERA_RATE,
             camera_latency: None,
             frames: None,
             frame_size: None,

@@ -17,6 +17,9 @@ pub struct SweepConfig {
     pub seeds: u64,
     pub first_seed: u64,
     pub localization: SourceKind,
+    /// Seconds from a frame's exposure to its fix; default one camera
+    /// period (see `MissionConfig::camera_latency`).
+    pub camera_latency: Option<f64>,
 }
 
 /// One noise level's missions.
@@ -69,7 +72,8 @@ pub fn sweep(
     let reports: Vec<Result<(usize, Report), MissionError>> = jobs
         .par_iter()
         .map(|&(l, seed)| {
-            let mc = MissionConfig::new(config.localization, config.levels[l].clone(), seed);
+            let mut mc = MissionConfig::new(config.localization, config.levels[l].clone(), seed);
+            mc.camera_latency = config.camera_latency;
             let r = run(scene, Some(plan), &mc, &mut |_| {});
             done();
             r.map(|r| (l, r))
