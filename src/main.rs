@@ -971,18 +971,9 @@ fn load_plan(path: &Option<PathBuf>, scene: &Scene) -> Result<Plan> {
 
 /// `--camera-latency`, checked: from 0 to one camera period at `rate`.
 fn camera_latency(value: Option<f64>, rate: f64) -> Result<Option<f64>> {
-    match value {
-        Some(l) if !(l.is_finite() && (0.0..=1.0 / rate).contains(&l)) => Err(Error::value(
-            "--camera-latency",
-            l,
-            format!(
-                "must lie between 0 and one camera period ({:.4} s)",
-                1.0 / rate
-            ),
-        )
-        .into()),
-        _ => Ok(value),
-    }
+    Ok(value
+        .map(|l| tidemark::mission::check_camera_latency("--camera-latency", l, rate))
+        .transpose()?)
 }
 
 fn run_mission(args: &RunArgs) -> Result<ExitCode> {

@@ -169,17 +169,15 @@ impl Nav {
     /// A fused fix of the position (x and y are taken; z comes from depth)
     /// of a frame exposed at `time`, taken at once.
     pub fn fix(&mut self, position: &Vector3<f64>, time: f64) {
-        self.expose(time);
-        self.fix_exposed(Some(position), time);
+        let then = self.belief_at(time);
+        self.weigh(position, time, then, time);
     }
 
-    /// A camera exposure at `time`: the belief then (propagated to it
-    /// without touching the state), against which its fix is weighed when
-    /// it arrives.
+    /// A camera exposure at `time`: the belief then, against which its fix
+    /// is weighed when it arrives.
     pub fn expose(&mut self, time: f64) {
-        let dt = (time - self.time).max(0.0);
-        let then = self.position + (self.velocity * dt + 0.5 * self.acceleration * dt * dt);
-        self.exposures.push_back((time, then.xy()));
+        let then = self.belief_at(time);
+        self.exposures.push_back((time, then));
     }
 
     /// The fix of the oldest exposure still out, arriving at `time`
@@ -191,9 +189,21 @@ impl Nav {
         let Some((exposed, then)) = self.exposures.pop_front() else {
             return;
         };
-        let Some(position) = position else {
-            return;
-        };
+        if let Some(position) = position {
+            self.weigh(position, exposed, then, time);
+        }
+    }
+
+    /// The believed x and y at `time`, propagated without touching the
+    /// state (as `predict` would put them).
+    fn belief_at(&self, time: f64) -> Vector2<f64> {
+        let dt = (time - self.time).max(0.0);
+        (self.position + (self.velocity * dt + 0.5 * self.acceleration * dt * dt)).xy()
+    }
+
+    /// A fix of the position at `exposed`, when the belief was `then`,
+    /// taken in at `time`.
+    fn weigh(&mut self, position: &Vector3<f64>, exposed: f64, then: Vector2<f64>, time: f64) {
         self.predict(time);
         if !self.initialized {
             // Where the fix puts the vehicle, moved on as it believes it

@@ -257,6 +257,22 @@ fn marker_set(scene: &Scene) -> MarkerSet {
     }
 }
 
+/// `latency` (s) as a camera at `rate` ticks a second can have it: from 0
+/// to one period (a fix arrives before the next frame's); `name` is what
+/// the error calls it.
+pub fn check_camera_latency(name: &str, latency: f64, rate: f64) -> Result<f64, Error> {
+    let period = 1.0 / rate;
+    if (0.0..=period + 1e-12).contains(&latency) {
+        Ok(latency)
+    } else {
+        Err(Error::value(
+            name,
+            latency,
+            format!("must lie between 0 and one camera period ({period:.4} s)"),
+        ))
+    }
+}
+
 /// A camera frame exposed whose fix has not arrived: what the vehicle and
 /// the truth were then.
 struct Exposure {
@@ -275,6 +291,10 @@ pub fn run(
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<Report, MissionError> {
     let started = std::time::Instant::now();
+    let latency = match config.camera_latency {
+        Some(l) => check_camera_latency("camera latency", l, config.camera_rate)?,
+        None => 1.0 / config.camera_rate,
+    };
     let trace = std::env::var_os("TIDEMARK_TRACE").is_some();
     let seed = config.seed;
     let noise = &config.noise;
@@ -335,15 +355,6 @@ pub fn run(
         .unwrap_or(300.0 + 300.0 * actions.len() as f64);
     let end_hover = scene.hover.map(|h| h + 5.0);
     let camera_period = 1.0 / config.camera_rate;
-    let latency = config.camera_latency.unwrap_or(camera_period);
-    if !(0.0..=camera_period + 1e-12).contains(&latency) {
-        return Err(Error::value(
-            "camera latency",
-            latency,
-            format!("must lie between 0 and one camera period ({camera_period:.4} s)"),
-        )
-        .into());
-    }
     let mut exposures: VecDeque<Exposure> = VecDeque::new();
     let mut next_camera = twin.time;
     let mut next_control = twin.time;
