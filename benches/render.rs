@@ -3,10 +3,12 @@
 //! survey flies it, at the camera's 1440×1080. Prints the device and, per
 //! configuration, the median and the 10th and 90th percentiles over 30
 //! frames after 3 of warm-up. `-- --frames N` changes the count, `--config
-//! K` runs only the K-th configuration.
+//! K` runs only the K-th configuration. By default the remap runs on the
+//! host for a CPU device (lavapipe) and in the shader on a GPU; the last
+//! two configurations name where.
 
 use std::time::Instant;
-use tidemark::render::{Gpu, RenderSettings, Renderer, SensorNoise, Survey};
+use tidemark::render::{Gpu, RemapAt, RenderSettings, Renderer, SensorNoise, Survey};
 use tidemark::scene::Scene;
 
 fn main() {
@@ -24,14 +26,72 @@ fn main() {
     let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scenes/wall.ron");
     let mut survey = Survey::new(&scene, 8);
     survey.advance_to(0.0);
-    // (name, mono, face MSAA, remap samples, noise)
-    let configs: [(&str, bool, u32, u32, bool); 6] = [
-        ("mono, MSAA 1, 2x2 remap, noise (default)", true, 1, 4, true),
-        ("mono, MSAA 4, 2x2 remap, noise", true, 4, 4, true),
-        ("mono, MSAA 4, 1 remap, noise", true, 4, 1, true),
-        ("mono, MSAA 1, 1 remap, noise", true, 1, 1, true),
-        ("RGB, MSAA 4, 2x2 remap, noise", false, 4, 4, true),
-        ("mono, MSAA 1, 2x2 remap, no noise", true, 1, 4, false),
+    // (name, mono, face MSAA, remap samples, noise, where the remap runs)
+    let configs: [(&str, bool, u32, u32, bool, RemapAt); 8] = [
+        (
+            "mono, MSAA 1, 2x2 remap, noise (default)",
+            true,
+            1,
+            4,
+            true,
+            RemapAt::Auto,
+        ),
+        (
+            "mono, MSAA 4, 2x2 remap, noise",
+            true,
+            4,
+            4,
+            true,
+            RemapAt::Auto,
+        ),
+        (
+            "mono, MSAA 4, 1 remap, noise",
+            true,
+            4,
+            1,
+            true,
+            RemapAt::Auto,
+        ),
+        (
+            "mono, MSAA 1, 1 remap, noise",
+            true,
+            1,
+            1,
+            true,
+            RemapAt::Auto,
+        ),
+        (
+            "RGB, MSAA 4, 2x2 remap, noise",
+            false,
+            4,
+            4,
+            true,
+            RemapAt::Auto,
+        ),
+        (
+            "mono, MSAA 1, 2x2 remap, no noise",
+            true,
+            1,
+            4,
+            false,
+            RemapAt::Auto,
+        ),
+        (
+            "default, remap in the shader",
+            true,
+            1,
+            4,
+            true,
+            RemapAt::Device,
+        ),
+        (
+            "default, remap on the host",
+            true,
+            1,
+            4,
+            true,
+            RemapAt::Host,
+        ),
     ];
     // `-- --config K` runs only the K-th configuration (0-based).
     let only: Option<usize> = args
@@ -40,7 +100,7 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok());
     let mut device = String::new();
-    for (k, (name, mono, msaa, supersample, noise)) in configs.into_iter().enumerate() {
+    for (k, (name, mono, msaa, supersample, noise, remap)) in configs.into_iter().enumerate() {
         if only.is_some_and(|o| o != k) {
             continue;
         }
@@ -53,6 +113,7 @@ fn main() {
         s.mono = mono;
         s.msaa = msaa;
         s.supersample = supersample;
+        s.remap = remap;
         s.altitude = scene.altitude;
         if !noise {
             s.noise = SensorNoise::none();

@@ -7,8 +7,8 @@ use tidemark::camera::{KannalaBrandt, default_camera};
 use tidemark::fiducial::marker_corners;
 use tidemark::physics::Twin;
 use tidemark::render::{
-    Frame, MarkerSet, PRINT_WHITE, RenderSettings, Renderer, SensorNoise, Survey, WaterLook,
-    frame_truth,
+    Frame, MarkerSet, PRINT_WHITE, RemapAt, RenderSettings, Renderer, SensorNoise, Survey,
+    WaterLook, frame_truth,
 };
 use tidemark::scene::{GridSpec, Scene};
 
@@ -454,6 +454,68 @@ fn one_sample_where_a_pixel_spans_a_texel_and_a_quarter_stays_within_grey_levels
         changed < 0.03 && mean < 0.05 && p999 <= 6 && max <= 40,
         "{changed:.4} changed, mean |Δ| {mean:.4} DN, 99.9th percentile {p999}, max {max}"
     );
+}
+
+#[test]
+fn the_host_remap_makes_the_frames_the_shader_makes() {
+    // The wall as the survey sees it, through the shader's remap and the
+    // host's, each from the same faces: mono with sensor noise, mono 2×2
+    // everywhere, one sample a pixel, and RGB. They differ only where the
+    // two round a bilinear weight or the output differently.
+    let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scene");
+    let mut survey = Survey::new(&scene, 8);
+    let (p, q) = survey.advance_to(1.5);
+    let configs: [(&str, bool, u32, f64, bool); 4] = [
+        ("default", true, 4, 1.25, true),
+        ("2x2 everywhere", true, 4, 0.0, false),
+        ("one sample", true, 1, 1.25, false),
+        ("RGB", false, 4, 1.25, true),
+    ];
+    for (name, mono, supersample, spread, noise) in configs {
+        let frame = |at: RemapAt| {
+            let mut s = RenderSettings::for_camera(&scene.camera);
+            s.width = 720;
+            s.height = 540;
+            s.mono = mono;
+            s.supersample = supersample;
+            s.single_sample_spread = spread;
+            if !noise {
+                s.noise = SensorNoise::none();
+            }
+            s.seed = 3;
+            s.altitude = scene.altitude;
+            s.remap = at;
+            let markers = survey.markers.clone();
+            Renderer::new(gpu(), &scene.camera, s, &survey.twin, markers, 16)
+                .expect("renderer")
+                .render(&survey.twin, &p, &q, 5, 1.5)
+                .expect("frame")
+        };
+        let device = frame(RemapAt::Device);
+        let host = frame(RemapAt::Host);
+        assert_eq!(device.pixels.len(), host.pixels.len(), "{name}");
+        let diffs: Vec<u8> = device
+            .pixels
+            .iter()
+            .zip(&host.pixels)
+            .map(|(a, b)| a.abs_diff(*b))
+            .collect();
+        let off = diffs.iter().filter(|&&d| d > 0).count() as f64 / diffs.len() as f64;
+        let mean = diffs.iter().map(|&d| d as f64).sum::<f64>() / diffs.len() as f64;
+        let max = *diffs.iter().max().unwrap();
+        eprintln!("{name}: {off:.5} of values differ, mean |Δ| {mean:.5} DN, max {max} DN");
+        assert!(
+            off < 0.05 && mean < 0.05 && max <= 1,
+            "{name}: {off:.5} of values differ, mean |Δ| {mean:.5} DN, max {max} DN"
+        );
+        // Not a blank or constant frame on either side.
+        let bright = host.pixels.iter().filter(|&&v| v > 120).count();
+        let dark = host.pixels.iter().filter(|&&v| v < 10).count();
+        assert!(
+            bright > 1000 && dark > 1000,
+            "{name}: {bright} bright, {dark} dark"
+        );
+    }
 }
 
 #[test]

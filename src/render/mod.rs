@@ -1,17 +1,19 @@
 //! The offscreen fisheye camera: a headless wgpu device (a GPU, or Mesa's
 //! lavapipe on the CPU), meshes of the twin's world, a cube-face pass and a
-//! Kannala–Brandt remap pass (shaders/), the water and sensor models, and
+//! Kannala–Brandt remap pass (shaders/, or on the host for a CPU device), the water and sensor models, and
 //! the readback; plus the ground truth each frame's sidecar records.
 
 mod gpu;
 mod look;
 mod mesh;
+mod remap;
 mod renderer;
 mod survey;
 mod truth;
 
 pub use gpu::{Gpu, RenderError};
 pub use look::{PRINT_BLACK, PRINT_WHITE, SensorNoise, WaterLook, luminance};
+pub use remap::RemapAt;
 pub use renderer::{Frame, MarkerSet, RenderSettings, Renderer, scaled_camera};
 pub use survey::Survey;
 pub use truth::{FrameTruth, MarkerTruth, PoseRecord, family_name, frame_truth};

@@ -1,11 +1,14 @@
 //! The fisheye camera: cube faces around the camera, then the remap through
 //! the Kannala–Brandt model, then the readback. Every GPU resource is made
 //! once in `Renderer::new`; a frame only writes uniforms and instances and
-//! records two passes.
+//! records two passes, or on a CPU device (lavapipe) the face pass alone:
+//! the faces are read back and remapped on the host (`remap.rs`), which
+//! there takes about half the time the shader does.
 
 use super::gpu::{Gpu, RenderError};
 use super::look::{SensorNoise, WaterLook};
 use super::mesh::{self, Mesh, VERTEX_BYTES};
+use super::remap::{HostNoise, HostRemap, RemapAt};
 use crate::camera::KannalaBrandt;
 use crate::fiducial::Dictionary;
 use crate::physics::{BlockGeometry, BodyKind, Twin};
@@ -33,6 +36,10 @@ pub struct RenderSettings {
     /// across and twice this along their longer axis take two samples
     /// along it; 0: 2×2 everywhere.
     pub single_sample_spread: f64,
+    /// Where the fisheye remap runs: by default on the host for a CPU
+    /// device (lavapipe), in the shader on a GPU; the frames agree to a
+    /// grey level (tests/render.rs).
+    pub remap: RemapAt,
     pub water: WaterLook,
     pub noise: SensorNoise,
     /// Seed of the sensor noise.
@@ -57,6 +64,7 @@ impl RenderSettings {
             msaa: 1,
             supersample: 4,
             single_sample_spread: 1.25,
+            remap: RemapAt::Auto,
             water: WaterLook::default(),
             noise: SensorNoise::default(),
             seed: 0,
@@ -447,15 +455,7 @@ const REMAP_TILE: usize = 16;
 fn remap_tiles(class: &[u8], width: usize, height: usize) -> [Vec<f32>; 4] {
     let t = REMAP_TILE;
     let (cols, rows) = (width.div_ceil(t), height.div_ceil(t));
-    let mut tile_class = vec![0u8; cols * rows];
-    for (k, c) in tile_class.iter_mut().enumerate() {
-        let (tx, ty) = ((k % cols) * t, (k / cols) * t);
-        let (x1, y1) = ((tx + t).min(width), (ty + t).min(height));
-        *c = (ty..y1)
-            .flat_map(|y| (tx..x1).map(move |x| class[y * width + x]))
-            .max()
-            .unwrap_or(RemapClass::Four as u8);
-    }
+    let tile_class = tile_classes(class, width, height);
     // Runs of one class along each row of tiles: (first, end, class).
     let runs: Vec<Vec<(usize, usize, u8)>> = (0..rows)
         .map(|r| {
@@ -503,6 +503,44 @@ fn remap_tiles(class: &[u8], width: usize, height: usize) -> [Vec<f32>; 4] {
         }
     }
     out
+}
+
+/// Each tile's class: the dearest of its pixels' (row-major tiles of
+/// `REMAP_TILE`).
+fn tile_classes(class: &[u8], width: usize, height: usize) -> Vec<u8> {
+    let t = REMAP_TILE;
+    let (cols, rows) = (width.div_ceil(t), height.div_ceil(t));
+    let mut tile_class = vec![0u8; cols * rows];
+    for (k, c) in tile_class.iter_mut().enumerate() {
+        let (tx, ty) = ((k % cols) * t, (k / cols) * t);
+        let (x1, y1) = ((tx + t).min(width), (ty + t).min(height));
+        *c = (ty..y1)
+            .flat_map(|y| (tx..x1).map(move |x| class[y * width + x]))
+            .max()
+            .unwrap_or(RemapClass::Four as u8);
+    }
+    tile_class
+}
+
+/// Samples each pixel takes as the device pass draws it: its tile's
+/// class (0, 1, 2 or 4 samples), one where the remap takes one sample
+/// everywhere.
+fn pixel_samples(class: &[u8], width: usize, height: usize, supersample: u32) -> Vec<u8> {
+    let t = REMAP_TILE;
+    let cols = width.div_ceil(t);
+    let tiles = tile_classes(class, width, height);
+    (0..width * height)
+        .map(|p| {
+            let c = tiles[(p / width / t) * cols + (p % width) / t];
+            match c {
+                0 => 0,
+                _ if supersample < 4 => 1,
+                1 => 1,
+                2 => 2,
+                _ => 4,
+            }
+        })
+        .collect()
 }
 
 fn push_f32(out: &mut Vec<u8>, values: &[f32]) {
@@ -609,6 +647,18 @@ pub struct Renderer {
     ranges: [(u32, u32); 6],
     markers: MarkerSet,
     in_flight: bool,
+    /// The remap on the host: its samples, the faces' readback buffer and
+    /// that buffer's bytes a row and a face.
+    host: Option<HostPath>,
+    /// The frame number of the frame in flight (its sensor noise).
+    frame: u64,
+}
+
+struct HostPath {
+    remap: HostRemap,
+    faces: wgpu::Buffer,
+    row: u32,
+    layer: u64,
 }
 
 const FACE_STRIDE: u64 = 256;
@@ -813,7 +863,8 @@ impl Renderer {
             face_format,
             wgpu::TextureUsages::RENDER_ATTACHMENT
                 | wgpu::TextureUsages::TEXTURE_BINDING
-                | wgpu::TextureUsages::COPY_DST,
+                | wgpu::TextureUsages::COPY_DST
+                | wgpu::TextureUsages::COPY_SRC,
         );
         let face_layers: Vec<wgpu::TextureView> = (0..6)
             .map(|l| {
@@ -1011,6 +1062,43 @@ impl Renderer {
         let face_sampler = linear_sampler(device, "faces", false);
         // Where every output pixel samples the faces, from the camera model.
         let tables = lookup_tables(&camera, face_size, settings.single_sample_spread);
+        let on_host = match settings.remap {
+            RemapAt::Auto => gpu.adapter.device_type == wgpu::DeviceType::Cpu,
+            RemapAt::Device => false,
+            RemapAt::Host => true,
+        };
+        let host = on_host.then(|| {
+            let texel = if settings.mono { 1 } else { 4 };
+            let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+            let row = (face_size * texel).div_ceil(align) * align;
+            let layer = row as u64 * face_size as u64;
+            let samples =
+                pixel_samples(&tables.class, w as usize, h as usize, settings.supersample);
+            let remap = HostRemap::new(
+                w as usize,
+                h as usize,
+                face_size as usize,
+                texel as usize,
+                row as usize,
+                layer as usize,
+                &tables.centres,
+                &tables.pairs,
+                &tables.quads,
+                &samples,
+            );
+            let faces = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("faces readback"),
+                size: 6 * layer,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            HostPath {
+                remap,
+                faces,
+                row,
+                layer,
+            }
+        });
         let mut tiles = remap_tiles(&tables.class, w as usize, h as usize);
         if settings.supersample < 4 {
             // One sample everywhere (where inside the field).
@@ -1226,6 +1314,8 @@ impl Renderer {
             ranges: [(0, 0); 6],
             markers,
             in_flight: false,
+            host,
+            frame: 0,
             settings,
         };
         Ok(renderer)
@@ -1388,6 +1478,40 @@ impl Renderer {
                 );
             }
         }
+        if let Some(host) = &self.host {
+            // The faces come back for the host's remap.
+            for &(face, _) in &self.faces {
+                encoder.copy_texture_to_buffer(
+                    wgpu::TexelCopyTextureInfo {
+                        texture: &self.face_array,
+                        mip_level: 0,
+                        origin: wgpu::Origin3d {
+                            x: 0,
+                            y: 0,
+                            z: face as u32,
+                        },
+                        aspect: wgpu::TextureAspect::All,
+                    },
+                    wgpu::TexelCopyBufferInfo {
+                        buffer: &host.faces,
+                        layout: wgpu::TexelCopyBufferLayout {
+                            offset: face as u64 * host.layer,
+                            bytes_per_row: Some(host.row),
+                            rows_per_image: Some(self.face_size),
+                        },
+                    },
+                    wgpu::Extent3d {
+                        width: self.face_size,
+                        height: self.face_size,
+                        depth_or_array_layers: 1,
+                    },
+                );
+            }
+            self.gpu.queue.submit([encoder.finish()]);
+            self.in_flight = true;
+            self.frame = frame;
+            return Ok(());
+        }
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("fisheye"),
@@ -1453,7 +1577,11 @@ impl Renderer {
         }
         self.in_flight = false;
         let (w, h) = (self.settings.width, self.settings.height);
-        let slice = self.readback.slice(..);
+        let channels = if self.settings.mono { 1 } else { 3 };
+        let slice = match &self.host {
+            Some(host) => host.faces.slice(..),
+            None => self.readback.slice(..),
+        };
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
@@ -1465,7 +1593,28 @@ impl Renderer {
         rx.recv()
             .map_err(|e| RenderError::Readback(e.to_string()))?
             .map_err(|e| RenderError::Readback(e.to_string()))?;
-        let channels = if self.settings.mono { 1 } else { 3 };
+        if let Some(host) = &self.host {
+            let n = &self.settings.noise;
+            let noise = (!n.is_none()).then(|| HostNoise {
+                read: n.read_noise as f32,
+                full_well: n.full_well as f32,
+                keys: noise_keys(self.settings.seed, self.frame),
+            });
+            let mut pixels = Vec::new();
+            {
+                let data = slice
+                    .get_mapped_range()
+                    .map_err(|e| RenderError::Readback(e.to_string()))?;
+                host.remap.run(&data, channels as usize, noise, &mut pixels);
+            }
+            host.faces.unmap();
+            return Ok(Frame {
+                width: w,
+                height: h,
+                channels,
+                pixels,
+            });
+        }
         let mut pixels = Vec::with_capacity((w * h * channels) as usize);
         {
             let data = slice

@@ -1,0 +1,306 @@
+//! The fisheye remap on the host, for CPU devices such as lavapipe: the
+//! same tables, the same samples and the same sensor noise as
+//! shaders/fisheye.wgsl, run by rayon over the cube faces read back from
+//! the device. On lavapipe the remap pass cost 27 of a frame's 43 ms (its
+//! texture sampler runs generic code for every sample); a bilinear sample
+//! of an 8-bit face here is four byte loads and integer weights. A GPU
+//! keeps the shader (`RemapAt::Auto`).
+
+/// Where the fisheye remap runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RemapAt {
+    /// On the host for a CPU device (lavapipe), in the shader on a GPU.
+    Auto,
+    /// The shader, whatever the device.
+    Device,
+    /// The host, whatever the device.
+    Host,
+}
+
+/// Fixed-point bits of a bilinear weight: 0..=256 across a texel.
+const WEIGHT_BITS: u32 = 8;
+const ONE: u32 = 1 << WEIGHT_BITS;
+
+/// The sensor model of a frame: read noise (DN), full well (e⁻, 0 for no
+/// shot noise), each channel's noise key; `None`: a noiseless frame.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct HostNoise {
+    pub read: f32,
+    pub full_well: f32,
+    pub keys: [u32; 3],
+}
+
+/// Every output pixel's samples of the faces, fixed for a camera.
+pub(crate) struct HostRemap {
+    width: usize,
+    height: usize,
+    /// Bytes a face texel (1 mono, 4 RGBA).
+    texel: usize,
+    /// Byte offset of each face row in the read-back faces.
+    row_stride: usize,
+    /// Per pixel, the index of its first sample; one more entry at the end.
+    starts: Vec<u32>,
+    /// Per pixel, the weight of each of its samples in the average (1, ½
+    /// or ¼; 0 for none).
+    scale: Vec<f32>,
+    /// Per sample, the byte offset of the top-left texel of its bilinear
+    /// cell in the read-back faces.
+    at: Vec<u32>,
+    /// Per sample, its x weight (low 16 bits) and y weight (high), 0..=256.
+    weights: Vec<u32>,
+}
+
+/// A sample of a face at (u, v) on it (0..1 across), bilinear as the
+/// shader's sampler: texel centres at (i + ½)/size, clamped to the edge.
+fn cell(u: f32, v: f32, size: usize) -> (usize, usize, u32, u32) {
+    let axis = |t: f32| {
+        let x = t * size as f32 - 0.5;
+        let x0 = x.floor();
+        let mut w = ((x - x0) * ONE as f32).round() as u32;
+        let mut i = x0 as i64;
+        if w == ONE {
+            i += 1;
+            w = 0;
+        }
+        // Clamp to the edge: both texels the first, or both the last.
+        if i < 0 {
+            (0, 0)
+        } else if i >= size as i64 - 1 {
+            (size - 2, ONE)
+        } else {
+            (i as usize, w)
+        }
+    };
+    let (x0, wx) = axis(u);
+    let (y0, wy) = axis(v);
+    (x0, y0, wx, wy)
+}
+
+impl HostRemap {
+    /// From the device pass's tables (`centres`, `pairs`, `quads`: the
+    /// bytes the shader reads) and each pixel's sample count (0, 1, 2 or 4,
+    /// its tile's class as the device pass draws it), for faces of
+    /// `face_size` texels of `texel` bytes read back with `row_stride`
+    /// bytes a row and `layer_stride` a face.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        width: usize,
+        height: usize,
+        face_size: usize,
+        texel: usize,
+        row_stride: usize,
+        layer_stride: usize,
+        centres: &[u8],
+        pairs: &[u8],
+        quads: &[u8],
+        samples: &[u8],
+    ) -> HostRemap {
+        let n = width * height;
+        let word = |b: &[u8], i: usize| u32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+        let float = |b: &[u8], i: usize| f32::from_bits(word(b, i));
+        let mut starts = Vec::with_capacity(n + 1);
+        let mut scale = Vec::with_capacity(n);
+        let mut at = Vec::with_capacity(2 * n);
+        let mut weights = Vec::with_capacity(2 * n);
+        for (p, &count) in samples.iter().enumerate().take(n) {
+            starts.push(at.len() as u32);
+            let packed = word(centres, 8 * p);
+            let meta = word(centres, 8 * p + 4);
+            let face = (meta & 7) as usize;
+            let bits = meta >> 8;
+            let inside = |k: u32| (bits >> k) & 1 == 1;
+            // As the shader: uv from 16-bit fixed point, in f32.
+            let u = (packed & 0xffff) as f32 * (1.0 / 65535.0);
+            let v = (packed >> 16) as f32 * (1.0 / 65535.0);
+            let mut push = |u: f32, v: f32| {
+                let (x0, y0, wx, wy) = cell(u, v, face_size);
+                at.push((face * layer_stride + y0 * row_stride + x0 * texel) as u32);
+                weights.push(wx | wy << 16);
+            };
+            let s = match count {
+                1 if inside(0) => {
+                    push(u, v);
+                    1.0
+                }
+                2 if inside(0) => {
+                    let (ox, oy) = (float(pairs, 8 * p), float(pairs, 8 * p + 4));
+                    push(u + ox, v + oy);
+                    push(u - ox, v - oy);
+                    0.5
+                }
+                4 => {
+                    let q: [f32; 4] = std::array::from_fn(|k| float(quads, 16 * p + 4 * k));
+                    for s in 0..4u32 {
+                        if inside(1 + s) {
+                            let dx = (s & 1) as f32 * 2.0 - 1.0;
+                            let dy = (s >> 1) as f32 * 2.0 - 1.0;
+                            push(u + dx * q[0] + dy * q[2], v + dx * q[1] + dy * q[3]);
+                        }
+                    }
+                    0.25
+                }
+                _ => 0.0,
+            };
+            scale.push(s);
+        }
+        starts.push(at.len() as u32);
+        HostRemap {
+            width,
+            height,
+            texel,
+            row_stride,
+            starts,
+            scale,
+            at,
+            weights,
+        }
+    }
+
+    /// The frame from the read-back `faces`: `channels` (1 mono, 3 RGB) a
+    /// pixel, row-major, into `out` (resized to fit).
+    pub fn run(&self, faces: &[u8], channels: usize, noise: Option<HostNoise>, out: &mut Vec<u8>) {
+        if channels == 1 {
+            self.run_channels::<1>(faces, noise, out)
+        } else {
+            self.run_channels::<3>(faces, noise, out)
+        }
+    }
+
+    fn run_channels<const C: usize>(
+        &self,
+        faces: &[u8],
+        noise: Option<HostNoise>,
+        out: &mut Vec<u8>,
+    ) {
+        use rayon::prelude::*;
+        let (w, rs, texel) = (self.width, self.row_stride, self.texel);
+        out.resize(w * self.height * C, 0);
+        // Bands of rows, a few per thread, so that rayon's split costs
+        // nothing next to the work.
+        let band = 16;
+        out.par_chunks_mut(w * C * band)
+            .enumerate()
+            .for_each(|(b, rows)| {
+                let mut signal = vec![0f32; w * C];
+                for (r, line) in rows.chunks_mut(w * C).enumerate() {
+                    let y = b * band + r;
+                    let first = y * w;
+                    for (x, px) in signal.chunks_exact_mut(C).enumerate() {
+                        let p = first + x;
+                        let (s0, s1) = (self.starts[p] as usize, self.starts[p + 1] as usize);
+                        let mut sum = [0i32; C];
+                        for (&a, &wt) in self.at[s0..s1].iter().zip(&self.weights[s0..s1]) {
+                            let a = a as usize;
+                            let (wx, wy) = ((wt & 0xffff) as i32, (wt >> 16) as i32);
+                            for (c, total) in sum.iter_mut().enumerate() {
+                                let t = |o: usize| i32::from(faces[a + o + c]);
+                                // a + (b − a)·w, in 8-bit fixed point.
+                                let (t0, b0) = (t(0), t(rs));
+                                let top = (t0 << WEIGHT_BITS) + (t(texel) - t0) * wx;
+                                let bottom = (b0 << WEIGHT_BITS) + (t(rs + texel) - b0) * wx;
+                                *total += (top << WEIGHT_BITS) + (bottom - top) * wy;
+                            }
+                        }
+                        let k = self.scale[p] * (1.0 / (255.0 * (ONE * ONE) as f32));
+                        for (v, s) in px.iter_mut().zip(sum) {
+                            *v = s as f32 * k;
+                        }
+                    }
+                    match noise {
+                        Some(n) => {
+                            for (x, (o, s)) in line
+                                .chunks_exact_mut(C)
+                                .zip(signal.chunks_exact(C))
+                                .enumerate()
+                            {
+                                for c in 0..C {
+                                    o[c] = unorm8(sensor(s[c], x as u32, y as u32, c, &n));
+                                }
+                            }
+                        }
+                        None => {
+                            for (o, &s) in line.iter_mut().zip(&signal) {
+                                *o = unorm8(s);
+                            }
+                        }
+                    }
+                }
+            });
+    }
+}
+
+/// A float in 0..1 stored as an 8-bit unorm: clamped, rounded to nearest
+/// (half up: the cast truncates a non-negative value; `f32::round` is a
+/// library call on baseline x86-64).
+fn unorm8(v: f32) -> u8 {
+    (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
+}
+
+/// PCG's RXS-M-XS output of one LCG step (O'Neill 2014), as fisheye.wgsl.
+fn pcg(v: u32) -> u32 {
+    let state = v.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
+    let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277_803_737);
+    (word >> 22) ^ word
+}
+
+fn bytes(h: u32) -> u32 {
+    (h & 255) + ((h >> 8) & 255) + ((h >> 16) & 255) + (h >> 24)
+}
+
+/// The shader's standard normal draw for a pixel and channel (Irwin–Hall,
+/// eight bytes of two hashes).
+fn gaussian(x: u32, y: u32, key: u32) -> f32 {
+    let h1 = pcg(y ^ pcg(x ^ key));
+    let h2 = pcg(h1 ^ 0x9e37_79b9);
+    ((bytes(h1) + bytes(h2)) as f32 - 1020.0) * (1.0 / 209.0203)
+}
+
+/// The shader's sensor: shot noise as a Gaussian of the electron count's
+/// variance, and read noise, on a signal in 0..1 of full scale.
+fn sensor(s: f32, x: u32, y: u32, channel: usize, n: &HostNoise) -> f32 {
+    let full = 255.0f32;
+    let mut var_dn = n.read * n.read;
+    if n.full_well > 0.0 {
+        let electrons = s.clamp(0.0, 1.0) * n.full_well;
+        var_dn += electrons * (full / n.full_well) * (full / n.full_well);
+    }
+    s + gaussian(x, y, n.keys[channel]) * var_dn.sqrt() / full
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sample_between_texel_centres_weighs_them_by_distance() {
+        // 16 texels: centres at (i + ½)/16. u = 3/16 lies halfway between
+        // texels 2 and 3.
+        let (x0, _, wx, _) = cell(3.0 / 16.0, 0.5, 16);
+        assert_eq!((x0, wx), (2, ONE / 2));
+        // On a centre: all weight on that texel.
+        let (x0, _, wx, _) = cell(5.5 / 16.0, 0.5, 16);
+        assert_eq!(x0 as u32 * ONE + wx, 5 * ONE);
+        // Past either edge: the edge texel alone.
+        let (x0, _, wx, _) = cell(0.0, 0.5, 16);
+        assert_eq!((x0, wx), (0, 0));
+        let (x0, _, wx, _) = cell(1.0, 0.5, 16);
+        assert_eq!((x0, wx), (14, ONE));
+    }
+
+    #[test]
+    fn the_noise_draw_has_unit_variance_and_no_mean() {
+        let n = 200_000u32;
+        let (mut sum, mut sq) = (0f64, 0f64);
+        for i in 0..n {
+            let g = gaussian(i % 1000, i / 1000, 0x1234_5678) as f64;
+            sum += g;
+            sq += g * g;
+        }
+        let mean = sum / n as f64;
+        let var = sq / n as f64 - mean * mean;
+        // Standard errors: 1/√n = 0.0022 for the mean, √(2/n) = 0.0032 for
+        // the variance.
+        assert!(mean.abs() < 0.01, "mean {mean}");
+        assert!((var - 1.0).abs() < 0.015, "variance {var}");
+    }
+}
