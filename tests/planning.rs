@@ -336,8 +336,9 @@ fn sweep(scene: &Scene, radii: &[f64]) -> Vec<(f64, Option<usize>, Option<String
 
 #[test]
 fn table_one_trades_steps_for_radius_until_occlusion_stops_it() {
-    // The paper's Table I: fewer steps as r grows, and at r = 2.5 a plan
-    // that the checker finds infeasible because placed blocks hide a marker.
+    // The paper's Table I: fewer steps and a lower P(success) as r grows,
+    // and at r = 2.5 a plan that the checker finds infeasible because
+    // placed blocks hide a marker.
     let path = root().join("scenes/table1_200.ron");
     let scene = Scene::load(&path).unwrap();
     let rows = sweep(&scene, &[1.0, 1.5, 2.0, 2.5]);
@@ -347,7 +348,24 @@ fn table_one_trades_steps_for_radius_until_occlusion_stops_it() {
         "steps must fall with r: {rows:?}"
     );
     for (p, _, problem) in &rows[..3] {
-        assert!(problem.is_none() && *p >= 0.96, "{rows:?}");
+        assert!(problem.is_none() && *p > 0.5, "{rows:?}");
+    }
+    assert!(
+        rows.windows(2).all(|w| w[1].0 < w[0].0),
+        "P(success) must fall with r: {rows:?}"
+    );
+    // Measured: 0.981, 0.929, 0.839 (the paper: 0.99, 0.96, 0.82).
+    assert!(rows[0].0 > 0.96 && rows[2].0 < 0.9, "{rows:?}");
+    // What makes P fall is the attitude sensor's error, common to every
+    // marker in view and turned into position by the markers' lever arms,
+    // which grow with the clusters: with Algorithm 2 alone P stays near
+    // 0.99 whatever r is.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let paper = text.replace("attitude_noise: 0.00629", "attitude_noise: 0.0");
+    assert_ne!(paper, text, "the scene names its attitude sensor");
+    let paper = Scene::parse(&paper, &path).unwrap();
+    for (p, _, problem) in &sweep(&paper, &[1.0, 1.5, 2.0]) {
+        assert!(problem.is_none() && *p > 0.985, "{p} {problem:?}");
     }
     let (p, _, problem) = &rows[3];
     assert_eq!(*p, 0.0);
@@ -358,12 +376,10 @@ fn table_one_trades_steps_for_radius_until_occlusion_stops_it() {
     );
     // The cause is the plates' faces lying below their neighbours' tops:
     // raised 2 cm above them, nothing hides a marker and r = 2.5 plans.
-    let text = std::fs::read_to_string(&path)
-        .unwrap()
-        .replace("plate_height: 0.6,", "plate_height: 0.693,");
+    let text = text.replace("plate_height: 0.6,", "plate_height: 0.693,");
     let proud = Scene::parse(&text, &path).unwrap();
     let (p, steps, problem) = &sweep(&proud, &[2.5])[0];
-    assert!(problem.is_none() && *p > 0.96, "{p} {steps:?} {problem:?}");
+    assert!(problem.is_none() && *p > 0.3, "{p} {steps:?} {problem:?}");
 }
 
 #[test]

@@ -199,6 +199,12 @@ fn bad_scenes_name_file_field_and_reason() {
         &["`vehicle.inertia[1]`"],
     );
     assert_err(
+        &format!(
+            "(structure: Wall(length: 4, height: 1), {MARKERS}, vehicle: (attitude_noise: -0.01))"
+        ),
+        &["`vehicle.attitude_noise`", "-0.01", "between 0 and 0.1 rad"],
+    );
+    assert_err(
         &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, water: (density: 0.0))"),
         &["`water.density`"],
     );

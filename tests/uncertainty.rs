@@ -2,20 +2,95 @@
 //! of fusion, closed-form probabilities, Monte Carlo, the paper's 1-D
 //! example, and first-order propagation through the lens.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Rotation3, Vector3};
 use std::path::Path;
 use tidemark::camera::default_camera;
 use tidemark::fiducial::{marker_corners, solve_square};
 use tidemark::rng::{SimRng, gaussian, stream, uniform};
 use tidemark::uncertainty::{
     CalibrationConfig, Grid, NoiseModel, NoiseSimulator, Reading, calibrate, certainty,
-    certainty_from_lambda, erf, floor_marker_rotation, fuse, fuse_covariances, largest_eigenvalue,
-    one_d, predict_covariance, sphere_probability, validate,
+    certainty_from_lambda, common_rotation, erf, floor_marker_rotation, fuse, fuse_covariances,
+    largest_eigenvalue, one_d, predict_covariance, sphere_probability, validate,
 };
 
 fn random_spd(rng: &mut SimRng, scale: f64) -> Matrix3<f64> {
     let a = Matrix3::from_fn(|_, _| gaussian(rng));
     (a * a.transpose() + Matrix3::identity() * 0.05) * scale
+}
+
+#[test]
+fn an_attitude_error_shared_by_every_marker_survives_fusion_as_predicted() {
+    // Three markers around and below a camera at the origin, each reading
+    // of the camera's position taken as marker − R̂·(marker from camera),
+    // with R̂ the true attitude turned by one error δθ (σ on each axis)
+    // common to all three, plus each marker's own Algorithm-2-like noise.
+    // Fused by Algorithm 1, the spread of many such fixes must match
+    // Σ_f + common_rotation; the independent part alone must fall short.
+    let sigma = 0.01;
+    let markers = [
+        Vector3::new(1.2, 0.1, -0.8),
+        Vector3::new(-0.4, 0.9, -0.8),
+        Vector3::new(0.3, -1.1, -0.6),
+    ];
+    let mut rng = stream(11, 0);
+    let covs: Vec<Matrix3<f64>> = markers
+        .iter()
+        .map(|a| {
+            let v = a.normalize();
+            let vv = v * v.transpose();
+            vv * 4e-4 + (Matrix3::identity() - vv) * 1e-5
+        })
+        .collect();
+    let chols: Vec<Matrix3<f64>> = covs.iter().map(|c| c.cholesky().unwrap().l()).collect();
+    let fused = fuse_covariances(&covs).unwrap();
+    let predicted = fused + common_rotation(&fused, &covs, &markers, sigma).unwrap();
+    let n = 40_000;
+    let mut second = Matrix3::zeros();
+    for _ in 0..n {
+        let d = Vector3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng)) * sigma;
+        let turn = Rotation3::new(d);
+        let readings: Vec<Reading> = markers
+            .iter()
+            .zip(&chols)
+            .zip(&covs)
+            .map(|((a, l), c)| {
+                let e =
+                    l * Vector3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng));
+                Reading {
+                    position: a - turn * a + e,
+                    covariance: *c,
+                }
+            })
+            .collect();
+        let x = fuse(&readings).unwrap().position;
+        second += x * x.transpose();
+    }
+    let measured = second / n as f64;
+    // Each entry to 4% of the largest (the sample covariance's standard
+    // error at n = 40 000 is about 1%, the first-order compounding's
+    // error at 0.01 rad far less).
+    let scale = predicted.abs().max();
+    let off = (measured - predicted).abs().max() / scale;
+    assert!(off < 0.04, "measured {measured} predicted {predicted}");
+    // Without the common term the prediction is far too small.
+    assert!(
+        largest_eigenvalue(&measured) > 1.5 * largest_eigenvalue(&fused),
+        "{} against {}",
+        largest_eigenvalue(&measured),
+        largest_eigenvalue(&fused)
+    );
+    // One marker straight below at depth h: σ·h across, nothing along.
+    let below = [Vector3::new(0.0, 0.0, -2.0)];
+    let one = [Matrix3::identity() * 1e-6];
+    let c = common_rotation(&one[0], &one, &below, sigma).unwrap();
+    let h2 = (sigma * 2.0).powi(2);
+    assert!((c[(0, 0)] - h2).abs() < 1e-15 && (c[(1, 1)] - h2).abs() < 1e-15);
+    assert!(c[(2, 2)].abs() < 1e-15);
+    // And nothing at all without an attitude error.
+    assert_eq!(
+        common_rotation(&fused, &covs, &markers, 0.0).unwrap(),
+        Matrix3::zeros()
+    );
 }
 
 #[test]

@@ -14,7 +14,8 @@ pub use source::{Observation, Oracle, Projected, Rendered, Source, SourceKind};
 
 use crate::scene::{Cell, Scene};
 use crate::uncertainty::{
-    Reading, ScaledNoise, certainty_from_lambda, fuse, largest_eigenvalue, predict_covariance,
+    Reading, ScaledNoise, certainty_from_lambda, common_rotation, fuse, largest_eigenvalue,
+    predict_covariance,
 };
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
@@ -66,6 +67,9 @@ pub struct MarkerReading {
     pub marker: usize,
     /// The marker's position in the camera frame, m.
     pub relative: Vector3<f64>,
+    /// The marker from the camera in the world frame (by the measured
+    /// attitude): the lever arm an attitude error turns the reading by.
+    pub arm: Vector3<f64>,
     /// The vehicle's position this reading gives, and its covariance in the
     /// world frame.
     pub reading: Reading,
@@ -90,6 +94,8 @@ pub struct Localizer {
     noise_scale: f64,
     lambda_i: f64,
     acceptance: f64,
+    /// The attitude sensor's σ a fix believes in (`VehicleParams::attitude_noise`).
+    attitude: f64,
     /// The camera's mount in the body frame: position and `body_from_camera`.
     mount: Vector3<f64>,
     body_from_camera: UnitQuaternion<f64>,
@@ -112,6 +118,7 @@ impl Localizer {
             noise_scale: scale,
             lambda_i: noise.lambda_i(),
             acceptance: scene.acceptance,
+            attitude: scene.vehicle.attitude_noise,
             mount,
             body_from_camera,
         }
@@ -169,6 +176,7 @@ impl Localizer {
             out.push(MarkerReading {
                 marker: o.marker,
                 relative,
+                arm: r_wc * relative,
                 reading: Reading {
                     position,
                     covariance: r_wc * sigma_c * r_wc.transpose(),
@@ -182,14 +190,15 @@ impl Localizer {
     pub fn fuse(&self, time: f64, readings: &[MarkerReading]) -> Option<Estimate> {
         let list: Vec<Reading> = readings.iter().map(|r| r.reading).collect();
         let fused = fuse(&list).ok()?;
+        let covs: Vec<Matrix3<f64>> = list.iter().map(|r| r.covariance).collect();
+        let arms: Vec<Vector3<f64>> = readings.iter().map(|r| r.arm).collect();
+        let covariance = fused.covariance
+            + common_rotation(&fused.covariance, &covs, &arms, self.attitude).ok()?;
         Some(Estimate {
             time,
             position: fused.position,
-            certainty: certainty_from_lambda(
-                largest_eigenvalue(&fused.covariance),
-                self.acceptance,
-            ),
-            covariance: fused.covariance,
+            certainty: certainty_from_lambda(largest_eigenvalue(&covariance), self.acceptance),
+            covariance,
             markers: readings.iter().map(|r| r.marker).collect(),
         })
     }

@@ -8,7 +8,8 @@ use crate::physics::BlockGeometry;
 use crate::physics::{Occluder, Occluders};
 use crate::scene::{Cell, Scene};
 use crate::uncertainty::{
-    ScaledNoise, certainty_from_lambda, fuse_covariances, largest_eigenvalue, predict_covariance,
+    ScaledNoise, certainty_from_lambda, common_rotation, fuse_covariances, largest_eigenvalue,
+    predict_covariance,
 };
 use nalgebra::{Matrix3, Vector2, Vector3};
 use std::collections::{HashMap, HashSet};
@@ -515,6 +516,7 @@ impl<'a> World<'a> {
         let noise = self.noise();
         let mut visible = Vec::new();
         let mut covs = Vec::new();
+        let mut arms = Vec::new();
         for m in 0..self.markers.len() {
             if Some(m) == exclude {
                 continue;
@@ -522,9 +524,17 @@ impl<'a> World<'a> {
             if let Some(r) = self.sees_holding(camera, m, hang) {
                 visible.push(m);
                 covs.push(predict_covariance(&r, &noise, noise.lambda_i()));
+                arms.push(r);
             }
         }
-        let fused = fuse_covariances(&covs).ok();
+        // Σ_r and the lever arms both in the camera frame, level as the
+        // planner flies it.
+        let attitude = self.scene.vehicle.attitude_noise;
+        let fused = fuse_covariances(&covs).ok().and_then(|f| {
+            common_rotation(&f, &covs, &arms, attitude)
+                .ok()
+                .map(|c| f + c)
+        });
         let certainty = fused
             .map(|s| certainty_from_lambda(largest_eigenvalue(&s), self.scene.acceptance))
             .unwrap_or(0.0);

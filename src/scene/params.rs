@@ -47,6 +47,15 @@ pub struct VehicleParams {
     pub gripper_reach: f64,
     /// The thruster layout; default: the BlueROV2 Heavy's eight.
     pub thrusters: Option<Vec<ThrusterSpec>>,
+    /// The attitude sensor's error on each axis, rad, that the planner, the
+    /// checker and the vehicle's own certainty fold into every fix: each
+    /// marker's reading is turned into the world by the measured attitude,
+    /// so an attitude error moves it by the error times the marker's lever
+    /// arm, and moves every marker in view alike
+    /// (`uncertainty::common_rotation`). Default 0: the paper's model,
+    /// Algorithm 2 alone. The `realistic` control noise's AHRS is 0.3°
+    /// white with a 0.2° bias: 0.36° (0.00629 rad) a fix.
+    pub attitude_noise: f64,
 }
 
 /// One thruster: where it sits and which way it pushes (body frame: x
@@ -76,6 +85,7 @@ impl Default for VehicleParams {
             gripper_range: 0.03,
             gripper_reach: 0.5,
             thrusters: None,
+            attitude_noise: 0.0,
         }
     }
 }
@@ -122,6 +132,15 @@ impl VehicleParams {
             if !(v.is_finite() && v > 0.0) {
                 return Err(err(field, v, "must be positive"));
             }
+        }
+        // A tenth of a radian (5.7°) is far past any AHRS a vehicle would
+        // build with; beyond it the linearised compounding misleads.
+        if !(self.attitude_noise.is_finite() && (0.0..=0.1).contains(&self.attitude_noise)) {
+            return Err(err(
+                "attitude_noise",
+                self.attitude_noise,
+                "must be between 0 and 0.1 rad",
+            ));
         }
         if !(self.ballast_capacity.is_finite() && self.ballast_capacity >= 0.0) {
             return Err(err(

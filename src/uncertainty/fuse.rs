@@ -33,6 +33,36 @@ pub fn fuse_covariances(covariances: &[Matrix3<f64>]) -> Result<Matrix3<f64>, Fu
     fold(readings).map(|r| r.covariance)
 }
 
+/// What an attitude error adds to a fused covariance. Each reading is the
+/// vehicle's position from a marker: the marker's known position less the
+/// marker-relative position turned into the world by the measured
+/// attitude. An attitude error δθ (σ rad on each axis) moves reading k by
+/// δθ × a_k, its lever arm a_k (the marker from the camera, in the frame of
+/// the covariances) times the error: Smith & Cheeseman's compounding of an
+/// uncertain orientation (1986, the Jacobian of the head-to-tail
+/// relation). One attitude reading serves every marker in view, so the
+/// error is common to them all and fusion does not average it away: the
+/// fused estimate Σ_f Σ_k Σ_k⁻¹ x_k moves by J δθ with J = Σ_k Σ_f Σ_k⁻¹
+/// [a_k]ₓ, and its covariance gains σ² J Jᵀ. With one marker that is σ²
+/// [a]ₓ[a]ₓᵀ: σ·|a| across the line of sight; with markers around the
+/// camera the lever arms cancel in part.
+pub fn common_rotation(
+    fused: &Matrix3<f64>,
+    covariances: &[Matrix3<f64>],
+    arms: &[Vector3<f64>],
+    sigma: f64,
+) -> Result<Matrix3<f64>, FuseError> {
+    if sigma == 0.0 {
+        return Ok(Matrix3::zeros());
+    }
+    let mut j = Matrix3::zeros();
+    for (k, (c, a)) in covariances.iter().zip(arms).enumerate() {
+        let info = c.try_inverse().ok_or(FuseError::Singular(k))?;
+        j += fused * info * a.cross_matrix();
+    }
+    Ok(sigma * sigma * j * j.transpose())
+}
+
 fn fold(mut readings: impl Iterator<Item = Reading>) -> Result<Reading, FuseError> {
     let first = readings.next().ok_or(FuseError::Empty)?;
     let (mut x, mut s) = (first.position, first.covariance);

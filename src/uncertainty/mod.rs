@@ -17,7 +17,7 @@ pub use certainty::{
     certainty, certainty_from_lambda, erf, largest_eigenvalue, sphere_probability,
     symmetric_eigenvalues,
 };
-pub use fuse::{FuseError, Reading, fuse, fuse_covariances};
+pub use fuse::{FuseError, Reading, common_rotation, fuse, fuse_covariances};
 pub use model::{
     CalibrationConfig, Case, DEFAULT_NOISE_MODEL_JSON, Grid, MODEL_FORMAT, MODEL_VERSION,
     NoiseModel, Predictor, TwoWorst, Validation, calibrate, validate,
