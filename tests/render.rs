@@ -357,6 +357,23 @@ fn sensor_noise_has_the_model_sigma_and_follows_the_seed() {
     assert!(checked >= 1, "no populated bin");
 }
 
+/// One frame of the survey's twin from a fresh renderer with `settings`,
+/// at the pose `at`.
+fn survey_frame(
+    scene: &Scene,
+    survey: &Survey,
+    settings: RenderSettings,
+    at: (&Vector3<f64>, &UnitQuaternion<f64>),
+    frame: u64,
+    time: f64,
+) -> Frame {
+    let markers = survey.markers.clone();
+    Renderer::new(gpu(), &scene.camera, settings, &survey.twin, markers, 16)
+        .expect("renderer")
+        .render(&survey.twin, at.0, at.1, frame, time)
+        .expect("frame")
+}
+
 fn golden_frame() -> Frame {
     let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scene");
     let mut survey = Survey::new(&scene, 4);
@@ -424,11 +441,7 @@ fn one_sample_where_a_pixel_spans_a_texel_and_a_quarter_stays_within_grey_levels
         s.noise = SensorNoise::none();
         s.altitude = scene.altitude;
         s.single_sample_spread = spread;
-        let markers = survey.markers.clone();
-        Renderer::new(gpu(), &scene.camera, s, &survey.twin, markers, 16)
-            .expect("renderer")
-            .render(&survey.twin, &p, &q, 0, 1.0)
-            .expect("frame")
+        survey_frame(&scene, &survey, s, (&p, &q), 0, 1.0)
     };
     let all = frame(0.0);
     let split = frame(RenderSettings::for_camera(&scene.camera).single_sample_spread);
@@ -485,11 +498,7 @@ fn the_host_remap_makes_the_frames_the_shader_makes() {
             s.seed = 3;
             s.altitude = scene.altitude;
             s.remap = at;
-            let markers = survey.markers.clone();
-            Renderer::new(gpu(), &scene.camera, s, &survey.twin, markers, 16)
-                .expect("renderer")
-                .render(&survey.twin, &p, &q, 5, 1.5)
-                .expect("frame")
+            survey_frame(&scene, &survey, s, (&p, &q), 5, 1.5)
         };
         let device = frame(RemapAt::Device);
         let host = frame(RemapAt::Host);

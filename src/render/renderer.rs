@@ -1460,21 +1460,8 @@ impl Renderer {
                         origin: wgpu::Origin3d::ZERO,
                         aspect: wgpu::TextureAspect::All,
                     },
-                    wgpu::TexelCopyTextureInfo {
-                        texture: &self.face_array,
-                        mip_level: 0,
-                        origin: wgpu::Origin3d {
-                            x: 0,
-                            y: 0,
-                            z: face as u32,
-                        },
-                        aspect: wgpu::TextureAspect::All,
-                    },
-                    wgpu::Extent3d {
-                        width: self.face_size,
-                        height: self.face_size,
-                        depth_or_array_layers: 1,
-                    },
+                    face_layer(&self.face_array, face),
+                    face_extent(self.face_size),
                 );
             }
         }
@@ -1482,16 +1469,7 @@ impl Renderer {
             // The faces come back for the host's remap.
             for &(face, _) in &self.faces {
                 encoder.copy_texture_to_buffer(
-                    wgpu::TexelCopyTextureInfo {
-                        texture: &self.face_array,
-                        mip_level: 0,
-                        origin: wgpu::Origin3d {
-                            x: 0,
-                            y: 0,
-                            z: face as u32,
-                        },
-                        aspect: wgpu::TextureAspect::All,
-                    },
+                    face_layer(&self.face_array, face),
                     wgpu::TexelCopyBufferInfo {
                         buffer: &host.faces,
                         layout: wgpu::TexelCopyBufferLayout {
@@ -1500,11 +1478,7 @@ impl Renderer {
                             rows_per_image: Some(self.face_size),
                         },
                     },
-                    wgpu::Extent3d {
-                        width: self.face_size,
-                        height: self.face_size,
-                        depth_or_array_layers: 1,
-                    },
+                    face_extent(self.face_size),
                 );
             }
             self.gpu.queue.submit([encoder.finish()]);
@@ -1765,6 +1739,29 @@ impl Renderer {
         }
         lens.extend_from_slice(&u32::from(!n.is_none()).to_le_bytes());
         q.write_buffer(&self.lens_uniform, 0, &lens);
+    }
+}
+
+/// Layer `face` of the cube-face array, as a copy's source or target.
+fn face_layer(faces: &wgpu::Texture, face: usize) -> wgpu::TexelCopyTextureInfo<'_> {
+    wgpu::TexelCopyTextureInfo {
+        texture: faces,
+        mip_level: 0,
+        origin: wgpu::Origin3d {
+            x: 0,
+            y: 0,
+            z: face as u32,
+        },
+        aspect: wgpu::TextureAspect::All,
+    }
+}
+
+/// One whole face.
+fn face_extent(size: u32) -> wgpu::Extent3d {
+    wgpu::Extent3d {
+        width: size,
+        height: size,
+        depth_or_array_layers: 1,
     }
 }
 
