@@ -30,7 +30,11 @@ pub(crate) struct HostNoise {
     pub keys: [u32; 3],
 }
 
-/// Every output pixel's samples of the faces, fixed for a camera.
+/// Every output pixel's samples of the faces, fixed for a camera. A pixel
+/// takes as many samples as its tile's class (0, 1, 2 or 4) in every case:
+/// a sample outside the lens's field reads a block of zeros past the last
+/// face, so that the runs of pixels of one class along a row go through a
+/// loop of fixed count.
 pub(crate) struct HostRemap {
     width: usize,
     height: usize,
@@ -38,16 +42,21 @@ pub(crate) struct HostRemap {
     texel: usize,
     /// Byte offset of each face row in the read-back faces.
     row_stride: usize,
-    /// Per pixel, the index of its first sample; one more entry at the end.
-    starts: Vec<u32>,
-    /// Per pixel, the weight of each of its samples in the average (1, ½
-    /// or ¼; 0 for none).
-    scale: Vec<f32>,
-    /// Per sample, the byte offset of the top-left texel of its bilinear
-    /// cell in the read-back faces.
-    at: Vec<u32>,
-    /// Per sample, its x weight (low 16 bits) and y weight (high), 0..=256.
-    weights: Vec<u32>,
+    /// Per row, its runs of pixels of one sample count: (first x, end x,
+    /// samples a pixel, index of the first sample).
+    runs: Vec<Vec<(u32, u32, u32, u32)>>,
+    /// Per sample: the byte offset of the top-left texel of its bilinear
+    /// cell in the read-back faces, and its x weight (low 16 bits) and y
+    /// weight (high), 0..=256.
+    samples: Vec<[u32; 2]>,
+}
+
+impl HostRemap {
+    /// Bytes the read-back faces need past their `faces` layers of
+    /// `layer_stride`: the zeros that samples outside the field read.
+    pub fn buffer_len(layer_stride: usize, row_stride: usize) -> usize {
+        6 * layer_stride + 2 * row_stride
+    }
 }
 
 /// A sample of a face at (u, v) on it (0..1 across), bilinear as the
@@ -81,7 +90,8 @@ impl HostRemap {
     /// bytes the shader reads) and each pixel's sample count (0, 1, 2 or 4,
     /// its tile's class as the device pass draws it), for faces of
     /// `face_size` texels of `texel` bytes read back with `row_stride`
-    /// bytes a row and `layer_stride` a face.
+    /// bytes a row and `layer_stride` a face, in a buffer of
+    /// `buffer_len` bytes.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         width: usize,
@@ -93,66 +103,71 @@ impl HostRemap {
         centres: &[u8],
         pairs: &[u8],
         quads: &[u8],
-        samples: &[u8],
+        counts: &[u8],
     ) -> HostRemap {
-        let n = width * height;
         let word = |b: &[u8], i: usize| u32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
         let float = |b: &[u8], i: usize| f32::from_bits(word(b, i));
-        let mut starts = Vec::with_capacity(n + 1);
-        let mut scale = Vec::with_capacity(n);
-        let mut at = Vec::with_capacity(2 * n);
-        let mut weights = Vec::with_capacity(2 * n);
-        for (p, &count) in samples.iter().enumerate().take(n) {
-            starts.push(at.len() as u32);
-            let packed = word(centres, 8 * p);
-            let meta = word(centres, 8 * p + 4);
-            let face = (meta & 7) as usize;
-            let bits = meta >> 8;
-            let inside = |k: u32| (bits >> k) & 1 == 1;
-            // As the shader: uv from 16-bit fixed point, in f32.
-            let u = (packed & 0xffff) as f32 * (1.0 / 65535.0);
-            let v = (packed >> 16) as f32 * (1.0 / 65535.0);
-            let mut push = |u: f32, v: f32| {
-                let (x0, y0, wx, wy) = cell(u, v, face_size);
-                at.push((face * layer_stride + y0 * row_stride + x0 * texel) as u32);
-                weights.push(wx | wy << 16);
-            };
-            let s = match count {
-                1 if inside(0) => {
-                    push(u, v);
-                    1.0
+        let zeros = [(6 * layer_stride) as u32, 0];
+        let mut samples = Vec::with_capacity(2 * width * height);
+        let mut runs = Vec::with_capacity(height);
+        for y in 0..height {
+            let mut row: Vec<(u32, u32, u32, u32)> = Vec::new();
+            for x in 0..width {
+                let p = y * width + x;
+                let count = u32::from(counts[p]);
+                match row.last_mut() {
+                    Some(run) if run.2 == count => run.1 = x as u32 + 1,
+                    _ => row.push((x as u32, x as u32 + 1, count, samples.len() as u32)),
                 }
-                2 if inside(0) => {
-                    let (ox, oy) = (float(pairs, 8 * p), float(pairs, 8 * p + 4));
-                    push(u + ox, v + oy);
-                    push(u - ox, v - oy);
-                    0.5
-                }
-                4 => {
-                    let q: [f32; 4] = std::array::from_fn(|k| float(quads, 16 * p + 4 * k));
-                    for s in 0..4u32 {
-                        if inside(1 + s) {
+                let packed = word(centres, 8 * p);
+                let meta = word(centres, 8 * p + 4);
+                let face = (meta & 7) as usize;
+                let bits = meta >> 8;
+                let inside = |k: u32| (bits >> k) & 1 == 1;
+                // As the shader: uv from 16-bit fixed point, in f32.
+                let u = (packed & 0xffff) as f32 * (1.0 / 65535.0);
+                let v = (packed >> 16) as f32 * (1.0 / 65535.0);
+                let sample = |u: f32, v: f32, inside: bool| {
+                    if !inside {
+                        return zeros;
+                    }
+                    let (x0, y0, wx, wy) = cell(u, v, face_size);
+                    [
+                        (face * layer_stride + y0 * row_stride + x0 * texel) as u32,
+                        wx | wy << 16,
+                    ]
+                };
+                match count {
+                    1 => samples.push(sample(u, v, inside(0))),
+                    2 => {
+                        let (ox, oy) = (float(pairs, 8 * p), float(pairs, 8 * p + 4));
+                        samples.push(sample(u + ox, v + oy, inside(0)));
+                        samples.push(sample(u - ox, v - oy, inside(0)));
+                    }
+                    4 => {
+                        let q: [f32; 4] = std::array::from_fn(|k| float(quads, 16 * p + 4 * k));
+                        for s in 0..4u32 {
                             let dx = (s & 1) as f32 * 2.0 - 1.0;
                             let dy = (s >> 1) as f32 * 2.0 - 1.0;
-                            push(u + dx * q[0] + dy * q[2], v + dx * q[1] + dy * q[3]);
+                            samples.push(sample(
+                                u + dx * q[0] + dy * q[2],
+                                v + dx * q[1] + dy * q[3],
+                                inside(1 + s),
+                            ));
                         }
                     }
-                    0.25
+                    _ => {}
                 }
-                _ => 0.0,
-            };
-            scale.push(s);
+            }
+            runs.push(row);
         }
-        starts.push(at.len() as u32);
         HostRemap {
             width,
             height,
             texel,
             row_stride,
-            starts,
-            scale,
-            at,
-            weights,
+            runs,
+            samples,
         }
     }
 
@@ -173,7 +188,7 @@ impl HostRemap {
         out: &mut Vec<u8>,
     ) {
         use rayon::prelude::*;
-        let (w, rs, texel) = (self.width, self.row_stride, self.texel);
+        let w = self.width;
         out.resize(w * self.height * C, 0);
         // Bands of rows, a few per thread, so that rayon's split costs
         // nothing next to the work.
@@ -184,26 +199,16 @@ impl HostRemap {
                 let mut signal = vec![0f32; w * C];
                 for (r, line) in rows.chunks_mut(w * C).enumerate() {
                     let y = b * band + r;
-                    let first = y * w;
-                    for (x, px) in signal.chunks_exact_mut(C).enumerate() {
-                        let p = first + x;
-                        let (s0, s1) = (self.starts[p] as usize, self.starts[p + 1] as usize);
-                        let mut sum = [0i32; C];
-                        for (&a, &wt) in self.at[s0..s1].iter().zip(&self.weights[s0..s1]) {
-                            let a = a as usize;
-                            let (wx, wy) = ((wt & 0xffff) as i32, (wt >> 16) as i32);
-                            for (c, total) in sum.iter_mut().enumerate() {
-                                let t = |o: usize| i32::from(faces[a + o + c]);
-                                // a + (b − a)·w, in 8-bit fixed point.
-                                let (t0, b0) = (t(0), t(rs));
-                                let top = (t0 << WEIGHT_BITS) + (t(texel) - t0) * wx;
-                                let bottom = (b0 << WEIGHT_BITS) + (t(rs + texel) - b0) * wx;
-                                *total += (top << WEIGHT_BITS) + (bottom - top) * wy;
-                            }
-                        }
-                        let k = self.scale[p] * (1.0 / (255.0 * (ONE * ONE) as f32));
-                        for (v, s) in px.iter_mut().zip(sum) {
-                            *v = s as f32 * k;
+                    for &(x0, x1, n, first) in &self.runs[y] {
+                        let (x0, x1, first) = (x0 as usize, x1 as usize, first as usize);
+                        let px = &mut signal[x0 * C..x1 * C];
+                        let count = x1 - x0;
+                        let samples = &self.samples[first..first + count * n as usize];
+                        match n {
+                            1 => self.average::<C, 1>(faces, samples, px, 1.0),
+                            2 => self.average::<C, 2>(faces, samples, px, 0.5),
+                            4 => self.average::<C, 4>(faces, samples, px, 0.25),
+                            _ => px.fill(0.0),
                         }
                     }
                     match noise {
@@ -226,6 +231,37 @@ impl HostRemap {
                     }
                 }
             });
+    }
+
+    /// A run of pixels of `N` samples each: each pixel's signal, 0..1, the
+    /// samples' bilinear values summed and scaled by `scale`.
+    fn average<const C: usize, const N: usize>(
+        &self,
+        faces: &[u8],
+        samples: &[[u32; 2]],
+        signal: &mut [f32],
+        scale: f32,
+    ) {
+        let (rs, texel) = (self.row_stride, self.texel);
+        let k = scale * (1.0 / (255.0 * (ONE * ONE) as f32));
+        for (px, group) in signal.chunks_exact_mut(C).zip(samples.chunks_exact(N)) {
+            let mut sum = [0i32; C];
+            for &[a, wt] in group {
+                let a = a as usize;
+                let (wx, wy) = ((wt & 0xffff) as i32, (wt >> 16) as i32);
+                for (c, total) in sum.iter_mut().enumerate() {
+                    let t = |o: usize| i32::from(faces[a + o + c]);
+                    // a + (b − a)·w, in 8-bit fixed point.
+                    let (t0, b0) = (t(0), t(rs));
+                    let top = (t0 << WEIGHT_BITS) + (t(texel) - t0) * wx;
+                    let bottom = (b0 << WEIGHT_BITS) + (t(rs + texel) - b0) * wx;
+                    *total += (top << WEIGHT_BITS) + (bottom - top) * wy;
+                }
+            }
+            for (v, s) in px.iter_mut().zip(sum) {
+                *v = s as f32 * k;
+            }
+        }
     }
 }
 

@@ -1088,7 +1088,7 @@ impl Renderer {
             );
             let faces = device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("faces readback"),
-                size: 6 * layer,
+                size: HostRemap::buffer_len(layer as usize, row as usize) as u64,
                 usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
