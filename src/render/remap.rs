@@ -190,6 +190,12 @@ impl HostRemap {
         use rayon::prelude::*;
         let w = self.width;
         out.resize(w * self.height * C, 0);
+        // Each column's hash under each channel's noise key, once a frame.
+        let columns: Option<Vec<u32>> = noise.map(|n| {
+            (0..w as u32)
+                .flat_map(|x| (0..C).map(move |c| pcg(x ^ n.keys[c])))
+                .collect()
+        });
         // Bands of rows, a few per thread, so that rayon's split costs
         // nothing next to the work.
         let band = 16;
@@ -211,19 +217,19 @@ impl HostRemap {
                             _ => px.fill(0.0),
                         }
                     }
-                    match noise {
-                        Some(n) => {
-                            for (x, (o, s)) in line
+                    match (noise, &columns) {
+                        (Some(n), Some(columns)) => {
+                            for ((o, s), h) in line
                                 .chunks_exact_mut(C)
                                 .zip(signal.chunks_exact(C))
-                                .enumerate()
+                                .zip(columns.chunks_exact(C))
                             {
                                 for c in 0..C {
-                                    o[c] = unorm8(sensor(s[c], x as u32, y as u32, c, &n));
+                                    o[c] = unorm8(sensor(s[c], h[c], y as u32, &n));
                                 }
                             }
                         }
-                        None => {
+                        _ => {
                             for (o, &s) in line.iter_mut().zip(&signal) {
                                 *o = unorm8(s);
                             }
@@ -285,22 +291,30 @@ fn bytes(h: u32) -> u32 {
 
 /// The shader's standard normal draw for a pixel and channel (Irwin–Hall,
 /// eight bytes of two hashes).
+#[cfg(test)]
 fn gaussian(x: u32, y: u32, key: u32) -> f32 {
-    let h1 = pcg(y ^ pcg(x ^ key));
+    gaussian_of_column(pcg(x ^ key), y)
+}
+
+/// `gaussian` from its column's hash `pcg(x ^ key)`, which a frame works out
+/// once for each column.
+fn gaussian_of_column(column: u32, y: u32) -> f32 {
+    let h1 = pcg(y ^ column);
     let h2 = pcg(h1 ^ 0x9e37_79b9);
     ((bytes(h1) + bytes(h2)) as f32 - 1020.0) * (1.0 / 209.0203)
 }
 
 /// The shader's sensor: shot noise as a Gaussian of the electron count's
-/// variance, and read noise, on a signal in 0..1 of full scale.
-fn sensor(s: f32, x: u32, y: u32, channel: usize, n: &HostNoise) -> f32 {
+/// variance, and read noise, on a signal in 0..1 of full scale; `column`
+/// is the pixel's column hash under its channel's key.
+fn sensor(s: f32, column: u32, y: u32, n: &HostNoise) -> f32 {
     let full = 255.0f32;
     let mut var_dn = n.read * n.read;
     if n.full_well > 0.0 {
         let electrons = s.clamp(0.0, 1.0) * n.full_well;
         var_dn += electrons * (full / n.full_well) * (full / n.full_well);
     }
-    s + gaussian(x, y, n.keys[channel]) * var_dn.sqrt() / full
+    s + gaussian_of_column(column, y) * var_dn.sqrt() / full
 }
 
 #[cfg(test)]
