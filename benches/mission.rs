@@ -1,7 +1,8 @@
 //! Missions end to end: the real-time factor of `scenes/two_hop.ron` at
 //! realistic control noise, with the camera at 14 Hz. The projected source
 //! runs the whole mission (median of three seeds); the rendered source, at
-//! the camera's full 1440×1080 and at 720×540, runs the mission's first
+//! the camera's full 1440×1080 (its remap in the shader and on the host's
+//! cores) and at 720×540, runs the mission's first
 //! `--seconds` simulated seconds (default 60), so that the figure comes
 //! back in minutes on a CPU. `cargo bench --bench mission [-- --seconds S]`.
 
@@ -9,6 +10,7 @@ use std::path::Path;
 use std::time::Instant;
 use tidemark::localization::SourceKind;
 use tidemark::mission::{ControlNoise, MissionConfig, run};
+use tidemark::render::RemapAt;
 use tidemark::scene::Scene;
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -61,9 +63,14 @@ fn main() {
         median(sim)
     );
 
-    for size in [None, Some((720, 540))] {
+    for (size, remap) in [
+        (None, RemapAt::Device),
+        (None, RemapAt::Host),
+        (Some((720, 540)), RemapAt::Device),
+    ] {
         let mut config = MissionConfig::new(SourceKind::Rendered, noise.clone(), 1);
         config.frame_size = size;
+        config.remap = remap;
         config.time_limit = Some(seconds);
         let t = Instant::now();
         match run(&scene, None, &config, &mut |_| {}) {
@@ -71,7 +78,12 @@ fn main() {
                 let wall = t.elapsed().as_secs_f64();
                 let (w, h) = size.unwrap_or((scene.camera.width, scene.camera.height));
                 println!(
-                    "two_hop, rendered source {w}x{h}, 14 Hz: {:.1}x real time ({:.0} s simulated in {wall:.1} s, {:.1} ms a camera tick, two markers in view {:.1}%)",
+                    "two_hop, rendered source {w}x{h}, remap on the {}, 14 Hz: {:.1}x real time ({:.0} s simulated in {wall:.1} s, {:.1} ms a camera tick, two markers in view {:.1}%)",
+                    if remap == RemapAt::Host {
+                        "host"
+                    } else {
+                        "device"
+                    },
                     r.simulated_time / wall,
                     r.simulated_time,
                     1e3 * wall / r.camera_ticks.max(1) as f64,

@@ -3,9 +3,9 @@
 //! survey flies it, at the camera's 1440×1080. Prints the device and, per
 //! configuration, the median and the 10th and 90th percentiles over 30
 //! frames after 3 of warm-up. `-- --frames N` changes the count, `--config
-//! K` runs only the K-th configuration. By default the remap runs on the
-//! host for a CPU device (lavapipe) and in the shader on a GPU; the last
-//! two configurations name where.
+//! K` runs only the K-th configuration. The remap runs in the shader but
+//! for the last configuration, which runs it on the host's cores
+//! (`RemapAt::Host`).
 
 use std::time::Instant;
 use tidemark::render::{Gpu, RemapAt, RenderSettings, Renderer, SensorNoise, Survey};
@@ -34,7 +34,7 @@ fn main() {
             1,
             4,
             true,
-            RemapAt::Auto,
+            RemapAt::Device,
         ),
         (
             "mono, MSAA 4, 2x2 remap, noise",
@@ -42,7 +42,7 @@ fn main() {
             4,
             4,
             true,
-            RemapAt::Auto,
+            RemapAt::Device,
         ),
         (
             "mono, MSAA 4, 1 remap, noise",
@@ -50,7 +50,7 @@ fn main() {
             4,
             1,
             true,
-            RemapAt::Auto,
+            RemapAt::Device,
         ),
         (
             "mono, MSAA 1, 1 remap, noise",
@@ -58,7 +58,7 @@ fn main() {
             1,
             1,
             true,
-            RemapAt::Auto,
+            RemapAt::Device,
         ),
         (
             "RGB, MSAA 4, 2x2 remap, noise",
@@ -66,7 +66,7 @@ fn main() {
             4,
             4,
             true,
-            RemapAt::Auto,
+            RemapAt::Device,
         ),
         (
             "mono, MSAA 1, 2x2 remap, no noise",
@@ -74,7 +74,7 @@ fn main() {
             1,
             4,
             false,
-            RemapAt::Auto,
+            RemapAt::Device,
         ),
         (
             "default, remap in the shader",

@@ -106,6 +106,11 @@ struct RunArgs {
     /// period; default one period (1/14 s).
     #[arg(long, allow_negative_numbers = true)]
     camera_latency: Option<f64>,
+    /// Where the rendered camera's fisheye remap runs: device (the shader)
+    /// or host (the CPU's cores: about twice as fast on lavapipe, frames
+    /// within a grey level).
+    #[arg(long, default_value = "device")]
+    remap: String,
 }
 
 #[derive(Args)]
@@ -192,6 +197,10 @@ struct RenderArgs {
     /// Seat the first N blocks of the structure before flying.
     #[arg(long, default_value_t = 0)]
     placed: usize,
+    /// Where the fisheye remap runs: device (the shader) or host (as for
+    /// `run`).
+    #[arg(long, default_value = "device")]
+    remap: String,
     /// Also encode the frames to DIR/video.mp4 (needs ffmpeg).
     #[arg(long)]
     mp4: bool,
@@ -847,6 +856,7 @@ fn render_frames(
     settings.seed = args.seed.unwrap_or(scene.seed);
     settings.supersample = args.samples;
     settings.altitude = scene.altitude;
+    settings.remap = remap_at(&args.remap)?;
     if args.no_noise {
         settings.noise = SensorNoise::none();
     }
@@ -970,6 +980,16 @@ fn load_plan(path: &Option<PathBuf>, scene: &Scene) -> Result<Plan> {
 }
 
 /// `--camera-latency`, checked: from 0 to one camera period at `rate`.
+/// `--remap`: device or host.
+fn remap_at(value: &str) -> Result<tidemark::render::RemapAt> {
+    use tidemark::render::RemapAt;
+    match value {
+        "device" => Ok(RemapAt::Device),
+        "host" => Ok(RemapAt::Host),
+        other => Err(Error::value("--remap", other, "must be device or host").into()),
+    }
+}
+
 fn camera_latency(value: Option<f64>, rate: f64) -> Result<Option<f64>> {
     Ok(value
         .map(|l| tidemark::mission::check_camera_latency("--camera-latency", l, rate))
@@ -1008,6 +1028,7 @@ fn run_mission(args: &RunArgs) -> Result<ExitCode> {
         config.time_limit = Some(t);
     }
     config.camera_latency = camera_latency(args.camera_latency, config.camera_rate)?;
+    config.remap = remap_at(&args.remap)?;
     let bar = if std::io::stderr().is_terminal() {
         let b = ProgressBar::new_spinner();
         b.set_style(ProgressStyle::with_template("{spinner} {msg}").expect("valid template"));

@@ -559,6 +559,9 @@ fn run_and_sweep_refuse_bad_input() {
             assert_refused(&o, &["--camera-latency", "one camera period"]);
         }
     }
+    // The remap runs in the shader or on the host, nowhere else.
+    let o = tidemark(&["run", scene, "--remap", "gpu"]);
+    assert_refused(&o, &["--remap", "gpu", "device or host"]);
     // A plan that does not fit its scene: a marker the scene lacks.
     let plan = dir.join("plan.json");
     std::fs::write(

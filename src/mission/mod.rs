@@ -23,7 +23,7 @@ use crate::localization::{
 };
 use crate::physics::{BlockId, Twin};
 use crate::planning::{Action, Plan};
-use crate::render::{Gpu, MarkerSet, RenderError, RenderSettings, Renderer};
+use crate::render::{Gpu, MarkerSet, RemapAt, RenderError, RenderSettings, Renderer};
 use crate::rng::{gaussian, stream, uniform};
 use crate::scene::Scene;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -67,6 +67,8 @@ pub struct MissionConfig {
     /// Simulated seconds before the mission is called off; default 300 s
     /// plus 300 s an action.
     pub time_limit: Option<f64>,
+    /// Where the rendered source's fisheye remap runs (`RenderSettings::remap`).
+    pub remap: RemapAt,
 }
 
 impl MissionConfig {
@@ -80,6 +82,7 @@ impl MissionConfig {
             frames: None,
             frame_size: None,
             time_limit: None,
+            remap: RemapAt::Device,
         }
     }
 }
@@ -239,6 +242,7 @@ fn renderer_for(
     }
     settings.seed = config.seed;
     settings.altitude = scene.altitude;
+    settings.remap = config.remap;
     Renderer::new(
         gpu,
         &scene.camera,

@@ -1,6 +1,6 @@
 //! The offscreen fisheye camera: a headless wgpu device (a GPU, or Mesa's
 //! lavapipe on the CPU), meshes of the twin's world, a cube-face pass and a
-//! Kannala–Brandt remap pass (shaders/, or on the host for a CPU device), the water and sensor models, and
+//! Kannala–Brandt remap pass (shaders/, or on the host's cores), the water and sensor models, and
 //! the readback; plus the ground truth each frame's sidecar records.
 
 mod gpu;

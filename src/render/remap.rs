@@ -1,19 +1,19 @@
-//! The fisheye remap on the host, for CPU devices such as lavapipe: the
-//! same tables, the same samples and the same sensor noise as
-//! shaders/fisheye.wgsl, run by rayon over the cube faces read back from
-//! the device. On lavapipe the remap pass cost 27 of a frame's 43 ms (its
-//! texture sampler runs generic code for every sample); a bilinear sample
-//! of an 8-bit face here is four byte loads and integer weights. A GPU
-//! keeps the shader (`RemapAt::Auto`).
+//! The fisheye remap on the host: the same tables, the same samples and the
+//! same sensor noise as shaders/fisheye.wgsl, run by rayon over the cube
+//! faces read back from the device. For a CPU device such as lavapipe,
+//! whose texture sampler runs generic code for every sample: there the
+//! shader's remap took 40 of a frame's 87 ms on this project's 2-core
+//! machine, and a bilinear sample of an 8-bit face here is four byte loads
+//! and integer weights. Frames agree with the shader's to one grey level
+//! (tests/render.rs); the shader stays the default, as a GPU wants it.
 
 /// Where the fisheye remap runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum RemapAt {
-    /// On the host for a CPU device (lavapipe), in the shader on a GPU.
-    Auto,
-    /// The shader, whatever the device.
+    /// The shader, on the device.
+    #[default]
     Device,
-    /// The host, whatever the device.
+    /// The host's cores, from the read-back faces.
     Host,
 }
 

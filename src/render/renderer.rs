@@ -1,9 +1,9 @@
 //! The fisheye camera: cube faces around the camera, then the remap through
 //! the Kannala–Brandt model, then the readback. Every GPU resource is made
 //! once in `Renderer::new`; a frame only writes uniforms and instances and
-//! records two passes, or on a CPU device (lavapipe) the face pass alone:
-//! the faces are read back and remapped on the host (`remap.rs`), which
-//! there takes about half the time the shader does.
+//! records two passes, or with `RemapAt::Host` the face pass alone: the
+//! faces are read back and remapped on the host (`remap.rs`), which on a
+//! CPU device (lavapipe) takes about half the time the shader does.
 
 use super::gpu::{Gpu, RenderError};
 use super::look::{SensorNoise, WaterLook};
@@ -36,9 +36,9 @@ pub struct RenderSettings {
     /// across and twice this along their longer axis take two samples
     /// along it; 0: 2×2 everywhere.
     pub single_sample_spread: f64,
-    /// Where the fisheye remap runs: by default on the host for a CPU
-    /// device (lavapipe), in the shader on a GPU; the frames agree to a
-    /// grey level (tests/render.rs).
+    /// Where the fisheye remap runs: in the shader (default), or on the
+    /// host's cores, which is about twice as fast on a CPU device such as
+    /// lavapipe; the frames agree to a grey level (tests/render.rs).
     pub remap: RemapAt,
     pub water: WaterLook,
     pub noise: SensorNoise,
@@ -64,7 +64,7 @@ impl RenderSettings {
             msaa: 1,
             supersample: 4,
             single_sample_spread: 1.25,
-            remap: RemapAt::Auto,
+            remap: RemapAt::Device,
             water: WaterLook::default(),
             noise: SensorNoise::default(),
             seed: 0,
@@ -1062,12 +1062,7 @@ impl Renderer {
         let face_sampler = linear_sampler(device, "faces", false);
         // Where every output pixel samples the faces, from the camera model.
         let tables = lookup_tables(&camera, face_size, settings.single_sample_spread);
-        let on_host = match settings.remap {
-            RemapAt::Auto => gpu.adapter.device_type == wgpu::DeviceType::Cpu,
-            RemapAt::Device => false,
-            RemapAt::Host => true,
-        };
-        let host = on_host.then(|| {
+        let host = (settings.remap == RemapAt::Host).then(|| {
             let texel = if settings.mono { 1 } else { 4 };
             let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
             let row = (face_size * texel).div_ceil(align) * align;
