@@ -1,10 +1,11 @@
 //! The fisheye remap on the host: the same tables, the same samples and the
 //! same sensor noise as shaders/fisheye.wgsl, run by rayon over the cube
 //! faces read back from the device. For a CPU device such as lavapipe,
-//! whose texture sampler runs generic code for every sample: there the
-//! shader's remap took 40 of a frame's 87 ms on this project's 2-core
-//! machine, and a bilinear sample of an 8-bit face here is four byte loads
-//! and integer weights. Frames agree with the shader's to one grey level
+//! whose texture sampler runs generic code for every sample, where a
+//! bilinear sample of an 8-bit face here is four byte loads and integer
+//! weights: on a 2-core machine's lavapipe a 1440×1080 frame took 65–79 ms
+//! with the shader's remap and 27–34 ms with this one (`cargo bench
+//! --bench render`). Frames agree with the shader's to one grey level
 //! (tests/render.rs); the shader stays the default, as a GPU wants it.
 
 /// Where the fisheye remap runs.
