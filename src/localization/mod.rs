@@ -190,10 +190,15 @@ impl Localizer {
     pub fn fuse(&self, time: f64, readings: &[MarkerReading]) -> Option<Estimate> {
         let list: Vec<Reading> = readings.iter().map(|r| r.reading).collect();
         let fused = fuse(&list).ok()?;
-        let covs: Vec<Matrix3<f64>> = list.iter().map(|r| r.covariance).collect();
-        let arms: Vec<Vector3<f64>> = readings.iter().map(|r| r.arm).collect();
-        let covariance = fused.covariance
-            + common_rotation(&fused.covariance, &covs, &arms, self.attitude).ok()?;
+        // Every camera tick: nothing to gather without an attitude error.
+        let covariance = if self.attitude > 0.0 {
+            let covs: Vec<Matrix3<f64>> = list.iter().map(|r| r.covariance).collect();
+            let arms: Vec<Vector3<f64>> = readings.iter().map(|r| r.arm).collect();
+            fused.covariance
+                + common_rotation(&fused.covariance, &covs, &arms, self.attitude).ok()?
+        } else {
+            fused.covariance
+        };
         Some(Estimate {
             time,
             position: fused.position,
