@@ -163,10 +163,14 @@ enum Step {
         route: Option<Route>,
     },
     /// Hold the goal until C* and the believed error and speed allow the
-    /// plunge, for the settle time.
+    /// plunge, for the settle time. Held still over the goal with C* short
+    /// of the requirement for `REACQUIRE_WAIT`, the vehicle comes down a
+    /// step towards the plunge (`lowered` so far, since `short` s).
     Settle {
         goal: Vector3<f64>,
         since: Option<f64>,
+        short: Option<f64>,
+        lowered: f64,
     },
     /// Move straight down (or up) to z at the plunge speed, blind if need
     /// be, then dwell 1 s.
@@ -183,6 +187,33 @@ enum Step {
     /// what was let go recorded against `slot`.
     Verify { marker: Option<usize>, slot: Cell },
 }
+
+impl Step {
+    fn settle(goal: Vector3<f64>) -> Step {
+        Step::Settle {
+            goal,
+            since: None,
+            short: None,
+            lowered: 0.0,
+        }
+    }
+}
+
+/// Re-acquisition over a goal: held still there this long (s) with C* short
+/// of the requirement, the vehicle comes down `REACQUIRE_STEP` m towards
+/// the plunge that follows, at most `REACQUIRE_DEPTH` m in all, and never
+/// so far that a load's socket reaches its pin (the load stays a pin's
+/// height and `REACQUIRE_CLEAR` m above that plunge's bottom). Lower, a
+/// marker off to the side lies further from the axis: out of the cone
+/// that a hanging load hides (which keeps its angle, hanging at a fixed
+/// depth below the camera), and clear of the edge of a block that stands
+/// between. A marker the plan sees with millimetres to spare, which the
+/// vehicle's few millimetres off the goal or a fraction of a degree of
+/// tilt hides, comes back.
+const REACQUIRE_WAIT: f64 = 6.0;
+const REACQUIRE_STEP: f64 = 0.01;
+const REACQUIRE_DEPTH: f64 = 0.1;
+const REACQUIRE_CLEAR: f64 = 0.015;
 
 /// Where a transit crosses: it climbs from where it starts to `shift`
 /// beside `from` (x, y) at cruise height, crosses to `land` beside the goal
@@ -286,7 +317,7 @@ fn arrive(steps: &mut VecDeque<Step>, start: Option<Vector3<f64>>, goal: Vector3
         cruise: None,
         route: None,
     });
-    steps.push_back(Step::Settle { goal, since: None });
+    steps.push_back(Step::settle(goal));
 }
 
 /// The vehicle's centre height that puts the jaws at height `z`.
@@ -385,10 +416,7 @@ impl Executor {
                     z: over.z,
                     bottom: None,
                 });
-                steps.push_back(Step::Settle {
-                    goal: over,
-                    since: None,
-                });
+                steps.push_back(Step::settle(over));
                 let seat = slot[2] as f64 * layer + g.height + g.pin_height;
                 self.release(&mut steps, jaws_at(twin, seat), over.z, None, *slot);
             }
@@ -656,7 +684,12 @@ impl Executor {
                 }
                 Status::Running
             }
-            Step::Settle { goal, since } => {
+            Step::Settle {
+                goal,
+                since,
+                short,
+                lowered,
+            } => {
                 self.phase = Phase::Settle;
                 self.goal.position = goal;
                 // On the half-second averages of the belief: the estimate's
@@ -685,6 +718,33 @@ impl Executor {
                     return self.finish(now, Some(why));
                 }
                 let ok = certain && still;
+                let pin = BlockGeometry::for_grid(&scene.grid).pin_height;
+                let floor = match self.steps.get(1) {
+                    Some(Step::Plunge { z, .. }) => *z + pin + REACQUIRE_CLEAR,
+                    _ => f64::INFINITY,
+                };
+                match (still && !certain, short) {
+                    (true, None) => self.set_short(Some(now)),
+                    (true, Some(t)) if now - t >= REACQUIRE_WAIT => {
+                        let down = REACQUIRE_STEP
+                            .min(REACQUIRE_DEPTH - lowered)
+                            .min(goal.z - floor);
+                        if down > 1e-6
+                            && let Some(Step::Settle {
+                                goal,
+                                lowered,
+                                short,
+                                ..
+                            }) = self.steps.front_mut()
+                        {
+                            goal.z -= down;
+                            *lowered += down;
+                            *short = None;
+                        }
+                    }
+                    (false, Some(_)) => self.set_short(None),
+                    _ => {}
+                }
                 match (ok, since) {
                     (true, None) => self.set_since(Some(now)),
                     (true, Some(t)) if now - t >= self.config.settle_time => {
@@ -906,6 +966,12 @@ impl Executor {
         }
     }
 
+    fn set_short(&mut self, t: Option<f64>) {
+        if let Some(Step::Settle { short, .. }) = self.steps.front_mut() {
+            *short = t;
+        }
+    }
+
     fn set_until(&mut self, t: f64) {
         match self.steps.front_mut() {
             Some(Step::Gripper { until, .. })
@@ -913,5 +979,119 @@ impl Executor {
             | Some(Step::Trim { until }) => *until = Some(t),
             _ => {}
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::ControllerConfig;
+    use nalgebra::Matrix3;
+
+    /// A marker's pickup on the wall scene driven tick by tick, the belief
+    /// on the goal and still, every fix of C* `certainty`: the goal's height
+    /// and the phase over time, and how the action ended (within `seconds`).
+    /// Also the lowest the settle may come down to: the pickup plunge's
+    /// bottom (the jaws at the plate's face) and a pin's height and the
+    /// clearance above it.
+    fn pickup(
+        certainty: f64,
+        seconds: f64,
+    ) -> (Vec<(f64, f64, Phase)>, Option<ActionOutcome>, f64) {
+        let scene =
+            Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron"))
+                .expect("the bundled scene loads");
+        let mut twin = Twin::from_scene(&scene, Vector3::zeros());
+        let controller = Controller::new(ControllerConfig::default(), &twin.thrusters);
+        let from = scene.markers[0].start;
+        let start = hover(&twin, &scene.marker_face(&from), scene.altitude);
+        let mut ex = Executor::new(ExecutorConfig::for_scene(&scene), controller, start);
+        let action = Action::MoveMarker {
+            marker: 0,
+            from,
+            to: [from[0], from[1] + 1, from[2]],
+        };
+        ex.start(0, &action, &scene, &twin, 0.0);
+        let floor = jaws_at(&twin, scene.marker_face(&from).z)
+            + BlockGeometry::for_grid(&scene.grid).pin_height
+            + REACQUIRE_CLEAR;
+        let mut map = MarkerMap::new(&scene);
+        let mut nav = Nav::new();
+        let mut trace = Vec::new();
+        let period = ex.controller.config.period;
+        let mut t = 0.0;
+        while t < seconds {
+            nav.position = ex.goal().position;
+            nav.mean_position = nav.position;
+            nav.time = t;
+            nav.last_fix = t;
+            let fix = Estimate {
+                time: t,
+                position: nav.position,
+                covariance: Matrix3::identity() * 1e-6,
+                certainty,
+                markers: vec![1],
+            };
+            let (_, status) = ex.tick(t, &nav, Some(&fix), &scene, &mut twin, &mut map);
+            trace.push((t, ex.goal().position.z, ex.phase()));
+            if let Status::Done(outcome) = status {
+                return (trace, Some(outcome), floor);
+            }
+            t += period;
+        }
+        (trace, None, floor)
+    }
+
+    fn settle_heights(trace: &[(f64, f64, Phase)]) -> Vec<(f64, f64)> {
+        trace
+            .iter()
+            .filter(|s| s.2 == Phase::Settle)
+            .map(|s| (s.0, s.1))
+            .collect()
+    }
+
+    #[test]
+    fn certain_over_its_goal_the_vehicle_plunges_from_where_it_settled() {
+        let (trace, _, _) = pickup(0.99, 30.0);
+        let settle = settle_heights(&trace);
+        assert!(!settle.is_empty());
+        let z0 = settle[0].1;
+        assert!(settle.iter().all(|s| s.1 == z0), "the goal stays put");
+        // The settle time (1 s), then down.
+        let settled = settle.last().unwrap().0 - settle[0].0;
+        assert!((0.9..1.2).contains(&settled), "{settled}");
+        assert!(trace.iter().any(|s| s.2 == Phase::Plunge));
+    }
+
+    #[test]
+    fn short_of_certainty_over_its_goal_the_vehicle_comes_down_a_little_then_gives_up() {
+        let (trace, outcome, floor) = pickup(0.5, 400.0);
+        let settle = settle_heights(&trace);
+        let z0 = settle[0].1;
+        // The jaws hang 0.1 m above the plate's face at the working
+        // altitude: 4 cm to come down before the clearance, in steps of a
+        // centimetre, the first after the re-acquisition wait, each after
+        // the vehicle has held the step before that long.
+        assert!((z0 - floor - 0.04).abs() < 0.002, "{}", z0 - floor);
+        let mut steps: Vec<(f64, f64)> = Vec::new();
+        for w in settle.windows(2) {
+            if w[1].1 < w[0].1 {
+                steps.push((w[1].0, w[0].1 - w[1].1));
+            }
+        }
+        assert_eq!(steps.len(), 4, "{steps:?}");
+        assert!(steps.iter().all(|s| s.1 <= REACQUIRE_STEP + 1e-9));
+        assert!(steps[0].0 - settle[0].0 >= REACQUIRE_WAIT);
+        for w in steps.windows(2) {
+            assert!(w[1].0 - w[0].0 >= REACQUIRE_WAIT - 1e-9, "{steps:?}");
+        }
+        // Down to the clearance and no further, and never a plunge.
+        let lowest = settle.iter().map(|s| s.1).fold(f64::INFINITY, f64::min);
+        assert!((lowest - floor).abs() < 1e-9, "{lowest} {floor}");
+        assert!(!trace.iter().any(|s| s.2 == Phase::Plunge));
+        let outcome = outcome.expect("the action ends");
+        assert!(!outcome.success);
+        let why = outcome.reason.unwrap();
+        assert!(why.contains("certainty never reached"), "{why}");
     }
 }
