@@ -1,16 +1,17 @@
 //! Missions end to end: the real-time factor of `scenes/two_hop.ron` at
 //! realistic control noise, with the camera at 14 Hz. The projected source
 //! runs the whole mission (median of three seeds); the rendered source, at
-//! the camera's full 1440×1080 (its remap in the shader and on the host's
-//! cores) and at 720×540, runs the mission's first
-//! `--seconds` simulated seconds (default 60), so that the figure comes
-//! back in minutes on a CPU. `cargo bench --bench mission [-- --seconds S]`.
+//! the camera's full 1440×1080 (its remap where `auto` puts it for the
+//! device, then in the shader and on the host's cores) and at 720×540,
+//! runs the mission's first `--seconds` simulated seconds (default 60), so
+//! that the figure comes back in minutes on a CPU. `cargo bench --bench
+//! mission [-- --seconds S]`.
 
 use std::path::Path;
 use std::time::Instant;
 use tidemark::localization::SourceKind;
 use tidemark::mission::{ControlNoise, MissionConfig, run};
-use tidemark::render::RemapAt;
+use tidemark::render::{Gpu, RemapAt};
 use tidemark::scene::Scene;
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -63,10 +64,15 @@ fn main() {
         median(sim)
     );
 
+    match Gpu::new() {
+        Ok(gpu) => println!("device: {}", gpu.describe()),
+        Err(e) => println!("rendered source: {e}"),
+    }
     for (size, remap) in [
+        (None, RemapAt::Auto),
         (None, RemapAt::Device),
         (None, RemapAt::Host),
-        (Some((720, 540)), RemapAt::Device),
+        (Some((720, 540)), RemapAt::Auto),
     ] {
         let mut config = MissionConfig::new(SourceKind::Rendered, noise.clone(), 1);
         config.frame_size = size;
@@ -78,11 +84,11 @@ fn main() {
                 let wall = t.elapsed().as_secs_f64();
                 let (w, h) = size.unwrap_or((scene.camera.width, scene.camera.height));
                 println!(
-                    "two_hop, rendered source {w}x{h}, remap on the {}, 14 Hz: {:.1}x real time ({:.0} s simulated in {wall:.1} s, {:.1} ms a camera tick, two markers in view {:.1}%)",
-                    if remap == RemapAt::Host {
-                        "host"
-                    } else {
-                        "device"
+                    "two_hop, rendered source {w}x{h}, remap {}, 14 Hz: {:.1}x real time ({:.0} s simulated in {wall:.1} s, {:.1} ms a camera tick, two markers in view {:.1}%)",
+                    match remap {
+                        RemapAt::Auto => "auto",
+                        RemapAt::Device => "device",
+                        RemapAt::Host => "host",
                     },
                     r.simulated_time / wall,
                     r.simulated_time,

@@ -3,9 +3,10 @@
 //! survey flies it, at the camera's 1440×1080. Prints the device and, per
 //! configuration, the median and the 10th and 90th percentiles over 30
 //! frames after 3 of warm-up. `-- --frames N` changes the count, `--config
-//! K` runs only the K-th configuration. The remap runs in the shader but
-//! for the last configuration, which runs it on the host's cores
-//! (`RemapAt::Host`).
+//! K` runs only the K-th configuration. The first is the default, its remap
+//! where `RemapAt::Auto` puts it for the device (the host's cores on a CPU
+//! device, the shader on a GPU); the next ones remap in the shader, and the
+//! last two compare the shader's remap and the host's.
 
 use std::time::Instant;
 use tidemark::render::{Gpu, RemapAt, RenderSettings, Renderer, SensorNoise, Survey};
@@ -34,7 +35,7 @@ fn main() {
             1,
             4,
             true,
-            RemapAt::Device,
+            RemapAt::Auto,
         ),
         (
             "mono, MSAA 4, 2x2 remap, noise",

@@ -106,10 +106,11 @@ struct RunArgs {
     /// period; default one period (1/14 s).
     #[arg(long, allow_negative_numbers = true)]
     camera_latency: Option<f64>,
-    /// Where the rendered camera's fisheye remap runs: device (the shader)
-    /// or host (the CPU's cores: about twice as fast on lavapipe, frames
-    /// within a grey level).
-    #[arg(long, default_value = "device")]
+    /// Where the rendered camera's fisheye remap runs: auto (the host on a
+    /// CPU device such as lavapipe, the shader on a GPU), device (the
+    /// shader) or host (the CPU's cores: about twice as fast on lavapipe,
+    /// frames within a grey level).
+    #[arg(long, default_value = "auto")]
     remap: String,
 }
 
@@ -197,9 +198,9 @@ struct RenderArgs {
     /// Seat the first N blocks of the structure before flying.
     #[arg(long, default_value_t = 0)]
     placed: usize,
-    /// Where the fisheye remap runs: device (the shader) or host (as for
-    /// `run`).
-    #[arg(long, default_value = "device")]
+    /// Where the fisheye remap runs: auto, device (the shader) or host (as
+    /// for `run`).
+    #[arg(long, default_value = "auto")]
     remap: String,
     /// Also encode the frames to DIR/video.mp4 (needs ffmpeg).
     #[arg(long)]
@@ -980,14 +981,10 @@ fn load_plan(path: &Option<PathBuf>, scene: &Scene) -> Result<Plan> {
 }
 
 /// `--camera-latency`, checked: from 0 to one camera period at `rate`.
-/// `--remap`: device or host.
+/// `--remap`: auto, device or host.
 fn remap_at(value: &str) -> Result<tidemark::render::RemapAt> {
-    use tidemark::render::RemapAt;
-    match value {
-        "device" => Ok(RemapAt::Device),
-        "host" => Ok(RemapAt::Host),
-        other => Err(Error::value("--remap", other, "must be device or host").into()),
-    }
+    tidemark::render::RemapAt::parse(value)
+        .ok_or_else(|| Error::value("--remap", value, "must be auto, device or host").into())
 }
 
 fn camera_latency(value: Option<f64>, rate: f64) -> Result<Option<f64>> {

@@ -559,9 +559,10 @@ fn run_and_sweep_refuse_bad_input() {
             assert_refused(&o, &["--camera-latency", "one camera period"]);
         }
     }
-    // The remap runs in the shader or on the host, nowhere else.
+    // The remap runs where it is faster, in the shader or on the host,
+    // nowhere else.
     let o = tidemark(&["run", scene, "--remap", "gpu"]);
-    assert_refused(&o, &["--remap", "gpu", "device or host"]);
+    assert_refused(&o, &["--remap", "gpu", "auto, device or host"]);
     // A plan that does not fit its scene: a marker the scene lacks.
     let plan = dir.join("plan.json");
     std::fs::write(

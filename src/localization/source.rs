@@ -280,17 +280,23 @@ impl Source for Rendered {
     }
 
     fn expose(&mut self, twin: &Twin, frame: u64, time: f64) -> Result<(), RenderError> {
-        if self.renderer.in_flight() {
+        while self.renderer.in_flight() >= self.renderer.max_in_flight() {
             self.collected.push_back(self.renderer.collect()?);
         }
         let (p, q) = twin.camera_pose();
-        self.renderer.submit(twin, &p, &q, frame, time)
+        self.renderer.submit(twin, &p, &q, frame, time)?;
+        // With two in flight (the remap on the host), the frame before is
+        // remapped now, while the device draws this one.
+        if self.renderer.in_flight() > 1 {
+            self.collected.push_back(self.renderer.collect()?);
+        }
+        Ok(())
     }
 
     fn process(&mut self) -> Result<Vec<Observation>, RenderError> {
         let image = match self.collected.pop_front() {
             Some(f) => f,
-            None if self.renderer.in_flight() => self.renderer.collect()?,
+            None if self.renderer.in_flight() > 0 => self.renderer.collect()?,
             None => return Err(nothing_exposed()),
         };
         let camera = self.renderer.camera().clone();

@@ -82,7 +82,7 @@ impl MissionConfig {
             frames: None,
             frame_size: None,
             time_limit: None,
-            remap: RemapAt::Device,
+            remap: RemapAt::Auto,
         }
     }
 }

@@ -6,16 +6,42 @@
 //! weights: on a 2-core machine's lavapipe a 1440×1080 frame took 65–79 ms
 //! with the shader's remap and 27–34 ms with this one (`cargo bench
 //! --bench render`). Frames agree with the shader's to one grey level
-//! (tests/render.rs); the shader stays the default, as a GPU wants it.
+//! (tests/render.rs). `RemapAt::Auto`, the default, runs it here on a CPU
+//! device and in the shader on a GPU.
 
 /// Where the fisheye remap runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum RemapAt {
-    /// The shader, on the device.
+    /// Where it is faster: on the host for a CPU device (lavapipe), whose
+    /// texture sampler runs generic code for every sample; in the shader on
+    /// a GPU.
     #[default]
+    Auto,
+    /// The shader, on the device.
     Device,
     /// The host's cores, from the read-back faces.
     Host,
+}
+
+impl RemapAt {
+    /// `Device` or `Host`: `Auto` resolved for an adapter of `kind`.
+    pub fn on(self, kind: wgpu::DeviceType) -> RemapAt {
+        match self {
+            RemapAt::Auto if kind == wgpu::DeviceType::Cpu => RemapAt::Host,
+            RemapAt::Auto => RemapAt::Device,
+            other => other,
+        }
+    }
+
+    /// `auto`, `device` or `host`.
+    pub fn parse(text: &str) -> Option<RemapAt> {
+        match text {
+            "auto" => Some(RemapAt::Auto),
+            "device" => Some(RemapAt::Device),
+            "host" => Some(RemapAt::Host),
+            _ => None,
+        }
+    }
 }
 
 /// Fixed-point bits of a bilinear weight: 0..=256 across a texel.
@@ -200,48 +226,90 @@ impl HostRemap {
         // Bands of rows, a few per thread, so that rayon's split costs
         // nothing next to the work.
         let band = 16;
+        let columns = columns.as_deref();
+        #[cfg(target_arch = "x86_64")]
+        let avx2 = std::arch::is_x86_feature_detected!("avx2");
         out.par_chunks_mut(w * C * band)
             .enumerate()
             .for_each(|(b, rows)| {
-                let mut signal = vec![0f32; w * C];
-                for (r, line) in rows.chunks_mut(w * C).enumerate() {
-                    let y = b * band + r;
-                    for &(x0, x1, n, first) in &self.runs[y] {
-                        let (x0, x1, first) = (x0 as usize, x1 as usize, first as usize);
-                        let px = &mut signal[x0 * C..x1 * C];
-                        let count = x1 - x0;
-                        let samples = &self.samples[first..first + count * n as usize];
-                        match n {
-                            1 => self.average::<C, 1>(faces, samples, px, 1.0),
-                            2 => self.average::<C, 2>(faces, samples, px, 0.5),
-                            4 => self.average::<C, 4>(faces, samples, px, 0.25),
-                            _ => px.fill(0.0),
-                        }
-                    }
-                    match (noise, &columns) {
-                        (Some(n), Some(columns)) => {
-                            for ((o, s), h) in line
-                                .chunks_exact_mut(C)
-                                .zip(signal.chunks_exact(C))
-                                .zip(columns.chunks_exact(C))
-                            {
-                                for c in 0..C {
-                                    o[c] = unorm8(sensor(s[c], h[c], y as u32, &n));
-                                }
-                            }
-                        }
-                        _ => {
-                            for (o, &s) in line.iter_mut().zip(&signal) {
-                                *o = unorm8(s);
-                            }
+                #[cfg(target_arch = "x86_64")]
+                if avx2 {
+                    // SAFETY: the CPU has AVX2, as just detected.
+                    unsafe { self.band_avx2::<C>(faces, noise, columns, b * band, rows) };
+                    return;
+                }
+                self.band::<C>(faces, noise, columns, b * band, rows)
+            });
+    }
+
+    /// `band` compiled for AVX2, whose eight lanes take the sensor noise's
+    /// hashes and square roots twice as wide as baseline x86-64's SSE2; the
+    /// same integer and IEEE operations, so the same bytes.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn band_avx2<const C: usize>(
+        &self,
+        faces: &[u8],
+        noise: Option<HostNoise>,
+        columns: Option<&[u32]>,
+        first_row: usize,
+        rows: &mut [u8],
+    ) {
+        self.band::<C>(faces, noise, columns, first_row, rows)
+    }
+
+    /// The rows from `first_row` on into `rows`: each pixel's samples
+    /// averaged, then the sensor's noise (`columns`: each column's hash a
+    /// channel).
+    #[inline(always)]
+    fn band<const C: usize>(
+        &self,
+        faces: &[u8],
+        noise: Option<HostNoise>,
+        columns: Option<&[u32]>,
+        first_row: usize,
+        rows: &mut [u8],
+    ) {
+        let w = self.width;
+        let mut signal = vec![0f32; w * C];
+        for (r, line) in rows.chunks_mut(w * C).enumerate() {
+            let y = first_row + r;
+            for &(x0, x1, n, first) in &self.runs[y] {
+                let (x0, x1, first) = (x0 as usize, x1 as usize, first as usize);
+                let px = &mut signal[x0 * C..x1 * C];
+                let count = x1 - x0;
+                let samples = &self.samples[first..first + count * n as usize];
+                match n {
+                    1 => self.average::<C, 1>(faces, samples, px, 1.0),
+                    2 => self.average::<C, 2>(faces, samples, px, 0.5),
+                    4 => self.average::<C, 4>(faces, samples, px, 0.25),
+                    _ => px.fill(0.0),
+                }
+            }
+            match (noise, columns) {
+                (Some(n), Some(columns)) => {
+                    for ((o, s), h) in line
+                        .chunks_exact_mut(C)
+                        .zip(signal.chunks_exact(C))
+                        .zip(columns.chunks_exact(C))
+                    {
+                        for c in 0..C {
+                            o[c] = unorm8(sensor(s[c], h[c], y as u32, &n));
                         }
                     }
                 }
-            });
+                _ => {
+                    for (o, &s) in line.iter_mut().zip(&signal) {
+                        *o = unorm8(s);
+                    }
+                }
+            }
+        }
     }
 
     /// A run of pixels of `N` samples each: each pixel's signal, 0..1, the
     /// samples' bilinear values summed and scaled by `scale`.
+    #[inline(always)]
     fn average<const C: usize, const N: usize>(
         &self,
         faces: &[u8],
@@ -255,9 +323,11 @@ impl HostRemap {
             let mut sum = [0i32; C];
             for &[a, wt] in group {
                 let a = a as usize;
+                // The cell's four texels, one bounds check for them all.
+                let cell = &faces[a..a + rs + texel + C];
                 let (wx, wy) = ((wt & 0xffff) as i32, (wt >> 16) as i32);
                 for (c, total) in sum.iter_mut().enumerate() {
-                    let t = |o: usize| i32::from(faces[a + o + c]);
+                    let t = |o: usize| i32::from(cell[o + c]);
                     // a + (b − a)·w, in 8-bit fixed point.
                     let (t0, b0) = (t(0), t(rs));
                     let top = (t0 << WEIGHT_BITS) + (t(texel) - t0) * wx;
@@ -275,17 +345,20 @@ impl HostRemap {
 /// A float in 0..1 stored as an 8-bit unorm: clamped, rounded to nearest
 /// (half up: the cast truncates a non-negative value; `f32::round` is a
 /// library call on baseline x86-64).
+#[inline(always)]
 fn unorm8(v: f32) -> u8 {
     (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
 }
 
 /// PCG's RXS-M-XS output of one LCG step (O'Neill 2014), as fisheye.wgsl.
+#[inline(always)]
 fn pcg(v: u32) -> u32 {
     let state = v.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
     let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277_803_737);
     (word >> 22) ^ word
 }
 
+#[inline(always)]
 fn bytes(h: u32) -> u32 {
     (h & 255) + ((h >> 8) & 255) + ((h >> 16) & 255) + (h >> 24)
 }
@@ -299,6 +372,7 @@ fn gaussian(x: u32, y: u32, key: u32) -> f32 {
 
 /// `gaussian` from its column's hash `pcg(x ^ key)`, which a frame works out
 /// once for each column.
+#[inline(always)]
 fn gaussian_of_column(column: u32, y: u32) -> f32 {
     let h1 = pcg(y ^ column);
     let h2 = pcg(h1 ^ 0x9e37_79b9);
@@ -308,6 +382,7 @@ fn gaussian_of_column(column: u32, y: u32) -> f32 {
 /// The shader's sensor: shot noise as a Gaussian of the electron count's
 /// variance, and read noise, on a signal in 0..1 of full scale; `column`
 /// is the pixel's column hash under its channel's key.
+#[inline(always)]
 fn sensor(s: f32, column: u32, y: u32, n: &HostNoise) -> f32 {
     let full = 255.0f32;
     let mut var_dn = n.read * n.read;
@@ -336,6 +411,73 @@ mod tests {
         assert_eq!((x0, wx), (0, 0));
         let (x0, _, wx, _) = cell(1.0, 0.5, 16);
         assert_eq!((x0, wx), (14, ONE));
+    }
+
+    /// A remap of `width`×`height` pixels over faces of `size` texels (mono,
+    /// rows padded to 256 bytes), every sample count and face, some
+    /// samples outside the field, from a fixed hash; and faces to sample.
+    fn synthetic(width: usize, height: usize, size: usize) -> (HostRemap, Vec<u8>) {
+        let row = size.div_ceil(256) * 256;
+        let layer = row * size;
+        let n = width * height;
+        let (mut centres, mut pairs, mut quads, mut counts) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for p in 0..n as u32 {
+            let h = pcg(p);
+            let uv = pcg(h) & 0x7fff_7fff | 0x2000_2000;
+            centres.extend_from_slice(&uv.to_le_bytes());
+            // Inside the field but for one pixel in eight.
+            let inside = if (h >> 8).is_multiple_of(8) { 0 } else { 0x1f };
+            let meta = (h % 6) | inside << 8;
+            centres.extend_from_slice(&meta.to_le_bytes());
+            for k in 0..2 {
+                pairs.extend_from_slice(&(0.01 * k as f32 + 0.002).to_le_bytes());
+            }
+            for k in 0..4 {
+                quads.extend_from_slice(&(0.003 * (k as f32 - 1.5)).to_le_bytes());
+            }
+            counts.push([0u8, 1, 2, 4][(h >> 4) as usize % 4]);
+        }
+        let remap = HostRemap::new(
+            width, height, size, 1, row, layer, &centres, &pairs, &quads, &counts,
+        );
+        let mut faces = vec![0u8; HostRemap::buffer_len(layer, row)];
+        for (i, b) in faces[..6 * layer].iter_mut().enumerate() {
+            *b = (pcg(i as u32) >> 24) as u8;
+        }
+        (remap, faces)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_build_of_the_remap_makes_the_bytes_the_baseline_makes() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("this CPU has no AVX2: only the baseline build runs");
+            return;
+        }
+        let (remap, faces) = synthetic(97, 40, 64);
+        let noise = HostNoise {
+            read: 2.5,
+            full_well: 10_000.0,
+            keys: [0x1234_5678, 0, 0],
+        };
+        let columns: Vec<u32> = (0..97u32).map(|x| pcg(x ^ noise.keys[0])).collect();
+        for noise in [Some(noise), None] {
+            let (mut a, mut b) = (vec![0u8; 97 * 40], vec![0u8; 97 * 40]);
+            let columns = noise.map(|_| columns.as_slice());
+            remap.band::<1>(&faces, noise, columns, 0, &mut a);
+            // SAFETY: the CPU has AVX2, as checked above.
+            unsafe { remap.band_avx2::<1>(&faces, noise, columns, 0, &mut b) };
+            assert_eq!(a, b);
+            // Not a frame of zeros: the samples read the faces.
+            assert!(a.iter().filter(|&&v| v > 0).count() > 97 * 40 / 2);
+        }
+        // And `run`, banded over rayon, makes the same bytes again.
+        let mut c = Vec::new();
+        remap.run(&faces, 1, Some(noise), &mut c);
+        let mut a = vec![0u8; 97 * 40];
+        remap.band::<1>(&faces, Some(noise), Some(&columns), 0, &mut a);
+        assert_eq!(a, c);
     }
 
     #[test]

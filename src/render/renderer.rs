@@ -1,9 +1,10 @@
 //! The fisheye camera: cube faces around the camera, then the remap through
 //! the Kannala–Brandt model, then the readback. Every GPU resource is made
 //! once in `Renderer::new`; a frame only writes uniforms and instances and
-//! records two passes, or with `RemapAt::Host` the face pass alone: the
-//! faces are read back and remapped on the host (`remap.rs`), which on a
-//! CPU device (lavapipe) takes about half the time the shader does.
+//! records two passes, or with the remap on the host the face pass alone:
+//! the faces are read back and remapped on the host's cores (`remap.rs`),
+//! which on a CPU device (lavapipe) takes about half the time the shader
+//! does, and which `RemapAt::Auto` chooses there.
 
 use super::gpu::{Gpu, RenderError};
 use super::look::{SensorNoise, WaterLook};
@@ -14,6 +15,7 @@ use crate::fiducial::Dictionary;
 use crate::physics::{BlockGeometry, BodyKind, Twin};
 use crate::scene::Family;
 use nalgebra::{Matrix3, Matrix4, Point3, UnitQuaternion, Vector2, Vector3};
+use std::collections::VecDeque;
 
 /// How to render.
 #[derive(Clone, Debug, PartialEq)]
@@ -36,9 +38,10 @@ pub struct RenderSettings {
     /// across and twice this along their longer axis take two samples
     /// along it; 0: 2×2 everywhere.
     pub single_sample_spread: f64,
-    /// Where the fisheye remap runs: in the shader (default), or on the
-    /// host's cores, which is about twice as fast on a CPU device such as
-    /// lavapipe; the frames agree to a grey level (tests/render.rs).
+    /// Where the fisheye remap runs: in the shader, or on the host's cores,
+    /// which is about twice as fast on a CPU device such as lavapipe; the
+    /// frames agree to a grey level (tests/render.rs). Default `Auto`: the
+    /// host for a CPU device, the shader for a GPU.
     pub remap: RemapAt,
     pub water: WaterLook,
     pub noise: SensorNoise,
@@ -64,7 +67,7 @@ impl RenderSettings {
             msaa: 1,
             supersample: 4,
             single_sample_spread: 1.25,
-            remap: RemapAt::Device,
+            remap: RemapAt::Auto,
             water: WaterLook::default(),
             noise: SensorNoise::default(),
             seed: 0,
@@ -646,19 +649,27 @@ pub struct Renderer {
     scratch: Vec<u8>,
     ranges: [(u32, u32); 6],
     markers: MarkerSet,
-    in_flight: bool,
-    /// The remap on the host: its samples, the faces' readback buffer and
-    /// that buffer's bytes a row and a face.
+    /// Frames submitted and not yet collected, oldest first.
+    in_flight: VecDeque<InFlight>,
+    /// The remap on the host: its samples, the faces' two readback buffers
+    /// (one for the frame being drawn, one for the frame being remapped)
+    /// and their bytes a row and a face.
     host: Option<HostPath>,
-    /// The frame number of the frame in flight (its sensor noise).
-    frame: u64,
 }
 
 struct HostPath {
     remap: HostRemap,
-    faces: wgpu::Buffer,
+    faces: [wgpu::Buffer; 2],
     row: u32,
     layer: u64,
+}
+
+/// A frame on its way: which readback buffer it goes to (the host's
+/// path), its number (its sensor noise) and its submission.
+struct InFlight {
+    slot: usize,
+    frame: u64,
+    submission: wgpu::SubmissionIndex,
 }
 
 const FACE_STRIDE: u64 = 256;
@@ -1062,7 +1073,7 @@ impl Renderer {
         let face_sampler = linear_sampler(device, "faces", false);
         // Where every output pixel samples the faces, from the camera model.
         let tables = lookup_tables(&camera, face_size, settings.single_sample_spread);
-        let host = (settings.remap == RemapAt::Host).then(|| {
+        let host = (settings.remap.on(gpu.adapter.device_type) == RemapAt::Host).then(|| {
             let texel = if settings.mono { 1 } else { 4 };
             let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
             let row = (face_size * texel).div_ceil(align) * align;
@@ -1081,11 +1092,13 @@ impl Renderer {
                 &tables.quads,
                 &samples,
             );
-            let faces = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("faces readback"),
-                size: HostRemap::buffer_len(layer as usize, row as usize) as u64,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
+            let faces = ["faces readback 0", "faces readback 1"].map(|label| {
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size: HostRemap::buffer_len(layer as usize, row as usize) as u64,
+                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                })
             });
             HostPath {
                 remap,
@@ -1308,9 +1321,8 @@ impl Renderer {
             scratch: Vec::with_capacity(INSTANCE_BYTES as usize * max_instances),
             ranges: [(0, 0); 6],
             markers,
-            in_flight: false,
+            in_flight: VecDeque::new(),
             host,
-            frame: 0,
             settings,
         };
         Ok(renderer)
@@ -1326,6 +1338,16 @@ impl Renderer {
     }
 
     /// Pixels across a cube face, and how many faces a frame draws.
+    /// Where this renderer's remap runs (`Device` or `Host`, `Auto`
+    /// resolved for its adapter).
+    pub fn remap(&self) -> RemapAt {
+        if self.host.is_some() {
+            RemapAt::Host
+        } else {
+            RemapAt::Device
+        }
+    }
+
     pub fn face_size(&self) -> u32 {
         self.face_size
     }
@@ -1364,8 +1386,11 @@ impl Renderer {
 
     /// Starts a frame of the twin as it is now and returns at once: the
     /// device works on it while the caller goes on (stepping the physics,
-    /// say); `collect` waits for it. One frame is in flight at a time: a
-    /// second `submit` first collects and drops the one before.
+    /// say); `collect` waits for the oldest frame in flight. Up to
+    /// `max_in_flight` frames are in flight: with the remap on the host,
+    /// two, so that the device draws one while the host's cores remap the
+    /// one before; a `submit` past that first collects and drops the
+    /// oldest.
     pub fn submit(
         &mut self,
         twin: &Twin,
@@ -1374,7 +1399,7 @@ impl Renderer {
         frame: u64,
         time: f64,
     ) -> Result<(), RenderError> {
-        if self.in_flight {
+        while self.in_flight.len() >= self.max_in_flight() {
             self.collect()?;
         }
         self.write_instances(twin)?;
@@ -1461,12 +1486,14 @@ impl Renderer {
             }
         }
         if let Some(host) = &self.host {
-            // The faces come back for the host's remap.
+            // The faces come back for the host's remap, into the buffer
+            // that the frame still in flight, if any, does not use.
+            let slot = self.in_flight.back().map_or(0, |f| 1 - f.slot);
             for &(face, _) in &self.faces {
                 encoder.copy_texture_to_buffer(
                     face_layer(&self.face_array, face),
                     wgpu::TexelCopyBufferInfo {
-                        buffer: &host.faces,
+                        buffer: &host.faces[slot],
                         layout: wgpu::TexelCopyBufferLayout {
                             offset: face as u64 * host.layer,
                             bytes_per_row: Some(host.row),
@@ -1476,9 +1503,12 @@ impl Renderer {
                     face_extent(self.face_size),
                 );
             }
-            self.gpu.queue.submit([encoder.finish()]);
-            self.in_flight = true;
-            self.frame = frame;
+            let submission = self.gpu.queue.submit([encoder.finish()]);
+            self.in_flight.push_back(InFlight {
+                slot,
+                frame,
+                submission,
+            });
             return Ok(());
         }
         {
@@ -1529,26 +1559,36 @@ impl Renderer {
                 depth_or_array_layers: 1,
             },
         );
-        self.gpu.queue.submit([encoder.finish()]);
-        self.in_flight = true;
+        let submission = self.gpu.queue.submit([encoder.finish()]);
+        self.in_flight.push_back(InFlight {
+            slot: 0,
+            frame,
+            submission,
+        });
         Ok(())
     }
 
-    /// Whether a frame was submitted and not yet collected.
-    pub fn in_flight(&self) -> bool {
-        self.in_flight
+    /// Frames submitted and not yet collected.
+    pub fn in_flight(&self) -> usize {
+        self.in_flight.len()
     }
 
-    /// Waits for the frame `submit` started and reads it back.
+    /// How many frames may be in flight at once: two with the remap on the
+    /// host (one drawn, one remapped), one with the shader's, whose frame
+    /// the device draws and remaps in one go.
+    pub fn max_in_flight(&self) -> usize {
+        if self.host.is_some() { 2 } else { 1 }
+    }
+
+    /// Waits for the oldest frame in flight and reads it back.
     pub fn collect(&mut self) -> Result<Frame, RenderError> {
-        if !self.in_flight {
+        let Some(flight) = self.in_flight.pop_front() else {
             return Err(RenderError::Readback("no frame was submitted".into()));
-        }
-        self.in_flight = false;
+        };
         let (w, h) = (self.settings.width, self.settings.height);
         let channels = if self.settings.mono { 1 } else { 3 };
         let slice = match &self.host {
-            Some(host) => host.faces.slice(..),
+            Some(host) => host.faces[flight.slot].slice(..),
             None => self.readback.slice(..),
         };
         let (tx, rx) = std::sync::mpsc::channel();
@@ -1557,7 +1597,10 @@ impl Renderer {
         });
         self.gpu
             .device
-            .poll(wgpu::PollType::wait_indefinitely())
+            .poll(wgpu::PollType::Wait {
+                submission_index: Some(flight.submission),
+                timeout: None,
+            })
             .map_err(|e| RenderError::Readback(e.to_string()))?;
         rx.recv()
             .map_err(|e| RenderError::Readback(e.to_string()))?
@@ -1567,7 +1610,7 @@ impl Renderer {
             let noise = (!n.is_none()).then(|| HostNoise {
                 read: n.read_noise as f32,
                 full_well: n.full_well as f32,
-                keys: noise_keys(self.settings.seed, self.frame),
+                keys: noise_keys(self.settings.seed, flight.frame),
             });
             let mut pixels = Vec::new();
             {
@@ -1576,7 +1619,7 @@ impl Renderer {
                     .map_err(|e| RenderError::Readback(e.to_string()))?;
                 host.remap.run(&data, channels as usize, noise, &mut pixels);
             }
-            host.faces.unmap();
+            host.faces[flight.slot].unmap();
             return Ok(Frame {
                 width: w,
                 height: h,
