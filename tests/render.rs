@@ -592,6 +592,78 @@ fn a_submitted_frame_shows_the_world_as_it_was_while_physics_goes_on() {
 }
 
 #[test]
+fn with_the_remap_on_the_host_two_frames_fly_at_once_and_land_in_order() {
+    // Frame 9 at the survey's first pose, frame 10 at its pose a second
+    // later: submitted back to back, the second drawn into the other
+    // readback buffer while the first waits, each comes back as it does
+    // alone (its own pose, its own sensor noise), oldest first.
+    let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scene");
+    let mut survey = Survey::new(&scene, 2);
+    let mut s = RenderSettings::for_camera(&scene.camera);
+    s.width = 320;
+    s.height = 240;
+    s.altitude = scene.altitude;
+    s.remap = RemapAt::Host;
+    let markers = survey.markers.clone();
+    let mut r = Renderer::new(gpu(), &scene.camera, s, &survey.twin, markers, 8).unwrap();
+    assert_eq!((r.remap(), r.max_in_flight()), (RemapAt::Host, 2));
+    let (p0, q0) = survey.advance_to(0.0);
+    let alone0 = r.render(&survey.twin, &p0, &q0, 9, 0.0).unwrap();
+    r.submit(&survey.twin, &p0, &q0, 9, 0.0).unwrap();
+    let (p1, q1) = survey.advance_to(1.0);
+    r.submit(&survey.twin, &p1, &q1, 10, 1.0).unwrap();
+    assert_eq!(r.in_flight(), 2);
+    let first = r.collect().unwrap();
+    let second = r.collect().unwrap();
+    assert_eq!(r.in_flight(), 0);
+    let alone1 = r.render(&survey.twin, &p1, &q1, 10, 1.0).unwrap();
+    assert_eq!(first.pixels, alone0.pixels, "the older frame first");
+    assert_eq!(second.pixels, alone1.pixels);
+    assert_ne!(first.pixels, second.pixels);
+    // A third submit with two in flight collects (and drops) the oldest.
+    r.submit(&survey.twin, &p0, &q0, 9, 0.0).unwrap();
+    r.submit(&survey.twin, &p1, &q1, 10, 1.0).unwrap();
+    r.submit(&survey.twin, &p0, &q0, 11, 0.0).unwrap();
+    assert_eq!(r.in_flight(), 2);
+    assert_eq!(r.collect().unwrap().pixels, alone1.pixels);
+    // The shader's remap keeps one in flight.
+    let mut s = RenderSettings::for_camera(&scene.camera);
+    s.width = 320;
+    s.height = 240;
+    s.remap = RemapAt::Device;
+    let markers = survey.markers.clone();
+    let r = Renderer::new(gpu(), &scene.camera, s, &survey.twin, markers, 8).unwrap();
+    assert_eq!((r.remap(), r.max_in_flight()), (RemapAt::Device, 1));
+}
+
+#[test]
+fn on_a_cpu_device_the_remap_runs_on_the_host_by_default() {
+    // lavapipe (the device of a machine without a GPU) is a CPU device:
+    // `Auto` puts the remap on the host's cores there, and on a GPU in
+    // the shader.
+    let g = gpu();
+    let cpu = g.adapter.device_type == wgpu::DeviceType::Cpu;
+    let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scene");
+    let survey = Survey::new(&scene, 0);
+    let mut s = RenderSettings::for_camera(&scene.camera);
+    s.width = 160;
+    s.height = 120;
+    assert_eq!(s.remap, RemapAt::Auto);
+    let markers = survey.markers.clone();
+    let r = Renderer::new(g, &scene.camera, s, &survey.twin, markers, 8).unwrap();
+    let expected = if cpu { RemapAt::Host } else { RemapAt::Device };
+    assert_eq!(r.remap(), expected);
+    assert_eq!(RemapAt::Auto.on(wgpu::DeviceType::Cpu), RemapAt::Host);
+    assert_eq!(
+        RemapAt::Auto.on(wgpu::DeviceType::DiscreteGpu),
+        RemapAt::Device
+    );
+    assert_eq!(RemapAt::Device.on(wgpu::DeviceType::Cpu), RemapAt::Device);
+    assert_eq!(RemapAt::parse("auto"), Some(RemapAt::Auto));
+    assert_eq!(RemapAt::parse("gpu"), None);
+}
+
+#[test]
 fn caustics_move_with_time_and_only_then() {
     let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scene");
     let mut survey = Survey::new(&scene, 0);

@@ -1337,7 +1337,6 @@ impl Renderer {
         &self.settings
     }
 
-    /// Pixels across a cube face, and how many faces a frame draws.
     /// Where this renderer's remap runs (`Device` or `Host`, `Auto`
     /// resolved for its adapter).
     pub fn remap(&self) -> RemapAt {
@@ -1348,6 +1347,7 @@ impl Renderer {
         }
     }
 
+    /// Pixels across a cube face, and how many faces a frame draws.
     pub fn face_size(&self) -> u32 {
         self.face_size
     }
