@@ -718,14 +718,14 @@ impl Executor {
                     return self.finish(now, Some(why));
                 }
                 let ok = certain && still;
-                let pin = BlockGeometry::for_grid(&scene.grid).pin_height;
-                let floor = match self.steps.get(1) {
-                    Some(Step::Plunge { z, .. }) => *z + pin + REACQUIRE_CLEAR,
-                    _ => f64::INFINITY,
-                };
                 match (still && !certain, short) {
                     (true, None) => self.set_short(Some(now)),
                     (true, Some(t)) if now - t >= REACQUIRE_WAIT => {
+                        let pin = BlockGeometry::for_grid(&scene.grid).pin_height;
+                        let floor = match self.steps.get(1) {
+                            Some(Step::Plunge { z, .. }) => *z + pin + REACQUIRE_CLEAR,
+                            _ => f64::INFINITY,
+                        };
                         let down = REACQUIRE_STEP
                             .min(REACQUIRE_DEPTH - lowered)
                             .min(goal.z - floor);
