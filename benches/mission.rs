@@ -85,11 +85,7 @@ fn main() {
                 let (w, h) = size.unwrap_or((scene.camera.width, scene.camera.height));
                 println!(
                     "two_hop, rendered source {w}x{h}, remap {}, 14 Hz: {:.1}x real time ({:.0} s simulated in {wall:.1} s, {:.1} ms a camera tick, two markers in view {:.1}%)",
-                    match remap {
-                        RemapAt::Auto => "auto",
-                        RemapAt::Device => "device",
-                        RemapAt::Host => "host",
-                    },
+                    remap.name(),
                     r.simulated_time / wall,
                     r.simulated_time,
                     1e3 * wall / r.camera_ticks.max(1) as f64,

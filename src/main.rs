@@ -980,13 +980,13 @@ fn load_plan(path: &Option<PathBuf>, scene: &Scene) -> Result<Plan> {
     })
 }
 
-/// `--camera-latency`, checked: from 0 to one camera period at `rate`.
 /// `--remap`: auto, device or host.
 fn remap_at(value: &str) -> Result<tidemark::render::RemapAt> {
     tidemark::render::RemapAt::parse(value)
         .ok_or_else(|| Error::value("--remap", value, "must be auto, device or host").into())
 }
 
+/// `--camera-latency`, checked: from 0 to one camera period at `rate`.
 fn camera_latency(value: Option<f64>, rate: f64) -> Result<Option<f64>> {
     Ok(value
         .map(|l| tidemark::mission::check_camera_latency("--camera-latency", l, rate))

@@ -35,11 +35,17 @@ impl RemapAt {
 
     /// `auto`, `device` or `host`.
     pub fn parse(text: &str) -> Option<RemapAt> {
-        match text {
-            "auto" => Some(RemapAt::Auto),
-            "device" => Some(RemapAt::Device),
-            "host" => Some(RemapAt::Host),
-            _ => None,
+        [RemapAt::Auto, RemapAt::Device, RemapAt::Host]
+            .into_iter()
+            .find(|r| r.name() == text)
+    }
+
+    /// The name `parse` reads.
+    pub fn name(self) -> &'static str {
+        match self {
+            RemapAt::Auto => "auto",
+            RemapAt::Device => "device",
+            RemapAt::Host => "host",
         }
     }
 }
