@@ -218,3 +218,32 @@ fn bad_calibration_files_name_file_and_field() {
         .to_string();
     assert!(e.contains("/nonexistent/cam.yaml"), "{e}");
 }
+
+#[test]
+fn undistortion_inverts_the_distortion_to_the_last_bits() {
+    // The default lens and one far from the equidistant model (θ_d bends
+    // over before π), across the field and at its ends: θ_d(θ) comes back
+    // within a few units in the last place of θ_d.
+    let mut strong = cam();
+    strong.k = [-0.08, 0.01, -0.002, 0.0001];
+    for c in [cam(), strong] {
+        let top = c.distort(c.max_theta);
+        let n = 20_000;
+        for i in 0..=n {
+            let theta_d = top * i as f64 / n as f64;
+            let theta = c.undistort_theta(theta_d).expect("inside the field");
+            assert!((0.0..=c.max_theta).contains(&theta));
+            let back = c.distort(theta);
+            assert!(
+                (back - theta_d).abs() <= 4.0 * f64::EPSILON * theta_d,
+                "θ_d {theta_d}: θ {theta} distorts to {back}"
+            );
+        }
+    }
+    // The equidistant lens (all k zero) has θ = θ_d exactly.
+    let mut plain = cam();
+    plain.k = [0.0; 4];
+    for theta_d in [0.0, 1e-9, 0.3, 1.2, 1.8] {
+        assert_eq!(plain.undistort_theta(theta_d), Some(theta_d));
+    }
+}

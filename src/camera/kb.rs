@@ -185,24 +185,31 @@ impl KannalaBrandt {
             return None;
         }
         // Newton on θ_d(θ) - θ_d = 0, kept inside the monotonic bracket; a
-        // bisection step replaces any Newton step that leaves it.
+        // bisection step replaces any Newton step that leaves it. Newton
+        // converges quadratically, so once one of its steps is under 1e-9
+        // of θ the θ it reached is good to the last bits of an f64; a
+        // tighter test never ends where the last steps swap two
+        // neighbouring floats, and bisection would then walk the bracket
+        // down for dozens of steps to the same root.
         let (mut lo, mut hi) = (0.0, max_theta);
         let mut theta = theta_d.min(max_theta);
         for _ in 0..100 {
             let f = self.distort(theta) - theta_d;
+            if f == 0.0 {
+                break;
+            }
             if f > 0.0 {
                 hi = theta;
             } else {
                 lo = theta;
             }
             let d = self.distort_derivative(theta);
-            let mut next = theta - f / d;
-            if !(next > lo && next < hi && next.is_finite()) {
-                next = 0.5 * (lo + hi);
-            }
+            let newton = theta - f / d;
+            let inside = newton >= lo && newton <= hi && newton.is_finite();
+            let next = if inside { newton } else { 0.5 * (lo + hi) };
             let step = (next - theta).abs();
             theta = next;
-            if step <= 1e-16 * theta.max(1e-300) || step == 0.0 {
+            if step == 0.0 || (inside && step <= 1e-9 * theta) {
                 break;
             }
         }
