@@ -53,6 +53,9 @@ impl RemapAt {
 /// Fixed-point bits of a bilinear weight: 0..=256 across a texel.
 const WEIGHT_BITS: u32 = 8;
 const ONE: u32 = 1 << WEIGHT_BITS;
+/// `WEIGHT_BITS` as the shift intrinsics take it.
+#[cfg(target_arch = "x86_64")]
+const WEIGHT_BITS_I: i32 = WEIGHT_BITS as i32;
 
 /// The sensor model of a frame: read noise (DN), full well (e⁻, 0 for no
 /// shot noise), each channel's noise key; `None`: a noiseless frame.
@@ -82,6 +85,8 @@ pub(crate) struct HostRemap {
     /// cell in the read-back faces, and its x weight (low 16 bits) and y
     /// weight (high), 0..=256.
     samples: Vec<[u32; 2]>,
+    /// The largest of those offsets.
+    reach: usize,
 }
 
 impl HostRemap {
@@ -200,6 +205,7 @@ impl HostRemap {
             texel,
             row_stride,
             runs,
+            reach: samples.iter().map(|s| s[0] as usize).max().unwrap_or(0),
             samples,
         }
     }
@@ -235,33 +241,45 @@ impl HostRemap {
         let columns = columns.as_deref();
         #[cfg(target_arch = "x86_64")]
         let avx2 = std::arch::is_x86_feature_detected!("avx2");
+        // AVX2's gathers read a whole 32-bit word at each row of a mono
+        // cell: the faces' buffer must reach that far past every sample.
+        #[cfg(target_arch = "x86_64")]
+        let gather = C == 1 && faces.len() >= self.reach + self.row_stride + 4;
         out.par_chunks_mut(w * C * band)
             .enumerate()
             .for_each(|(b, rows)| {
                 #[cfg(target_arch = "x86_64")]
                 if avx2 {
-                    // SAFETY: the CPU has AVX2, as just detected.
-                    unsafe { self.band_avx2::<C>(faces, noise, columns, b * band, rows) };
+                    // SAFETY: the CPU has AVX2, as just detected, and
+                    // `gather` holds only where every gather stays inside
+                    // `faces`.
+                    unsafe { self.band_avx2::<C>(faces, noise, columns, b * band, rows, gather) };
                     return;
                 }
-                self.band::<C>(faces, noise, columns, b * band, rows)
+                self.band::<C>(faces, noise, columns, b * band, rows, false)
             });
     }
 
     /// `band` compiled for AVX2, whose eight lanes take the sensor noise's
-    /// hashes and square roots twice as wide as baseline x86-64's SSE2; the
+    /// hashes and square roots twice as wide as baseline x86-64's SSE2, and
+    /// with `gather` a mono frame's bilinear samples eight at a time; the
     /// same integer and IEEE operations, so the same bytes.
+    ///
+    /// # Safety
+    /// With `gather`, `faces` must hold 4 bytes from every sample's offset
+    /// plus a row (`reach + row_stride + 4`).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn band_avx2<const C: usize>(
+    unsafe fn band_avx2<const C: usize>(
         &self,
         faces: &[u8],
         noise: Option<HostNoise>,
         columns: Option<&[u32]>,
         first_row: usize,
         rows: &mut [u8],
+        gather: bool,
     ) {
-        self.band::<C>(faces, noise, columns, first_row, rows)
+        self.band::<C>(faces, noise, columns, first_row, rows, gather)
     }
 
     /// The rows from `first_row` on into `rows`: each pixel's samples
@@ -275,6 +293,7 @@ impl HostRemap {
         columns: Option<&[u32]>,
         first_row: usize,
         rows: &mut [u8],
+        gather: bool,
     ) {
         let w = self.width;
         let mut signal = vec![0f32; w * C];
@@ -286,9 +305,9 @@ impl HostRemap {
                 let count = x1 - x0;
                 let samples = &self.samples[first..first + count * n as usize];
                 match n {
-                    1 => self.average::<C, 1>(faces, samples, px, 1.0),
-                    2 => self.average::<C, 2>(faces, samples, px, 0.5),
-                    4 => self.average::<C, 4>(faces, samples, px, 0.25),
+                    1 => self.average_run::<C, 1>(faces, samples, px, 1.0, gather),
+                    2 => self.average_run::<C, 2>(faces, samples, px, 0.5, gather),
+                    4 => self.average_run::<C, 4>(faces, samples, px, 0.25, gather),
                     _ => px.fill(0.0),
                 }
             }
@@ -311,6 +330,109 @@ impl HostRemap {
                 }
             }
         }
+    }
+
+    /// `average`, by AVX2's gathers where `gather` (mono only).
+    #[inline(always)]
+    fn average_run<const C: usize, const N: usize>(
+        &self,
+        faces: &[u8],
+        samples: &[[u32; 2]],
+        signal: &mut [f32],
+        scale: f32,
+        gather: bool,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if C == 1 && gather {
+            // SAFETY: `gather` comes true only from `band_avx2`, called
+            // where the CPU has AVX2 and `faces` reaches 4 bytes past every
+            // sample's offset plus a row.
+            unsafe { self.average_gathered::<N>(faces, samples, signal, scale) };
+            return;
+        }
+        let _ = gather;
+        self.average::<C, N>(faces, samples, signal, scale)
+    }
+
+    /// `average` of a mono run with AVX2: eight samples' cells at a time,
+    /// each row's two texels from one 32-bit gather, and the same integer
+    /// bilinear arithmetic in eight lanes (so the same sums, and the same
+    /// floats from them); the run's last few samples as `average`.
+    ///
+    /// # Safety
+    /// The CPU has AVX2, and `faces` holds 4 bytes from every sample's
+    /// offset plus `row_stride`.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn average_gathered<const N: usize>(
+        &self,
+        faces: &[u8],
+        samples: &[[u32; 2]],
+        signal: &mut [f32],
+        scale: f32,
+    ) {
+        use std::arch::x86_64::*;
+        let rs = self.row_stride;
+        let k = scale * (1.0 / (255.0 * (ONE * ONE) as f32));
+        let pixels = 8 / N;
+        let whole = signal.len() / pixels * pixels;
+        let top_row = faces.as_ptr() as *const i32;
+        // SAFETY (of every gather below): the caller's promise; `rs` itself
+        // lies inside `faces`.
+        let next_row = unsafe { faces.as_ptr().add(rs) } as *const i32;
+        // Lanes of two [offset, weights] pairs sorted into offsets, weights.
+        let order = _mm256_setr_epi32(0, 2, 4, 6, 1, 3, 5, 7);
+        let byte = _mm256_set1_epi32(0xff);
+        let low = _mm256_set1_epi32(0xffff);
+        let scale8 = _mm256_set1_ps(k);
+        let mut values = [0i32; 8];
+        for (px, group) in signal[..whole]
+            .chunks_exact_mut(pixels)
+            .zip(samples.chunks_exact(8))
+        {
+            // SAFETY: `group` holds eight pairs, 64 bytes; the gathers as
+            // above.
+            let v = unsafe {
+                let at = group.as_ptr() as *const __m256i;
+                let first = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(at), order);
+                let second = _mm256_permutevar8x32_epi32(_mm256_loadu_si256(at.add(1)), order);
+                let a = _mm256_permute2x128_si256::<0x20>(first, second);
+                let w = _mm256_permute2x128_si256::<0x31>(first, second);
+                let upper = _mm256_i32gather_epi32::<1>(top_row, a);
+                let lower = _mm256_i32gather_epi32::<1>(next_row, a);
+                let (wx, wy) = (_mm256_and_si256(w, low), _mm256_srli_epi32::<16>(w));
+                // a + (b − a)·w, in 8-bit fixed point, as `average`.
+                let lerp = |word: __m256i| {
+                    let t0 = _mm256_and_si256(word, byte);
+                    let t1 = _mm256_and_si256(_mm256_srli_epi32::<8>(word), byte);
+                    _mm256_add_epi32(
+                        _mm256_slli_epi32::<WEIGHT_BITS_I>(t0),
+                        _mm256_mullo_epi32(_mm256_sub_epi32(t1, t0), wx),
+                    )
+                };
+                let (top, bottom) = (lerp(upper), lerp(lower));
+                _mm256_add_epi32(
+                    _mm256_slli_epi32::<WEIGHT_BITS_I>(top),
+                    _mm256_mullo_epi32(_mm256_sub_epi32(bottom, top), wy),
+                )
+            };
+            if N == 1 {
+                // The same round-to-nearest conversion and product as
+                // `average`'s, lane by lane.
+                // SAFETY: `px` holds eight floats.
+                unsafe {
+                    let f = _mm256_mul_ps(_mm256_cvtepi32_ps(v), scale8);
+                    _mm256_storeu_ps(px.as_mut_ptr(), f);
+                }
+            } else {
+                // SAFETY: `values` holds eight lanes.
+                unsafe { _mm256_storeu_si256(values.as_mut_ptr() as *mut __m256i, v) };
+                for (p, sums) in px.iter_mut().zip(values.chunks_exact(N)) {
+                    *p = sums.iter().sum::<i32>() as f32 * k;
+                }
+            }
+        }
+        self.average::<1, N>(faces, &samples[whole * N..], &mut signal[whole..], scale);
     }
 
     /// A run of pixels of `N` samples each: each pixel's signal, 0..1, the
@@ -422,7 +544,7 @@ mod tests {
     /// A remap of `width`×`height` pixels over faces of `size` texels (mono,
     /// rows padded to 256 bytes), every sample count and face, some
     /// samples outside the field, from a fixed hash; and faces to sample.
-    fn synthetic(width: usize, height: usize, size: usize) -> (HostRemap, Vec<u8>) {
+    fn synthetic(width: usize, height: usize, size: usize, runs: bool) -> (HostRemap, Vec<u8>) {
         let row = size.div_ceil(256) * 256;
         let layer = row * size;
         let n = width * height;
@@ -442,7 +564,14 @@ mod tests {
             for k in 0..4 {
                 quads.extend_from_slice(&(0.003 * (k as f32 - 1.5)).to_le_bytes());
             }
-            counts.push([0u8, 1, 2, 4][(h >> 4) as usize % 4]);
+            // Classes in runs of a dozen pixels or so, as along a frame's
+            // rows, or changing from pixel to pixel.
+            let class = if runs {
+                (pcg(p / 12) >> 4) ^ (p / 97)
+            } else {
+                h >> 4
+            };
+            counts.push([0u8, 1, 2, 4][class as usize % 4]);
         }
         let remap = HostRemap::new(
             width, height, size, 1, row, layer, &centres, &pairs, &quads, &counts,
@@ -461,29 +590,49 @@ mod tests {
             eprintln!("this CPU has no AVX2: only the baseline build runs");
             return;
         }
-        let (remap, faces) = synthetic(97, 40, 64);
-        let noise = HostNoise {
-            read: 2.5,
-            full_well: 10_000.0,
-            keys: [0x1234_5678, 0, 0],
-        };
-        let columns: Vec<u32> = (0..97u32).map(|x| pcg(x ^ noise.keys[0])).collect();
-        for noise in [Some(noise), None] {
-            let (mut a, mut b) = (vec![0u8; 97 * 40], vec![0u8; 97 * 40]);
-            let columns = noise.map(|_| columns.as_slice());
-            remap.band::<1>(&faces, noise, columns, 0, &mut a);
-            // SAFETY: the CPU has AVX2, as checked above.
-            unsafe { remap.band_avx2::<1>(&faces, noise, columns, 0, &mut b) };
-            assert_eq!(a, b);
-            // Not a frame of zeros: the samples read the faces.
-            assert!(a.iter().filter(|&&v| v > 0).count() > 97 * 40 / 2);
+        for runs in [false, true] {
+            let (remap, faces) = synthetic(97, 40, 64, runs);
+            if runs {
+                // Runs long enough for the gathers' eight lanes, of every
+                // sample count, with samples left over for the tail.
+                for n in [1, 2, 4] {
+                    assert!(remap.runs.iter().flatten().any(|r| {
+                        let samples = (r.1 - r.0) * r.2;
+                        r.2 == n && samples >= 16 && samples % 8 != 0
+                    }));
+                }
+            }
+            let noise = HostNoise {
+                read: 2.5,
+                full_well: 10_000.0,
+                keys: [0x1234_5678, 0, 0],
+            };
+            let columns: Vec<u32> = (0..97u32).map(|x| pcg(x ^ noise.keys[0])).collect();
+            for noise in [Some(noise), None] {
+                let (mut a, mut b) = (vec![0u8; 97 * 40], vec![0u8; 97 * 40]);
+                let columns = noise.map(|_| columns.as_slice());
+                remap.band::<1>(&faces, noise, columns, 0, &mut a, false);
+                // SAFETY: the CPU has AVX2, as checked above; no gathers.
+                unsafe { remap.band_avx2::<1>(&faces, noise, columns, 0, &mut b, false) };
+                assert_eq!(a, b);
+                // And with them: `faces` reaches a row and a word past the
+                // farthest sample (into the zeros past the last face).
+                assert!(faces.len() >= remap.reach + remap.row_stride + 4);
+                let mut g = vec![0u8; 97 * 40];
+                // SAFETY: AVX2, and the reach just checked.
+                unsafe { remap.band_avx2::<1>(&faces, noise, columns, 0, &mut g, true) };
+                assert_eq!(a, g);
+                // Not a frame of zeros: the samples read the faces.
+                assert!(a.iter().filter(|&&v| v > 0).count() > 97 * 40 / 2);
+            }
+            // And `run`, banded over rayon (with gathers), makes the same
+            // bytes again.
+            let mut c = Vec::new();
+            remap.run(&faces, 1, Some(noise), &mut c);
+            let mut a = vec![0u8; 97 * 40];
+            remap.band::<1>(&faces, Some(noise), Some(&columns), 0, &mut a, false);
+            assert_eq!(a, c);
         }
-        // And `run`, banded over rayon, makes the same bytes again.
-        let mut c = Vec::new();
-        remap.run(&faces, 1, Some(noise), &mut c);
-        let mut a = vec![0u8; 97 * 40];
-        remap.band::<1>(&faces, Some(noise), Some(&columns), 0, &mut a);
-        assert_eq!(a, c);
     }
 
     #[test]
