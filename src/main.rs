@@ -112,6 +112,12 @@ struct RunArgs {
     /// frames within a grey level).
     #[arg(long, default_value = "auto")]
     remap: String,
+    /// Pixels across the rendered camera's cube faces; default about 1.6·f
+    /// (1.25 face texels a pixel at the image's centre). About 2·f (789 for
+    /// the default camera) samples the centre pixel for pixel, and costs
+    /// 1.35–1.4× the time on lavapipe.
+    #[arg(long)]
+    face_size: Option<u32>,
 }
 
 #[derive(Args)]
@@ -202,6 +208,9 @@ struct RenderArgs {
     /// for `run`).
     #[arg(long, default_value = "auto")]
     remap: String,
+    /// Pixels across the cube faces (as for `run`); default about 1.6·f.
+    #[arg(long)]
+    face_size: Option<u32>,
     /// Also encode the frames to DIR/video.mp4 (needs ffmpeg).
     #[arg(long)]
     mp4: bool,
@@ -858,6 +867,7 @@ fn render_frames(
     settings.supersample = args.samples;
     settings.altitude = scene.altitude;
     settings.remap = remap_at(&args.remap)?;
+    settings.face_size = args.face_size;
     if args.no_noise {
         settings.noise = SensorNoise::none();
     }
@@ -1026,6 +1036,7 @@ fn run_mission(args: &RunArgs) -> Result<ExitCode> {
     }
     config.camera_latency = camera_latency(args.camera_latency, config.camera_rate)?;
     config.remap = remap_at(&args.remap)?;
+    config.face_size = args.face_size;
     let bar = if std::io::stderr().is_terminal() {
         let b = ProgressBar::new_spinner();
         b.set_style(ProgressStyle::with_template("{spinner} {msg}").expect("valid template"));

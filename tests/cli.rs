@@ -382,6 +382,14 @@ fn render_refuses_bad_input_and_leaves_no_frames() {
         (vec!["--frames", "0"], vec!["--frames"]),
         (vec!["--fps", "-3"], vec!["--fps"]),
         (vec!["--samples", "2"], vec!["--samples", "1 or 4"]),
+        (
+            vec!["--face-size", "8"],
+            vec!["--face-size 8", "at least 16"],
+        ),
+        (
+            vec!["--face-size", "100000"],
+            vec!["--face-size 100000", "at most"],
+        ),
     ] {
         let mut a = vec!["render", wall.as_str(), "--out", o_str];
         a.extend(args);
@@ -563,6 +571,10 @@ fn run_and_sweep_refuse_bad_input() {
     // nowhere else.
     let o = tidemark(&["run", scene, "--remap", "gpu"]);
     assert_refused(&o, &["--remap", "gpu", "auto, device or host"]);
+    // Cube faces too small to draw: refused, and no report left behind.
+    let o = tidemark(&["run", scene, "--face-size", "8", "--report", report]);
+    assert_refused(&o, &["--face-size 8", "at least 16"]);
+    assert!(!Path::new(report).exists());
     // A plan that does not fit its scene: a marker the scene lacks.
     let plan = dir.join("plan.json");
     std::fs::write(

@@ -125,11 +125,14 @@ fn fitted_corners(
 #[test]
 fn rendered_corners_land_on_the_projection_across_the_field() {
     // The default antialiasing (2×2 samples in the remap) and MSAA faces
-    // sampled once.
-    for (msaa, supersample) in [(1, 4), (4, 1)] {
+    // sampled once, on faces of the default size (1.25 texels a pixel at
+    // the centre) and on faces of 2·f (a texel a pixel there).
+    let f = default_camera().fx.max(default_camera().fy);
+    for (msaa, supersample, face) in [(1, 4, None), (4, 1, None), (1, 4, Some(2.0 * f))] {
         let mut s = clean_settings();
         s.msaa = msaa;
         s.supersample = supersample;
+        s.face_size = face.map(|t: f64| t.ceil() as u32);
         corners_across_the_field(s);
     }
 }
@@ -186,9 +189,10 @@ fn corners_across_the_field(settings: RenderSettings) {
     }
     let s = r.settings();
     eprintln!(
-        "MSAA {}, remap samples {}: {} poses, worst corner error {worst:.3} px",
+        "MSAA {}, remap samples {}, faces of {} px: {} poses, worst corner error {worst:.3} px",
         s.msaa,
         s.supersample,
+        r.face_size(),
         cameras.len()
     );
 }

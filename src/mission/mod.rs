@@ -69,6 +69,9 @@ pub struct MissionConfig {
     pub time_limit: Option<f64>,
     /// Where the rendered source's fisheye remap runs (`RenderSettings::remap`).
     pub remap: RemapAt,
+    /// Pixels across the rendered camera's cube faces
+    /// (`RenderSettings::face_size`); default about 1.6·f.
+    pub face_size: Option<u32>,
 }
 
 impl MissionConfig {
@@ -83,6 +86,7 @@ impl MissionConfig {
             frame_size: None,
             time_limit: None,
             remap: RemapAt::Auto,
+            face_size: None,
         }
     }
 }
@@ -243,6 +247,7 @@ fn renderer_for(
     settings.seed = config.seed;
     settings.altitude = scene.altitude;
     settings.remap = config.remap;
+    settings.face_size = config.face_size;
     Renderer::new(
         gpu,
         &scene.camera,

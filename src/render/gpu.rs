@@ -23,6 +23,8 @@ pub enum RenderError {
         height: u32,
         reason: String,
     },
+    #[error("--face-size {size}: {reason}")]
+    FaceSize { size: u32, reason: String },
     #[error("reading the frame back from the GPU failed: {0}")]
     Readback(String),
     #[error("the scene has {bodies} bodies to draw; this renderer was made for {capacity}")]

@@ -14,6 +14,8 @@ mod truth;
 pub use gpu::{Gpu, RenderError};
 pub use look::{PRINT_BLACK, PRINT_WHITE, SensorNoise, WaterLook, luminance};
 pub use remap::RemapAt;
-pub use renderer::{Frame, MarkerSet, RenderSettings, Renderer, scaled_camera};
+pub use renderer::{
+    DEFAULT_FACE_TEXELS, Frame, MarkerSet, RenderSettings, Renderer, scaled_camera,
+};
 pub use survey::Survey;
 pub use truth::{FrameTruth, MarkerTruth, PoseRecord, family_name, frame_truth};

@@ -25,7 +25,8 @@ pub struct RenderSettings {
     pub height: u32,
     /// Mono 8-bit (the authors' Blackfly) or RGB for viewing.
     pub mono: bool,
-    /// Pixels across a cube face; `None`: about 2·f.
+    /// Pixels across a cube face; `None`: about `DEFAULT_FACE_TEXELS`·f
+    /// (f: the focal length in output pixels).
     pub face_size: Option<u32>,
     /// Samples per pixel of the cube faces (1 or 4).
     pub msaa: u32,
@@ -190,6 +191,22 @@ pub(crate) fn face_of(d: &Vector3<f64>) -> usize {
 fn face_tan(size: u32) -> f64 {
     1.0 + 6.0 / size as f64
 }
+
+/// Default pixels across a cube face per output pixel of focal length.
+/// A face of 2·f texels has one texel a pixel at the image's centre (a
+/// face's texels span 2/N rad at its middle, the fisheye's pixels 1/f rad
+/// radially everywhere) and ever smaller texels towards its edges: by 45°
+/// off axis a down face's texels are half a pixel radially, and the remap
+/// averages 2 or 4 samples of them a pixel. At 1.6·f the centre's texels
+/// are 1.25 pixels and those beyond 26° off axis at most one, for 36% fewer
+/// texels to draw: on lavapipe, where the faces' fragments are half the
+/// cost of a frame, the rendered two_hop runs 1.35–1.4× as fast (60 s of
+/// it: 35.5 → 26.3 s and 30.3 → 21.4 s wall), with its localization error
+/// unchanged (mean 6.6 mm, 95th percentile 12.5 mm over those 60 s) and
+/// the rendered corners' worst error across the field 0.12 px against
+/// 0.10 px (tests/render.rs checks both sizes). `--face-size` takes 2·f
+/// back where the centre must be sampled pixel for pixel.
+pub const DEFAULT_FACE_TEXELS: f64 = 1.6;
 
 /// Near and far planes of the faces, m.
 const NEAR: f64 = 0.005;
@@ -705,10 +722,22 @@ impl Renderer {
         }
         let camera = scaled_camera(camera, w, h);
         let f = camera.fx.max(camera.fy);
-        let face_size = settings
-            .face_size
-            .unwrap_or_else(|| (2.0 * f).ceil() as u32)
-            .clamp(16, limit);
+        let face_size = match settings.face_size {
+            Some(n) if n < 16 => {
+                return Err(RenderError::FaceSize {
+                    size: n,
+                    reason: "a cube face needs at least 16 pixels a side".into(),
+                });
+            }
+            Some(n) if n > limit => {
+                return Err(RenderError::FaceSize {
+                    size: n,
+                    reason: format!("the device makes textures of at most {limit} pixels a side"),
+                });
+            }
+            Some(n) => n,
+            None => ((DEFAULT_FACE_TEXELS * f).ceil() as u32).clamp(16, limit),
+        };
         let faces = face_coverage(&camera, face_size);
         let device = &gpu.device;
         let msaa = if settings.msaa >= 4 { 4 } else { 1 };
