@@ -205,9 +205,9 @@ fn two_hop_with_the_rendered_source_succeeds() {
     // The real loop for the whole mission: wgpu frames at the camera's
     // 1440×1080 through the detector, square-marker PnP and fusion, each
     // fix a camera period after its frame, all 38 actions of the two-hop
-    // plan (about 2380 s simulated). Lavapipe, the remap on the host's
-    // cores as `RemapAt::Auto` puts it there, runs it at about 1.7× real
-    // time on two cores: the longest test of the suite, about 24 minutes.
+    // plan (about 2310 s simulated). Lavapipe, the remap on the host's
+    // cores as `RemapAt::Auto` puts it there, runs it at about 2.5× real
+    // time on two cores: the longest test of the suite, about 15 minutes.
     let s = scene("two_hop.ron");
     let _ = common::gpu();
     let config = MissionConfig::new(SourceKind::Rendered, level("realistic"), 1);
@@ -219,10 +219,11 @@ fn two_hop_with_the_rendered_source_succeeds() {
         assert!(e.seated && e.lateral < 0.002, "{o:?}");
     }
     // The detector finds fewer markers than the projected source counts,
-    // on the far side of marker hops (95.4% of ticks with two, where the
-    // projected source has every one): on the drop of action 32 it lost
-    // one of two for half the action's ticks, until the vehicle came down
-    // towards the plunge and saw it again.
+    // on the far side of marker hops (97.0% of ticks with two, where the
+    // projected source has every one): on the drop of action 32 it saw
+    // one of two for 28% of the action's ticks (with faces of 2·f it lost
+    // it for half of them, until the vehicle came down towards the plunge
+    // and saw it again).
     assert!(r.two_in_view > 0.95, "{}", r.two_in_view);
     assert!(r.no_fix < 0.001, "{}", r.no_fix);
     assert!(

@@ -200,12 +200,13 @@ fn face_tan(size: u32) -> f64 {
 /// averages 2 or 4 samples of them a pixel. At 1.6·f the centre's texels
 /// are 1.25 pixels and those beyond 26° off axis at most one, for 36% fewer
 /// texels to draw: on lavapipe, where the faces' fragments are half the
-/// cost of a frame, the rendered two_hop runs 1.35–1.4× as fast (60 s of
-/// it: 35.5 → 26.3 s and 30.3 → 21.4 s wall), with its localization error
-/// unchanged (mean 6.6 mm, 95th percentile 12.5 mm over those 60 s) and
-/// the rendered corners' worst error across the field 0.12 px against
-/// 0.10 px (tests/render.rs checks both sizes). `--face-size` takes 2·f
-/// back where the centre must be sampled pixel for pixel.
+/// cost of a frame, the rendered two_hop runs 1.35–1.5× as fast (60 s of
+/// it: 35.5 → 26.3 s and 33.0 → 21.0 s wall), with its localization error
+/// unchanged (mean 6.6 mm, 95th percentile 12.5 mm over those 60 s; over
+/// the whole mission 6.9 and 13.6 mm, as with 2·f) and the rendered
+/// corners' worst error across the field 0.12 px against 0.10 px
+/// (tests/render.rs checks both sizes). `--face-size` takes 2·f back where
+/// the centre must be sampled pixel for pixel.
 pub const DEFAULT_FACE_TEXELS: f64 = 1.6;
 
 /// Near and far planes of the faces, m.
