@@ -115,7 +115,7 @@ struct RunArgs {
     /// Pixels across the rendered camera's cube faces; default about 1.6·f
     /// (1.25 face texels a pixel at the image's centre). About 2·f (789 for
     /// the default camera) samples the centre pixel for pixel, and costs
-    /// 1.35–1.4× the time on lavapipe.
+    /// 1.35–1.5× the time on lavapipe.
     #[arg(long)]
     face_size: Option<u32>,
 }

@@ -5,9 +5,9 @@
 //! bilinear sample of an 8-bit face here is two 32-bit loads (an AVX2
 //! gather of eight) and integer weights: on a 2-core machine's lavapipe a
 //! 1440×1080 frame took 65 ms with the shader's remap and 18 ms with this
-//! one (faces of 1.6·f; `cargo bench --bench render`). Frames agree with the shader's to one grey level
-//! (tests/render.rs). `RemapAt::Auto`, the default, runs it here on a CPU
-//! device and in the shader on a GPU.
+//! one (faces of 1.6·f; `cargo bench --bench render`). Frames agree with
+//! the shader's to one grey level (tests/render.rs). `RemapAt::Auto`, the
+//! default, runs it here on a CPU device and in the shader on a GPU.
 
 /// Where the fisheye remap runs.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -242,9 +242,12 @@ impl HostRemap {
         #[cfg(target_arch = "x86_64")]
         let avx2 = std::arch::is_x86_feature_detected!("avx2");
         // AVX2's gathers read a whole 32-bit word at each row of a mono
-        // cell: the faces' buffer must reach that far past every sample.
+        // cell, at a signed 32-bit offset: the faces' buffer must reach that
+        // far past every sample, and the offsets fit.
         #[cfg(target_arch = "x86_64")]
-        let gather = C == 1 && faces.len() >= self.reach + self.row_stride + 4;
+        let gather = C == 1
+            && self.reach <= i32::MAX as usize
+            && faces.len() >= self.reach + self.row_stride + 4;
         out.par_chunks_mut(w * C * band)
             .enumerate()
             .for_each(|(b, rows)| {
@@ -266,8 +269,9 @@ impl HostRemap {
     /// same integer and IEEE operations, so the same bytes.
     ///
     /// # Safety
-    /// With `gather`, `faces` must hold 4 bytes from every sample's offset
-    /// plus a row (`reach + row_stride + 4`).
+    /// The CPU has AVX2. With `gather`, `faces` must hold 4 bytes from every
+    /// sample's offset plus a row (`reach + row_stride + 4`), and `reach`
+    /// fit an `i32`.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn band_avx2<const C: usize>(
@@ -345,8 +349,8 @@ impl HostRemap {
         #[cfg(target_arch = "x86_64")]
         if C == 1 && gather {
             // SAFETY: `gather` comes true only from `band_avx2`, called
-            // where the CPU has AVX2 and `faces` reaches 4 bytes past every
-            // sample's offset plus a row.
+            // where the CPU has AVX2, `faces` reaches 4 bytes past every
+            // sample's offset plus a row and the offsets fit an `i32`.
             unsafe { self.average_gathered::<N>(faces, samples, signal, scale) };
             return;
         }
@@ -360,8 +364,8 @@ impl HostRemap {
     /// floats from them); the run's last few samples as `average`.
     ///
     /// # Safety
-    /// The CPU has AVX2, and `faces` holds 4 bytes from every sample's
-    /// offset plus `row_stride`.
+    /// The CPU has AVX2, `faces` holds 4 bytes from every sample's offset
+    /// plus `row_stride`, and the offsets fit an `i32`.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn average_gathered<const N: usize>(
