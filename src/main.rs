@@ -198,7 +198,8 @@ struct RenderArgs {
     #[arg(long, allow_negative_numbers = true)]
     caustics: Option<f64>,
     /// Samples a pixel in the fisheye remap: 4 (a 2×2 grid, antialiased) or
-    /// 1 (faster: on lavapipe about 16 frames/s against 11).
+    /// 1 (with the remap on the host, as on lavapipe, not measurably faster:
+    /// the 2×2 already takes one sample where a pixel spans few texels).
     #[arg(long, default_value_t = 4)]
     samples: u32,
     /// Seat the first N blocks of the structure before flying.
