@@ -299,17 +299,41 @@ fn a_marker_half_behind_a_block_is_not_reported_with_wrong_corners() {
     s.altitude = 0.5;
     let mut r = Renderer::new(gpu(), &camera, s, &twin, markers(7), 4).unwrap();
     let det = detector();
-    // From beyond the blocks, lower and lower: the blocks hide more and more
-    // of the plate.
-    for (k, z) in [0.45, 0.3, 0.2, 0.12].iter().enumerate() {
-        let p = Vector3::new(3.0 * grid.pitch, 0.0, FACE + z);
+    // From over the plate, where the stack (two blocks, taller than the
+    // plate's face) stands aside, then from beyond it, lower and lower: the
+    // blocks hide more and more of the plate. Where it is still whole it
+    // must be found; where a block hides part of it, it may be missed but
+    // never misplaced.
+    let (mut whole, mut hidden) = (0, 0);
+    let beyond = 3.0 * grid.pitch;
+    let views = [
+        (0.02, 0.45),
+        (0.1, 0.45),
+        (beyond, 0.45),
+        (beyond, 0.3),
+        (beyond, 0.2),
+        (beyond, 0.12),
+    ];
+    for (k, (x, z)) in views.iter().enumerate() {
+        let p = Vector3::new(*x, 0.0, FACE + z);
         let to = Vector3::new(0.0, 0.0, FACE) - p;
         let q = nalgebra::UnitQuaternion::rotation_between(&Vector3::z(), &to).unwrap();
         let frame = r.render(&twin, &p, &q, k as u64, 0.0).unwrap();
         let truth = frame_truth(&twin, r.markers(), &camera, &p, &q, k as u64, 0.0);
         let found = det.detect(&gray(&frame), Some(&camera));
-        score(&found, &truth, 1.0, &format!("camera {z} m above the face"));
+        let what = format!("camera {x} m aside, {z} m above the face");
+        let (hits, _) = score(&found, &truth, 1.0, &what);
+        for m in &truth.markers {
+            if m.occluded {
+                hidden += 1;
+            } else {
+                whole += 1;
+                assert!(hits.contains(&m.id), "{what}: the whole marker was missed");
+            }
+        }
     }
+    // The views span both cases.
+    assert!(whole >= 1 && hidden >= 1, "{whole} whole, {hidden} hidden");
 }
 
 #[test]

@@ -201,6 +201,7 @@ fn a_grasp_that_misses_fails_the_mission_with_its_reason() {
 }
 
 #[test]
+#[ignore = "the whole rendered mission, about 15 minutes here: `.ci/run` runs it as its own step"]
 fn two_hop_with_the_rendered_source_succeeds() {
     // The real loop for the whole mission: wgpu frames at the camera's
     // 1440×1080 through the detector, square-marker PnP and fusion, each

@@ -230,11 +230,11 @@ fn a_block_within_alpha_seats_and_stays() {
     ] {
         let (first, later) = drop_block(offset, azimuth, 4.0);
         assert!(
-            first.seated(0.002),
+            first.within(0.002, 0.002, 0.01),
             "offset {offset} at {azimuth} rad: {first:?}"
         );
         assert!(
-            later.seated(0.002),
+            later.within(0.002, 0.002, 0.01),
             "offset {offset} at {azimuth} rad, 10 s later: {later:?}"
         );
     }
@@ -245,7 +245,10 @@ fn a_block_two_alpha_off_does_not_seat() {
     let alpha = 0.02;
     for azimuth in [0.0, 0.9, 2.0] {
         let (first, _) = drop_block(2.0 * alpha, azimuth, 4.0);
-        assert!(!first.seated(0.002), "at 2α, {azimuth} rad: {first:?}");
+        assert!(
+            !first.within(0.002, 0.002, 0.01),
+            "at 2α, {azimuth} rad: {first:?}"
+        );
     }
 }
 
@@ -334,7 +337,10 @@ fn a_marker_plate_seats_on_a_block() {
         e.lateral < 0.002 && e.tilt < 0.01 && (e.vertical - 2.0 * g.seated_gap()).abs() < 0.002,
         "{e:?}"
     );
-    assert!(t.placement_error(block, &grid, &[5, 0, 0]).seated(0.002));
+    assert!(
+        t.placement_error(block, &grid, &[5, 0, 0])
+            .within(0.002, 0.002, 0.01)
+    );
 }
 
 #[test]
@@ -357,7 +363,10 @@ fn a_scene_makes_a_trimmed_twin_on_its_foundation() {
         Vector3::new(3.0 * scene.grid.pitch + 0.01, 0.0, g.pin_height + 0.005),
     );
     run(&mut t, 4.0);
-    assert!(t.placement_error(b, &scene.grid, &[3, 0, 0]).seated(0.002));
+    assert!(
+        t.placement_error(b, &scene.grid, &[3, 0, 0])
+            .within(0.002, 0.002, 0.01)
+    );
 }
 
 #[test]
@@ -379,8 +388,11 @@ fn a_block_seats_on_the_block_below() {
         );
         run(&mut t, 6.0);
         let e = t.placement_error(upper, &grid, &[5, 0, 1]);
-        assert!(e.seated(0.002), "{azimuth} rad: {e:?}");
-        assert!(t.placement_error(lower, &grid, &[5, 0, 0]).seated(0.002));
+        assert!(e.within(0.002, 0.002, 0.01), "{azimuth} rad: {e:?}");
+        assert!(
+            t.placement_error(lower, &grid, &[5, 0, 0])
+                .within(0.002, 0.002, 0.01)
+        );
     }
 }
 

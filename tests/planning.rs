@@ -140,8 +140,11 @@ fn a_marker_beyond_the_scene_range_is_not_in_view() {
     assert_eq!(at(&far), 3);
     assert_eq!(at(&near), 2, "the marker 1.02 m away is beyond 0.95 m");
     // So short a range that the markers do not cover each other where they
-    // start: the scene is refused.
-    let e = Scene::parse(&text(", range: 0.5"), &path).unwrap_err();
+    // start: the planner refuses the scene.
+    let short = Scene::parse(&text(", range: 0.5"), &path).unwrap();
+    let e = tidemark::planning::check_start(&short).unwrap_err();
+    assert!(e.to_string().contains("markers.start"), "{e}");
+    let e = plan(&short, short.cluster_radius).unwrap_err();
     assert!(e.to_string().contains("markers.start"), "{e}");
 }
 

@@ -214,10 +214,18 @@ fn bad_scenes_name_file_field_and_reason() {
         ),
         &["`vehicle.ballast_capacity`", "cement block"],
     );
-    assert_err(
+    // The markers' cover of each other at the start is the planner's
+    // check, with the scene's file and field.
+    let uncovered = parse(
         "(structure: Wall(length: 8, height: 1), markers: (start: [(-1, 0, 0), (9, 0, 0), (4, 2, 0)]))",
-        &["`markers.start`", "not covered by the others"],
-    );
+    )
+    .expect("the file itself is well formed");
+    let e = tidemark::planning::check_start(&uncovered)
+        .expect_err("marker 1 is not covered")
+        .to_string();
+    for n in ["scene.ron", "`markers.start`", "not covered by the others"] {
+        assert!(e.contains(n), "`{n}` missing from: {e}");
+    }
     assert_err(
         &format!(
             "(structure: Wall(length: 4, height: 1), {MARKERS}, vehicle: (thrusters: Some([(position: (0.1, 0.0, 0.0), direction: (1.0, 0.0, 0.0)), (position: (-0.1, 0.0, 0.0), direction: (1.0, 0.0, 0.0))])))"

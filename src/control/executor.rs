@@ -129,24 +129,10 @@ impl PlacementErrorRecord {
             lateral: e.lateral,
             vertical: e.vertical,
             tilt: e.tilt,
-            seated: seated(&e),
+            seated: e.seated(),
         }
     }
 }
-
-/// A block or plate counts as seated on its connector within 5 mm of its
-/// slot sideways, 10 mm up or down, and 0.05 rad of level. The connectors'
-/// clearance is under a millimetre, so anything the cones caught lands
-/// well inside this sideways; one that missed its pin rests on the pin's
-/// tip, 45 mm or more high. The vertical allowance is wider than the
-/// lateral one because rapier lets a light plate pressed onto its seat
-/// sink a few millimetres into what it stands on (up to 6 mm seen).
-pub fn seated(e: &PlacementError) -> bool {
-    e.lateral <= SEATED && e.vertical.abs() <= 2.0 * SEATED && e.tilt <= 0.05
-}
-
-/// The lateral tolerance of `seated`, m.
-pub const SEATED: f64 = 0.005;
 
 #[derive(Clone, Debug, PartialEq)]
 enum Step {

@@ -5,9 +5,7 @@
 
 mod executor;
 
-pub use executor::{
-    ActionOutcome, Executor, ExecutorConfig, Phase, PlacementErrorRecord, SEATED, Status, seated,
-};
+pub use executor::{ActionOutcome, Executor, ExecutorConfig, Phase, PlacementErrorRecord, Status};
 
 use crate::physics::{Hydrodynamics, Thrusters, Wrench};
 use nalgebra::{UnitQuaternion, Vector2, Vector3};

@@ -130,6 +130,11 @@ pub fn square_residual(camera: &KannalaBrandt, corners: &[Vector2<f64>; 4]) -> O
 const TILE: usize = 8;
 
 impl Detector {
+    /// The family this detector reads.
+    pub fn family(&self) -> super::Family {
+        self.dict.family
+    }
+
     pub fn new(dict: Dictionary, config: DetectorConfig) -> Detector {
         let n = dict.bits;
         let mut rotated = Vec::with_capacity(4 * dict.len());

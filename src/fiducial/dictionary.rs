@@ -8,7 +8,36 @@
 //! corners a detector reports and whose side is the scene's marker size),
 //! inside a white quiet zone one cell wide.
 
-use crate::scene::Family;
+use serde::{Deserialize, Serialize};
+
+/// Marker families tidemark knows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Family {
+    /// ArUco "original" (5×5 bits, 1024 ids): the authors' markers.
+    ArucoOriginal,
+    /// AprilTag 36h11 (587 ids).
+    AprilTag36h11,
+}
+
+impl Family {
+    /// Every family, in the order the command line lists them.
+    pub const ALL: [Family; 2] = [Family::ArucoOriginal, Family::AprilTag36h11];
+
+    /// The family's name in files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Family::ArucoOriginal => "aruco-original",
+            Family::AprilTag36h11 => "apriltag-36h11",
+        }
+    }
+
+    pub fn id_count(self) -> u32 {
+        match self {
+            Family::ArucoOriginal => 1024,
+            Family::AprilTag36h11 => 587,
+        }
+    }
+}
 
 const ARUCO_ORIGINAL: &str = include_str!("../../assets/dictionaries/aruco_original.txt");
 const APRILTAG_36H11: &str = include_str!("../../assets/dictionaries/apriltag_36h11.txt");

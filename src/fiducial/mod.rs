@@ -8,7 +8,7 @@ mod dictionary;
 mod pose;
 
 pub use detect::{Detection, Detector, DetectorConfig, Gray, rotate, square_residual};
-pub use dictionary::Dictionary;
+pub use dictionary::{Dictionary, Family};
 pub use pose::{
     MarkerPose, PoseError, PoseSolution, marker_corners, pose_covariance, solve_square,
     solve_square_bearings,

@@ -6,9 +6,11 @@
 //! (Eq. 1). The marker map says where each marker is believed to be; a
 //! carried marker is masked.
 
+mod detected;
 mod sensors;
 mod source;
 
+pub use detected::{DetectedMarker, detect_markers};
 pub use sensors::{AttitudeSensor, DepthSensor};
 pub use source::{Observation, Oracle, Projected, Rendered, Source, SourceKind};
 

@@ -105,7 +105,7 @@ impl ControlNoise {
     /// of these followed by `,key=value` pairs (or pairs alone, over
     /// `none`). Angles take a `deg` suffix; plain numbers are radians.
     pub fn parse(spec: &str) -> Result<ControlNoise, Error> {
-        let bad = |why: String| Error::value("--control-noise", spec, why);
+        let bad = |why: String| Error::value("control noise", spec, why);
         let mut parts = spec.split(',').map(str::trim).peekable();
         let first = parts.peek().copied().unwrap_or("");
         let mut noise = match first {
@@ -196,7 +196,7 @@ mod tests {
             "realistic*x",
         ] {
             let e = ControlNoise::parse(bad).unwrap_err().to_string();
-            assert!(e.contains("--control-noise"), "{bad}: {e}");
+            assert!(e.contains("control noise"), "{bad}: {e}");
         }
     }
 }

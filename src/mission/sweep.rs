@@ -2,7 +2,7 @@
 //! (rayon), each deterministic by its seed, with the success rate of each
 //! level and its Wilson score interval.
 
-use super::{ControlNoise, MissionConfig, MissionError, Report, run};
+use super::{ControlNoise, Mission, MissionConfig, MissionError, Report};
 use crate::localization::SourceKind;
 use crate::planning::Plan;
 use crate::scene::Scene;
@@ -45,6 +45,34 @@ pub struct SweepResult {
     pub levels: Vec<LevelResult>,
 }
 
+impl SweepResult {
+    /// The results as CSV: a header, then one row per level.
+    pub fn to_csv(&self) -> String {
+        let mut t = String::from(
+            "control_noise,missions,successes,success_rate,ci_low,ci_high,mean_blocks_seated,mean_two_in_view,mean_localization_error\n",
+        );
+        for l in &self.levels {
+            t += &format!(
+                "\"{}\",{},{},{},{},{},{},{},{}\n",
+                l.noise.name,
+                l.missions,
+                l.successes,
+                l.success_rate,
+                l.interval[0],
+                l.interval[1],
+                l.mean_blocks_seated,
+                l.mean_two_in_view,
+                l.mean_localization_error
+            );
+        }
+        t
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a sweep serializes") + "\n"
+    }
+}
+
 /// The 95% Wilson score interval of `k` successes in `n` trials.
 pub fn wilson_interval(k: usize, n: usize) -> [f64; 2] {
     if n == 0 {
@@ -74,7 +102,7 @@ pub fn sweep(
         .map(|&(l, seed)| {
             let mut mc = MissionConfig::new(config.localization, config.levels[l].clone(), seed);
             mc.camera_latency = config.camera_latency;
-            let r = run(scene, Some(plan), &mc, &mut |_| {});
+            let r = Mission::new(scene, Some(plan), &mc).and_then(|mut m| m.run());
             done();
             r.map(|r| (l, r))
         })

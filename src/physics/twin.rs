@@ -97,10 +97,25 @@ pub struct PlacementError {
     pub tilt: f64,
 }
 
+/// The lateral tolerance of the seated rule, m.
+pub const SEATED: f64 = 0.005;
+
 impl PlacementError {
-    /// Seated: within `tolerance` metres of the slot and level.
-    pub fn seated(&self, tolerance: f64) -> bool {
-        self.lateral <= tolerance && self.vertical.abs() <= tolerance && self.tilt <= 0.01
+    /// The one seated rule: a block or plate sits on its connector within
+    /// 5 mm of its slot sideways, 10 mm up or down, and 0.05 rad of level.
+    /// The connectors' clearance is under a millimetre, so anything the
+    /// cones caught lands well inside this sideways; one that missed its
+    /// pin rests on the pin's tip, 45 mm or more high. The vertical
+    /// allowance is wider because rapier lets a light plate pressed onto
+    /// its seat sink a few millimetres into what it stands on (up to 6 mm).
+    pub fn seated(&self) -> bool {
+        self.within(SEATED, 2.0 * SEATED, 0.05)
+    }
+
+    /// Within `lateral` and `vertical` metres of the slot and `tilt`
+    /// radians of level.
+    pub fn within(&self, lateral: f64, vertical: f64, tilt: f64) -> bool {
+        self.lateral <= lateral && self.vertical.abs() <= vertical && self.tilt <= tilt
     }
 }
 

@@ -90,82 +90,13 @@ pub struct Thrusters {
     allocation: DMatrix<f64>,
 }
 
-const AXES: [&str; 6] = [
-    "surge force",
-    "sway force",
-    "heave force",
-    "roll torque",
-    "pitch torque",
-    "yaw torque",
-];
-
-/// The BlueROV2 Heavy layout for a frame of the given size.
-pub fn bluerov2_heavy_layout(size: &[f64; 3]) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
-    let [l, w, _] = *size;
-    let (hx, hy) = (0.34 * l, 0.25 * w);
-    let (vx, vy) = (0.26 * l, 0.38 * w);
-    let c = std::f64::consts::FRAC_1_SQRT_2;
-    let positions = vec![
-        Vector3::new(hx, -hy, 0.0),
-        Vector3::new(hx, hy, 0.0),
-        Vector3::new(-hx, -hy, 0.0),
-        Vector3::new(-hx, hy, 0.0),
-        Vector3::new(vx, -vy, 0.05),
-        Vector3::new(vx, vy, 0.05),
-        Vector3::new(-vx, -vy, 0.05),
-        Vector3::new(-vx, vy, 0.05),
-    ];
-    // Front thrusters point forward-outward, rear ones forward-inward
-    // (vectored frame): forward, sideways and yaw all come from them.
-    let directions = vec![
-        Vector3::new(c, c, 0.0),
-        Vector3::new(c, -c, 0.0),
-        Vector3::new(c, -c, 0.0),
-        Vector3::new(c, c, 0.0),
-        Vector3::z(),
-        Vector3::z(),
-        Vector3::z(),
-        Vector3::z(),
-    ];
-    (positions, directions)
-}
-
 impl Thrusters {
     /// The vehicle's thrusters, or the wrench axis its layout cannot
     /// produce.
     pub fn from_params(params: &VehicleParams) -> Result<Self, String> {
-        let (positions, directions) = match &params.thrusters {
-            Some(list) => (
-                list.iter()
-                    .map(|t| Vector3::from(t.position))
-                    .collect::<Vec<_>>(),
-                list.iter()
-                    .map(|t| Vector3::from(t.direction).normalize())
-                    .collect::<Vec<_>>(),
-            ),
-            None => bluerov2_heavy_layout(&params.size),
-        };
+        let (positions, directions) = params.thruster_layout();
         let n = positions.len();
-        let mut b = DMatrix::<f64>::zeros(6, n);
-        for i in 0..n {
-            let t = positions[i].cross(&directions[i]);
-            for k in 0..3 {
-                b[(k, i)] = directions[i][k];
-                b[(3 + k, i)] = t[k];
-            }
-        }
-        let allocation = b.clone().pseudo_inverse(1e-12).map_err(|e| e.to_string())?;
-        // Every axis must be reachable: B B⁺ e_k = e_k.
-        let reach = &b * &allocation;
-        for (k, axis) in AXES.iter().enumerate() {
-            let mut e = Vector6::zeros();
-            e[k] = 1.0;
-            if (&reach * e - e).norm() > 1e-6 {
-                return Err(format!(
-                    "the layout of {n} thruster(s) cannot produce {axis}"
-                ));
-            }
-        }
+        let allocation = params.thruster_allocation()?;
         Ok(Thrusters {
             positions,
             directions,
@@ -263,7 +194,7 @@ mod tests {
     #[test]
     fn a_layout_without_vertical_thrusters_is_refused_by_axis() {
         let mut p = VehicleParams::default();
-        let (pos, dir) = bluerov2_heavy_layout(&p.size);
+        let (pos, dir) = crate::scene::bluerov2_heavy_layout(&p.size);
         p.thrusters = Some(
             pos.iter()
                 .zip(&dir)

@@ -65,6 +65,94 @@ impl Check {
     pub fn feasible(&self) -> bool {
         self.problems.is_empty()
     }
+
+    /// The check as `plan --json` and `check --json` print it; `radius`
+    /// where the plan was made here, every step where `steps`.
+    pub fn summary<'a>(
+        &'a self,
+        scene: &'a Scene,
+        radius: Option<f64>,
+        steps: bool,
+    ) -> CheckSummary<'a> {
+        CheckSummary {
+            scene: &scene.name,
+            radius,
+            steps: self.actions,
+            blocks: self.blocks,
+            marker_moves: self.marker_moves,
+            p_success: self.p_success,
+            two_in_view: self.two_in_view,
+            crossings: self.crossings,
+            blind_crossings: &self.blind_crossings,
+            worst_step: self.worst.map(|i| &self.steps[i]),
+            feasible: self.feasible(),
+            problems: &self.problems,
+            step_checks: steps.then_some(&self.steps),
+        }
+    }
+}
+
+/// A plan's check in brief, for output.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct CheckSummary<'a> {
+    pub scene: &'a str,
+    pub radius: Option<f64>,
+    pub steps: usize,
+    pub blocks: usize,
+    pub marker_moves: usize,
+    pub p_success: f64,
+    pub two_in_view: f64,
+    /// Marker moves flown with two markers in view past the plate, and the
+    /// actions of the others.
+    pub crossings: usize,
+    pub blind_crossings: &'a [usize],
+    pub worst_step: Option<&'a StepCheck>,
+    pub feasible: bool,
+    pub problems: &'a [String],
+    /// Every checked step: pose, markers in view, C*.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub step_checks: Option<&'a [StepCheck]>,
+}
+
+/// One row of the paper's Table I: the plan at cluster radius `radius`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RadiusRow {
+    pub radius: f64,
+    pub p_success: f64,
+    /// Steps and marker moves of the plan, where one was found.
+    pub steps: Option<usize>,
+    pub marker_moves: Option<usize>,
+    pub feasible: bool,
+    /// The plan's first problem, or why there is none.
+    pub problem: Option<String>,
+}
+
+/// Table I: the scene planned and checked at each radius.
+pub fn radius_table(scene: &Scene, radii: &[f64]) -> Vec<RadiusRow> {
+    radii
+        .iter()
+        .map(|&radius| match super::plan(scene, radius) {
+            Ok(p) => {
+                let c = check(scene, &p);
+                RadiusRow {
+                    radius,
+                    p_success: c.p_success,
+                    steps: Some(c.actions),
+                    marker_moves: Some(c.marker_moves),
+                    feasible: c.feasible(),
+                    problem: c.problems.first().cloned(),
+                }
+            }
+            Err(e) => RadiusRow {
+                radius,
+                p_success: 0.0,
+                steps: None,
+                marker_moves: None,
+                feasible: false,
+                problem: Some(e.to_string()),
+            },
+        })
+        .collect()
 }
 
 /// What a step needs: how many markers in view, and for a move, coverage.

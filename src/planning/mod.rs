@@ -10,7 +10,7 @@ pub mod one_d;
 mod tour;
 mod world;
 
-pub use check::{Check, StepCheck, StepKind, check};
+pub use check::{Check, CheckSummary, RadiusRow, StepCheck, StepKind, check, radius_table};
 pub use cluster::{cluster_until_radius, farthest_members, kmeans, spread};
 pub use tour::find_tour;
 pub use world::{Crossing, Unseen, View, World};
@@ -538,7 +538,7 @@ pub fn check_start(scene: &Scene) -> Result<(), Error> {
 
 /// Plans the scene's structure with cluster radius `radius` (Algorithm 3).
 pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
-    crate::error::require_positive("--radius", radius)?;
+    crate::error::require_positive("radius", radius)?;
     let m = scene.markers.len();
     let mut planner = Planner {
         scene,

@@ -17,13 +17,13 @@ pub enum RenderError {
     NoAdapter(String),
     #[error("the GPU device could not be opened: {0}")]
     Device(String),
-    #[error("--size {width}x{height}: {reason}")]
+    #[error("frame size {width}x{height}: {reason}")]
     Size {
         width: u32,
         height: u32,
         reason: String,
     },
-    #[error("--face-size {size}: {reason}")]
+    #[error("face size {size}: {reason}")]
     FaceSize { size: u32, reason: String },
     #[error("reading the frame back from the GPU failed: {0}")]
     Readback(String),

@@ -19,3 +19,9 @@ pub use renderer::{
 };
 pub use survey::Survey;
 pub use truth::{FrameTruth, MarkerTruth, PoseRecord, family_name, frame_truth};
+
+/// The file stem of camera frame `n` (`frame_000042`): its PNG and its
+/// sidecar JSON share it.
+pub fn frame_stem(n: u64) -> String {
+    format!("frame_{n:06}")
+}

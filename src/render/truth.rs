@@ -83,10 +83,7 @@ pub struct FrameTruth {
 
 /// The family's name as the command line spells it.
 pub fn family_name(family: Family) -> &'static str {
-    match family {
-        Family::ArucoOriginal => "aruco-original",
-        Family::AprilTag36h11 => "apriltag-36h11",
-    }
+    family.name()
 }
 
 /// The truth of a frame rendered from `world_from_camera`. A marker is in

@@ -7,7 +7,7 @@
 mod params;
 mod structure;
 
-pub use params::{BLOCK_DENSITY, ThrusterSpec, VehicleParams, WaterParams};
+pub use params::{BLOCK_DENSITY, ThrusterSpec, VehicleParams, WaterParams, bluerov2_heavy_layout};
 pub use structure::{Cell, Structure, StructureSpec, read_authors_json};
 
 use crate::camera::{KannalaBrandt, default_camera, load_camera};
@@ -18,23 +18,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
-/// Marker families tidemark knows.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Family {
-    /// ArUco "original" (5×5 bits, 1024 ids): the authors' markers.
-    ArucoOriginal,
-    /// AprilTag 36h11 (587 ids).
-    AprilTag36h11,
-}
-
-impl Family {
-    pub fn id_count(self) -> u32 {
-        match self {
-            Family::ArucoOriginal => 1024,
-            Family::AprilTag36h11 => 587,
-        }
-    }
-}
+pub use crate::fiducial::Family;
 
 /// The foundation grid.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -505,11 +489,9 @@ impl Scene {
             physics_rate: file.physics_rate,
             hover: file.hover,
         };
-        // The markers must cover each other where they start (a hover
-        // mission moves none).
-        if scene.hover.is_none() {
-            crate::planning::check_start(&scene)?;
-        }
+        // Whether the markers cover each other where they start is the
+        // planner's question (`planning::check_start`), asked by `plan`,
+        // a mission and the command line.
         Ok(scene)
     }
 

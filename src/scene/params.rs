@@ -1,5 +1,6 @@
 //! Vehicle and water parameters with their published defaults.
 
+use nalgebra::{DMatrix, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
 /// Density of the cement blocks, kg/m³ (ordinary concrete, a typical value).
@@ -186,7 +187,7 @@ impl VehicleParams {
                 "needs a finite position and a non-zero direction",
             ));
         }
-        if let Err(why) = crate::physics::Thrusters::from_params(self) {
+        if let Err(why) = self.thruster_allocation() {
             return Err(crate::error::Error::field(file, "vehicle.thrusters", why));
         }
         if !(self.thrust_limits[0] > 0.0 && self.thrust_limits[1] < 0.0) {
@@ -220,5 +221,90 @@ impl WaterParams {
             ));
         }
         Ok(())
+    }
+}
+
+/// The wrench axes, in the order of a body wrench.
+const AXES: [&str; 6] = [
+    "surge force",
+    "sway force",
+    "heave force",
+    "roll torque",
+    "pitch torque",
+    "yaw torque",
+];
+
+/// The BlueROV2 Heavy layout for a frame of the given size.
+pub fn bluerov2_heavy_layout(size: &[f64; 3]) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+    let [l, w, _] = *size;
+    let (hx, hy) = (0.34 * l, 0.25 * w);
+    let (vx, vy) = (0.26 * l, 0.38 * w);
+    let c = std::f64::consts::FRAC_1_SQRT_2;
+    let positions = vec![
+        Vector3::new(hx, -hy, 0.0),
+        Vector3::new(hx, hy, 0.0),
+        Vector3::new(-hx, -hy, 0.0),
+        Vector3::new(-hx, hy, 0.0),
+        Vector3::new(vx, -vy, 0.05),
+        Vector3::new(vx, vy, 0.05),
+        Vector3::new(-vx, -vy, 0.05),
+        Vector3::new(-vx, vy, 0.05),
+    ];
+    // Front thrusters point forward-outward, rear ones forward-inward
+    // (vectored frame): forward, sideways and yaw all come from them.
+    let directions = vec![
+        Vector3::new(c, c, 0.0),
+        Vector3::new(c, -c, 0.0),
+        Vector3::new(c, -c, 0.0),
+        Vector3::new(c, c, 0.0),
+        Vector3::z(),
+        Vector3::z(),
+        Vector3::z(),
+        Vector3::z(),
+    ];
+    (positions, directions)
+}
+
+impl VehicleParams {
+    /// The thrusters' positions and unit directions in the body frame: the
+    /// file's, or the BlueROV2 Heavy's for the frame's size.
+    pub fn thruster_layout(&self) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+        match &self.thrusters {
+            Some(list) => (
+                list.iter().map(|t| Vector3::from(t.position)).collect(),
+                list.iter()
+                    .map(|t| Vector3::from(t.direction).normalize())
+                    .collect(),
+            ),
+            None => bluerov2_heavy_layout(&self.size),
+        }
+    }
+
+    /// The layout's thrust allocation (the pseudo-inverse of the matrix
+    /// from thrusts to body wrench), or the wrench axis it cannot produce.
+    pub fn thruster_allocation(&self) -> Result<DMatrix<f64>, String> {
+        let (positions, directions) = self.thruster_layout();
+        let n = positions.len();
+        let mut b = DMatrix::<f64>::zeros(6, n);
+        for i in 0..n {
+            let t = positions[i].cross(&directions[i]);
+            for k in 0..3 {
+                b[(k, i)] = directions[i][k];
+                b[(3 + k, i)] = t[k];
+            }
+        }
+        let allocation = b.clone().pseudo_inverse(1e-12).map_err(|e| e.to_string())?;
+        // Every axis must be reachable: B B⁺ e_k = e_k.
+        let reach = &b * &allocation;
+        for (k, axis) in AXES.iter().enumerate() {
+            let mut e = Vector6::zeros();
+            e[k] = 1.0;
+            if (&reach * e - e).norm() > 1e-6 {
+                return Err(format!(
+                    "the layout of {n} thruster(s) cannot produce {axis}"
+                ));
+            }
+        }
+        Ok(allocation)
     }
 }

@@ -136,7 +136,7 @@ impl CalibrationConfig {
         let far = self.training.hi[2];
         if !(z > 0.0 && z < far) {
             return Err(Error::value(
-                "--near",
+                "near",
                 z,
                 format!("must lie between 0 and the grid's far depth, {far} m"),
             ));
@@ -147,13 +147,13 @@ impl CalibrationConfig {
     }
 
     fn check(&self) -> Result<(), Error> {
-        require_positive("--marker-size", self.marker_size)?;
-        require_positive("--pixel-noise", self.pixel_noise)?;
-        require_positive("--lambda-i", self.lambda_i)?;
-        require_positive("--alpha", self.alpha)?;
+        require_positive("marker size", self.marker_size)?;
+        require_positive("pixel noise", self.pixel_noise)?;
+        require_positive("lambda_i", self.lambda_i)?;
+        require_positive("alpha", self.alpha)?;
         if self.samples < 10 {
             return Err(Error::value(
-                "--samples",
+                "samples",
                 self.samples,
                 "must be at least 10 to estimate a covariance",
             ));
@@ -442,13 +442,7 @@ pub fn calibrate(
         config.spline_counts,
         config.smoothing,
     )
-    .ok_or_else(|| {
-        Error::value(
-            "--smoothing",
-            config.smoothing,
-            "the spline fit is singular",
-        )
-    })?;
+    .ok_or_else(|| Error::value("smoothing", config.smoothing, "the spline fit is singular"))?;
     let residuals = sorted(
         points
             .iter()
@@ -520,7 +514,7 @@ pub fn validate(
 ) -> Result<(Validation, Vec<Case>), Error> {
     if samples < 10 {
         return Err(Error::value(
-            "--samples",
+            "samples",
             samples,
             "must be at least 10 to estimate a covariance",
         ));

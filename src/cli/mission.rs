@@ -1,0 +1,251 @@
+//! `tidemark run`: one mission headless, with the observers the flags ask
+//! for (a progress line, a trace, the camera's frames).
+
+use super::{
+    Localization, Remap, check_output, flag, load_building_scene, mission_flags, parse_size, say,
+};
+use anyhow::Result;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use tidemark::error::Error;
+use tidemark::io::write_atomic;
+use tidemark::mission::{
+    ControlNoise, Every, FrameWriter, Mission, MissionConfig, Observer, Progress, Report,
+};
+use tidemark::planning::{Plan, check, plan};
+use tidemark::scene::Scene;
+
+#[derive(Args)]
+pub struct RunArgs {
+    /// Scene file (RON).
+    scene: PathBuf,
+    /// Plan file (JSON) to carry out; default: plan the scene now.
+    #[arg(long)]
+    plan: Option<PathBuf>,
+    /// Where marker readings come from.
+    #[arg(long, value_enum, default_value_t = Localization::Rendered)]
+    localization: Localization,
+    /// none, realistic, rough, realistic*K, or key=value pairs (thrust,
+    /// thrust_add, current, drift, attitude, attitude_bias, depth, pixel),
+    /// optionally after a preset: "realistic,current=0.1".
+    #[arg(long, default_value = "realistic")]
+    control_noise: String,
+    /// Seed of the mission's randomness; default: the scene's.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Write the JSON report here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// Write every camera frame here as PNG.
+    #[arg(long)]
+    frames: Option<PathBuf>,
+    /// Size of rendered frames WxH; default: the camera's.
+    #[arg(long)]
+    size: Option<String>,
+    /// Exit non-zero (1) when the mission fails.
+    #[arg(long)]
+    require_success: bool,
+    /// Call the mission off after this many simulated seconds; default 300
+    /// s plus 300 s an action.
+    #[arg(long, allow_negative_numbers = true)]
+    time_limit: Option<f64>,
+    /// Seconds from a frame's exposure to its fix, 0 up to one camera
+    /// period; default one period (1/14 s).
+    #[arg(long, allow_negative_numbers = true)]
+    camera_latency: Option<f64>,
+    /// Where the rendered camera's fisheye remap runs (host: about twice
+    /// as fast on lavapipe, frames within a grey level).
+    #[arg(long, value_enum, default_value_t = Remap::Auto)]
+    remap: Remap,
+    /// Pixels across the rendered camera's cube faces; default about 1.6·f
+    /// (1.25 face texels a pixel at the image's centre). About 2·f (789 for
+    /// the default camera) samples the centre pixel for pixel, and costs
+    /// 1.35–1.5× the time on lavapipe.
+    #[arg(long)]
+    face_size: Option<u32>,
+    /// Print the vehicle's state once a simulated second to standard
+    /// error: the running primitive, goal, belief and truth.
+    #[arg(long)]
+    trace: bool,
+}
+
+/// The plan file given, or the scene's own plan (none for a hover).
+pub fn load_plan(path: &Option<PathBuf>, scene: &Scene) -> Result<Plan> {
+    Ok(match path {
+        Some(p) => Plan::load(p, scene)?,
+        // A hover mission builds nothing.
+        None if scene.hover.is_some() => Plan {
+            actions: Vec::new(),
+            summary: Default::default(),
+        },
+        None => plan(scene, scene.cluster_radius).map_err(super::as_flag)?,
+    })
+}
+
+/// The mission's settings from the flags, each checked.
+fn config(args: &RunArgs, scene: &Scene) -> Result<MissionConfig> {
+    let noise = ControlNoise::parse(&args.control_noise).map_err(flag("--control-noise"))?;
+    let seed = args.seed.unwrap_or(scene.seed);
+    let mut config = MissionConfig::new(args.localization.into(), noise, seed);
+    if let Some(s) = &args.size {
+        config.frame_size = Some(parse_size(s)?);
+    }
+    if let Some(t) = args.time_limit {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(Error::value("--time-limit", t, "must be positive").into());
+        }
+        config.time_limit = Some(t);
+    }
+    config.camera_latency = args.camera_latency;
+    config.latency().map_err(flag("--camera-latency"))?;
+    config.remap = args.remap.into();
+    config.face_size = args.face_size;
+    Ok(config)
+}
+
+pub fn run(args: &RunArgs) -> Result<ExitCode> {
+    let scene = load_building_scene(&args.scene)?;
+    let config = config(args, &scene)?;
+    if let Some(out) = &args.report {
+        check_output(out, "--report")?;
+    }
+    let plan = if scene.hover.is_some() {
+        None
+    } else {
+        let p = load_plan(&args.plan, &scene)?;
+        let c = check(&scene, &p);
+        if !c.missing_slots.is_empty() || c.problems.iter().any(|p| p.contains("slot")) {
+            eprintln!(
+                "warning: the plan does not build the whole structure: {}",
+                c.problems.first().map(String::as_str).unwrap_or("")
+            );
+        }
+        Some(p)
+    };
+    let mut mission = Mission::new(&scene, plan.as_ref(), &config).map_err(mission_flags)?;
+    let mut frames = match &args.frames {
+        Some(dir) => Some(FrameWriter::new(&mission, dir).map_err(mission_flags)?),
+        None => None,
+    };
+    let spinner = std::io::stderr().is_terminal().then(|| {
+        let b = ProgressBar::new_spinner();
+        b.set_style(ProgressStyle::with_template("{spinner} {msg}").expect("valid template"));
+        b
+    });
+    let mut line = Every::new(1.0, |m: &Mission| {
+        if let Some(b) = &spinner {
+            let p = Progress::of(m);
+            b.set_message(format!(
+                "t {:>6.0} s  action {}/{}  {:?}  {} marker(s) in view  C* {:.3}",
+                p.time, p.action, p.actions, p.phase, p.markers_in_view, p.certainty
+            ));
+            b.tick();
+        }
+    });
+    let mut trace = Every::new(1.0, trace_line);
+    let mut observers: Vec<&mut dyn Observer> = vec![&mut line];
+    if args.trace {
+        observers.push(&mut trace);
+    }
+    if let Some(f) = &mut frames {
+        observers.push(f);
+    }
+    let report = mission.run_with(&mut observers)?;
+    if let Some(b) = spinner {
+        b.finish_and_clear();
+    }
+    if let Some(out) = &args.report {
+        write_atomic(out, report.to_json().as_bytes())?;
+    }
+    print_report(&report);
+    if args.require_success && !report.success {
+        return Ok(ExitCode::from(1));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--trace`: the vehicle's state in one line.
+fn trace_line(m: &Mission) {
+    let twin = m.twin();
+    let nav = m.nav();
+    let (p, _) = twin.pose();
+    eprintln!(
+        "t {:7.2} action {} seen {} {} goal {:?} nav {:?} v {:?} truth {:?} ballast {:.4} held {:?}",
+        m.time(),
+        m.actions_finished(),
+        m.markers_in_view(),
+        m.executor().describe_step(),
+        m.executor().goal().position.as_slice(),
+        nav.position.as_slice(),
+        nav.velocity.as_slice(),
+        p.as_slice(),
+        twin.ballast,
+        twin.held_offset()
+    );
+}
+
+fn print_report(r: &Report) {
+    say!(
+        "{}: {} ({} localization, control noise {}, seed {})",
+        r.scene,
+        if r.success { "success" } else { "FAILED" },
+        r.localization.name(),
+        r.control_noise.name,
+        r.seed
+    );
+    if let Some(f) = &r.failure {
+        say!("  why: {f}");
+    }
+    say!(
+        "  actions {}/{} done; blocks seated {}/{}; marker moves {}",
+        r.actions_done,
+        r.actions_planned,
+        r.blocks_seated,
+        r.blocks_planned,
+        r.marker_moves
+    );
+    say!(
+        "  camera ticks {}: two or more markers in view {:.1}%, no fix {:.1}%",
+        r.camera_ticks,
+        100.0 * r.two_in_view,
+        100.0 * r.no_fix
+    );
+    let e = &r.localization_error;
+    say!(
+        "  localization error: mean {:.1} mm, 95th percentile {:.1} mm, max {:.1} mm (horizontal mean {:.1} mm)",
+        1e3 * e.mean,
+        1e3 * e.p95,
+        1e3 * e.max,
+        1e3 * e.horizontal_mean
+    );
+    if let Some(h) = &r.hover {
+        let cm = |s: [f64; 3]| {
+            format!(
+                "x {:.2} cm, y {:.2} cm, z {:.2} cm",
+                100.0 * s[0],
+                100.0 * s[1],
+                100.0 * s[2]
+            )
+        };
+        say!("  hover {:.0} s, position std about the truth:", h.seconds);
+        say!(
+            "    one marker: {} ({} readings)",
+            cm(h.one_marker_std),
+            h.one_marker_samples
+        );
+        say!(
+            "    fused two:  {} ({} estimates)",
+            cm(h.fused_std),
+            h.fused_samples
+        );
+    }
+    say!(
+        "  simulated {:.1} s in {:.1} s wall: {:.1}x real time",
+        r.simulated_time,
+        r.timing.wall_time,
+        r.timing.real_time_factor
+    );
+}

@@ -1,0 +1,208 @@
+//! `tidemark noise calibrate | validate`: the fiducial noise model.
+
+use super::{as_flag, bar, check_output, say};
+use anyhow::{Context, Result};
+use clap::{Args, Subcommand};
+use std::path::PathBuf;
+use tidemark::camera::{default_camera, load_camera};
+use tidemark::error::Error;
+use tidemark::io::write_atomic;
+use tidemark::uncertainty::{
+    CalibrationConfig, NoiseModel, Validation, calibrate, eigenvector_svg, validate,
+};
+
+#[derive(Subcommand)]
+pub enum NoiseCommand {
+    /// Simulate marker readings over the paper's grid of relative positions
+    /// and fit the largest-eigenvalue predictor; writes the model as JSON.
+    Calibrate(CalibrateArgs),
+    /// Check a model on the held-out positions against fresh simulations.
+    Validate(ValidateArgs),
+}
+
+#[derive(Args)]
+pub struct CalibrateArgs {
+    /// Calibration file (OpenCV, ROS camera_info or Kalibr YAML); default:
+    /// the bundled Blackfly S + Senko fisheye.
+    #[arg(long)]
+    camera: Option<PathBuf>,
+    /// Marker side in metres, between the outer corners of the black border.
+    #[arg(long, default_value_t = 0.1143, allow_negative_numbers = true)]
+    marker_size: f64,
+    /// Corner noise, pixels (standard deviation per coordinate).
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true)]
+    pixel_noise: f64,
+    /// Noisy draws per relative position.
+    #[arg(long, default_value_t = 500)]
+    samples: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Upper bound of the two small eigenvalues, m².
+    #[arg(long, default_value_t = 1e-4, allow_negative_numbers = true)]
+    lambda_i: f64,
+    /// Acceptance radius of the foundation, m.
+    #[arg(long, default_value_t = 0.02, allow_negative_numbers = true)]
+    alpha: f64,
+    /// Nearest depth of the grids, m (the paper's setting: 0.25; the
+    /// shipped model: 0.15).
+    #[arg(long, default_value_t = 0.25, allow_negative_numbers = true)]
+    near: f64,
+    /// Where to write the model (JSON).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+pub struct ValidateArgs {
+    /// Model file; default: the bundled assets/noise_model.json.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Draws per held-out position; default: the model's own.
+    #[arg(long)]
+    samples: Option<usize>,
+    /// Seed of the held-out draws; default: the model's own (which
+    /// reproduces the figures recorded at calibration).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Also draw the paper's Fig. 3(b) to this SVG file.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+const POSITIONS: &str = "{msg} [{bar:40}] {pos}/{len} positions, {eta} left";
+
+pub fn run(command: &NoiseCommand) -> Result<()> {
+    match command {
+        NoiseCommand::Calibrate(args) => run_calibrate(args),
+        NoiseCommand::Validate(args) => run_validate(args),
+    }
+}
+
+fn run_calibrate(args: &CalibrateArgs) -> Result<()> {
+    let camera = match &args.camera {
+        Some(path) => load_camera(path)?,
+        None => default_camera(),
+    };
+    let mut config = CalibrationConfig::paper(camera)
+        .with_near(args.near)
+        .map_err(as_flag)?;
+    config.marker_size = args.marker_size;
+    config.pixel_noise = args.pixel_noise;
+    config.samples = args.samples;
+    config.seed = args.seed;
+    config.lambda_i = args.lambda_i;
+    config.alpha = args.alpha;
+    check_output(&args.out, "--out")?;
+    let bar = bar(
+        (config.training.len() + config.test.len()) as u64,
+        POSITIONS,
+    );
+    bar.set_message("calibrating");
+    let model = calibrate(&config, &|n| bar.inc(n)).map_err(as_flag)?;
+    bar.finish_and_clear();
+    write_atomic(&args.out, model.to_json().as_bytes())?;
+    print_validation(
+        &model,
+        &model.validation,
+        args.out.to_string_lossy().as_ref(),
+    );
+    Ok(())
+}
+
+fn run_validate(args: &ValidateArgs) -> Result<()> {
+    let (model, name) = match &args.model {
+        Some(path) => (NoiseModel::load(path)?, path.to_string_lossy().into_owned()),
+        None => (
+            NoiseModel::default_model(),
+            "assets/noise_model.json (bundled)".to_string(),
+        ),
+    };
+    if let Some(plot) = &args.plot {
+        check_output(plot, "--plot")?;
+        if plot.extension().and_then(|e| e.to_str()) != Some("svg") {
+            return Err(
+                Error::value("--plot", plot.display(), "only .svg output is supported").into(),
+            );
+        }
+    }
+    let samples = args.samples.unwrap_or(model.samples);
+    let seed = args.seed.unwrap_or(model.seed);
+    let bar = bar(model.test.len() as u64, POSITIONS);
+    bar.set_message("validating");
+    let (validation, cases) = validate(&model, samples, seed, &|n| bar.inc(n)).map_err(as_flag)?;
+    bar.finish_and_clear();
+    if let Some(plot) = &args.plot {
+        write_atomic(plot, eigenvector_svg(&cases).as_bytes())?;
+    }
+    if args.json {
+        say!(
+            "{}",
+            serde_json::to_string_pretty(&validation).context("serializing the validation")?
+        );
+    } else {
+        print_validation(&model, &validation, &name);
+    }
+    Ok(())
+}
+
+fn print_validation(model: &NoiseModel, v: &Validation, name: &str) {
+    let pct = |x: f64| format!("{:.1}%", 100.0 * x);
+    say!("noise model      {name}");
+    say!(
+        "                 camera {}x{} fx {:.2}, marker {} m, pixel noise {} px, λ_i {:e} m², α {} m",
+        model.camera.width,
+        model.camera.height,
+        model.camera.fx,
+        model.marker_size,
+        model.pixel_noise,
+        model.lambda_i,
+        model.alpha
+    );
+    say!(
+        "held-out cases   {} × {} draws (seed {})",
+        v.cases,
+        v.samples,
+        v.seed
+    );
+    say!(
+        "conservative     {} of cases have C*(predicted) ≤ C*(measured)   (paper: 98.3%)",
+        pct(v.conservative_fraction)
+    );
+    say!(
+        "largest shortfall {:.2} points of C* where not                    (paper: at most 3.4%)",
+        100.0 * v.max_shortfall
+    );
+    say!(
+        "λ* ratio         predicted / measured: median {:.3}, 95th percentile {:.3}",
+        v.median_lambda_ratio,
+        v.p95_lambda_ratio
+    );
+    say!(
+        "eigenvector      angle to r: median {:.2}°, 95th percentile {:.2}°   (paper: within 4° on hardware)",
+        v.median_eigvec_angle_deg,
+        v.p95_eigvec_angle_deg
+    );
+    say!(
+        "eigenvalues      measured λ1/λ2: median {:.1}                      (paper: about an order of magnitude)",
+        v.median_eigenvalue_ratio
+    );
+    say!(
+        "λ_i bound        {} of cases have measured λ2 ≤ λ_i; the largest λ2 is {:.2e} m²",
+        pct(v.lambda_i_bound_fraction),
+        v.max_second_eigenvalue
+    );
+    say!(
+        "exact sphere     {} of cases have C*(predicted) ≤ P(inside α | measured Σ), median margin {:.3}",
+        pct(v.exact_conservative_fraction),
+        v.median_exact_margin
+    );
+    let w = &v.two_worst;
+    say!(
+        "two worst fused  predicted C* {} vs measured {}                 (paper: 59% vs 99%)",
+        pct(w.predicted_fused_certainty),
+        pct(w.measured_fused_certainty)
+    );
+}

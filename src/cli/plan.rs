@@ -1,0 +1,169 @@
+//! `tidemark plan` and `tidemark check`: Algorithm 3's plan of a scene, and
+//! any plan's certainty step by step.
+
+use super::{as_flag, check_output, load_building_scene, say};
+use anyhow::Result;
+use clap::Args;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use tidemark::io::write_atomic;
+use tidemark::planning::{Check, Plan, check, plan, radius_table};
+use tidemark::scene::Scene;
+
+#[derive(Args)]
+pub struct PlanArgs {
+    /// Scene file (RON).
+    scene: PathBuf,
+    /// Cluster radius r, m; default: the scene's.
+    #[arg(long, allow_negative_numbers = true)]
+    radius: Option<f64>,
+    /// Write the plan as JSON here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Plan at each of these radii and print the paper's Table I.
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    sweep_radius: Vec<f64>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+pub struct CheckArgs {
+    /// Scene file (RON).
+    scene: PathBuf,
+    /// Plan file (JSON).
+    plan: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run_plan(args: &PlanArgs) -> Result<ExitCode> {
+    let scene = load_building_scene(&args.scene)?;
+    if let Some(out) = &args.out {
+        check_output(out, "--out")?;
+    }
+    if !args.sweep_radius.is_empty() {
+        print_radius_table(&scene, &args.sweep_radius, args.json)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let radius = args.radius.unwrap_or(scene.cluster_radius);
+    let p = plan(&scene, radius).map_err(as_flag)?;
+    let c = check(&scene, &p);
+    if let Some(out) = &args.out {
+        write_atomic(out, p.to_json().as_bytes())?;
+    }
+    if args.json {
+        say!(
+            "{}",
+            serde_json::to_string_pretty(&c.summary(&scene, Some(radius), false))?
+        );
+    } else {
+        print_check(&scene, Some(radius), &c);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The paper's Table I: P(success) and steps at each radius.
+fn print_radius_table(scene: &Scene, radii: &[f64], json: bool) -> Result<()> {
+    let rows = radius_table(scene, radii);
+    if json {
+        say!("{}", serde_json::to_string_pretty(&rows)?);
+        return Ok(());
+    }
+    say!("{:>8}  {:>14}  {:>8}  note", "r", "P(success)", "# steps");
+    for row in &rows {
+        let steps = row
+            .steps
+            .map(|s| s.to_string())
+            .unwrap_or_else(|| "-".into());
+        say!(
+            "{:>8?}  {:>14.4}  {:>8}  {}",
+            row.radius,
+            row.p_success,
+            steps,
+            row.problem.as_deref().unwrap_or("")
+        );
+    }
+    Ok(())
+}
+
+pub fn run_check(args: &CheckArgs) -> Result<ExitCode> {
+    let scene = load_building_scene(&args.scene)?;
+    let p = Plan::load(&args.plan, &scene)?;
+    let c = check(&scene, &p);
+    if args.json {
+        say!(
+            "{}",
+            serde_json::to_string_pretty(&c.summary(&scene, None, true))?
+        );
+    } else {
+        print_check(&scene, None, &c);
+    }
+    Ok(if c.feasible() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+fn print_check(scene: &Scene, radius: Option<f64>, c: &Check) {
+    say!(
+        "scene            {} ({}): {} slots in {} layers, {} markers",
+        scene.name,
+        scene.file.display(),
+        scene.slots.len(),
+        scene.layer_count(),
+        scene.markers.len()
+    );
+    let r = radius
+        .map(|r| format!("radius {r} m: "))
+        .unwrap_or_default();
+    say!(
+        "plan             {r}{} steps ({} blocks, {} marker moves)",
+        c.actions,
+        c.blocks,
+        c.marker_moves
+    );
+    say!(
+        "predicted        P(success) {:.4}; two markers in view at {:.1}% of steps",
+        c.p_success,
+        100.0 * c.two_in_view
+    );
+    if c.marker_moves > 0 {
+        let first = c
+            .blind_crossings
+            .first()
+            .map(|a| format!(" (first blind: action {a})"))
+            .unwrap_or_default();
+        say!(
+            "crossings        {} of {} marker moves fly with two markers in view past the plate{first}",
+            c.crossings,
+            c.marker_moves
+        );
+    }
+    if let Some(w) = c.worst.map(|i| &c.steps[i]) {
+        say!(
+            "worst step       action {} ({:?} at ({}, {}, {})): C* {:.4} with {} marker(s) in view",
+            w.action,
+            w.kind,
+            w.cell[0],
+            w.cell[1],
+            w.cell[2],
+            w.certainty,
+            w.visible.len()
+        );
+    }
+    if c.feasible() {
+        say!("feasible         yes");
+    } else {
+        say!("feasible         no: {} problem(s)", c.problems.len());
+        for p in c.problems.iter().take(10) {
+            say!("                 {p}");
+        }
+        if c.problems.len() > 10 {
+            say!("                 … and {} more", c.problems.len() - 10);
+        }
+    }
+}

@@ -1,0 +1,727 @@
+//! `Mission`: the closed loop as a pipeline the caller steps, one control
+//! tick at a time (as rapier's `PhysicsPipeline::step`). Each physics step
+//! the twin advances; each camera tick the source exposes a frame, and a
+//! camera latency later the localizer fuses the markers made out in it;
+//! each control period the executor (or the caller, driving by hand)
+//! commands the thrusters through the control noise. See ARCHITECTURE.md,
+//! "The loop".
+
+use super::observe::Observer;
+use super::report::{ErrorStats, Report, Timing, describe, hover_stats};
+use super::setup::{build_twin, marker_set, over_markers, renderer_for};
+use super::{Driver, MissionConfig, MissionError};
+use crate::control::{
+    ActionOutcome, Controller, ControllerConfig, Executor, ExecutorConfig, Goal, Nav, Phase, Status,
+};
+use crate::error::{Error, require_positive};
+use crate::localization::{
+    AttitudeSensor, DepthSensor, Estimate, Localizer, MarkerMap, Oracle, Projected, Rendered,
+    Source, SourceKind,
+};
+use crate::physics::{BlockId, Twin, Wrench};
+use crate::planning::{Action, Plan};
+use crate::render::{Frame, RenderError, Renderer};
+use crate::rng::{SimRng, gaussian, stream};
+use crate::scene::{Cell, Scene};
+use nalgebra::{UnitQuaternion, Vector3};
+use std::collections::VecDeque;
+use std::time::Instant;
+
+/// A rigid pose in the world frame (z up).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Pose {
+    pub position: Vector3<f64>,
+    pub attitude: UnitQuaternion<f64>,
+}
+
+/// Something that happened in a tick.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Event {
+    /// The executor started action `index`.
+    ActionStarted { index: usize, action: Action },
+    /// An action ended, well or not (`outcome.success`).
+    ActionFinished(ActionOutcome),
+    /// No fix for the executor's fix timeout (2 s): the vehicle holds.
+    FixLost,
+    /// A fix arrived after a loss.
+    FixRegained,
+    /// The mission is over: every action done, the hover held, a failed
+    /// action or the time limit.
+    Finished { success: bool },
+}
+
+/// What the caller commands in a manual mission, each control tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Command {
+    /// A body-frame wrench (N, N·m: force x, y, z, torque x, y, z),
+    /// allocated to the thrusters and passed through the control noise.
+    Wrench(Wrench),
+    /// A position (the vehicle's centre, world frame) and yaw for the
+    /// built-in position controller.
+    Setpoint { position: Vector3<f64>, yaw: f64 },
+}
+
+/// What one control tick did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Tick {
+    /// Simulated time at the end of the tick, s.
+    pub time: f64,
+    /// The running action's index, if one runs.
+    pub action: Option<usize>,
+    pub phase: Phase,
+    /// The vehicle's true pose and what it believes.
+    pub truth: Pose,
+    pub belief: Pose,
+    /// The last fused estimate (its covariance and C*), if any yet.
+    pub estimate: Option<Estimate>,
+    /// Markers in view and used in the last fix.
+    pub markers_in_view: usize,
+    /// The camera frame exposed in this tick, and the frame whose fix
+    /// arrived in it (`Mission::frame` holds its image where the source
+    /// renders).
+    pub exposed: Option<u64>,
+    pub fixed: Option<u64>,
+    pub events: Vec<Event>,
+}
+
+/// A camera frame exposed whose fix has not arrived: what the vehicle and
+/// the truth were then.
+struct Exposure {
+    frame: u64,
+    time: f64,
+    truth: Vector3<f64>,
+    attitude: UnitQuaternion<f64>,
+}
+
+/// What the loop has counted so far, for the report.
+#[derive(Default)]
+struct Tally {
+    ticks: u64,
+    two: u64,
+    none: u64,
+    errors: Vec<Vector3<f64>>,
+    hover_single: Vec<(usize, Vector3<f64>)>,
+    hover_fused: Vec<Vector3<f64>>,
+    outcomes: Vec<ActionOutcome>,
+    blocks: Vec<(BlockId, Cell)>,
+}
+
+/// The vehicle's sensors and their belief.
+struct Sensors {
+    nav: Nav,
+    attitude: AttitudeSensor,
+    depth: DepthSensor,
+    thrust_rng: SimRng,
+}
+
+/// A mission in the twin, stepped by its caller.
+pub struct Mission {
+    scene: Scene,
+    config: MissionConfig,
+    latency: f64,
+    actions: Vec<Action>,
+    twin: Twin,
+    source: Box<dyn Source>,
+    localizer: Localizer,
+    map: MarkerMap,
+    sensors: Sensors,
+    executor: Executor,
+    /// Room for this many bodies in a renderer of this mission.
+    capacity: usize,
+    limit: f64,
+    end_hover: Option<f64>,
+    exposures: VecDeque<Exposure>,
+    next_camera: f64,
+    next_control: f64,
+    frame: u64,
+    current: usize,
+    started_action: bool,
+    failure: Option<String>,
+    estimate: Option<Estimate>,
+    in_view: usize,
+    tally: Tally,
+    command: Option<Command>,
+    fix_lost: bool,
+    finished: bool,
+    started: Instant,
+    wall: Option<f64>,
+}
+
+impl Mission {
+    /// A mission of `plan` (or the scene's own plan, or its hover) in the
+    /// twin. Every check of the input comes before the renderer starts.
+    pub fn new(
+        scene: &Scene,
+        plan: Option<&Plan>,
+        config: &MissionConfig,
+    ) -> Result<Mission, MissionError> {
+        let started = Instant::now();
+        require_positive("camera rate", config.camera_rate)?;
+        let latency = config.latency()?;
+        if let Some(t) = config.time_limit {
+            require_positive("time limit", t)?;
+        }
+        let actions: Vec<Action> = match (config.driver, scene.hover, plan) {
+            (Driver::Manual, _, _) | (_, Some(_), _) => Vec::new(),
+            (_, None, Some(p)) => {
+                crate::planning::check_start(scene)?;
+                p.actions.clone()
+            }
+            (_, None, None) => crate::planning::plan(scene, scene.cluster_radius)?.actions,
+        };
+        let noise = &config.noise;
+        let seed = config.seed;
+        let mut twin = build_twin(scene, noise, seed);
+        let capacity = twin.bodies().len() + actions.len() + 1;
+        let source: Box<dyn Source> = match config.localization {
+            SourceKind::Rendered => {
+                Box::new(Rendered::new(renderer_for(scene, &twin, config, capacity)?))
+            }
+            SourceKind::Projected => Box::new(Projected::new(
+                marker_set(scene),
+                scene.camera.clone(),
+                noise.pixel,
+                stream(seed, 0x7069_7865),
+            )),
+            SourceKind::Oracle => Box::new(Oracle::new(marker_set(scene), scene.camera.clone())),
+        };
+        let (mount, body_from_camera) = twin.camera_mount();
+        let localizer = Localizer::new(scene, mount, body_from_camera);
+        let map = MarkerMap::new(scene);
+        let mut sensors = Sensors {
+            nav: Nav::new(),
+            attitude: AttitudeSensor::new(
+                noise.attitude,
+                noise.attitude_bias,
+                stream(seed, 0x6168_7273),
+            ),
+            depth: DepthSensor::new(noise.depth, stream(seed, 0x6465_7074)),
+            thrust_rng: stream(seed, 0x7468_7275),
+        };
+        let controller = Controller::new(ControllerConfig::default(), &twin.thrusters);
+        let (start, _) = twin.pose();
+        let mut executor = Executor::new(ExecutorConfig::for_scene(scene), controller, start);
+        if scene.hover.is_some() {
+            executor.hold_at(over_markers(scene, &twin, 2));
+        }
+        // One step so the broad phase knows every body before the first look.
+        twin.step();
+        sensors.nav.position.z = twin.pose().0.z;
+        sensors.nav.time = twin.time;
+        let limit = config
+            .time_limit
+            .unwrap_or(300.0 + 300.0 * actions.len() as f64);
+        let end_hover = match config.driver {
+            Driver::Executor => scene.hover.map(|h| h + 5.0),
+            Driver::Manual => None,
+        };
+        let now = twin.time;
+        Ok(Mission {
+            scene: scene.clone(),
+            config: config.clone(),
+            latency,
+            actions,
+            twin,
+            source,
+            localizer,
+            map,
+            sensors,
+            executor,
+            capacity,
+            limit,
+            end_hover,
+            exposures: VecDeque::new(),
+            next_camera: now,
+            next_control: now,
+            frame: 0,
+            current: 0,
+            started_action: false,
+            failure: None,
+            estimate: None,
+            in_view: 0,
+            tally: Tally::default(),
+            command: None,
+            fix_lost: false,
+            finished: false,
+            started,
+            wall: None,
+        })
+    }
+
+    /// Advances one control tick.
+    pub fn step(&mut self) -> Result<Tick, MissionError> {
+        self.step_with(&mut [])
+    }
+
+    /// Advances one control tick, telling `observers` what happens.
+    pub fn step_with(&mut self, observers: &mut [&mut dyn Observer]) -> Result<Tick, MissionError> {
+        let mut tick = TickLog::default();
+        if !self.finished {
+            while !self.physics_step(observers, &mut tick)? && !self.finished {}
+        }
+        let tick = self.tick(tick);
+        for o in observers.iter_mut() {
+            o.tick(self, &tick)?;
+        }
+        if tick
+            .events
+            .iter()
+            .any(|e| matches!(e, Event::Finished { .. }))
+        {
+            let report = self.report();
+            for o in observers.iter_mut() {
+                o.finished(self, &report)?;
+            }
+        }
+        Ok(tick)
+    }
+
+    /// Runs to the end and reports.
+    pub fn run(&mut self) -> Result<Report, MissionError> {
+        self.run_with(&mut [])
+    }
+
+    /// Runs to the end, telling `observers`, and reports.
+    pub fn run_with(
+        &mut self,
+        observers: &mut [&mut dyn Observer],
+    ) -> Result<Report, MissionError> {
+        while !self.finished {
+            self.step_with(observers)?;
+        }
+        Ok(self.report())
+    }
+
+    /// Steps until simulated time `t` (or the end).
+    pub fn run_until(
+        &mut self,
+        t: f64,
+        observers: &mut [&mut dyn Observer],
+    ) -> Result<(), MissionError> {
+        while !self.finished && self.twin.time < t {
+            self.step_with(observers)?;
+        }
+        Ok(())
+    }
+
+    /// Sets what a manual mission commands from the next control tick on
+    /// (it stays until replaced). Without one the thrusters are idle.
+    pub fn command(&mut self, command: Command) -> Result<(), Error> {
+        if self.config.driver != Driver::Manual {
+            return Err(Error::value(
+                "command",
+                format!("{command:?}"),
+                "only a manual mission takes commands (Driver::Manual)",
+            ));
+        }
+        let finite = match &command {
+            Command::Wrench(w) => w.iter().all(|v| v.is_finite()),
+            Command::Setpoint { position, yaw } => {
+                position.iter().all(|v| v.is_finite()) && yaw.is_finite()
+            }
+        };
+        if !finite {
+            return Err(Error::value(
+                "command",
+                format!("{command:?}"),
+                "must be finite",
+            ));
+        }
+        self.command = Some(command);
+        Ok(())
+    }
+
+    /// One physics step of the loop; whether a control tick ran in it.
+    fn physics_step(
+        &mut self,
+        observers: &mut [&mut dyn Observer],
+        log: &mut TickLog,
+    ) -> Result<bool, MissionError> {
+        let now = self.twin.time;
+        if now >= self.next_camera - 1e-9 {
+            self.expose(now, observers, log)?;
+        }
+        while let Some(exposed) = self.exposures.front()
+            && now >= exposed.time + self.latency - 1e-9
+        {
+            let exposed = self.exposures.pop_front().expect("an exposure is out");
+            self.fix(now, &exposed)?;
+            log.fixed = Some(exposed.frame);
+            let image = self.source.frame();
+            for o in observers.iter_mut() {
+                o.fixed(self, exposed.frame, image)?;
+            }
+        }
+        let control = now >= self.next_control - 1e-9;
+        if control {
+            self.control(now, log);
+            if self.finished {
+                return Ok(true);
+            }
+        }
+        let done = match self.end_hover {
+            Some(end) => now >= end,
+            None => {
+                self.config.driver == Driver::Executor
+                    && self.current >= self.actions.len()
+                    && !self.started_action
+            }
+        };
+        if done {
+            self.finish(log);
+            return Ok(control);
+        }
+        if now > self.limit {
+            if self.config.driver == Driver::Executor {
+                self.failure = Some(format!(
+                    "time limit: {:.0} s simulated with {} of {} actions done",
+                    self.limit,
+                    self.tally.outcomes.len(),
+                    self.actions.len()
+                ));
+            }
+            self.finish(log);
+            return Ok(control);
+        }
+        self.twin.step();
+        Ok(control)
+    }
+
+    /// A camera tick: the source exposes frame `self.frame`.
+    fn expose(
+        &mut self,
+        now: f64,
+        observers: &mut [&mut dyn Observer],
+        log: &mut TickLog,
+    ) -> Result<(), MissionError> {
+        self.next_camera += 1.0 / self.config.camera_rate;
+        self.source.expose(&self.twin, self.frame, now)?;
+        let (truth, q) = self.twin.pose();
+        self.exposures.push_back(Exposure {
+            frame: self.frame,
+            time: now,
+            truth,
+            attitude: self.sensors.attitude.read(&q),
+        });
+        self.sensors.nav.expose(now);
+        log.exposed = Some(self.frame);
+        for o in observers.iter_mut() {
+            o.exposed(self, self.frame)?;
+        }
+        self.frame += 1;
+        Ok(())
+    }
+
+    /// An exposure's fix arrives: its markers read and fused.
+    fn fix(&mut self, now: f64, exposed: &Exposure) -> Result<(), RenderError> {
+        let observations = self.source.process()?;
+        let readings =
+            self.localizer
+                .readings(&self.scene, &self.map, &observations, &exposed.attitude);
+        self.in_view = readings.len();
+        self.executor.camera_tick(readings.len());
+        let tally = &mut self.tally;
+        tally.ticks += 1;
+        if readings.len() >= 2 {
+            tally.two += 1;
+        }
+        let fused = self.localizer.fuse(exposed.time, &readings);
+        self.sensors
+            .nav
+            .fix_exposed(fused.as_ref().map(|e| &e.position), now);
+        let Some(e) = fused else {
+            tally.none += 1;
+            return Ok(());
+        };
+        tally.errors.push(e.position - exposed.truth);
+        if let Some(h) = self.scene.hover
+            && exposed.time > 5.0
+            && exposed.time <= h + 5.0
+        {
+            for r in &readings {
+                tally
+                    .hover_single
+                    .push((r.marker, r.reading.position - exposed.truth));
+            }
+            if readings.len() >= 2 {
+                tally.hover_fused.push(e.position - exposed.truth);
+            }
+        }
+        self.estimate = Some(e);
+        Ok(())
+    }
+
+    /// A control tick: the sensors read, the executor (or the caller's
+    /// command) gives a wrench, the thrusters take it through the noise.
+    fn control(&mut self, now: f64, log: &mut TickLog) {
+        let period = self.executor.controller.config.period;
+        self.next_control += period;
+        let (p, q) = self.twin.pose();
+        let (_, rates) = self.twin.velocities();
+        let s = &mut self.sensors;
+        s.nav.predict(now);
+        s.nav.depth(s.depth.read(p.z), period);
+        s.nav.attitude(&s.attitude.read(&q), &rates);
+        if self.config.driver == Driver::Executor
+            && !self.started_action
+            && self.current < self.actions.len()
+            && s.nav.has_fix()
+        {
+            let action = &self.actions[self.current];
+            self.executor
+                .start(self.current, action, &self.scene, &self.twin, now);
+            self.started_action = true;
+            log.events.push(Event::ActionStarted {
+                index: self.current,
+                action: action.clone(),
+            });
+        }
+        // The vehicle knows its ballast and what it carries: the net
+        // weight left over is fed forward to the heave thrust.
+        let surplus = self.twin.ballast - self.twin.neutral_ballast() - self.twin.load_air();
+        self.executor.controller.heave_feedforward =
+            -surplus * self.scene.water.density * crate::physics::GRAVITY;
+        let (wrench, status) = match self.config.driver {
+            Driver::Executor => self.executor.tick(
+                now,
+                &self.sensors.nav,
+                self.estimate.as_ref(),
+                &self.scene,
+                &mut self.twin,
+                &mut self.map,
+            ),
+            Driver::Manual => (self.manual_wrench(), Status::Running),
+        };
+        let noise = &self.config.noise;
+        let rng = &mut self.sensors.thrust_rng;
+        let command: Vec<f64> = self
+            .twin
+            .thrusters
+            .allocate(&wrench)
+            .into_iter()
+            .map(|u| u * (1.0 + noise.thrust * gaussian(rng)) + noise.thrust_add * gaussian(rng))
+            .collect();
+        self.twin.command_thrusters(command);
+        self.sensors
+            .nav
+            .model_acceleration(&self.twin.hydro, &wrench);
+        self.watch_fix(log);
+        if let Status::Done(outcome) = status {
+            self.action_done(outcome, log);
+        }
+    }
+
+    /// The wrench of the caller's command.
+    fn manual_wrench(&mut self) -> Wrench {
+        match self.command {
+            None => Wrench::zeros(),
+            Some(Command::Wrench(w)) => w,
+            Some(Command::Setpoint { position, yaw }) => {
+                let nav = &self.sensors.nav;
+                let seeing = nav.fix_age() < 0.5;
+                self.executor
+                    .controller
+                    .wrench(nav, &Goal { position, yaw }, seeing)
+            }
+        }
+    }
+
+    /// Loss and return of the fix, as the executor's rule sees them.
+    fn watch_fix(&mut self, log: &mut TickLog) {
+        let nav = &self.sensors.nav;
+        let lost = nav.has_fix() && nav.fix_age() > self.executor.config.fix_timeout;
+        if lost != self.fix_lost {
+            self.fix_lost = lost;
+            log.events.push(if lost {
+                Event::FixLost
+            } else {
+                Event::FixRegained
+            });
+        }
+    }
+
+    fn action_done(&mut self, outcome: ActionOutcome, log: &mut TickLog) {
+        self.started_action = false;
+        self.current += 1;
+        let ok = outcome.success;
+        if let (Action::PlaceBlock { slot }, Some(id)) = (&outcome.action, outcome.body) {
+            self.tally.blocks.push((id, *slot));
+        }
+        if !ok {
+            self.failure = Some(format!(
+                "action {} ({}): {}",
+                outcome.index,
+                describe(&outcome.action),
+                outcome.reason.clone().unwrap_or_default()
+            ));
+        }
+        self.tally.outcomes.push(outcome.clone());
+        log.events.push(Event::ActionFinished(outcome));
+        if !ok {
+            self.finish(log);
+        }
+    }
+
+    fn finish(&mut self, log: &mut TickLog) {
+        self.finished = true;
+        self.wall = Some(self.started.elapsed().as_secs_f64());
+        log.events.push(Event::Finished {
+            success: self.failure.is_none(),
+        });
+    }
+
+    fn tick(&self, log: TickLog) -> Tick {
+        let (position, attitude) = self.twin.pose();
+        let nav = &self.sensors.nav;
+        Tick {
+            time: self.twin.time,
+            action: self.running_action(),
+            phase: self.executor.phase(),
+            truth: Pose { position, attitude },
+            belief: Pose {
+                position: nav.position,
+                attitude: nav.attitude,
+            },
+            estimate: self.estimate.clone(),
+            markers_in_view: self.in_view,
+            exposed: log.exposed,
+            fixed: log.fixed,
+            events: log.events,
+        }
+    }
+
+    /// What the mission did so far (all of it once finished).
+    pub fn report(&self) -> Report {
+        let t = &self.tally;
+        let seated = t
+            .blocks
+            .iter()
+            .filter(|(id, slot)| {
+                self.twin
+                    .placement_error(*id, &self.scene.grid, slot)
+                    .seated()
+            })
+            .count();
+        let wall = self
+            .wall
+            .unwrap_or_else(|| self.started.elapsed().as_secs_f64());
+        let sim = self.twin.time;
+        let share = |k: u64| {
+            if t.ticks > 0 {
+                k as f64 / t.ticks as f64
+            } else {
+                0.0
+            }
+        };
+        let count = |f: fn(&Action) -> bool| self.actions.iter().filter(|a| f(a)).count();
+        Report {
+            scene: self.scene.name.clone(),
+            localization: self.config.localization,
+            control_noise: self.config.noise.clone(),
+            camera_latency: self.latency,
+            seed: self.config.seed,
+            success: self.failure.is_none(),
+            failure: self.failure.clone(),
+            actions_planned: self.actions.len(),
+            actions_done: t.outcomes.iter().filter(|o| o.success).count(),
+            blocks_planned: count(|a| matches!(a, Action::PlaceBlock { .. })),
+            blocks_seated: seated,
+            marker_moves: count(|a| matches!(a, Action::MoveMarker { .. })),
+            camera_ticks: t.ticks,
+            two_in_view: share(t.two),
+            no_fix: share(t.none),
+            localization_error: ErrorStats::of(&t.errors),
+            simulated_time: sim,
+            hover: self
+                .scene
+                .hover
+                .map(|seconds| hover_stats(seconds, &t.hover_single, &t.hover_fused)),
+            actions: t.outcomes.clone(),
+            timing: Timing {
+                wall_time: wall,
+                real_time_factor: if wall > 0.0 { sim / wall } else { 0.0 },
+            },
+        }
+    }
+
+    /// A renderer of this mission's camera (for frames of a source that
+    /// renders none, as `FrameWriter` makes).
+    pub fn renderer(&self) -> Result<Renderer, RenderError> {
+        renderer_for(&self.scene, &self.twin, &self.config, self.capacity)
+    }
+
+    fn running_action(&self) -> Option<usize> {
+        self.started_action.then_some(self.current)
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    pub fn config(&self) -> &MissionConfig {
+        &self.config
+    }
+
+    /// The actions the mission carries out.
+    pub fn actions(&self) -> &[Action] {
+        &self.actions
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.twin.time
+    }
+
+    /// Whether the mission is over.
+    pub fn finished(&self) -> bool {
+        self.finished
+    }
+
+    /// Actions finished so far (the running one's index when one runs).
+    pub fn actions_finished(&self) -> usize {
+        self.current.min(self.actions.len())
+    }
+
+    /// The twin: the truth.
+    pub fn twin(&self) -> &Twin {
+        &self.twin
+    }
+
+    /// The vehicle's belief.
+    pub fn nav(&self) -> &Nav {
+        &self.sensors.nav
+    }
+
+    pub fn executor(&self) -> &Executor {
+        &self.executor
+    }
+
+    /// The last fused estimate.
+    pub fn estimate(&self) -> Option<&Estimate> {
+        self.estimate.as_ref()
+    }
+
+    /// Markers in view and used in the last fix.
+    pub fn markers_in_view(&self) -> usize {
+        self.in_view
+    }
+
+    /// The image of the frame whose fix arrived last, where the source
+    /// renders one.
+    pub fn frame(&self) -> Option<&Frame> {
+        self.source.frame()
+    }
+
+    /// Seconds from a frame's exposure to its fix.
+    pub fn camera_latency(&self) -> f64 {
+        self.latency
+    }
+}
+
+/// What a tick gathers as it runs.
+#[derive(Default)]
+struct TickLog {
+    exposed: Option<u64>,
+    fixed: Option<u64>,
+    events: Vec<Event>,
+}

@@ -1,0 +1,154 @@
+//! What a mission did: per action and overall, from the report's own
+//! statistics of the estimate against the truth.
+
+use super::ControlNoise;
+use crate::control::ActionOutcome;
+use crate::localization::SourceKind;
+use crate::planning::Action;
+use nalgebra::Vector3;
+use serde::Serialize;
+
+/// Statistics of the estimate's error against the truth, m.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct ErrorStats {
+    pub samples: usize,
+    pub mean: f64,
+    pub p95: f64,
+    pub max: f64,
+    pub horizontal_mean: f64,
+    pub horizontal_p95: f64,
+}
+
+impl ErrorStats {
+    pub(crate) fn of(errors: &[Vector3<f64>]) -> ErrorStats {
+        if errors.is_empty() {
+            return ErrorStats::default();
+        }
+        let quantile = |mut v: Vec<f64>, q: f64| {
+            v.sort_by(f64::total_cmp);
+            v[((v.len() - 1) as f64 * q).round() as usize]
+        };
+        let full: Vec<f64> = errors.iter().map(|e| e.norm()).collect();
+        let flat: Vec<f64> = errors.iter().map(|e| e.xy().norm()).collect();
+        let n = errors.len() as f64;
+        ErrorStats {
+            samples: errors.len(),
+            mean: full.iter().sum::<f64>() / n,
+            p95: quantile(full.clone(), 0.95),
+            max: full.iter().copied().fold(0.0, f64::max),
+            horizontal_mean: flat.iter().sum::<f64>() / n,
+            horizontal_p95: quantile(flat, 0.95),
+        }
+    }
+}
+
+/// Spread of position estimates about the truth while holding still,
+/// per axis (m): from each marker alone, and fused from two or more.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct HoverStats {
+    pub seconds: f64,
+    /// Standard deviation (x, y, z) of single-marker readings, per marker
+    /// seen, and their mean.
+    pub one_marker_std: [f64; 3],
+    pub one_marker_std_by_marker: Vec<(usize, [f64; 3])>,
+    pub one_marker_samples: usize,
+    /// Standard deviation (x, y, z) of fused estimates of two or more.
+    pub fused_std: [f64; 3],
+    pub fused_samples: usize,
+}
+
+/// Wall-clock figures: the only part of a report that differs between
+/// runs of the same scene and seed.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Timing {
+    pub wall_time: f64,
+    pub real_time_factor: f64,
+}
+
+/// What a mission did.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Report {
+    pub scene: String,
+    pub localization: SourceKind,
+    pub control_noise: ControlNoise,
+    /// Seconds from a frame's exposure to its fix.
+    pub camera_latency: f64,
+    pub seed: u64,
+    pub success: bool,
+    /// Why it failed: the first failed action and its reason, or the time
+    /// limit.
+    pub failure: Option<String>,
+    pub actions_planned: usize,
+    pub actions_done: usize,
+    pub blocks_planned: usize,
+    /// Blocks sitting in their slots, within 5 mm and level, at the end.
+    pub blocks_seated: usize,
+    pub marker_moves: usize,
+    pub camera_ticks: u64,
+    /// Share of camera ticks with two markers or more in view and used.
+    pub two_in_view: f64,
+    /// Share of camera ticks with no fix at all.
+    pub no_fix: f64,
+    pub localization_error: ErrorStats,
+    pub simulated_time: f64,
+    pub hover: Option<HoverStats>,
+    pub actions: Vec<ActionOutcome>,
+    pub timing: Timing,
+}
+
+impl Report {
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a report serializes") + "\n"
+    }
+}
+
+/// An action in a few words.
+pub fn describe(a: &Action) -> String {
+    match a {
+        Action::PlaceBlock { slot } => format!("place block at {slot:?}"),
+        Action::MoveMarker { marker, from, to } => {
+            format!("move marker {marker} from {from:?} to {to:?}")
+        }
+    }
+}
+
+fn std3(v: &[Vector3<f64>]) -> [f64; 3] {
+    if v.len() < 2 {
+        return [0.0; 3];
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<Vector3<f64>>() / n;
+    std::array::from_fn(|k| {
+        (v.iter().map(|e| (e[k] - mean[k]).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    })
+}
+
+pub(crate) fn hover_stats(
+    seconds: f64,
+    single: &[(usize, Vector3<f64>)],
+    fused: &[Vector3<f64>],
+) -> HoverStats {
+    let mut markers: Vec<usize> = single.iter().map(|(m, _)| *m).collect();
+    markers.sort_unstable();
+    markers.dedup();
+    let by: Vec<(usize, [f64; 3])> = markers
+        .iter()
+        .map(|&m| {
+            let v: Vec<Vector3<f64>> = single
+                .iter()
+                .filter(|(k, _)| *k == m)
+                .map(|(_, e)| *e)
+                .collect();
+            (m, std3(&v))
+        })
+        .collect();
+    let n = by.len().max(1) as f64;
+    HoverStats {
+        seconds,
+        one_marker_std: std::array::from_fn(|k| by.iter().map(|(_, s)| s[k]).sum::<f64>() / n),
+        one_marker_std_by_marker: by,
+        one_marker_samples: single.len(),
+        fused_std: std3(fused),
+        fused_samples: fused.len(),
+    }
+}

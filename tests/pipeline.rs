@@ -1,0 +1,294 @@
+//! The loop as a pipeline: `Mission::step` one control tick at a time, the
+//! same report as running it to the end, and a manual mission driven by the
+//! caller's own controller.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use std::path::Path;
+use tidemark::control::Phase;
+use tidemark::localization::SourceKind;
+use tidemark::mission::{
+    Command, ControlNoise, Driver, Event, Mission, MissionConfig, Observer, Report, Tick,
+};
+use tidemark::physics::Wrench;
+use tidemark::planning::{Action, Plan};
+use tidemark::scene::Scene;
+
+fn scene(name: &str) -> Scene {
+    Scene::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("scenes")
+            .join(name),
+    )
+    .unwrap()
+}
+
+fn config(spec: &str, seed: u64) -> MissionConfig {
+    MissionConfig::new(
+        SourceKind::Projected,
+        ControlNoise::parse(spec).unwrap(),
+        seed,
+    )
+}
+
+fn one_move() -> Plan {
+    Plan {
+        actions: vec![Action::MoveMarker {
+            marker: 0,
+            from: [-1, 0, 0],
+            to: [-1, 1, 0],
+        }],
+        summary: Default::default(),
+    }
+}
+
+#[test]
+fn stepping_a_marker_move_shows_its_phases_in_order() {
+    let s = scene("wall.ron");
+    let plan = one_move();
+    let mut m = Mission::new(&s, Some(&plan), &config("realistic", 2)).unwrap();
+    let mut phases: Vec<Phase> = Vec::new();
+    let mut events: Vec<Event> = Vec::new();
+    let mut last_time = m.time();
+    let mut ticks = 0;
+    while !m.finished() {
+        let tick = m.step().unwrap();
+        ticks += 1;
+        // One control period (30 ms) a step, give or take a physics step.
+        assert!(
+            tick.time > last_time && tick.time - last_time < 0.04,
+            "{tick:?}"
+        );
+        last_time = tick.time;
+        if tick.action.is_some() && phases.last() != Some(&tick.phase) {
+            phases.push(tick.phase);
+        }
+        events.extend(tick.events);
+    }
+    // The executor's MOVEMARKER: over the plate, down, grip, trim for the
+    // load, up; over the drop, down, let go, trim back, up, verify.
+    use Phase::*;
+    let expected = [
+        Transit, Settle, Plunge, Grasp, Trim, Ascend, Transit, Settle, Plunge, Release, Trim,
+        Ascend, Verify,
+    ];
+    let seen: Vec<Phase> = phases.iter().copied().filter(|p| *p != Hold).collect();
+    assert_eq!(seen, expected, "{phases:?}");
+    // Events: started, finished well, then the end.
+    assert!(matches!(
+        &events[0],
+        Event::ActionStarted { index: 0, action } if *action == plan.actions[0]
+    ));
+    let finished: Vec<&Event> = events
+        .iter()
+        .filter(|e| matches!(e, Event::ActionFinished(_)))
+        .collect();
+    assert_eq!(finished.len(), 1);
+    assert!(matches!(finished[0], Event::ActionFinished(o) if o.success));
+    assert_eq!(events.last(), Some(&Event::Finished { success: true }));
+    // A step after the end changes nothing.
+    let t = m.time();
+    let after = m.step().unwrap();
+    assert_eq!(after.time, t);
+    assert!(after.events.is_empty());
+    let r = m.report();
+    assert!(r.success && r.actions_done == 1, "{:?}", r.failure);
+    assert!(ticks as f64 * 0.03 >= r.actions[0].duration);
+}
+
+fn strip(r: &Report) -> String {
+    let mut r = r.clone();
+    r.timing = Default::default();
+    r.to_json()
+}
+
+#[test]
+fn stepping_to_the_end_reports_what_running_does() {
+    let s = scene("wall.ron");
+    let plan = one_move();
+    let c = config("realistic", 5);
+    let ran = Mission::new(&s, Some(&plan), &c).unwrap().run().unwrap();
+    let mut m = Mission::new(&s, Some(&plan), &c).unwrap();
+    m.run_until(20.0, &mut []).unwrap();
+    assert!(!m.finished() && m.time() >= 20.0 && m.time() < 20.04);
+    // A report mid-way counts what happened so far.
+    let part = m.report();
+    assert!(part.camera_ticks > 0 && part.actions.is_empty());
+    while !m.finished() {
+        m.step().unwrap();
+    }
+    assert_eq!(strip(&m.report()), strip(&ran));
+    // And what `mission::run` gives.
+    let run = tidemark::mission::run(&s, Some(&plan), &c, &mut |_| {}).unwrap();
+    assert_eq!(strip(&run), strip(&ran));
+}
+
+/// Counts what an observer is told.
+#[derive(Default)]
+struct Counter {
+    exposed: Vec<u64>,
+    fixed: Vec<u64>,
+    ticks: usize,
+    finished: usize,
+}
+
+impl Observer for Counter {
+    fn exposed(&mut self, _: &Mission, frame: u64) -> Result<(), tidemark::mission::MissionError> {
+        self.exposed.push(frame);
+        Ok(())
+    }
+    fn fixed(
+        &mut self,
+        _: &Mission,
+        frame: u64,
+        image: Option<&tidemark::render::Frame>,
+    ) -> Result<(), tidemark::mission::MissionError> {
+        assert!(image.is_none(), "the projected source renders no frame");
+        self.fixed.push(frame);
+        Ok(())
+    }
+    fn tick(&mut self, _: &Mission, _: &Tick) -> Result<(), tidemark::mission::MissionError> {
+        self.ticks += 1;
+        Ok(())
+    }
+    fn finished(&mut self, _: &Mission, r: &Report) -> Result<(), tidemark::mission::MissionError> {
+        assert!(r.success);
+        self.finished += 1;
+        Ok(())
+    }
+}
+
+#[test]
+fn observers_see_every_frame_and_its_fix_once_in_order() {
+    let s = scene("wall.ron");
+    let mut m = Mission::new(&s, Some(&one_move()), &config("realistic", 3)).unwrap();
+    let mut c = Counter::default();
+    let r = m.run_with(&mut [&mut c]).unwrap();
+    let n = c.exposed.len() as u64;
+    assert_eq!(c.exposed, (0..n).collect::<Vec<_>>());
+    // Each fix a camera period after its exposure: all but the last.
+    assert_eq!(c.fixed, (0..n - 1).collect::<Vec<_>>());
+    assert_eq!(r.camera_ticks, n - 1);
+    assert_eq!(c.finished, 1);
+    // 14 Hz camera, 30 ms control.
+    let t = r.simulated_time;
+    assert!((n as f64 - 14.0 * t).abs() < 2.0, "{n} frames in {t} s");
+    assert!((c.ticks as f64 - t / 0.03).abs() < 2.0, "{} ticks", c.ticks);
+}
+
+/// The caller's own station keeper: PID on the believed position in the
+/// world, PD on attitude, turned into a body wrench by the belief's
+/// attitude.
+struct Keeper {
+    goal: Vector3<f64>,
+    integral: Vector3<f64>,
+}
+
+impl Keeper {
+    fn wrench(&mut self, tick: &Tick, velocity: Vector3<f64>, rates: Vector3<f64>) -> Wrench {
+        let (kp, ki, kd) = (40.0, 8.0, 50.0);
+        let e = self.goal - tick.belief.position;
+        self.integral += e * 0.03;
+        let f_world = e * kp + self.integral * ki - velocity * kd;
+        let q: UnitQuaternion<f64> = tick.belief.attitude;
+        let f = q.inverse() * f_world;
+        let (roll, pitch, yaw) = q.euler_angles();
+        let t = Vector3::new(
+            -8.0 * roll - 2.0 * rates.x,
+            -8.0 * pitch - 2.0 * rates.y,
+            -4.0 * yaw - 2.0 * rates.z,
+        );
+        Wrench::new(f.x, f.y, f.z, t.x, t.y, t.z)
+    }
+}
+
+/// The vehicle's centre that puts the camera the scene's altitude over
+/// marker `k`.
+fn over_marker(m: &Mission, k: usize) -> Vector3<f64> {
+    let s = m.scene();
+    let (mount, _) = m.twin().camera_mount();
+    s.marker_face(&s.markers[k].start) + Vector3::new(0.0, 0.0, s.altitude) - mount
+}
+
+#[test]
+fn a_manual_mission_holds_over_a_marker_with_the_callers_controller() {
+    let s = scene("wall.ron");
+    let mut c = config("realistic", 4);
+    c.driver = Driver::Manual;
+    c.time_limit = Some(40.0);
+    let mut m = Mission::new(&s, None, &c).unwrap();
+    assert!(m.actions().is_empty());
+    let goal = over_marker(&m, 0);
+    let mut keeper = Keeper {
+        goal,
+        integral: Vector3::zeros(),
+    };
+    let mut tick = m.step().unwrap();
+    let mut worst: f64 = 0.0;
+    let mut fixes = 0;
+    while !m.finished() {
+        let w = keeper.wrench(&tick, m.nav().velocity, m.nav().rates);
+        m.command(Command::Wrench(w)).unwrap();
+        tick = m.step().unwrap();
+        // The caller sees what the vehicle's own executor would.
+        if tick.fixed.is_some() {
+            fixes += 1;
+        }
+        if tick.time >= 10.0 {
+            worst = worst.max((tick.truth.position - goal).norm());
+            assert!(tick.estimate.is_some() && tick.markers_in_view >= 2);
+        }
+    }
+    // 30 s held within 2 cm of the goal, by the truth.
+    assert!(m.time() >= 40.0);
+    assert!(worst < 0.02, "worst error {worst} m");
+    assert!(fixes as f64 > 13.0 * 40.0, "{fixes} fixes");
+    let r = m.report();
+    assert!(r.success && r.actions_planned == 0, "{:?}", r.failure);
+}
+
+#[test]
+fn a_manual_set_point_moves_the_vehicle_with_the_built_in_controller() {
+    let s = scene("wall.ron");
+    let mut c = config("realistic", 6);
+    c.driver = Driver::Manual;
+    c.time_limit = Some(60.0);
+    let mut m = Mission::new(&s, None, &c).unwrap();
+    let goal = over_marker(&m, 1);
+    m.command(Command::Setpoint {
+        position: goal,
+        yaw: 0.0,
+    })
+    .unwrap();
+    m.run_until(40.0, &mut []).unwrap();
+    let mut worst: f64 = 0.0;
+    while !m.finished() {
+        let tick = m.step().unwrap();
+        worst = worst.max((tick.truth.position - goal).xy().norm());
+    }
+    // The authors' PID holds to their goal tolerance (5 cm in x and y).
+    assert!(worst < 0.05, "worst error {worst} m");
+}
+
+#[test]
+fn commands_are_refused_where_they_cannot_apply() {
+    let s = scene("wall.ron");
+    let mut m = Mission::new(&s, Some(&one_move()), &config("none", 1)).unwrap();
+    let e = m.command(Command::Wrench(Wrench::zeros())).unwrap_err();
+    assert!(e.to_string().contains("manual"), "{e}");
+    let mut c = config("none", 1);
+    c.driver = Driver::Manual;
+    let mut m = Mission::new(&s, None, &c).unwrap();
+    let bad = Command::Setpoint {
+        position: Vector3::new(f64::NAN, 0.0, 0.0),
+        yaw: 0.0,
+    };
+    assert!(m.command(bad).unwrap_err().to_string().contains("finite"));
+    // Settings are checked before anything runs.
+    let mut c = config("none", 1);
+    c.camera_latency = Some(1.0);
+    let e = Mission::new(&s, None, &c)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(e.contains("camera latency"), "{e}");
+}
