@@ -3,20 +3,25 @@
 //! Kannala–Brandt remap pass (shaders/, or on the host's cores), the water and sensor models, and
 //! the readback; plus the ground truth each frame's sidecar records.
 
+mod cube;
+mod frame;
 mod gpu;
+mod kit;
 mod look;
 mod mesh;
+mod print;
 mod remap;
 mod renderer;
 mod survey;
+mod tables;
 mod truth;
 
+pub use cube::{DEFAULT_FACE_TEXELS, scaled_camera};
+pub use frame::{Frame, MarkerSet, RenderSettings};
 pub use gpu::{Gpu, RenderError};
 pub use look::{PRINT_BLACK, PRINT_WHITE, SensorNoise, WaterLook, luminance};
 pub use remap::RemapAt;
-pub use renderer::{
-    DEFAULT_FACE_TEXELS, Frame, MarkerSet, RenderSettings, Renderer, scaled_camera,
-};
+pub use renderer::Renderer;
 pub use survey::Survey;
 pub use truth::{FrameTruth, MarkerTruth, PoseRecord, family_name, frame_truth};
 

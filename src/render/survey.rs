@@ -5,7 +5,7 @@
 //! it goes. Until the closed loop exists this is how frames are made of a
 //! scene; the physics still steps between frames so bodies settle.
 
-use super::renderer::MarkerSet;
+use super::frame::MarkerSet;
 use crate::physics::Twin;
 use crate::scene::Scene;
 use nalgebra::{UnitQuaternion, Vector3};

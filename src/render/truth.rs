@@ -5,8 +5,8 @@
 //! top-right, bottom-right, bottom-left of the marker as printed (its +y is
 //! up), clockwise in an image of its front.
 
+use super::frame::MarkerSet;
 use super::mesh::PRINT_LIFT;
-use super::renderer::MarkerSet;
 use crate::camera::KannalaBrandt;
 use crate::fiducial::marker_corners;
 use crate::physics::{BodyKind, Twin};
