@@ -16,13 +16,17 @@
 //! 10 s to widen its view, until a fix re-acquires it; 60 s without one
 //! fails the action.
 
+mod route;
+mod steps;
+
 use super::{Controller, Goal, Nav};
 use crate::localization::{Estimate, MarkerMap};
 use crate::physics::{BlockGeometry, BlockId, BodyKind, PlacementError, Twin, Wrench};
 use crate::planning::{Action, World};
 use crate::scene::{Cell, Scene};
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 use std::collections::VecDeque;
+use steps::{Period, Step};
 
 /// The executor's settings.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
@@ -131,127 +135,6 @@ impl PlacementErrorRecord {
             tilt: e.tilt,
             seated: e.seated(),
         }
-    }
-}
-
-#[derive(Clone, Debug, PartialEq)]
-enum Step {
-    /// Fly to a goal (climbing first to the cruise height if higher, then
-    /// across, then down), done when the belief is within the controller's
-    /// tolerance. Legs: 0 climb (and shift aside), 1 cross, 2 descend.
-    Transit {
-        goal: Vector3<f64>,
-        /// Where the plan has the transit start (over a pickup), if it
-        /// starts at a working pose: a loaded route is chosen from there.
-        start: Option<Vector3<f64>>,
-        leg: u8,
-        cruise: Option<f64>,
-        route: Option<Route>,
-    },
-    /// Hold the goal until C* and the believed error and speed allow the
-    /// plunge, for the settle time. Held still over the goal with C* short
-    /// of the requirement for `REACQUIRE_WAIT`, the vehicle comes down a
-    /// step towards the plunge (`lowered` so far, since `short` s).
-    Settle {
-        goal: Vector3<f64>,
-        since: Option<f64>,
-        short: Option<f64>,
-        lowered: f64,
-    },
-    /// Move straight down (or up) to z at the plunge speed, blind if need
-    /// be, then dwell 1 s.
-    Plunge { z: f64, bottom: Option<f64> },
-    /// Close (or open) the gripper and hold while it works.
-    Gripper { close: bool, until: Option<f64> },
-    /// A block handed to the gripper, which then closes on it.
-    Handover { until: Option<f64> },
-    /// Trim the ballast: neutral plus what the load needs.
-    Trim { until: Option<f64> },
-    /// Marker `m` taken off the map.
-    Mask(usize),
-    /// Marker `m` put in the map at cell `c`, and the true placement of
-    /// what was let go recorded against `slot`.
-    Verify { marker: Option<usize>, slot: Cell },
-}
-
-impl Step {
-    fn settle(goal: Vector3<f64>) -> Step {
-        Step::Settle {
-            goal,
-            since: None,
-            short: None,
-            lowered: 0.0,
-        }
-    }
-}
-
-/// Re-acquisition over a goal: held still there this long (s) with C* short
-/// of the requirement, the vehicle comes down `REACQUIRE_STEP` m towards
-/// the plunge that follows, at most `REACQUIRE_DEPTH` m in all, and never
-/// so far that a load's socket reaches its pin (the load stays a pin's
-/// height and `REACQUIRE_CLEAR` m above that plunge's bottom). Lower, a
-/// marker off to the side lies further from the axis: out of the cone
-/// that a hanging load hides (which keeps its angle, hanging at a fixed
-/// depth below the camera), and clear of the edge of a block that stands
-/// between. A marker the plan sees with millimetres to spare, which the
-/// vehicle's few millimetres off the goal or a fraction of a degree of
-/// tilt hides, comes back.
-const REACQUIRE_WAIT: f64 = 6.0;
-const REACQUIRE_STEP: f64 = 0.01;
-const REACQUIRE_DEPTH: f64 = 0.1;
-const REACQUIRE_CLEAR: f64 = 0.015;
-
-/// Where a transit crosses: it climbs from where it starts to `shift`
-/// beside `from` (x, y) at cruise height, crosses to `land` beside the goal
-/// and comes down to the goal from there.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Route {
-    from: Vector2<f64>,
-    shift: Vector2<f64>,
-    land: Vector2<f64>,
-}
-
-impl Route {
-    fn straight(from: Vector2<f64>) -> Route {
-        Route {
-            from,
-            shift: Vector2::zeros(),
-            land: Vector2::zeros(),
-        }
-    }
-
-    fn is_straight(&self) -> bool {
-        self.shift.norm() < 1e-12 && self.land.norm() < 1e-12
-    }
-}
-
-/// A loaded transit's cruise height and route from `from` to `goal`
-/// (vehicle positions; the camera sits `mount` from the vehicle's centre),
-/// by [`World::crossing`] in `world`, the world as the vehicle believes it;
-/// failing that, straight across `max_rise` above `base`, the higher end. A
-/// resumed transit (`max_rise` 0) keeps its height.
-fn loaded_route(
-    world: &World<'_>,
-    mount: &Vector3<f64>,
-    hang: f64,
-    from: &Vector3<f64>,
-    base: f64,
-    max_rise: f64,
-    goal: &Vector3<f64>,
-) -> (f64, Route) {
-    let crossing = (max_rise > 0.0)
-        .then(|| world.crossing(&(from + mount), &(goal + mount), hang))
-        .flatten();
-    match crossing {
-        Some(c) => (
-            c.cruise - mount.z,
-            Route {
-                from: from.xy(),
-                shift: c.shift,
-                land: c.land,
-            },
-        ),
-        None => (base + max_rise, Route::straight(from.xy())),
     }
 }
 
@@ -561,343 +444,18 @@ impl Executor {
         }
         let elapsed = now - self.step_started;
         let first = !self.step_begun;
-        let status = self.run_step(step, now, elapsed, nav, estimate, scene, twin, map);
+        let period = Period {
+            now,
+            elapsed,
+            nav,
+            estimate,
+            scene,
+        };
+        let status = self.run_step(step, &period, twin, map);
         if first && self.outcome.is_some() {
             self.step_begun = true;
         }
         status
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn run_step(
-        &mut self,
-        step: Step,
-        now: f64,
-        elapsed: f64,
-        nav: &Nav,
-        estimate: Option<&Estimate>,
-        scene: &Scene,
-        twin: &mut Twin,
-        map: &mut MarkerMap,
-    ) -> Status {
-        match step {
-            Step::Transit {
-                goal,
-                start,
-                leg,
-                cruise,
-                route,
-            } => {
-                self.phase = Phase::Transit;
-                if elapsed > self.config.step_timeout {
-                    return self.finish(now, Some("transit timed out".into()));
-                }
-                // Across at altitude, clear of what stands between with
-                // whatever hangs from the jaws, by a route that keeps two
-                // markers in view past it; fixed when the leg starts.
-                let (cruise, route) = match (cruise, route) {
-                    (Some(c), Some(r)) => (c, r),
-                    _ => {
-                        // Resumed after a hold: at the height chosen before.
-                        let (base, rise) = match cruise {
-                            Some(c) => (c, 0.0),
-                            None => (
-                                goal.z.max(self.goal.position.z),
-                                self.config.transit_clearance,
-                            ),
-                        };
-                        let (c, r) = match self.held_plate(twin) {
-                            Some(plate) => {
-                                // From the planned start on a first try
-                                // (the vehicle is within centimetres of it),
-                                // from where it is after a hold.
-                                let from = match (start, cruise) {
-                                    (Some(s), None) => s,
-                                    _ => nav.position,
-                                };
-                                let world = self.believed_world(scene, map);
-                                let hang = if plate {
-                                    world.plate_hang()
-                                } else {
-                                    world.block_hang()
-                                };
-                                let (mount, _) = twin.camera_mount();
-                                loaded_route(&world, &mount, hang, &from, base, rise, &goal)
-                            }
-                            None => (base, Route::straight(nav.position.xy())),
-                        };
-                        if let Some(Step::Transit { cruise, route, .. }) = self.steps.front_mut() {
-                            *cruise = Some(c);
-                            *route = Some(r);
-                        }
-                        (c, r)
-                    }
-                };
-                let target = match leg {
-                    0 => Vector3::new(
-                        route.from.x + route.shift.x,
-                        route.from.y + route.shift.y,
-                        cruise,
-                    ),
-                    1 => Vector3::new(goal.x + route.land.x, goal.y + route.land.y, cruise),
-                    _ => goal,
-                };
-                if leg == 0 && (goal.xy() - nav.position.xy()).norm() < 0.05 && route.is_straight()
-                {
-                    // Already over the goal: straight there.
-                    self.set_leg(2);
-                    return Status::Running;
-                }
-                self.goal.position = self.approach(&target, nav);
-                // A loaded crossing holds to its height before it goes on
-                // (the goal tolerance allows 15 cm in heave): lower, the
-                // load hides what its route was chosen to keep in view.
-                let level = self.holding.is_none() || (nav.position.z - target.z).abs() < 0.03;
-                if self.controller.reached(
-                    nav,
-                    &Goal {
-                        position: target,
-                        yaw: 0.0,
-                    },
-                ) && level
-                    && (self.goal.position - target).norm() < 1e-9
-                {
-                    if leg >= 2 {
-                        self.next_step(now);
-                    } else {
-                        self.set_leg(leg + 1);
-                    }
-                }
-                Status::Running
-            }
-            Step::Settle {
-                goal,
-                since,
-                short,
-                lowered,
-            } => {
-                self.phase = Phase::Settle;
-                self.goal.position = goal;
-                // On the half-second averages of the belief: the estimate's
-                // own jitter is not motion.
-                let e = goal - nav.mean_position;
-                let fresh = estimate.filter(|e| now - e.time < 0.5);
-                let certain = fresh.is_some_and(|est| est.certainty >= self.config.certainty);
-                let still = e.xy().norm() < self.config.settle_error
-                    && e.z.abs() < 0.03
-                    && nav.mean_velocity.norm() < self.config.settle_speed;
-                if elapsed > self.config.step_timeout {
-                    let c = estimate.map_or(0.0, |e| e.certainty);
-                    let why = if !certain {
-                        format!(
-                            "the certainty never reached {:.3} (last C* {c:.3}, {} marker(s))",
-                            self.config.certainty,
-                            estimate.map_or(0, |e| e.markers.len())
-                        )
-                    } else {
-                        format!(
-                            "the vehicle never settled over its goal (believed {:.1} mm off, {:.1} mm/s)",
-                            1e3 * e.norm(),
-                            1e3 * nav.velocity.norm()
-                        )
-                    };
-                    return self.finish(now, Some(why));
-                }
-                let ok = certain && still;
-                match (still && !certain, short) {
-                    (true, None) => self.set_short(Some(now)),
-                    (true, Some(t)) if now - t >= REACQUIRE_WAIT => {
-                        let pin = BlockGeometry::for_grid(&scene.grid).pin_height;
-                        let floor = match self.steps.get(1) {
-                            Some(Step::Plunge { z, .. }) => *z + pin + REACQUIRE_CLEAR,
-                            _ => f64::INFINITY,
-                        };
-                        let down = REACQUIRE_STEP
-                            .min(REACQUIRE_DEPTH - lowered)
-                            .min(goal.z - floor);
-                        if down > 1e-6
-                            && let Some(Step::Settle {
-                                goal,
-                                lowered,
-                                short,
-                                ..
-                            }) = self.steps.front_mut()
-                        {
-                            goal.z -= down;
-                            *lowered += down;
-                            *short = None;
-                        }
-                    }
-                    (false, Some(_)) => self.set_short(None),
-                    _ => {}
-                }
-                match (ok, since) {
-                    (true, None) => self.set_since(Some(now)),
-                    (true, Some(t)) if now - t >= self.config.settle_time => {
-                        let c = fresh.map_or(0.0, |e| e.certainty);
-                        if let Some(o) = self.outcome.as_mut() {
-                            o.certainty = Some(o.certainty.map_or(c, |old: f64| old.min(c)));
-                        }
-                        self.next_step(now);
-                    }
-                    (false, Some(_)) => self.set_since(None),
-                    _ => {}
-                }
-                Status::Running
-            }
-            Step::Plunge { z, bottom } => {
-                if z < self.goal.position.z - 1e-9 {
-                    self.phase = Phase::Plunge;
-                } else if z > self.goal.position.z + 1e-9 {
-                    self.phase = Phase::Ascend;
-                }
-                if !self.step_begun && z > self.goal.position.z {
-                    // Straight up from where the vehicle is: a sideways tug
-                    // while a socket is still on its pin would jam it.
-                    self.goal.position.x = nav.mean_position.x;
-                    self.goal.position.y = nav.mean_position.y;
-                }
-                let dz = z - self.goal.position.z;
-                let stepz = self.config.plunge_speed * self.controller.config.period;
-                self.goal.position.z += dz.clamp(-stepz, stepz);
-                if (self.goal.position.z - z).abs() < 1e-9 {
-                    // There when the believed height is, or when the
-                    // vehicle has come to rest on what it presses.
-                    let arrived = (nav.position.z - z).abs() < 0.02
-                        || (elapsed > 2.0 && nav.velocity.z.abs() < 0.005 && nav.position.z > z);
-                    match bottom {
-                        None if arrived => {
-                            if let Some(Step::Plunge { bottom, .. }) = self.steps.front_mut() {
-                                *bottom = Some(now);
-                            }
-                        }
-                        Some(t) if now - t >= 1.0 => self.next_step(now),
-                        _ => {}
-                    }
-                }
-                if elapsed > self.config.step_timeout {
-                    return self.finish(now, Some("plunge timed out".into()));
-                }
-                Status::Running
-            }
-            Step::Gripper { close, until } => {
-                self.phase = if close { Phase::Grasp } else { Phase::Release };
-                let gripper = twin.hydro.params.gripper_time;
-                match until {
-                    None => {
-                        twin.command_gripper(close);
-                        let wait = if close {
-                            gripper + 0.5
-                        } else {
-                            0.5 * gripper + 2.0
-                        };
-                        self.set_until(now + wait);
-                    }
-                    Some(t) if now >= t => {
-                        if close {
-                            match twin.held() {
-                                Some(b) => self.holding = Some(b),
-                                None => {
-                                    twin.command_gripper(false);
-                                    return self
-                                        .finish(now, Some("the gripper closed on nothing".into()));
-                                }
-                            }
-                        } else {
-                            self.released = self.holding.take();
-                        }
-                        self.next_step(now);
-                    }
-                    _ => {}
-                }
-                Status::Running
-            }
-            Step::Handover { until } => {
-                self.phase = Phase::Grasp;
-                match until {
-                    None => {
-                        if twin.hand_block(&scene.grid).is_none() {
-                            return self.finish(
-                                now,
-                                Some(
-                                    "a block was to be handed over, but the gripper holds one"
-                                        .into(),
-                                ),
-                            );
-                        }
-                        self.set_until(now + twin.hydro.params.gripper_time + 0.5);
-                    }
-                    Some(t) if now >= t => {
-                        match twin.held() {
-                            Some(b) => self.holding = Some(b),
-                            None => {
-                                return self
-                                    .finish(now, Some("the handed block was not held".into()));
-                            }
-                        }
-                        self.next_step(now);
-                    }
-                    _ => {}
-                }
-                Status::Running
-            }
-            Step::Trim { until } => {
-                self.phase = Phase::Trim;
-                let target = twin.neutral_ballast() + twin.load_air();
-                match until {
-                    None => {
-                        twin.set_ballast(target);
-                        let cap = twin.hydro.params.ballast_capacity;
-                        let need = (target.min(cap) - twin.ballast).abs();
-                        let rate = twin.hydro.params.ballast_rate;
-                        self.set_until(now + need / rate + 0.5);
-                    }
-                    Some(t) if now >= t => self.next_step(now),
-                    _ => {}
-                }
-                Status::Running
-            }
-            Step::Mask(m) => {
-                map.mask(m);
-                self.next_step(now);
-                Status::Running
-            }
-            Step::Verify { marker, slot } => {
-                self.phase = Phase::Verify;
-                if elapsed < 1.0 {
-                    return Status::Running;
-                }
-                let Some(id) = self.released.take() else {
-                    return self.finish(now, Some("nothing was let go".into()));
-                };
-                let e = PlacementErrorRecord::new(twin.placement_error(id, &scene.grid, &slot));
-                if let Some(o) = self.outcome.as_mut() {
-                    o.placement_error = Some(e);
-                    o.body = Some(id);
-                }
-                if let Some(m) = marker {
-                    map.set(scene, m, slot);
-                } else if e.seated {
-                    self.built.push(slot);
-                }
-                self.next_step(now);
-                if !e.seated {
-                    let what = match marker {
-                        Some(m) => format!("marker {m}"),
-                        None => "the block".to_string(),
-                    };
-                    return self.finish(
-                        now,
-                        Some(format!(
-                            "{what} did not seat at {slot:?}: {:.1} mm off, {:.1} mm high",
-                            1e3 * e.lateral,
-                            1e3 * e.vertical
-                        )),
-                    );
-                }
-                Status::Running
-            }
-        }
     }
 
     /// Whether what the jaws hold is a marker plate (or else a block);
@@ -939,37 +497,11 @@ impl Executor {
             nav.position + d * (reach / d.norm())
         }
     }
-
-    fn set_leg(&mut self, l: u8) {
-        if let Some(Step::Transit { leg, .. }) = self.steps.front_mut() {
-            *leg = l;
-        }
-    }
-
-    fn set_since(&mut self, t: Option<f64>) {
-        if let Some(Step::Settle { since, .. }) = self.steps.front_mut() {
-            *since = t;
-        }
-    }
-
-    fn set_short(&mut self, t: Option<f64>) {
-        if let Some(Step::Settle { short, .. }) = self.steps.front_mut() {
-            *short = t;
-        }
-    }
-
-    fn set_until(&mut self, t: f64) {
-        match self.steps.front_mut() {
-            Some(Step::Gripper { until, .. })
-            | Some(Step::Handover { until })
-            | Some(Step::Trim { until }) => *until = Some(t),
-            _ => {}
-        }
-    }
 }
 
 #[cfg(test)]
 mod tests {
+    use super::steps::{REACQUIRE_CLEAR, REACQUIRE_STEP, REACQUIRE_WAIT};
     use super::*;
     use crate::control::ControllerConfig;
     use nalgebra::Matrix3;

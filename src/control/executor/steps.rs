@@ -1,0 +1,506 @@
+//! The executor's motion primitives: each `Step` and what one control
+//! period of it does on the believed state.
+
+use super::route::{Route, loaded_route};
+use super::{Executor, PlacementErrorRecord, Status};
+use crate::control::{Goal, Nav, Phase};
+use crate::localization::{Estimate, MarkerMap};
+use crate::physics::{BlockGeometry, Twin};
+use crate::scene::{Cell, Scene};
+use nalgebra::Vector3;
+
+#[derive(Clone, Debug, PartialEq)]
+pub(super) enum Step {
+    /// Fly to a goal (climbing first to the cruise height if higher, then
+    /// across, then down), done when the belief is within the controller's
+    /// tolerance. Legs: 0 climb (and shift aside), 1 cross, 2 descend.
+    Transit {
+        goal: Vector3<f64>,
+        /// Where the plan has the transit start (over a pickup), if it
+        /// starts at a working pose: a loaded route is chosen from there.
+        start: Option<Vector3<f64>>,
+        leg: u8,
+        cruise: Option<f64>,
+        route: Option<Route>,
+    },
+    /// Hold the goal until C* and the believed error and speed allow the
+    /// plunge, for the settle time. Held still over the goal with C* short
+    /// of the requirement for `REACQUIRE_WAIT`, the vehicle comes down a
+    /// step towards the plunge (`lowered` so far, since `short` s).
+    Settle {
+        goal: Vector3<f64>,
+        since: Option<f64>,
+        short: Option<f64>,
+        lowered: f64,
+    },
+    /// Move straight down (or up) to z at the plunge speed, blind if need
+    /// be, then dwell 1 s.
+    Plunge { z: f64, bottom: Option<f64> },
+    /// Close (or open) the gripper and hold while it works.
+    Gripper { close: bool, until: Option<f64> },
+    /// A block handed to the gripper, which then closes on it.
+    Handover { until: Option<f64> },
+    /// Trim the ballast: neutral plus what the load needs.
+    Trim { until: Option<f64> },
+    /// Marker `m` taken off the map.
+    Mask(usize),
+    /// Marker `m` put in the map at cell `c`, and the true placement of
+    /// what was let go recorded against `slot`.
+    Verify { marker: Option<usize>, slot: Cell },
+}
+
+impl Step {
+    pub(super) fn settle(goal: Vector3<f64>) -> Step {
+        Step::Settle {
+            goal,
+            since: None,
+            short: None,
+            lowered: 0.0,
+        }
+    }
+}
+
+/// Re-acquisition over a goal: held still there this long (s) with C* short
+/// of the requirement, the vehicle comes down `REACQUIRE_STEP` m towards
+/// the plunge that follows, at most `REACQUIRE_DEPTH` m in all, and never
+/// so far that a load's socket reaches its pin (the load stays a pin's
+/// height and `REACQUIRE_CLEAR` m above that plunge's bottom). Lower, a
+/// marker off to the side lies further from the axis: out of the cone
+/// that a hanging load hides (which keeps its angle, hanging at a fixed
+/// depth below the camera), and clear of the edge of a block that stands
+/// between. A marker the plan sees with millimetres to spare, which the
+/// vehicle's few millimetres off the goal or a fraction of a degree of
+/// tilt hides, comes back.
+pub(super) const REACQUIRE_WAIT: f64 = 6.0;
+pub(super) const REACQUIRE_STEP: f64 = 0.01;
+pub(super) const REACQUIRE_DEPTH: f64 = 0.1;
+pub(super) const REACQUIRE_CLEAR: f64 = 0.015;
+
+/// What a control period knows, for the running primitive.
+pub(super) struct Period<'a> {
+    pub(super) now: f64,
+    /// Seconds since the primitive started.
+    pub(super) elapsed: f64,
+    pub(super) nav: &'a Nav,
+    pub(super) estimate: Option<&'a Estimate>,
+    pub(super) scene: &'a Scene,
+}
+
+/// A transit's state (`Step::Transit`).
+struct Leg {
+    goal: Vector3<f64>,
+    start: Option<Vector3<f64>>,
+    leg: u8,
+    cruise: Option<f64>,
+    route: Option<Route>,
+}
+
+impl Executor {
+    /// One control period of `step`, the running primitive.
+    pub(super) fn run_step(
+        &mut self,
+        step: Step,
+        c: &Period,
+        twin: &mut Twin,
+        map: &mut MarkerMap,
+    ) -> Status {
+        match step {
+            Step::Transit {
+                goal,
+                start,
+                leg,
+                cruise,
+                route,
+            } => self.transit(
+                c,
+                twin,
+                map,
+                Leg {
+                    goal,
+                    start,
+                    leg,
+                    cruise,
+                    route,
+                },
+            ),
+            Step::Settle {
+                goal,
+                since,
+                short,
+                lowered,
+            } => self.settle(c, goal, since, short, lowered),
+            Step::Plunge { z, bottom } => self.plunge(c, z, bottom),
+            Step::Gripper { close, until } => self.gripper(c, twin, close, until),
+            Step::Handover { until } => self.handover(c, twin, until),
+            Step::Trim { until } => self.trim(c, twin, until),
+            Step::Mask(m) => {
+                map.mask(m);
+                self.next_step(c.now);
+                Status::Running
+            }
+            Step::Verify { marker, slot } => self.verify(c, twin, map, marker, slot),
+        }
+    }
+
+    /// Across at altitude, clear of what stands between with whatever
+    /// hangs from the jaws, by a route that keeps two markers in view past
+    /// it; fixed when the leg starts. Legs: 0 climb (and shift aside), 1
+    /// cross, 2 descend.
+    fn transit(&mut self, c: &Period, twin: &Twin, map: &MarkerMap, t: Leg) -> Status {
+        let Leg {
+            goal,
+            start,
+            leg,
+            cruise,
+            route,
+        } = t;
+        self.phase = Phase::Transit;
+        if c.elapsed > self.config.step_timeout {
+            return self.finish(c.now, Some("transit timed out".into()));
+        }
+        // Across at altitude, clear of what stands between with
+        // whatever hangs from the jaws, by a route that keeps two
+        // markers in view past it; fixed when the leg starts.
+        let (cruise, route) = match (cruise, route) {
+            (Some(height), Some(r)) => (height, r),
+            _ => {
+                // Resumed after a hold: at the height chosen before.
+                let (base, rise) = match cruise {
+                    Some(height) => (height, 0.0),
+                    None => (
+                        goal.z.max(self.goal.position.z),
+                        self.config.transit_clearance,
+                    ),
+                };
+                let (height, r) = match self.held_plate(twin) {
+                    Some(plate) => {
+                        // From the planned start on a first try
+                        // (the vehicle is within centimetres of it),
+                        // from where it is after a hold.
+                        let from = match (start, cruise) {
+                            (Some(s), None) => s,
+                            _ => c.nav.position,
+                        };
+                        let world = self.believed_world(c.scene, map);
+                        let hang = if plate {
+                            world.plate_hang()
+                        } else {
+                            world.block_hang()
+                        };
+                        let (mount, _) = twin.camera_mount();
+                        loaded_route(&world, &mount, hang, &from, base, rise, &goal)
+                    }
+                    None => (base, Route::straight(c.nav.position.xy())),
+                };
+                if let Some(Step::Transit { cruise, route, .. }) = self.steps.front_mut() {
+                    *cruise = Some(height);
+                    *route = Some(r);
+                }
+                (height, r)
+            }
+        };
+        let target = match leg {
+            0 => Vector3::new(
+                route.from.x + route.shift.x,
+                route.from.y + route.shift.y,
+                cruise,
+            ),
+            1 => Vector3::new(goal.x + route.land.x, goal.y + route.land.y, cruise),
+            _ => goal,
+        };
+        if leg == 0 && (goal.xy() - c.nav.position.xy()).norm() < 0.05 && route.is_straight() {
+            // Already over the goal: straight there.
+            self.set_leg(2);
+            return Status::Running;
+        }
+        self.goal.position = self.approach(&target, c.nav);
+        // A loaded crossing holds to its height before it goes on
+        // (the goal tolerance allows 15 cm in heave): lower, the
+        // load hides what its route was chosen to keep in view.
+        let level = self.holding.is_none() || (c.nav.position.z - target.z).abs() < 0.03;
+        if self.controller.reached(
+            c.nav,
+            &Goal {
+                position: target,
+                yaw: 0.0,
+            },
+        ) && level
+            && (self.goal.position - target).norm() < 1e-9
+        {
+            if leg >= 2 {
+                self.next_step(c.now);
+            } else {
+                self.set_leg(leg + 1);
+            }
+        }
+        Status::Running
+    }
+
+    /// Hold the goal until C* and the believed error and speed allow the
+    /// plunge, for the settle time.
+    fn settle(
+        &mut self,
+        c: &Period,
+        goal: Vector3<f64>,
+        since: Option<f64>,
+        short: Option<f64>,
+        lowered: f64,
+    ) -> Status {
+        self.phase = Phase::Settle;
+        self.goal.position = goal;
+        // On the half-second averages of the belief: the c.estimate's
+        // own jitter is not motion.
+        let e = goal - c.nav.mean_position;
+        let fresh = c.estimate.filter(|e| c.now - e.time < 0.5);
+        let certain = fresh.is_some_and(|est| est.certainty >= self.config.certainty);
+        let still = e.xy().norm() < self.config.settle_error
+            && e.z.abs() < 0.03
+            && c.nav.mean_velocity.norm() < self.config.settle_speed;
+        if c.elapsed > self.config.step_timeout {
+            let last = c.estimate.map_or(0.0, |e| e.certainty);
+            let why = if !certain {
+                format!(
+                    "the certainty never reached {:.3} (last C* {last:.3}, {} marker(s))",
+                    self.config.certainty,
+                    c.estimate.map_or(0, |e| e.markers.len())
+                )
+            } else {
+                format!(
+                    "the vehicle never settled over its goal (believed {:.1} mm off, {:.1} mm/s)",
+                    1e3 * e.norm(),
+                    1e3 * c.nav.velocity.norm()
+                )
+            };
+            return self.finish(c.now, Some(why));
+        }
+        let ok = certain && still;
+        match (still && !certain, short) {
+            (true, None) => self.set_short(Some(c.now)),
+            (true, Some(t)) if c.now - t >= REACQUIRE_WAIT => {
+                let pin = BlockGeometry::for_grid(&c.scene.grid).pin_height;
+                let floor = match self.steps.get(1) {
+                    Some(Step::Plunge { z, .. }) => *z + pin + REACQUIRE_CLEAR,
+                    _ => f64::INFINITY,
+                };
+                let down = REACQUIRE_STEP
+                    .min(REACQUIRE_DEPTH - lowered)
+                    .min(goal.z - floor);
+                if down > 1e-6
+                    && let Some(Step::Settle {
+                        goal,
+                        lowered,
+                        short,
+                        ..
+                    }) = self.steps.front_mut()
+                {
+                    goal.z -= down;
+                    *lowered += down;
+                    *short = None;
+                }
+            }
+            (false, Some(_)) => self.set_short(None),
+            _ => {}
+        }
+        match (ok, since) {
+            (true, None) => self.set_since(Some(c.now)),
+            (true, Some(t)) if c.now - t >= self.config.settle_time => {
+                let now_c = fresh.map_or(0.0, |e| e.certainty);
+                if let Some(o) = self.outcome.as_mut() {
+                    o.certainty = Some(o.certainty.map_or(now_c, |old: f64| old.min(now_c)));
+                }
+                self.next_step(c.now);
+            }
+            (false, Some(_)) => self.set_since(None),
+            _ => {}
+        }
+        Status::Running
+    }
+
+    /// Straight down (or up) to `z` at the plunge speed, then dwell 1 s.
+    fn plunge(&mut self, c: &Period, z: f64, bottom: Option<f64>) -> Status {
+        if z < self.goal.position.z - 1e-9 {
+            self.phase = Phase::Plunge;
+        } else if z > self.goal.position.z + 1e-9 {
+            self.phase = Phase::Ascend;
+        }
+        if !self.step_begun && z > self.goal.position.z {
+            // Straight up from where the vehicle is: a sideways tug
+            // while a socket is still on its pin would jam it.
+            self.goal.position.x = c.nav.mean_position.x;
+            self.goal.position.y = c.nav.mean_position.y;
+        }
+        let dz = z - self.goal.position.z;
+        let stepz = self.config.plunge_speed * self.controller.config.period;
+        self.goal.position.z += dz.clamp(-stepz, stepz);
+        if (self.goal.position.z - z).abs() < 1e-9 {
+            // There when the believed height is, or when the
+            // vehicle has come to rest on what it presses.
+            let arrived = (c.nav.position.z - z).abs() < 0.02
+                || (c.elapsed > 2.0 && c.nav.velocity.z.abs() < 0.005 && c.nav.position.z > z);
+            match bottom {
+                None if arrived => {
+                    if let Some(Step::Plunge { bottom, .. }) = self.steps.front_mut() {
+                        *bottom = Some(c.now);
+                    }
+                }
+                Some(t) if c.now - t >= 1.0 => self.next_step(c.now),
+                _ => {}
+            }
+        }
+        if c.elapsed > self.config.step_timeout {
+            return self.finish(c.now, Some("plunge timed out".into()));
+        }
+        Status::Running
+    }
+
+    /// Close (or open) the gripper and hold while it works.
+    fn gripper(&mut self, c: &Period, twin: &mut Twin, close: bool, until: Option<f64>) -> Status {
+        self.phase = if close { Phase::Grasp } else { Phase::Release };
+        let gripper = twin.hydro.params.gripper_time;
+        match until {
+            None => {
+                twin.command_gripper(close);
+                let wait = if close {
+                    gripper + 0.5
+                } else {
+                    0.5 * gripper + 2.0
+                };
+                self.set_until(c.now + wait);
+            }
+            Some(t) if c.now >= t => {
+                if close {
+                    match twin.held() {
+                        Some(b) => self.holding = Some(b),
+                        None => {
+                            twin.command_gripper(false);
+                            return self
+                                .finish(c.now, Some("the gripper closed on nothing".into()));
+                        }
+                    }
+                } else {
+                    self.released = self.holding.take();
+                }
+                self.next_step(c.now);
+            }
+            _ => {}
+        }
+        Status::Running
+    }
+
+    /// A block handed to the gripper, which closes on it.
+    fn handover(&mut self, c: &Period, twin: &mut Twin, until: Option<f64>) -> Status {
+        self.phase = Phase::Grasp;
+        match until {
+            None => {
+                if twin.hand_block(&c.scene.grid).is_none() {
+                    return self.finish(
+                        c.now,
+                        Some("a block was to be handed over, but the gripper holds one".into()),
+                    );
+                }
+                self.set_until(c.now + twin.hydro.params.gripper_time + 0.5);
+            }
+            Some(t) if c.now >= t => {
+                match twin.held() {
+                    Some(b) => self.holding = Some(b),
+                    None => {
+                        return self.finish(c.now, Some("the handed block was not held".into()));
+                    }
+                }
+                self.next_step(c.now);
+            }
+            _ => {}
+        }
+        Status::Running
+    }
+
+    /// Trim the ballast: neutral plus what the load needs.
+    fn trim(&mut self, c: &Period, twin: &mut Twin, until: Option<f64>) -> Status {
+        self.phase = Phase::Trim;
+        let target = twin.neutral_ballast() + twin.load_air();
+        match until {
+            None => {
+                twin.set_ballast(target);
+                let cap = twin.hydro.params.ballast_capacity;
+                let need = (target.min(cap) - twin.ballast).abs();
+                let rate = twin.hydro.params.ballast_rate;
+                self.set_until(c.now + need / rate + 0.5);
+            }
+            Some(t) if c.now >= t => self.next_step(c.now),
+            _ => {}
+        }
+        Status::Running
+    }
+
+    /// The true placement of what was let go, recorded against `slot`;
+    /// a marker's new place taken into the map.
+    fn verify(
+        &mut self,
+        c: &Period,
+        twin: &Twin,
+        map: &mut MarkerMap,
+        marker: Option<usize>,
+        slot: Cell,
+    ) -> Status {
+        self.phase = Phase::Verify;
+        if c.elapsed < 1.0 {
+            return Status::Running;
+        }
+        let Some(id) = self.released.take() else {
+            return self.finish(c.now, Some("nothing was let go".into()));
+        };
+        let e = PlacementErrorRecord::new(twin.placement_error(id, &c.scene.grid, &slot));
+        if let Some(o) = self.outcome.as_mut() {
+            o.placement_error = Some(e);
+            o.body = Some(id);
+        }
+        if let Some(m) = marker {
+            map.set(c.scene, m, slot);
+        } else if e.seated {
+            self.built.push(slot);
+        }
+        self.next_step(c.now);
+        if !e.seated {
+            let what = match marker {
+                Some(m) => format!("marker {m}"),
+                None => "the block".to_string(),
+            };
+            return self.finish(
+                c.now,
+                Some(format!(
+                    "{what} did not seat at {slot:?}: {:.1} mm off, {:.1} mm high",
+                    1e3 * e.lateral,
+                    1e3 * e.vertical
+                )),
+            );
+        }
+        Status::Running
+    }
+
+    fn set_leg(&mut self, l: u8) {
+        if let Some(Step::Transit { leg, .. }) = self.steps.front_mut() {
+            *leg = l;
+        }
+    }
+
+    fn set_since(&mut self, t: Option<f64>) {
+        if let Some(Step::Settle { since, .. }) = self.steps.front_mut() {
+            *since = t;
+        }
+    }
+
+    fn set_short(&mut self, t: Option<f64>) {
+        if let Some(Step::Settle { short, .. }) = self.steps.front_mut() {
+            *short = t;
+        }
+    }
+
+    fn set_until(&mut self, t: f64) {
+        match self.steps.front_mut() {
+            Some(Step::Gripper { until, .. })
+            | Some(Step::Handover { until })
+            | Some(Step::Trim { until }) => *until = Some(t),
+            _ => {}
+        }
+    }
+}
