@@ -1,0 +1,336 @@
+//! Decoding: a candidate quadrilateral's cells read through its
+//! homography (on a virtual pinhole image under the fisheye), the border
+//! and quiet zone checked, and the bits matched against the dictionary in
+//! all four rotations.
+
+use super::{Detection, Detector, Gray};
+use crate::camera::KannalaBrandt;
+use nalgebra::{Matrix3, SMatrix, SVector, Vector2, Vector3};
+
+impl Detector {
+    /// Reads the bits through the quad's homography and finds the codeword;
+    /// also the marker's black-to-white contrast.
+    pub(super) fn decode(
+        &self,
+        image: &Gray,
+        quad: &[Vector2<f64>; 4],
+        camera: Option<&KannalaBrandt>,
+    ) -> Option<(Detection, f64)> {
+        let cells = Cells {
+            image,
+            to_pixel: cell_to_pixel(quad, camera, self.dict.marker_cells() as f64)?,
+        };
+        let frame = self.read_frame(&cells)?;
+        let (code, margin) = read_bits(&cells, self.dict.bits, &frame)?;
+        let (hamming, id, turns) = self.best_match(code)?;
+        // The read grid equals the codeword turned `turns` quarter turns
+        // clockwise: the marker's top-left corner is quad[turns].
+        let k = turns as usize;
+        let corners = std::array::from_fn(|i| quad[(k + i) % 4]);
+        let detection = Detection {
+            id,
+            corners,
+            hamming,
+            margin,
+        };
+        Some((detection, frame.white - frame.black))
+    }
+
+    /// The border's black and the quiet zone's white, if they read as a
+    /// whole marker's: black all round the border, white all round the
+    /// zone, and no side of the zone darker than the light's smooth fall.
+    fn read_frame(&self, cells: &Cells) -> Option<Frame> {
+        let n = self.dict.marker_cells();
+        let m = n as f64;
+        let mut black = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                if i == 0 || j == 0 || i == n - 1 || j == n - 1 {
+                    black.push(cells.value(j as f64 + 0.5, i as f64 + 0.5)?);
+                }
+            }
+        }
+        // (side, u, v, value) of each quiet-zone sample.
+        let mut ring: Vec<(usize, f64, f64, f64)> = Vec::with_capacity(4 * n);
+        for k in 0..n {
+            let t = k as f64 + 0.5;
+            for (side, (u, v)) in [(t, -0.5), (t, m + 0.5), (-0.5, t), (m + 0.5, t)]
+                .into_iter()
+                .enumerate()
+            {
+                if let Some(value) = cells.value(u, v) {
+                    ring.push((side, u, v, value));
+                }
+            }
+        }
+        if ring.len() < 2 * n {
+            return None;
+        }
+        let mut white: Vec<f64> = ring.iter().map(|s| s.3).collect();
+        black.sort_by(f64::total_cmp);
+        white.sort_by(f64::total_cmp);
+        let b = black[black.len() / 2];
+        let wv = white[white.len() / 2];
+        if wv - b < self.config.min_contrast {
+            return None;
+        }
+        let threshold = 0.5 * (b + wv);
+        // The border must read black and the quiet zone white all round:
+        // a marker partly hidden (behind a block, off a plate) fails here.
+        // A sixth of the quiet zone may read grey: on a plate seen far off
+        // the axis the zone is under two pixels wide on its foreshortened
+        // sides, and blends with the border.
+        let stray = black.iter().filter(|&&v| v > threshold).count();
+        let grey = white.iter().filter(|&&v| v < threshold).count();
+        if stray > 1 || grey * 6 > white.len() || dark_side(&ring, wv - b) {
+            return None;
+        }
+        Some(Frame {
+            black: b,
+            white: wv,
+            threshold,
+        })
+    }
+
+    /// The codeword nearest `code` in any rotation, within the correctable
+    /// bits: (bits corrected, id, quarter turns).
+    fn best_match(&self, code: u64) -> Option<(u32, u32, u8)> {
+        let (best, id, turns) = self
+            .rotated
+            .iter()
+            .map(|&(c, id, k)| ((c ^ code).count_ones(), id, k))
+            .min_by_key(|&(d, _, _)| d)?;
+        (best <= self.max_hamming).then_some((best, id, turns))
+    }
+}
+
+/// A marker's black, white and the threshold between, as its frame reads.
+struct Frame {
+    black: f64,
+    white: f64,
+    threshold: f64,
+}
+
+/// The image read in marker cells.
+struct Cells<'a> {
+    image: &'a Gray<'a>,
+    to_pixel: Box<CellToPixel<'a>>,
+}
+
+impl Cells<'_> {
+    /// A cell's value at (u, v): the mean of 3×3 points around it.
+    fn value(&self, u: f64, v: f64) -> Option<f64> {
+        let mut sum = 0.0;
+        for dy in [-0.2, 0.0, 0.2] {
+            for dx in [-0.2, 0.0, 0.2] {
+                sum += self
+                    .image
+                    .sample(&(self.to_pixel)(&Vector2::new(u + dx, v + dy))?)?;
+            }
+        }
+        Some(sum / 9.0)
+    }
+}
+
+/// Where a point in cells (the marker `m` cells a side) lands in the image.
+/// With a camera the homography maps onto a virtual pinhole image around
+/// the marker's mean bearing and each point goes through the fisheye model
+/// to its pixel, so the fisheye's curvature of the cells is followed
+/// exactly; without one it maps onto the image directly.
+fn cell_to_pixel<'a>(
+    quad: &[Vector2<f64>; 4],
+    camera: Option<&'a KannalaBrandt>,
+    m: f64,
+) -> Option<Box<CellToPixel<'a>>> {
+    let square = [
+        Vector2::new(0.0, 0.0),
+        Vector2::new(m, 0.0),
+        Vector2::new(m, m),
+        Vector2::new(0.0, m),
+    ];
+    let Some(cam) = camera else {
+        let h = homography(&square, quad)?;
+        return Some(Box::new(move |p| apply(&h, p)));
+    };
+    let b: Option<Vec<Vector3<f64>>> = quad.iter().map(|c| cam.unproject(c)).collect();
+    let b = b?;
+    let frame = virtual_frame(&(b[0] + b[1] + b[2] + b[3]));
+    let mut plane = [Vector2::zeros(); 4];
+    for i in 0..4 {
+        let v = frame.transpose() * b[i];
+        if v.z <= 1e-6 {
+            return None;
+        }
+        plane[i] = Vector2::new(v.x / v.z, v.y / v.z);
+    }
+    let h = homography(&square, &plane)?;
+    Some(Box::new(move |p| {
+        let q = apply(&h, p)?;
+        cam.project(&(frame * Vector3::new(q.x, q.y, 1.0)))
+    }))
+}
+
+/// Whether a side of the quiet zone is darker than the light's fall across
+/// the marker allows. The zone's brightness follows the light smoothly (the
+/// lamp falls off across a marker by a third at working range): a plane is
+/// fitted in cell coordinates, and a side darker than it by 15% of the
+/// contrast (a block face standing in for a hidden strip of the marker)
+/// fails. (8% rejected far, foreshortened markers on plates with a narrow
+/// rim.)
+fn dark_side(ring: &[(usize, f64, f64, f64)], contrast: f64) -> bool {
+    let Some(plane) = fit_plane(ring) else {
+        return false;
+    };
+    (0..4).any(|side| {
+        let r: Vec<f64> = ring
+            .iter()
+            .filter(|s| s.0 == side)
+            .map(|&(_, u, v, value)| value - (plane[0] + plane[1] * u + plane[2] * v))
+            .collect();
+        !r.is_empty() && r.iter().sum::<f64>() / (r.len() as f64) < -0.15 * contrast
+    })
+}
+
+/// The `n`×`n` data bits (row-major, most significant first; 1 white) and
+/// how clearly they read: the mean distance from the threshold as a share
+/// of the contrast.
+fn read_bits(cells: &Cells, n: usize, frame: &Frame) -> Option<(u64, f64)> {
+    let mut code = 0u64;
+    let mut margin = 0.0;
+    let contrast = frame.white - frame.black;
+    for i in 0..n {
+        for j in 0..n {
+            let v = cells.value(j as f64 + 1.5, i as f64 + 1.5)?;
+            code = (code << 1) | u64::from(v > frame.threshold);
+            margin += (v - frame.threshold).abs() / contrast;
+        }
+    }
+    Some((code, margin / (n * n) as f64))
+}
+
+/// Maps a point in marker cells to its pixel.
+type CellToPixel<'a> = dyn Fn(&Vector2<f64>) -> Option<Vector2<f64>> + 'a;
+
+/// The homography taking `from[i]` to `to[i]` (four point pairs).
+pub(super) fn homography(from: &[Vector2<f64>; 4], to: &[Vector2<f64>; 4]) -> Option<Matrix3<f64>> {
+    let mut a = SMatrix::<f64, 8, 8>::zeros();
+    let mut rhs = SVector::<f64, 8>::zeros();
+    for i in 0..4 {
+        let (x, y) = (from[i].x, from[i].y);
+        let (u, v) = (to[i].x, to[i].y);
+        let r = 2 * i;
+        a.row_mut(r)
+            .copy_from_slice(&[x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y]);
+        a.row_mut(r + 1)
+            .copy_from_slice(&[0.0, 0.0, 0.0, x, y, 1.0, -v * x, -v * y]);
+        rhs[r] = u;
+        rhs[r + 1] = v;
+    }
+    let s = a.lu().solve(&rhs)?;
+    Some(Matrix3::new(
+        s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], 1.0,
+    ))
+}
+
+/// Least-squares plane value = a + b u + c v through the samples.
+fn fit_plane(samples: &[(usize, f64, f64, f64)]) -> Option<[f64; 3]> {
+    let mut a = Matrix3::zeros();
+    let mut rhs = Vector3::zeros();
+    for &(_, u, v, value) in samples {
+        let x = Vector3::new(1.0, u, v);
+        a += x * x.transpose();
+        rhs += x * value;
+    }
+    let s = a.lu().solve(&rhs)?;
+    Some([s[0], s[1], s[2]])
+}
+
+/// A rotation whose third column is the direction `z` (the axis of a
+/// virtual pinhole camera looking along it).
+fn virtual_frame(z: &Vector3<f64>) -> Matrix3<f64> {
+    let z = z.normalize();
+    let helper = if z.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let x = helper.cross(&z).normalize();
+    let y = z.cross(&x);
+    Matrix3::from_columns(&[x, y, z])
+}
+
+pub(super) fn apply(h: &Matrix3<f64>, p: &Vector2<f64>) -> Option<Vector2<f64>> {
+    let q = h * Vector3::new(p.x, p.y, 1.0);
+    (q.z.abs() > 1e-12).then(|| Vector2::new(q.x / q.z, q.y / q.z))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::drawn_marker;
+    use super::*;
+    use crate::fiducial::{DetectorConfig, Dictionary, Family};
+
+    #[test]
+    fn the_homography_maps_its_four_points_and_between() {
+        let from = [
+            Vector2::new(0.0, 0.0),
+            Vector2::new(7.0, 0.0),
+            Vector2::new(7.0, 7.0),
+            Vector2::new(0.0, 7.0),
+        ];
+        let to = [
+            Vector2::new(10.0, 12.0),
+            Vector2::new(80.0, 20.0),
+            Vector2::new(75.0, 90.0),
+            Vector2::new(5.0, 70.0),
+        ];
+        let h = homography(&from, &to).unwrap();
+        for i in 0..4 {
+            assert!((apply(&h, &from[i]).unwrap() - to[i]).norm() < 1e-9);
+        }
+        // Lines stay lines: the middle of a side maps onto the image side.
+        let m = apply(&h, &Vector2::new(3.5, 0.0)).unwrap();
+        assert!((to[1] - to[0]).perp(&(m - to[0])).abs() < 1e-6);
+        // A frame's third column is the axis asked for.
+        let z = Vector3::new(0.3, -0.2, 0.9);
+        let f = virtual_frame(&z);
+        assert!((f.column(2) - z.normalize()).norm() < 1e-12);
+        assert!((f.transpose() * f - Matrix3::identity()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_drawn_marker_decodes_to_its_id_and_turn_and_a_blank_square_does_not() {
+        let det = Detector::new(
+            Dictionary::of(Family::ArucoOriginal),
+            DetectorConfig::default(),
+        );
+        let size = 120;
+        for turns in 0..4 {
+            let (px, quad) = drawn_marker(300, turns, 10, 10, size);
+            let image = Gray {
+                width: size as u32,
+                height: size as u32,
+                pixels: &px,
+            };
+            let (d, contrast) = det.decode(&image, &quad, None).expect("it decodes");
+            assert_eq!((d.id, d.hamming), (300, 0));
+            assert_eq!(d.corners[0], quad[turns]);
+            assert!((contrast - 195.0).abs() < 1.0, "{contrast}");
+            assert!(d.margin > 0.45, "{}", d.margin);
+        }
+        // The same quad over a black square on white: the border reads, the
+        // bits are all black, which is no codeword within two bits.
+        let (mut px, quad) = drawn_marker(300, 0, 10, 10, size);
+        for y in 20..80 {
+            for x in 20..80 {
+                px[y * size + x] = 25;
+            }
+        }
+        let image = Gray {
+            width: size as u32,
+            height: size as u32,
+            pixels: &px,
+        };
+        assert!(det.decode(&image, &quad, None).is_none());
+    }
+}

@@ -1,0 +1,266 @@
+//! Corner refinement: each side's edge found where the black border meets
+//! the white quiet zone, fitted (a great circle of bearings under the
+//! camera model, else an image line) and the sides intersected.
+
+use super::Gray;
+use crate::camera::KannalaBrandt;
+use nalgebra::{Matrix3, Vector2, Vector3};
+
+/// Largest RMS distance (pixels) of a side's edge points from the fitted
+/// side before the side counts as broken.
+const MAX_EDGE_RESIDUAL: f64 = 0.6;
+
+/// Corners refined on the image: along each side, the half-way crossings
+/// from the black border to the quiet zone, fitted and intersected. Sides
+/// are great circles of bearings under the camera model, or image lines.
+/// `contrast` is the marker's black-to-white step as decoding read it.
+pub(super) fn refine(
+    image: &Gray,
+    corners: &[Vector2<f64>; 4],
+    cells: usize,
+    camera: Option<&KannalaBrandt>,
+    contrast: f64,
+) -> Option<[Vector2<f64>; 4]> {
+    // A scan counts where it steps by 10 grey levels, or by 40% of the
+    // marker's own contrast where that is smaller (a far marker at the
+    // lamp's edge reads white at 25 DN), never under 4.
+    let min_step = (0.4 * contrast).clamp(4.0, 10.0);
+    let mut c = *corners;
+    for _ in 0..2 {
+        let centre = c.iter().sum::<Vector2<f64>>() / 4.0;
+        let mut lines = [Vector3::zeros(); 4];
+        for i in 0..4 {
+            let points = side_points(image, &c[i], &c[(i + 1) % 4], &centre, cells, min_step);
+            // A side must show its edge nearly all along, and straight (a
+            // great circle under the camera): a side cut by something in
+            // front of it fails, and the marker is not reported.
+            if points.len() < 10 {
+                return None;
+            }
+            let (line, residual) = fit_side(&points, camera)?;
+            if residual > MAX_EDGE_RESIDUAL {
+                return None;
+            }
+            lines[i] = line;
+        }
+        match intersect(&lines, &c, camera)? {
+            Some(next) => c = next,
+            None => return Some(c),
+        }
+    }
+    Some(c)
+}
+
+/// Edge points along the side from `a` to `b` (the marker's centre at
+/// `centre`): 13 scans across it, half a cell in and out.
+fn side_points(
+    image: &Gray,
+    a: &Vector2<f64>,
+    b: &Vector2<f64>,
+    centre: &Vector2<f64>,
+    cells: usize,
+    min_step: f64,
+) -> Vec<Vector2<f64>> {
+    let along = b - a;
+    let len = along.norm();
+    let mut normal = Vector2::new(along.y, -along.x) / len;
+    if normal.dot(&(0.5 * (a + b) - centre)) < 0.0 {
+        normal = -normal;
+    }
+    let reach = (0.5 * len / cells as f64).clamp(1.5, 12.0);
+    // Each point of a scan averages three samples along the edge, ¾ pixel
+    // apart, against the sensor's noise.
+    let across = along / len * 0.75;
+    (0..13)
+        .filter_map(|k| {
+            let p = a + along * (0.12 + 0.76 * k as f64 / 12.0);
+            edge_crossing(
+                image,
+                &(p - normal * reach),
+                &(p + normal * reach),
+                &across,
+                min_step,
+            )
+        })
+        .collect()
+}
+
+/// Where a scan from `inner` (the border) to `outer` (the quiet zone)
+/// crosses half-way from black to white, nearest its middle.
+fn edge_crossing(
+    image: &Gray,
+    inner: &Vector2<f64>,
+    outer: &Vector2<f64>,
+    across: &Vector2<f64>,
+    min_step: f64,
+) -> Option<Vector2<f64>> {
+    let steps = 24;
+    let profile: Option<Vec<f64>> = (0..=steps)
+        .map(|j| {
+            let q = inner + (outer - inner) * (j as f64 / steps as f64);
+            Some(
+                (image.sample(&(q - across))? + image.sample(&q)? + image.sample(&(q + across))?)
+                    / 3.0,
+            )
+        })
+        .collect();
+    let profile = profile?;
+    // The border's black and the quiet zone's white: the darkest of the
+    // inner half and the brightest of the outer. Far off the axis the cells
+    // are foreshortened across a side, and the scan's ends reach past the
+    // zone (into a darker floor) and past the border (into white data).
+    let lo = profile[..=steps / 2]
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    let hi = profile[steps / 2..]
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max);
+    if hi - lo < min_step {
+        return None;
+    }
+    let half = 0.5 * (lo + hi);
+    let j = (0..steps)
+        .filter(|&j| profile[j] < half && profile[j + 1] >= half)
+        .min_by_key(|&j| (2 * j as i64 - steps as i64).abs())?;
+    let s = (j as f64 + (half - profile[j]) / (profile[j + 1] - profile[j])) / steps as f64;
+    Some(inner + (outer - inner) * s)
+}
+
+/// A side through its edge points and their RMS residual in pixels: a great
+/// circle of bearings (its plane's normal; residuals angular, at the focal
+/// length) under the camera model, else an image line.
+fn fit_side(
+    points: &[Vector2<f64>],
+    camera: Option<&KannalaBrandt>,
+) -> Option<(Vector3<f64>, f64)> {
+    let Some(cam) = camera else {
+        let h: Vec<Vector3<f64>> = points.iter().map(|p| Vector3::new(p.x, p.y, 1.0)).collect();
+        let l = image_line(&h);
+        let rms = (h.iter().map(|p| l.dot(p).powi(2)).sum::<f64>() / h.len() as f64).sqrt();
+        return Some((l, rms));
+    };
+    let bearings: Option<Vec<Vector3<f64>>> = points.iter().map(|p| cam.unproject(p)).collect();
+    let bearings = bearings?;
+    let n = plane_through_origin(&bearings);
+    let rms = (bearings.iter().map(|b| n.dot(b).powi(2)).sum::<f64>() / bearings.len() as f64)
+        .sqrt()
+        * cam.fx.max(cam.fy);
+    Some((n, rms))
+}
+
+/// The corners where neighbouring sides meet; `Some(None)` where a corner
+/// would move implausibly far (a quarter of a side) or the lines are
+/// parallel, so the corners `c` stand; `None` where a corner has no bearing.
+fn intersect(
+    lines: &[Vector3<f64>; 4],
+    c: &[Vector2<f64>; 4],
+    camera: Option<&KannalaBrandt>,
+) -> Option<Option<[Vector2<f64>; 4]>> {
+    let mut next = *c;
+    for i in 0..4 {
+        let mut d = lines[(i + 3) % 4].cross(&lines[i]);
+        match camera {
+            Some(cam) => {
+                let guess = cam.unproject(&c[i])?;
+                if d.dot(&guess) < 0.0 {
+                    d = -d;
+                }
+                next[i] = cam.project(&d)?;
+            }
+            None => {
+                if d.z.abs() < 1e-12 {
+                    return Some(None);
+                }
+                next[i] = Vector2::new(d.x / d.z, d.y / d.z);
+            }
+        }
+        if (next[i] - c[i]).norm() > 0.25 * (c[(i + 1) % 4] - c[i]).norm() {
+            return Some(None);
+        }
+    }
+    Some(Some(next))
+}
+
+/// The unit normal of the plane through the origin nearest the bearings.
+fn plane_through_origin(b: &[Vector3<f64>]) -> Vector3<f64> {
+    let mut s = Matrix3::zeros();
+    for v in b {
+        s += v * v.transpose();
+    }
+    let e = s.symmetric_eigen();
+    e.eigenvectors.column(e.eigenvalues.imin()).into_owned()
+}
+
+/// The image line (a, b, c: ax + by + c = 0) nearest the points.
+fn image_line(p: &[Vector3<f64>]) -> Vector3<f64> {
+    let n = p.len() as f64;
+    let m = p.iter().sum::<Vector3<f64>>() / n;
+    let mut s = nalgebra::Matrix2::zeros();
+    for q in p {
+        let d = nalgebra::Vector2::new(q.x - m.x, q.y - m.y);
+        s += d * d.transpose();
+    }
+    let e = s.symmetric_eigen();
+    let normal = e.eigenvectors.column(e.eigenvalues.imin()).into_owned();
+    Vector3::new(normal.x, normal.y, -(normal.x * m.x + normal.y * m.y))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::drawn_marker;
+    use super::*;
+
+    #[test]
+    fn corners_a_pixel_off_come_back_to_the_drawn_edges() {
+        let size = 120;
+        let (px, truth) = drawn_marker(7, 0, 10, 10, size);
+        let image = Gray {
+            width: size as u32,
+            height: size as u32,
+            pixels: &px,
+        };
+        let off = [(1.0, -0.8), (-0.9, 0.7), (0.6, 1.0), (-1.0, -0.6)];
+        let start: [Vector2<f64>; 4] =
+            std::array::from_fn(|i| truth[i] + Vector2::new(off[i].0, off[i].1));
+        let c = refine(&image, &start, 7, None, 195.0).expect("every side has its edge");
+        for i in 0..4 {
+            assert!((c[i] - truth[i]).norm() < 0.02, "corner {i}: {:?}", c[i]);
+        }
+        // A side hidden (the quiet zone painted black along the top): no
+        // corners at all.
+        let mut hidden = px.clone();
+        for y in 0..20 {
+            for x in 0..size {
+                hidden[y * size + x] = 25;
+            }
+        }
+        let image = Gray {
+            width: size as u32,
+            height: size as u32,
+            pixels: &hidden,
+        };
+        assert!(refine(&image, &truth, 7, None, 195.0).is_none());
+    }
+
+    #[test]
+    fn lines_and_great_circles_fit_their_points() {
+        // Points on 2x − y + 3 = 0.
+        let p: Vec<Vector3<f64>> = (0..10)
+            .map(|k| Vector3::new(k as f64, 2.0 * k as f64 + 3.0, 1.0))
+            .collect();
+        let l = image_line(&p);
+        assert!(p.iter().all(|q| l.dot(q).abs() < 1e-9));
+        // Bearings on the plane z = 0.5 x: its normal, up to sign.
+        let b: Vec<Vector3<f64>> = (0..10)
+            .map(|k| Vector3::new(1.0, k as f64 - 5.0, 0.5).normalize())
+            .collect();
+        let n = plane_through_origin(&b);
+        let want = Vector3::new(0.5, 0.0, -1.0).normalize();
+        assert!(
+            (n - want).norm() < 1e-9 || (n + want).norm() < 1e-9,
+            "{n:?}"
+        );
+    }
+}
