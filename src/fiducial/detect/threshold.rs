@@ -76,8 +76,8 @@ mod tests {
             .map(|k| if inside(k % w, k / w) { 30 } else { 200 })
             .collect();
         let dark = threshold(&gray(&px, w), 12.0);
-        for k in 0..w * w {
-            assert_eq!(dark[k] == 1, inside(k % w, k / w), "pixel {k}");
+        for (k, d) in dark.iter().enumerate() {
+            assert_eq!(*d == 1, inside(k % w, k / w), "pixel {k}");
         }
     }
 
