@@ -1,0 +1,91 @@
+//! The planner's state and its coverage queries: where a marker may rest,
+//! and whether the others cover its pickup or its drop (seen past the
+//! plate in the jaws) to a certainty.
+
+use super::{Action, Planner};
+use crate::scene::Cell;
+
+impl Planner<'_> {
+    pub(super) fn move_marker(&mut self, m: usize, to: Cell) {
+        let from = self.world.markers[m].expect("a resting marker");
+        self.world.lift(m);
+        self.world.drop_marker(m, to);
+        self.actions.push(Action::MoveMarker {
+            marker: m,
+            from,
+            to,
+        });
+    }
+
+    pub(super) fn place(&mut self, slot: Cell) {
+        self.world.place(slot);
+        self.actions.push(Action::PlaceBlock { slot });
+    }
+
+    /// The cells a marker could rest in now, near `near`: the top of every
+    /// foundation column that holds no marker.
+    pub(super) fn rest_spots(&self, near: &Cell) -> Vec<Cell> {
+        let s = self.scene;
+        // No marker sees another farther than the calibrated field reaches,
+        // so a hop cannot end beyond the reach of the others, which are
+        // themselves within reach of this one: twice the reach bounds it.
+        let noise = self.world.noise();
+        let field = &s.noise.predictor.log_spline;
+        let reach = noise.scale
+            * field.hi[0]
+                .abs()
+                .max(field.lo[0].abs())
+                .max(field.hi[1].abs())
+                .max(field.lo[1].abs());
+        let cells = (2.0 * reach / s.grid.pitch).ceil() as i32 + 1;
+        let mut out = Vec::new();
+        for j in
+            (near[1] - cells).max(s.foundation_min[1])..=(near[1] + cells).min(s.foundation_max[1])
+        {
+            for i in (near[0] - cells).max(s.foundation_min[0])
+                ..=(near[0] + cells).min(s.foundation_max[0])
+            {
+                let c = [i, j, self.world.height(i, j)];
+                if s.on_foundation(i, j) && self.world.marker_at(&c).is_none() {
+                    out.push(c);
+                }
+            }
+        }
+        out
+    }
+
+    /// Whether marker `exclude` can be picked up from `c`: the others in
+    /// view and certain enough.
+    pub(super) fn covered(&self, c: &Cell, exclude: usize) -> bool {
+        self.covered_holding(c, exclude, None, self.scene.certainty)
+    }
+
+    /// As `covered`, with C* at least `need`.
+    pub(super) fn covered_to(&self, c: &Cell, exclude: usize, need: f64) -> bool {
+        self.covered_holding(c, exclude, None, need)
+    }
+
+    /// Whether marker `exclude` can be dropped at `c`: as `covered`, seen
+    /// past the plate hanging from the jaws.
+    pub(super) fn drop_covered(&self, c: &Cell, exclude: usize) -> bool {
+        self.drop_covered_to(c, exclude, self.scene.certainty)
+    }
+
+    /// As `drop_covered`, with C* at least `need`.
+    pub(super) fn drop_covered_to(&self, c: &Cell, exclude: usize, need: f64) -> bool {
+        self.covered_holding(c, exclude, Some(self.world.plate_hang()), need)
+    }
+
+    pub(super) fn covered_holding(
+        &self,
+        c: &Cell,
+        exclude: usize,
+        hang: Option<f64>,
+        need: f64,
+    ) -> bool {
+        let view = self
+            .world
+            .view_holding(&self.world.camera_for_marker(c), Some(exclude), hang);
+        view.visible.len() >= 2.min(self.scene.markers.len() - 1) && view.certainty >= need
+    }
+}

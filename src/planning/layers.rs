@@ -1,0 +1,285 @@
+//! Algorithm 3, layer by layer: each layer's slots split into clusters of
+//! width ≤ r, toured from the markers; the markers walked into each cluster
+//! by the gait, its free slots filled, and the markers lifted onto its
+//! blocks, one layer up.
+
+use super::cluster::{self, cluster_until_radius, farthest_members};
+use super::tour::find_tour;
+use super::{Action, Plan, Planner, Summary, World, check_start, components, plan_error};
+use super::{unfilled, xy};
+use crate::error::{Error, require_positive};
+use crate::scene::{Cell, Scene};
+use nalgebra::Vector2;
+use std::collections::HashSet;
+
+/// Plans the scene's structure with cluster radius `radius` (Algorithm 3).
+pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
+    require_positive("radius", radius)?;
+    let mut planner = Planner {
+        scene,
+        world: World::new(scene),
+        actions: Vec::new(),
+        radius,
+        cross: false,
+    };
+    check_start(scene)?;
+    let mut clusters = 0;
+    for layer in 0..scene.layer_count() as i32 {
+        clusters += planner.plan_layer(layer)?;
+    }
+    let actions = planner.actions;
+    let blocks = actions
+        .iter()
+        .filter(|a| matches!(a, Action::PlaceBlock { .. }))
+        .count();
+    Ok(Plan {
+        summary: Summary {
+            scene: scene.name.clone(),
+            cluster_radius: radius,
+            steps: actions.len(),
+            blocks,
+            marker_moves: actions.len() - blocks,
+            layers: scene.layer_count(),
+            clusters,
+        },
+        actions,
+    })
+}
+
+impl Planner<'_> {
+    /// One layer: its clusters toured from the markers' centroid, each
+    /// walked to, filled and climbed out of; how many clusters it took.
+    fn plan_layer(&mut self, layer: i32) -> Result<usize, Error> {
+        let scene = self.scene;
+        let (m, radius) = (scene.markers.len(), self.radius);
+        let cells: Vec<Cell> = scene
+            .slots
+            .iter()
+            .filter(|s| s[2] == layer)
+            .copied()
+            .collect();
+        let pts: Vec<Vector2<f64>> = cells.iter().map(|c| xy(scene, c)).collect();
+        let comp = components(&cells);
+        // At least m + 1 slots a cluster: Algorithm 3 ends a cluster by
+        // lifting each marker onto a placed block of it, so one block must be
+        // there besides the m marker destinations.
+        let clusters = cluster_until_radius(&pts, radius, m + 1, scene.seed.wrapping_add(layer as u64))
+            .ok_or_else(|| plan_error(scene, "cluster_radius", format!("{radius}: layer {} cannot be split into clusters of radius ≤ {radius} m with at least {} slots each", layer + 1, m + 1)))?;
+        let centres = cluster::centers(&pts, &clusters);
+        let here: Vec<Vector2<f64>> = self
+            .world
+            .markers
+            .iter()
+            .map(|c| xy(scene, &c.expect("resting")))
+            .collect();
+        let start = here.iter().sum::<Vector2<f64>>() / m as f64;
+        for ci in find_tour(&centres, &start) {
+            let members = &clusters[ci];
+            let dest: Vec<Cell> = farthest_members(&pts, members, m)
+                .iter()
+                .map(|&i| cells[i])
+                .collect();
+            if let Err(why) = self.walk_cautiously(&dest) {
+                let c = cells[members[0]];
+                let component = comp[members[0]];
+                let n = comp.iter().filter(|&&x| x == component).count();
+                return Err(plan_error(
+                    scene,
+                    "structure",
+                    format!(
+                        "layer {}: the markers cannot reach the component of {n} slot(s) containing ({}, {}, {}): {why}",
+                        layer + 1,
+                        c[0],
+                        c[1],
+                        c[2]
+                    ),
+                ));
+            }
+            self.place_free(&dest, members, &cells, &pts);
+            self.lift_markers(layer, &dest, members, &cells)?;
+        }
+        Ok(clusters.len())
+    }
+
+    /// PLACEBLOCK for a cluster's free slots, farthest from the markers
+    /// first so that new blocks do not hide markers from later placements.
+    fn place_free(
+        &mut self,
+        dest: &[Cell],
+        members: &[usize],
+        cells: &[Cell],
+        pts: &[Vector2<f64>],
+    ) {
+        let marker_pts: Vec<Vector2<f64>> = dest.iter().map(|c| xy(self.scene, c)).collect();
+        let mut free: Vec<usize> = members
+            .iter()
+            .copied()
+            .filter(|&i| !dest.contains(&cells[i]))
+            .collect();
+        let near = |i: usize| {
+            marker_pts
+                .iter()
+                .map(|p| (p - pts[i]).norm())
+                .fold(f64::INFINITY, f64::min)
+        };
+        free.sort_by(|&a, &b| near(b).total_cmp(&near(a)).then(cells[a].cmp(&cells[b])));
+        for i in free {
+            self.place(cells[i]);
+        }
+    }
+
+    /// Each marker onto a placed block of the cluster, one layer up, and a
+    /// block where it stood; first a marker whose pickup the others cover.
+    fn lift_markers(
+        &mut self,
+        layer: i32,
+        dest: &[Cell],
+        members: &[usize],
+        cells: &[Cell],
+    ) -> Result<(), Error> {
+        let in_cluster: HashSet<Cell> = members
+            .iter()
+            .map(|&i| [cells[i][0], cells[i][1], cells[i][2] + 1])
+            .collect();
+        let mut waiting = dest.to_vec();
+        let mut lifted: Vec<usize> = Vec::new();
+        while !waiting.is_empty() {
+            let pick = (0..waiting.len())
+                .find(|&w| {
+                    let mk = self
+                        .world
+                        .marker_at(&waiting[w])
+                        .expect("a marker at its destination");
+                    self.covered(&waiting[w], mk)
+                })
+                .unwrap_or(0);
+            let d = waiting.remove(pick);
+            let mk = self
+                .world
+                .marker_at(&d)
+                .expect("a marker at its destination");
+            let Some(up) = self.lift_spot(layer, &d, mk, &waiting, &lifted, &in_cluster) else {
+                return Err(plan_error(
+                    self.scene,
+                    "foundation",
+                    format!("layer {}: nowhere to set marker {mk} down", layer + 1),
+                ));
+            };
+            self.move_marker(mk, up);
+            lifted.push(mk);
+            self.place(d);
+        }
+        Ok(())
+    }
+
+    /// Where marker `mk`, at its destination `d`, goes up to: the top of a
+    /// block of this cluster, then of any block placed so far, then any
+    /// spot that is not an empty slot of this layer; of those, the best
+    /// covered that leaves the markers still `waiting` covered.
+    fn lift_spot(
+        &mut self,
+        layer: i32,
+        d: &Cell,
+        mk: usize,
+        waiting: &[Cell],
+        lifted: &[usize],
+        in_cluster: &HashSet<Cell>,
+    ) -> Option<Cell> {
+        let scene = self.scene;
+        let mut spots: Vec<Cell> = self
+            .rest_spots(d)
+            .into_iter()
+            .filter(|c| !(c[2] == layer && unfilled(&self.world, c)) && c != d)
+            .collect();
+        let tier = |c: &Cell| {
+            if in_cluster.contains(c) {
+                0
+            } else if c[2] > 0 {
+                1
+            } else {
+                2
+            }
+        };
+        spots.sort_by(|a, b| {
+            let da = (xy(scene, a) - xy(scene, d)).norm();
+            let db = (xy(scene, b) - xy(scene, d)).norm();
+            tier(a).cmp(&tier(b)).then(da.total_cmp(&db)).then(a.cmp(b))
+        });
+        // The first such spot whose drop is covered and that leaves the
+        // markers still to be lifted covered for their pickup; failing that
+        // the first covered one, failing that the first at all (the checker
+        // will say what it costs).
+        let keeps_waiting = |planner: &mut Planner<'_>, c: &Cell| {
+            planner.as_if(mk, *c, |p| {
+                waiting
+                    .iter()
+                    .all(|w| p.world.marker_at(w).is_none_or(|other| p.covered(w, other)))
+            })
+        };
+        let valid: Vec<Cell> = spots
+            .iter()
+            .copied()
+            .filter(|c| self.drop_covered(c, mk) && keeps_waiting(self, c))
+            .collect();
+        let best_tier = valid.first().map(tier);
+        let scored = self.score_lifts(&valid, best_tier, &tier, mk, lifted);
+        // The first the plate can be flown to with two markers in view,
+        // failing that a valid spot of a lower tier it can be flown to,
+        // failing that the best of the best tier.
+        let mut up = scored
+            .iter()
+            .map(|&(_, c)| c)
+            .find(|c| self.crossable(mk, c));
+        if up.is_none() {
+            up = valid
+                .iter()
+                .copied()
+                .filter(|c| Some(tier(c)) != best_tier)
+                .find(|c| self.crossable(mk, c))
+                .or(scored.first().map(|&(_, c)| c));
+        }
+        up.or_else(|| spots.iter().copied().find(|c| self.drop_covered(c, mk)))
+            .or(spots.first().copied())
+    }
+
+    /// The valid spots of the best tier, best first (a stable sort: ties
+    /// stay nearest first), scored by the least C* of the drop there (seen
+    /// past the plate in the jaws) and of the next pickups of the markers
+    /// lifted so far and this one, the walk's first hops: the nearest block
+    /// may leave the three in a line, whose bearings fuse poorly.
+    fn score_lifts(
+        &mut self,
+        valid: &[Cell],
+        best_tier: Option<u8>,
+        tier: &dyn Fn(&Cell) -> u8,
+        mk: usize,
+        lifted: &[usize],
+    ) -> Vec<(f64, Cell)> {
+        let mut scored: Vec<(f64, Cell)> = Vec::new();
+        for c in valid.iter().filter(|c| Some(tier(c)) == best_tier) {
+            let drop = self
+                .world
+                .view_holding(
+                    &self.world.camera_for_marker(c),
+                    Some(mk),
+                    Some(self.world.plate_hang()),
+                )
+                .certainty;
+            let score = drop.min(self.as_if(mk, *c, |p| {
+                lifted
+                    .iter()
+                    .chain(std::iter::once(&mk))
+                    .map(|&q| {
+                        let at = p.world.markers[q].expect("resting");
+                        p.world
+                            .view(&p.world.camera_for_marker(&at), Some(q))
+                            .certainty
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            }));
+            scored.push((score, *c));
+        }
+        scored.sort_by(|a, b| b.0.total_cmp(&a.0));
+        scored
+    }
+}
