@@ -336,92 +336,10 @@ impl Renderer {
             a: 1.0,
         };
         for &(face, rect) in &self.faces {
-            let (view, resolve) = match &self.msaa_color {
-                Some(m) => (&m.samples, Some(&m.resolved_view)),
-                None => (&self.face_layers[face], None),
-            };
-            let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("face"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view,
-                    depth_slice: None,
-                    resolve_target: resolve,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(clear),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.depth,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.face_pipeline);
-            pass.set_bind_group(0, &self.face_group, &[(face as u64 * FACE_STRIDE) as u32]);
-            pass.set_bind_group(1, &self.marker_group, &[]);
-            pass.set_vertex_buffer(0, self.vertices.slice(..));
-            pass.set_vertex_buffer(1, self.instances.slice(..));
-            pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
-            pass.set_scissor_rect(rect[0], rect[1], rect[2], rect[3]);
-            // Nearest first (vehicle, markers, plates, blocks, foundation,
-            // floor). Lavapipe shades a hidden fragment all the same (it
-            // runs the whole shader under a mask); a GPU's early depth test
-            // spares it.
-            for (k, m) in self.meshes.iter().enumerate().rev() {
-                let (first, count) = self.ranges[k];
-                if m.index_count == 0 || count == 0 {
-                    continue;
-                }
-                pass.set_pipeline(if KINDS[k] == Kind::Marker {
-                    &self.marker_pipeline
-                } else {
-                    &self.face_pipeline
-                });
-                pass.draw_indexed(
-                    m.first_index..m.first_index + m.index_count,
-                    m.base_vertex,
-                    first..first + count,
-                );
-            }
-            drop(pass);
-            if let Some(m) = &self.msaa_color {
-                encoder.copy_texture_to_texture(
-                    wgpu::TexelCopyTextureInfo {
-                        texture: &m.resolved,
-                        mip_level: 0,
-                        origin: wgpu::Origin3d::ZERO,
-                        aspect: wgpu::TextureAspect::All,
-                    },
-                    face_layer(&self.face_array, face),
-                    face_extent(self.face_size),
-                );
-            }
+            self.encode_face(&mut encoder, face, rect, clear);
         }
         if let Some(host) = &self.host {
-            // The faces come back for the host's remap, into the buffer
-            // that the frame still in flight, if any, does not use.
-            let slot = self.in_flight.back().map_or(0, |f| 1 - f.slot);
-            for &(face, _) in &self.faces {
-                encoder.copy_texture_to_buffer(
-                    face_layer(&self.face_array, face),
-                    wgpu::TexelCopyBufferInfo {
-                        buffer: &host.faces[slot],
-                        layout: wgpu::TexelCopyBufferLayout {
-                            offset: face as u64 * host.layer,
-                            bytes_per_row: Some(host.row),
-                            rows_per_image: Some(self.face_size),
-                        },
-                    },
-                    face_extent(self.face_size),
-                );
-            }
+            let slot = self.encode_face_readback(&mut encoder, host);
             let submission = self.gpu.queue.submit([encoder.finish()]);
             self.in_flight.push_back(InFlight {
                 slot,
@@ -430,6 +348,116 @@ impl Renderer {
             });
             return Ok(());
         }
+        self.encode_remap(&mut encoder);
+        let submission = self.gpu.queue.submit([encoder.finish()]);
+        self.in_flight.push_back(InFlight {
+            slot: 0,
+            frame,
+            submission,
+        });
+        Ok(())
+    }
+
+    /// Draws cube face `face` (its part `rect`) into its layer.
+    fn encode_face(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        face: usize,
+        rect: [u32; 4],
+        clear: wgpu::Color,
+    ) {
+        let (view, resolve) = match &self.msaa_color {
+            Some(m) => (&m.samples, Some(&m.resolved_view)),
+            None => (&self.face_layers[face], None),
+        };
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("face"),
+            color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                view,
+                depth_slice: None,
+                resolve_target: resolve,
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(clear),
+                    store: wgpu::StoreOp::Store,
+                },
+            })],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &self.depth,
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        pass.set_pipeline(&self.face_pipeline);
+        pass.set_bind_group(0, &self.face_group, &[(face as u64 * FACE_STRIDE) as u32]);
+        pass.set_bind_group(1, &self.marker_group, &[]);
+        pass.set_vertex_buffer(0, self.vertices.slice(..));
+        pass.set_vertex_buffer(1, self.instances.slice(..));
+        pass.set_index_buffer(self.indices.slice(..), wgpu::IndexFormat::Uint32);
+        pass.set_scissor_rect(rect[0], rect[1], rect[2], rect[3]);
+        // Nearest first (vehicle, markers, plates, blocks, foundation,
+        // floor). Lavapipe shades a hidden fragment all the same (it
+        // runs the whole shader under a mask); a GPU's early depth test
+        // spares it.
+        for (k, m) in self.meshes.iter().enumerate().rev() {
+            let (first, count) = self.ranges[k];
+            if m.index_count == 0 || count == 0 {
+                continue;
+            }
+            pass.set_pipeline(if KINDS[k] == Kind::Marker {
+                &self.marker_pipeline
+            } else {
+                &self.face_pipeline
+            });
+            pass.draw_indexed(
+                m.first_index..m.first_index + m.index_count,
+                m.base_vertex,
+                first..first + count,
+            );
+        }
+        drop(pass);
+        if let Some(m) = &self.msaa_color {
+            encoder.copy_texture_to_texture(
+                wgpu::TexelCopyTextureInfo {
+                    texture: &m.resolved,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d::ZERO,
+                    aspect: wgpu::TextureAspect::All,
+                },
+                face_layer(&self.face_array, face),
+                face_extent(self.face_size),
+            );
+        }
+    }
+
+    /// The faces read back for the host's remap, into the buffer that the
+    /// frame still in flight, if any, does not use; which one.
+    fn encode_face_readback(&self, encoder: &mut wgpu::CommandEncoder, host: &HostPath) -> usize {
+        let slot = self.in_flight.back().map_or(0, |f| 1 - f.slot);
+        for &(face, _) in &self.faces {
+            encoder.copy_texture_to_buffer(
+                face_layer(&self.face_array, face),
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &host.faces[slot],
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: face as u64 * host.layer,
+                        bytes_per_row: Some(host.row),
+                        rows_per_image: Some(self.face_size),
+                    },
+                },
+                face_extent(self.face_size),
+            );
+        }
+        slot
+    }
+
+    /// The fisheye pass over the faces, and its copy to the readback.
+    fn encode_remap(&self, encoder: &mut wgpu::CommandEncoder) {
         {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some("fisheye"),
@@ -478,13 +506,6 @@ impl Renderer {
                 depth_or_array_layers: 1,
             },
         );
-        let submission = self.gpu.queue.submit([encoder.finish()]);
-        self.in_flight.push_back(InFlight {
-            slot: 0,
-            frame,
-            submission,
-        });
-        Ok(())
     }
 
     /// Frames submitted and not yet collected.
