@@ -2,10 +2,11 @@
 //! reconfigurable visual fiducials (Lensgraf et al., "Scalable underwater
 //! assembly with reconfigurable visual fiducials").
 //!
-//! The modules follow the data flow of `DESIGN.md`: the fisheye camera model,
-//! the square-marker pose, and the paper's noise model (covariance prediction,
-//! fusion, certainty). Scenes, planning, physics, rendering and missions build
-//! on these.
+//! The modules follow the data flow of `ARCHITECTURE.md`, in layers that
+//! depend one way: the fisheye camera model, the markers (dictionaries,
+//! detector, pose), the paper's noise model (covariance prediction, fusion,
+//! certainty); scenes, physics, planning and rendering on these; then
+//! localization, control and the mission that closes the loop.
 
 pub mod error;
 pub mod io;

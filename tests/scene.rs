@@ -1,5 +1,5 @@
 //! Scene files: generators against their closed-form slot counts, the
-//! authors' structure JSON, defaults from DESIGN.md, and every kind of bad
+//! authors' structure JSON, the published defaults, and every kind of bad
 //! scene refused with its file, field and reason.
 
 use std::path::{Path, PathBuf};

@@ -14,7 +14,8 @@ use std::path::Path;
 /// `assets/cameras/blackfly_senko.yaml`.
 pub const DEFAULT_CAMERA_YAML: &str = include_str!("../../assets/cameras/blackfly_senko.yaml");
 
-/// The default camera of `DESIGN.md`.
+/// The default camera: the authors' FLIR Blackfly S with the Senko
+/// fisheye, in their calibration.
 pub fn default_camera() -> KannalaBrandt {
     parse_camera(
         DEFAULT_CAMERA_YAML,

@@ -23,7 +23,7 @@ pub struct Pid {
 /// The controller's gains and limits.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct ControllerConfig {
-    /// The authors' gains (DESIGN.md): x, y P 2.5, I 0.001; z P 1.0, I
+    /// The authors' gains (their controller's configuration): x, y P 2.5, I 0.001; z P 1.0, I
     /// 0.05; yaw P 2.0, I 0.1, D 1.0. The D terms on x, y and z are ours:
     /// the authors' vehicle had ArduSub's own damping loops under their
     /// position loop, and without a rate term the lightly damped sway axis

@@ -1,7 +1,7 @@
 //! The rapier world the vehicle lives in, stepped at a fixed rate. Each
 //! step the hydrodynamics and thrusters give a body wrench. The added mass is
 //! folded into the body rather than applied from the previous step's
-//! acceleration (which made other simulators unstable, DESIGN.md): the
+//! acceleration (which made other simulators unstable): the
 //! rotational added mass into the principal inertia, the heave added mass
 //! into the mass; surge and sway forces are scaled by (m + A_Z)/(m + A_X or
 //! A_Y) so each axis accelerates its own m + A. Loads from contacts and the

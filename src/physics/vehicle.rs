@@ -74,7 +74,7 @@ impl Hydrodynamics {
 /// body frame. By default the BlueROV2 Heavy's eight: four vectored
 /// horizontal thrusters at 45° at the corners, four vertical ones outboard,
 /// placed on the published frame size (0.4571 × 0.575 × 0.2539 m,
-/// DESIGN.md; the frame drawings were not at hand). A scene may give its own
+/// von Benzon et al. 2022; the frame drawings were not at hand). A scene may give its own
 /// layout (`vehicle.thrusters`).
 #[derive(Clone, Debug)]
 pub struct Thrusters {

@@ -24,9 +24,9 @@ pub use crate::fiducial::Family;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GridSpec {
-    /// Slot pitch, m (DESIGN.md: 0.205 for the authors' cement blocks).
+    /// Slot pitch, m (0.205 for the authors' cement blocks).
     pub pitch: f64,
-    /// Height of one block layer, m (DESIGN.md: 0.230).
+    /// Height of one block layer, m (0.230 for the authors' blocks).
     pub layer: f64,
 }
 
@@ -106,7 +106,7 @@ fn default_seed() -> u64 {
     1
 }
 fn default_certainty() -> f64 {
-    // The authors' runtime asked for C* ≥ 0.92 before acting (DESIGN.md).
+    // The authors' runtime asked for C* ≥ 0.92 before acting.
     0.92
 }
 fn default_radius() -> f64 {

@@ -8,7 +8,7 @@ pub const BLOCK_DENSITY: f64 = 2200.0;
 
 /// The vehicle: a BlueROV2 Heavy (von Benzon et al., "An open-source
 /// benchmark simulator: control of a BlueROV2 underwater robot", JMSE 2022;
-/// values as collected in DESIGN.md).
+/// its published parameters).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct VehicleParams {

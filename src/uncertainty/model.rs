@@ -96,7 +96,7 @@ pub struct CalibrationConfig {
 }
 
 impl CalibrationConfig {
-    /// The paper's setting (§VI.C, DESIGN.md defaults): x, y ∈ [−1.5, 1.5] m,
+    /// The paper's setting (§VI.C): x, y ∈ [−1.5, 1.5] m,
     /// z ∈ [0.25, 2.0] m; 25×25×10 = 6250 training positions, the 24×24×9 =
     /// 5184 cell centres held out; λ_i = 1e-4 m², α = 0.02 m; 500 draws.
     pub fn paper(camera: KannalaBrandt) -> Self {
