@@ -376,22 +376,14 @@ impl<'a> World<'a> {
     /// A loaded transit from the camera at `from` to the camera at `goal`
     /// (both working poses) that keeps two markers in view past the load
     /// hanging `hang` m from the jaws, and the load 1 cm clear of every
-    /// block and plate, all the way: the load hides a cone below the
-    /// camera that widens with height, so crossing straight at a generous
-    /// height, or coming straight down over a goal beside a marker, loses
-    /// that marker. From the higher end up in quarter-pitch steps to
-    /// `transit_rise` above it, and at each height of side offsets for the
-    /// shift and for the landing point (a quarter-pitch grid out to 1.5
-    /// pitches, nearest first), the first whose climb, cross and descent
-    /// pass, checked every quarter pitch and with the load taken
-    /// `World::STRAY` m, at least an eighth of a pitch, wider each side where
-    /// some crossing allows it, an eighth of a pitch where none does (the
-    /// vehicle strays from the straight line by a few centimetres, and
-    /// tilts as it goes: with an eighth of two_hop's 0.205 m pitch, 2.6 cm,
-    /// a marker at the edge of the load's shadow still dropped out for a
-    /// tick or two in one mission of five). The two ends themselves are not
-    /// checked (the plan's drop and pickup views are). `None` when no such
-    /// crossing exists.
+    /// block and plate, all the way: the load hides a widening cone below
+    /// the camera. Heights from the higher end up in quarter-pitch steps to
+    /// `transit_rise` above it; at each, side offsets for the shift and the
+    /// landing (a quarter-pitch grid out to 1.5 pitches, nearest first); the
+    /// first whose climb, cross and descent pass, checked every quarter
+    /// pitch with the load taken `World::STRAY` wider each side (the
+    /// vehicle strays and tilts as it goes). The two ends are the plan's
+    /// own views, not checked here. `None` when no such crossing exists.
     pub fn crossing(
         &self,
         from: &Vector3<f64>,

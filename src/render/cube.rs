@@ -40,21 +40,11 @@ pub(super) fn face_tan(size: u32) -> f64 {
     1.0 + 6.0 / size as f64
 }
 
-/// Default pixels across a cube face per output pixel of focal length.
-/// A face of 2·f texels has one texel a pixel at the image's centre (a
-/// face's texels span 2/N rad at its middle, the fisheye's pixels 1/f rad
-/// radially everywhere) and ever smaller texels towards its edges: by 45°
-/// off axis a down face's texels are half a pixel radially, and the remap
-/// averages 2 or 4 samples of them a pixel. At 1.6·f the centre's texels
-/// are 1.25 pixels and those beyond 26° off axis at most one, for 36% fewer
-/// texels to draw: on lavapipe, where the faces' fragments are half the
-/// cost of a frame, the rendered two_hop runs 1.35–1.5× as fast (60 s of
-/// it: 35.5 → 26.3 s and 33.0 → 21.0 s wall), with its localization error
-/// unchanged (mean 6.6 mm, 95th percentile 12.5 mm over those 60 s; over
-/// the whole mission 6.9 and 13.6 mm, as with 2·f) and the rendered
-/// corners' worst error across the field 0.12 px against 0.10 px
-/// (tests/render.rs checks both sizes). `--face-size` takes 2·f back where
-/// the centre must be sampled pixel for pixel.
+/// Default pixels across a cube face per output pixel of focal length. A
+/// face's texels span 2/N rad at its middle and the fisheye's pixels 1/f
+/// rad, so at 1.6·f the image's centre has 1.25 texels a pixel and beyond
+/// 26° off axis at most one: 36% fewer texels than 2·f to draw, for the
+/// same localization (the README gives the measured speed and accuracy).
 pub const DEFAULT_FACE_TEXELS: f64 = 1.6;
 
 /// Near and far planes of the faces, m.
