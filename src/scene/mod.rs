@@ -4,6 +4,7 @@
 //! so a short scene stays short. Loading validates it and resolves it into
 //! a [`Scene`].
 
+mod checks;
 mod params;
 mod structure;
 
@@ -13,9 +14,11 @@ pub use structure::{Cell, Structure, StructureSpec, read_authors_json};
 use crate::camera::{KannalaBrandt, default_camera, load_camera};
 use crate::error::Error;
 use crate::uncertainty::NoiseModel;
+use checks::{
+    check_ballast, check_layers, check_numbers, check_slots, foundation_plates, marker_defs,
+};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
-use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 pub use crate::fiducial::Family;
@@ -233,47 +236,10 @@ impl Scene {
     /// Resolves and validates a parsed scene file.
     pub fn from_file(file: SceneFile, path: &Path) -> Result<Scene, Error> {
         let err = |field: &str, reason: String| Error::field(path, field, reason);
-        let positive = |field: &str, v: f64| -> Result<f64, Error> {
-            if v.is_finite() && v > 0.0 {
-                Ok(v)
-            } else {
-                Err(err(field, format!("{v}: must be a positive number")))
-            }
-        };
-        positive("grid.pitch", file.grid.pitch)?;
-        positive("grid.layer", file.grid.layer)?;
-        positive("markers.size", file.markers.size)?;
-        positive("markers.plate_height", file.markers.plate_height)?;
-        if let Some(r) = file.markers.range {
-            positive("markers.range", r)?;
-        }
-        positive("cluster_radius", file.cluster_radius)?;
-        positive("altitude", file.altitude)?;
-        positive("physics_rate", file.physics_rate)?;
-        if let Some(h) = file.hover {
-            positive("hover", h)?;
-        }
-        if !(file.certainty > 0.0 && file.certainty < 1.0) {
-            return Err(err(
-                "certainty",
-                format!("{}: must lie strictly between 0 and 1", file.certainty),
-            ));
-        }
+        check_numbers(&file, path)?;
         file.vehicle.validate(path)?;
         file.water.validate(path)?;
-        // The ballast must be able to carry one block near neutral.
-        let block_volume = file.grid.pitch.powi(2) * file.grid.layer;
-        let carry = (BLOCK_DENSITY - file.water.density) * block_volume / file.water.density;
-        if file.vehicle.ballast_capacity < carry {
-            return Err(err(
-                "vehicle.ballast_capacity",
-                format!(
-                    "{} m³ cannot float a {:.1} kg cement block (needs about {carry:.4} m³)",
-                    file.vehicle.ballast_capacity,
-                    BLOCK_DENSITY * block_volume
-                ),
-            ));
-        }
+        check_ballast(&file, path)?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let camera = match &file.camera {
             Some(rel) => load_camera(&dir.join(rel))?,
@@ -283,74 +249,22 @@ impl Scene {
             Some(rel) => NoiseModel::load(&dir.join(rel))?,
             None => NoiseModel::default_model(),
         };
-        let acceptance = positive("acceptance", file.acceptance.unwrap_or(noise.alpha))?;
+        let acceptance = file.acceptance.unwrap_or(noise.alpha);
+        if !(acceptance.is_finite() && acceptance > 0.0) {
+            return Err(err(
+                "acceptance",
+                format!("{acceptance}: must be a positive number"),
+            ));
+        }
         let structure = file.structure.resolve(path)?;
         let mut grid = file.grid.clone();
         if let Some(p) = structure.pitch {
             grid.pitch = p;
         }
         let mut slots = structure.slots;
-        if slots.is_empty() {
-            return Err(err("structure", "has no slots".into()));
-        }
-        let mut seen = HashSet::new();
-        for s in &slots {
-            if s[2] < 0 {
-                return Err(err(
-                    "structure",
-                    format!(
-                        "slot ({}, {}, {}) lies below the foundation (layer < 0)",
-                        s[0], s[1], s[2]
-                    ),
-                ));
-            }
-            if !seen.insert(*s) {
-                return Err(err(
-                    "structure",
-                    format!("duplicate slot ({}, {}, {})", s[0], s[1], s[2]),
-                ));
-            }
-        }
-        for s in &slots {
-            if s[2] > 0 && !seen.contains(&[s[0], s[1], s[2] - 1]) {
-                return Err(err(
-                    "structure",
-                    format!(
-                        "the block at ({}, {}, {}) has no block below it to stand on",
-                        s[0], s[1], s[2]
-                    ),
-                ));
-            }
-        }
+        check_slots(&slots, path)?;
         slots.sort_by_key(|s| (s[2], s[1], s[0]));
-        // The foundation.
-        let (mut lo, mut hi) = ([i32::MAX; 2], [i32::MIN; 2]);
-        for s in &slots {
-            for a in 0..2 {
-                lo[a] = lo[a].min(s[a]);
-                hi[a] = hi[a].max(s[a]);
-            }
-        }
-        let margin = file.foundation.margin as i32;
-        let foundation: Vec<[i32; 4]> = if file.foundation.plates.is_empty() {
-            let lo2 = file
-                .foundation
-                .min
-                .map(|(i, j)| [i, j])
-                .unwrap_or([lo[0] - margin, lo[1] - margin]);
-            let hi2 = file
-                .foundation
-                .max
-                .map(|(i, j)| [i, j])
-                .unwrap_or([hi[0] + margin, hi[1] + margin]);
-            vec![[lo2[0], lo2[1], hi2[0], hi2[1]]]
-        } else {
-            file.foundation
-                .plates
-                .iter()
-                .map(|&((i0, j0), (i1, j1))| [i0.min(i1), j0.min(j1), i0.max(i1), j0.max(j1)])
-                .collect()
-        };
+        let foundation = foundation_plates(&file.foundation, &slots);
         let on = |i: i32, j: i32| {
             foundation
                 .iter()
@@ -370,97 +284,12 @@ impl Scene {
             foundation.iter().map(|p| p[2]).max().unwrap_or(0),
             foundation.iter().map(|p| p[3]).max().unwrap_or(0),
         ];
-        // Markers.
-        let starts: Vec<Cell> = if file.markers.start.is_empty() {
-            structure.marker_starts.clone()
-        } else {
-            file.markers
-                .start
-                .iter()
-                .map(|&(i, j, k)| [i, j, k])
-                .collect()
-        };
-        if starts.len() < 2 {
-            return Err(err(
-                "markers.start",
-                format!(
-                    "{} marker(s): the plan keeps two markers in view, so a scene needs at least two",
-                    starts.len()
-                ),
-            ));
-        }
-        let ids: Vec<u32> = if file.markers.ids.is_empty() {
-            (0..starts.len() as u32).collect()
-        } else {
-            file.markers.ids.clone()
-        };
-        if ids.len() != starts.len() {
-            return Err(err(
-                "markers.ids",
-                format!("{} ids for {} markers", ids.len(), starts.len()),
-            ));
-        }
-        let family = file.markers.family;
-        let mut id_seen = HashSet::new();
-        for &id in &ids {
-            if id >= family.id_count() {
-                return Err(err(
-                    "markers.ids",
-                    format!(
-                        "id {id} is not in {family:?} (ids 0..{})",
-                        family.id_count()
-                    ),
-                ));
-            }
-            if !id_seen.insert(id) {
-                return Err(err("markers.ids", format!("id {id} is used twice")));
-            }
-        }
-        let mut start_seen = HashSet::new();
-        for s in &starts {
-            if s[2] != 0 {
-                return Err(err(
-                    "markers.start",
-                    format!(
-                        "({}, {}, {}): markers start on the foundation (k = 0)",
-                        s[0], s[1], s[2]
-                    ),
-                ));
-            }
-            if !on(s[0], s[1]) {
-                return Err(err(
-                    "markers.start",
-                    format!("({}, {}, 0) is off the foundation", s[0], s[1]),
-                ));
-            }
-            if !start_seen.insert(*s) {
-                return Err(err(
-                    "markers.start",
-                    format!("two markers start at ({}, {}, 0)", s[0], s[1]),
-                ));
-            }
-        }
-        // Every layer must hold all the markers at once.
-        let top = slots.iter().map(|s| s[2]).max().unwrap_or(0);
-        for k in 0..=top {
-            let n = slots.iter().filter(|s| s[2] == k).count();
-            if n < starts.len() {
-                return Err(err(
-                    "structure",
-                    format!(
-                        "layer {} has {n} slot(s), fewer than the {} markers",
-                        k + 1,
-                        starts.len()
-                    ),
-                ));
-            }
-        }
-        let markers = starts
-            .into_iter()
-            .zip(ids)
-            .map(|(start, id)| MarkerDef { id, start })
-            .collect();
-        let scene = Scene {
+        let markers = marker_defs(&file.markers, &structure.marker_starts, &on, path)?;
+        check_layers(&slots, markers.len(), path)?;
+        // Whether the markers cover each other where they start is the
+        // planner's question (`planning::check_start`), asked by `plan`,
+        // a mission and the command line.
+        Ok(Scene {
             name: file.name.clone().unwrap_or_else(|| {
                 path.file_stem()
                     .map(|s| s.to_string_lossy().into_owned())
@@ -474,7 +303,7 @@ impl Scene {
             foundation_min,
             foundation_max,
             markers,
-            family,
+            family: file.markers.family,
             marker_size: file.markers.size,
             marker_range: file.markers.range,
             plate_height: file.markers.plate_height,
@@ -488,11 +317,7 @@ impl Scene {
             water: file.water,
             physics_rate: file.physics_rate,
             hover: file.hover,
-        };
-        // Whether the markers cover each other where they start is the
-        // planner's question (`planning::check_start`), asked by `plan`,
-        // a mission and the command line.
-        Ok(scene)
+        })
     }
 
     /// World position of a slot's centre (foundation top at z = 0).
