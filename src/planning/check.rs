@@ -232,115 +232,184 @@ fn step(
 /// Replays `plan` on `scene`. Markers and slots the scene lacks must have
 /// been refused when the plan was read ([`Plan::from_json`]).
 pub fn check(scene: &Scene, plan: &Plan) -> Check {
-    let mut world = World::new(scene);
-    let mut steps = Vec::new();
-    let required = scene.certainty;
-    // Two markers in view at all times (the paper); while one is carried,
-    // as many of the others as there are, up to two.
-    let place_need = || Need {
-        in_view: 2,
-        coverage: None,
+    let mut replay = Replay {
+        scene,
+        world: World::new(scene),
+        steps: Vec::new(),
+        crossings: 0,
+        blind_crossings: Vec::new(),
     };
-    let move_need = || Need {
-        in_view: 2.min(scene.markers.len() - 1),
-        coverage: Some(required),
-    };
-    let (mut crossings, mut blind_crossings) = (0, Vec::new());
     for (n, action) in plan.actions.iter().enumerate() {
         match action {
-            Action::PlaceBlock { slot } => {
-                let camera = world.camera_for_slot(slot);
-                let view = seen(&world, &camera, None, Some(world.block_hang()));
-                let problem = if !world.is_slot(slot) {
-                    Some("not a slot of the structure".to_string())
-                } else if world.placed.contains(slot) {
-                    Some("the slot already holds a block".into())
-                } else if let Some(mk) = world.marker_at(slot) {
-                    Some(format!("marker {mk} stands in the slot"))
-                } else if slot[2] > 0 && !world.placed.contains(&[slot[0], slot[1], slot[2] - 1]) {
-                    Some("unsupported: no block below".into())
-                } else {
-                    None
-                };
-                let ok = problem.is_none();
-                steps.push(step(
-                    n,
-                    StepKind::PlaceBlock,
-                    *slot,
-                    camera,
-                    view,
-                    problem,
-                    place_need(),
-                ));
-                if ok {
-                    world.place(*slot);
-                }
-            }
-            Action::MoveMarker { marker, from, to } => {
-                let mk = *marker;
-                let at = world.markers.get(mk).copied().flatten();
-                let camera = world.camera_for_marker(from);
-                let view = seen(&world, &camera, Some(mk), None);
-                let problem = (at != Some(*from)).then(|| match at {
-                    Some(c) => format!(
-                        "marker {mk} is at ({}, {}, {}), not at `from`",
-                        c[0], c[1], c[2]
-                    ),
-                    None => format!("marker {mk} is not in the scene"),
-                });
-                let ok_pickup = problem.is_none();
-                steps.push(step(
-                    n,
-                    StepKind::Pickup,
-                    *from,
-                    camera,
-                    view,
-                    problem,
-                    move_need(),
-                ));
-                if !ok_pickup {
-                    continue;
-                }
-                world.lift(mk);
-                let camera = world.camera_for_marker(to);
-                if world
-                    .crossing(&world.camera_for_marker(from), &camera, world.plate_hang())
-                    .is_some()
-                {
-                    crossings += 1;
-                } else {
-                    blind_crossings.push(n);
-                }
-                let view = seen(&world, &camera, Some(mk), Some(world.plate_hang()));
-                let problem = if !scene.on_foundation(to[0], to[1]) {
-                    Some("off the foundation".to_string())
-                } else if world.placed.contains(to) {
-                    Some("a block is there".into())
-                } else if let Some(other) = world.marker_at(to) {
-                    Some(format!("marker {other} is there"))
-                } else if world.height(to[0], to[1]) != to[2] {
-                    Some(format!(
-                        "a marker rests on the top of its column (layer {}), not at layer {}",
-                        world.height(to[0], to[1]),
-                        to[2]
-                    ))
-                } else {
-                    None
-                };
-                let ok = problem.is_none();
-                steps.push(step(
-                    n,
-                    StepKind::Drop,
-                    *to,
-                    camera,
-                    view,
-                    problem,
-                    move_need(),
-                ));
-                world.drop_marker(mk, if ok { *to } else { *from });
-            }
+            Action::PlaceBlock { slot } => replay.place(n, slot),
+            Action::MoveMarker { marker, from, to } => replay.move_marker(n, *marker, from, to),
         }
     }
+    let Replay {
+        world,
+        steps,
+        crossings,
+        blind_crossings,
+        ..
+    } = replay;
+    let (problems, missing_slots) = end_problems(scene, &world, &steps);
+    let p_success = steps.iter().map(|s| s.probability).product();
+    let worst = steps
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.probability.total_cmp(&b.1.probability))
+        .map(|(i, _)| i);
+    let two = steps.iter().filter(|s| s.visible.len() >= 2).count();
+    let blocks = plan
+        .actions
+        .iter()
+        .filter(|a| matches!(a, Action::PlaceBlock { .. }))
+        .count();
+    Check {
+        actions: plan.actions.len(),
+        blocks,
+        marker_moves: plan.actions.len() - blocks,
+        two_in_view: if steps.is_empty() {
+            1.0
+        } else {
+            two as f64 / steps.len() as f64
+        },
+        p_success: if problems.is_empty() { p_success } else { 0.0 },
+        worst,
+        crossings,
+        blind_crossings,
+        missing_slots,
+        problems,
+        steps,
+    }
+}
+
+/// A plan replayed step by step over the growing structure.
+struct Replay<'a> {
+    scene: &'a Scene,
+    world: World<'a>,
+    steps: Vec<StepCheck>,
+    crossings: usize,
+    blind_crossings: Vec<usize>,
+}
+
+impl Replay<'_> {
+    /// Two markers in view at all times (the paper).
+    fn place_need(&self) -> Need {
+        Need {
+            in_view: 2,
+            coverage: None,
+        }
+    }
+
+    /// While one is carried, as many of the others as there are, up to two,
+    /// and the scene's certainty.
+    fn move_need(&self) -> Need {
+        Need {
+            in_view: 2.min(self.scene.markers.len() - 1),
+            coverage: Some(self.scene.certainty),
+        }
+    }
+
+    /// Action `n`, PLACEBLOCK at `slot`.
+    fn place(&mut self, n: usize, slot: &Cell) {
+        let world = &self.world;
+        let camera = world.camera_for_slot(slot);
+        let view = seen(world, &camera, None, Some(world.block_hang()));
+        let problem = if !world.is_slot(slot) {
+            Some("not a slot of the structure".to_string())
+        } else if world.placed.contains(slot) {
+            Some("the slot already holds a block".into())
+        } else if let Some(mk) = world.marker_at(slot) {
+            Some(format!("marker {mk} stands in the slot"))
+        } else if slot[2] > 0 && !world.placed.contains(&[slot[0], slot[1], slot[2] - 1]) {
+            Some("unsupported: no block below".into())
+        } else {
+            None
+        };
+        let ok = problem.is_none();
+        let need = self.place_need();
+        self.steps.push(step(
+            n,
+            StepKind::PlaceBlock,
+            *slot,
+            camera,
+            view,
+            problem,
+            need,
+        ));
+        if ok {
+            self.world.place(*slot);
+        }
+    }
+
+    /// Action `n`, MOVEMARKER `mk` from `from` to `to`: its pickup, the
+    /// crossing and its drop.
+    fn move_marker(&mut self, n: usize, mk: usize, from: &Cell, to: &Cell) {
+        let world = &self.world;
+        let at = world.markers.get(mk).copied().flatten();
+        let camera = world.camera_for_marker(from);
+        let view = seen(world, &camera, Some(mk), None);
+        let problem = (at != Some(*from)).then(|| match at {
+            Some(c) => format!(
+                "marker {mk} is at ({}, {}, {}), not at `from`",
+                c[0], c[1], c[2]
+            ),
+            None => format!("marker {mk} is not in the scene"),
+        });
+        let ok_pickup = problem.is_none();
+        let need = self.move_need();
+        self.steps.push(step(
+            n,
+            StepKind::Pickup,
+            *from,
+            camera,
+            view,
+            problem,
+            need,
+        ));
+        if !ok_pickup {
+            return;
+        }
+        self.world.lift(mk);
+        let world = &self.world;
+        let camera = world.camera_for_marker(to);
+        let crossed = world
+            .crossing(&world.camera_for_marker(from), &camera, world.plate_hang())
+            .is_some();
+        let view = seen(world, &camera, Some(mk), Some(world.plate_hang()));
+        let problem = if !self.scene.on_foundation(to[0], to[1]) {
+            Some("off the foundation".to_string())
+        } else if world.placed.contains(to) {
+            Some("a block is there".into())
+        } else if let Some(other) = world.marker_at(to) {
+            Some(format!("marker {other} is there"))
+        } else if world.height(to[0], to[1]) != to[2] {
+            Some(format!(
+                "a marker rests on the top of its column (layer {}), not at layer {}",
+                world.height(to[0], to[1]),
+                to[2]
+            ))
+        } else {
+            None
+        };
+        if crossed {
+            self.crossings += 1;
+        } else {
+            self.blind_crossings.push(n);
+        }
+        let ok = problem.is_none();
+        let need = self.move_need();
+        self.steps
+            .push(step(n, StepKind::Drop, *to, camera, view, problem, need));
+        self.world.drop_marker(mk, if ok { *to } else { *from });
+    }
+}
+
+/// What is wrong at the end beyond the steps: every infeasible step, the
+/// slots left empty, and markers walled in with no coverage to lift them
+/// out; and the empty slots.
+fn end_problems(scene: &Scene, world: &World<'_>, steps: &[StepCheck]) -> (Vec<String>, Vec<Cell>) {
     let mut problems: Vec<String> = steps
         .iter()
         .filter_map(|s| {
@@ -380,39 +449,11 @@ pub fn check(scene: &Scene, plan: &Plan) -> Check {
                     .view(&world.camera_for_marker(c), Some(mk))
                     .visible
                     .len()
-                    < move_need().in_view
+                    < 2.min(scene.markers.len() - 1)
             {
                 problems.push(format!("marker {mk} is left stranded at ({}, {}, {}): walled in, with no coverage to lift it out", c[0], c[1], c[2]));
             }
         }
     }
-    let p_success = steps.iter().map(|s| s.probability).product();
-    let worst = steps
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.probability.total_cmp(&b.1.probability))
-        .map(|(i, _)| i);
-    let two = steps.iter().filter(|s| s.visible.len() >= 2).count();
-    let blocks = plan
-        .actions
-        .iter()
-        .filter(|a| matches!(a, Action::PlaceBlock { .. }))
-        .count();
-    Check {
-        actions: plan.actions.len(),
-        blocks,
-        marker_moves: plan.actions.len() - blocks,
-        two_in_view: if steps.is_empty() {
-            1.0
-        } else {
-            two as f64 / steps.len() as f64
-        },
-        p_success: if problems.is_empty() { p_success } else { 0.0 },
-        worst,
-        crossings,
-        blind_crossings,
-        missing_slots,
-        problems,
-        steps,
-    }
+    (problems, missing_slots)
 }
