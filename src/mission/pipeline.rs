@@ -8,16 +8,13 @@
 
 use super::observe::Observer;
 use super::report::{ErrorStats, Report, Timing, describe, hover_stats};
-use super::setup::{build_twin, marker_set, over_markers, renderer_for};
+use super::setup::{build_twin, over_markers, renderer_for, source_for};
 use super::{Driver, MissionConfig, MissionError};
 use crate::control::{
     ActionOutcome, Controller, ControllerConfig, Executor, ExecutorConfig, Goal, Nav, Phase, Status,
 };
 use crate::error::{Error, require_positive};
-use crate::localization::{
-    AttitudeSensor, DepthSensor, Estimate, Localizer, MarkerMap, Oracle, Projected, Rendered,
-    Source, SourceKind,
-};
+use crate::localization::{AttitudeSensor, DepthSensor, Estimate, Localizer, MarkerMap, Source};
 use crate::physics::{BlockId, Twin, Wrench};
 use crate::planning::{Action, Plan};
 use crate::render::{Frame, RenderError, Renderer};
@@ -114,6 +111,21 @@ struct Sensors {
     thrust_rng: SimRng,
 }
 
+impl Sensors {
+    fn new(noise: &super::ControlNoise, seed: u64) -> Sensors {
+        Sensors {
+            nav: Nav::new(),
+            attitude: AttitudeSensor::new(
+                noise.attitude,
+                noise.attitude_bias,
+                stream(seed, 0x6168_7273),
+            ),
+            depth: DepthSensor::new(noise.depth, stream(seed, 0x6465_7074)),
+            thrust_rng: stream(seed, 0x7468_7275),
+        }
+    }
+}
+
 /// A mission in the twin, stepped by its caller.
 pub struct Mission {
     scene: Scene,
@@ -173,31 +185,11 @@ impl Mission {
         let seed = config.seed;
         let mut twin = build_twin(scene, noise, seed);
         let capacity = twin.bodies().len() + actions.len() + 1;
-        let source: Box<dyn Source> = match config.localization {
-            SourceKind::Rendered => {
-                Box::new(Rendered::new(renderer_for(scene, &twin, config, capacity)?))
-            }
-            SourceKind::Projected => Box::new(Projected::new(
-                marker_set(scene),
-                scene.camera.clone(),
-                noise.pixel,
-                stream(seed, 0x7069_7865),
-            )),
-            SourceKind::Oracle => Box::new(Oracle::new(marker_set(scene), scene.camera.clone())),
-        };
+        let source = source_for(scene, &twin, config, capacity)?;
         let (mount, body_from_camera) = twin.camera_mount();
         let localizer = Localizer::new(scene, mount, body_from_camera);
         let map = MarkerMap::new(scene);
-        let mut sensors = Sensors {
-            nav: Nav::new(),
-            attitude: AttitudeSensor::new(
-                noise.attitude,
-                noise.attitude_bias,
-                stream(seed, 0x6168_7273),
-            ),
-            depth: DepthSensor::new(noise.depth, stream(seed, 0x6465_7074)),
-            thrust_rng: stream(seed, 0x7468_7275),
-        };
+        let mut sensors = Sensors::new(noise, seed);
         let controller = Controller::new(ControllerConfig::default(), &twin.thrusters);
         let (start, _) = twin.pose();
         let mut executor = Executor::new(ExecutorConfig::for_scene(scene), controller, start);

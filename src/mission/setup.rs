@@ -2,6 +2,7 @@
 //! plates, the vehicle over the markers, and the renderer of its camera.
 
 use super::{ControlNoise, MissionConfig};
+use crate::localization::{Oracle, Projected, Rendered, Source, SourceKind};
 use crate::physics::Twin;
 use crate::render::{Gpu, MarkerSet, RenderError, RenderSettings, Renderer};
 use crate::rng::{stream, uniform};
@@ -79,4 +80,26 @@ pub(crate) fn marker_set(scene: &Scene) -> MarkerSet {
         ids: scene.markers.iter().map(|m| m.id).collect(),
         side: scene.marker_size,
     }
+}
+
+/// The mission's camera: frames through the detector, projected corners
+/// with pixel noise, or the truth.
+pub(crate) fn source_for(
+    scene: &Scene,
+    twin: &Twin,
+    config: &MissionConfig,
+    capacity: usize,
+) -> Result<Box<dyn Source>, RenderError> {
+    Ok(match config.localization {
+        SourceKind::Rendered => {
+            Box::new(Rendered::new(renderer_for(scene, twin, config, capacity)?))
+        }
+        SourceKind::Projected => Box::new(Projected::new(
+            marker_set(scene),
+            scene.camera.clone(),
+            config.noise.pixel,
+            stream(config.seed, 0x7069_7865),
+        )),
+        SourceKind::Oracle => Box::new(Oracle::new(marker_set(scene), scene.camera.clone())),
+    })
 }
