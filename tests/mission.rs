@@ -5,20 +5,11 @@
 
 mod common;
 
-use std::path::Path;
 use tidemark::localization::SourceKind;
 use tidemark::mission::{ControlNoise, MissionConfig, Report, SweepConfig, run, sweep};
 use tidemark::planning::{Action, Plan, plan};
-use tidemark::scene::Scene;
 
-fn scene(name: &str) -> Scene {
-    Scene::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("scenes")
-            .join(name),
-    )
-    .unwrap()
-}
+use common::scene;
 
 fn level(spec: &str) -> ControlNoise {
     ControlNoise::parse(spec).unwrap()

@@ -2,8 +2,9 @@
 //! same report as running it to the end, and a manual mission driven by the
 //! caller's own controller.
 
+mod common;
+
 use nalgebra::{UnitQuaternion, Vector3};
-use std::path::Path;
 use tidemark::control::Phase;
 use tidemark::localization::SourceKind;
 use tidemark::mission::{
@@ -11,16 +12,8 @@ use tidemark::mission::{
 };
 use tidemark::physics::Wrench;
 use tidemark::planning::{Action, Plan};
-use tidemark::scene::Scene;
 
-fn scene(name: &str) -> Scene {
-    Scene::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("scenes")
-            .join(name),
-    )
-    .unwrap()
-}
+use common::scene;
 
 fn config(spec: &str, seed: u64) -> MissionConfig {
     MissionConfig::new(

@@ -1,4 +1,4 @@
-//! Helpers shared by the render and detector tests.
+//! Helpers shared by the tests.
 #![allow(dead_code)]
 
 use nalgebra::{UnitQuaternion, Vector3};
@@ -8,6 +8,14 @@ use tidemark::scene::{Family, GridSpec, VehicleParams, WaterParams};
 
 pub const SIDE: f64 = 0.1143;
 pub const FACE: f64 = 0.25;
+
+/// A bundled scene, by file name.
+pub fn scene(name: &str) -> tidemark::scene::Scene {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes")
+        .join(name);
+    tidemark::scene::Scene::load(&path).expect("a bundled scene loads")
+}
 
 /// The Vulkan device, or a failure that says how to get one.
 pub fn gpu() -> Gpu {
