@@ -539,6 +539,62 @@ fn run_writes_a_report_and_require_success_sets_the_exit_code() {
 }
 
 #[test]
+fn run_writes_the_cameras_frames_and_a_trace_when_asked() {
+    // The frames are observers of the mission: with the projected source a
+    // renderer draws each exposure; with the rendered one its own frames.
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron");
+    for source in ["projected", "rendered"] {
+        let dir = scratch(&format!("run-frames-{source}"));
+        let frames = dir.join("frames");
+        let report = dir.join("r.json");
+        let o = tidemark(&[
+            "run",
+            scene.to_str().unwrap(),
+            "--localization",
+            source,
+            "--time-limit",
+            "3",
+            "--size",
+            "360x270",
+            "--frames",
+            frames.to_str().unwrap(),
+            "--report",
+            report.to_str().unwrap(),
+            "--trace",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+        let ticks = r["camera_ticks"].as_u64().unwrap();
+        let mut names: Vec<String> = std::fs::read_dir(&frames)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        // 14 Hz over about 3 s: every exposure (projected; the last one or
+        // two fixes had not arrived when the time ran out), or every frame
+        // whose fix arrived (rendered).
+        let n = names.len() as u64;
+        match source {
+            "projected" => assert!(
+                n == ticks + 1 || n == ticks + 2,
+                "{n} frames, {ticks} fixes"
+            ),
+            _ => assert_eq!(n, ticks, "{names:?}"),
+        }
+        assert!((40..=44).contains(&names.len()), "{}", names.len());
+        assert_eq!(names[0], "frame_000000.png");
+        let img = image::open(frames.join(&names[5])).unwrap();
+        assert_eq!((img.width(), img.height()), (360, 270));
+        // The trace: a line about once a simulated second, on stderr only.
+        let err = stderr(&o);
+        let lines = err.lines().filter(|l| l.starts_with("t ")).count();
+        assert!((3..=5).contains(&lines), "{err}");
+        assert!(!String::from_utf8_lossy(&o.stdout).contains("goal"));
+    }
+}
+
+#[test]
 fn run_and_sweep_refuse_bad_input() {
     let dir = scratch("run-bad");
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron");
