@@ -263,6 +263,36 @@ fn a_manual_set_point_moves_the_vehicle_with_the_built_in_controller() {
 }
 
 #[test]
+fn a_manual_velocity_carries_the_vehicle_at_that_speed() {
+    let s = scene("wall.ron");
+    let mut c = config("realistic", 8);
+    c.driver = Driver::Manual;
+    c.time_limit = Some(25.0);
+    let mut m = Mission::new(&s, None, &c).unwrap();
+    let start = over_marker(&m, 0);
+    m.command(Command::Setpoint {
+        position: start,
+        yaw: 0.0,
+    })
+    .unwrap();
+    m.run_until(10.0, &mut []).unwrap();
+    let from = m.twin().pose().0;
+    m.command(Command::Velocity {
+        velocity: Vector3::new(0.05, 0.0, 0.0),
+        yaw: 0.0,
+    })
+    .unwrap();
+    m.run_until(20.0, &mut []).unwrap();
+    // 5 cm/s for 10 s (the first second or so to speed up): about half a
+    // metre along x, hardly any across.
+    let d = m.twin().pose().0 - from;
+    assert!(d.x > 0.4 && d.x < 0.55, "{d:?}");
+    assert!(d.y.abs() < 0.05 && d.z.abs() < 0.05, "{d:?}");
+    let v = m.twin().velocities().0;
+    assert!((v.x - 0.05).abs() < 0.015, "{v:?}");
+}
+
+#[test]
 fn commands_are_refused_where_they_cannot_apply() {
     let s = scene("wall.ron");
     let mut m = Mission::new(&s, Some(&one_move()), &config("none", 1)).unwrap();

@@ -24,6 +24,11 @@ use nalgebra::{UnitQuaternion, Vector3};
 use std::collections::VecDeque;
 use std::time::Instant;
 
+/// The integral gain of a velocity command (1/s) and the bound of its
+/// integral (m): drag and current taken up in a few seconds.
+const VELOCITY_I: f64 = 1.0;
+const VELOCITY_WINDUP: f64 = 0.1;
+
 /// A rigid pose in the world frame (z up).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pose {
@@ -56,6 +61,10 @@ pub enum Command {
     /// A position (the vehicle's centre, world frame) and yaw for the
     /// built-in position controller.
     Setpoint { position: Vector3<f64>, yaw: f64 },
+    /// A velocity (world frame, m/s) and yaw for the built-in controller:
+    /// its goal led ahead of the belief so that its proportional and rate
+    /// terms balance at that velocity (integrators held).
+    Velocity { velocity: Vector3<f64>, yaw: f64 },
 }
 
 /// What one control tick did.
@@ -153,6 +162,8 @@ pub struct Mission {
     in_view: usize,
     tally: Tally,
     command: Option<Command>,
+    /// The integral of a velocity command's error, m.
+    velocity_integral: Vector3<f64>,
     fix_lost: bool,
     finished: bool,
     started: Instant,
@@ -233,6 +244,7 @@ impl Mission {
             in_view: 0,
             tally: Tally::default(),
             command: None,
+            velocity_integral: Vector3::zeros(),
             fix_lost: false,
             finished: false,
             started,
@@ -308,8 +320,8 @@ impl Mission {
         }
         let finite = match &command {
             Command::Wrench(w) => w.iter().all(|v| v.is_finite()),
-            Command::Setpoint { position, yaw } => {
-                position.iter().all(|v| v.is_finite()) && yaw.is_finite()
+            Command::Setpoint { position: v, yaw } | Command::Velocity { velocity: v, yaw } => {
+                v.iter().all(|x| x.is_finite()) && yaw.is_finite()
             }
         };
         if !finite {
@@ -318,6 +330,9 @@ impl Mission {
                 format!("{command:?}"),
                 "must be finite",
             ));
+        }
+        if !matches!(self.command, Some(Command::Velocity { .. })) {
+            self.velocity_integral = Vector3::zeros();
         }
         self.command = Some(command);
         Ok(())
@@ -514,6 +529,22 @@ impl Mission {
                 self.executor
                     .controller
                     .wrench(nav, &Goal { position, yaw }, seeing)
+            }
+            Some(Command::Velocity { velocity, yaw }) => {
+                // P·e − D·v = D·(v′ − v) with e = v′·D/P on each axis, v′
+                // the velocity asked for plus the integral of its error (so
+                // that drag and current leave no steady lag).
+                let nav = &self.sensors.nav;
+                let c = &self.executor.controller.config;
+                let error = velocity - nav.velocity;
+                self.velocity_integral = (self.velocity_integral + error * c.period)
+                    .map(|v| v.clamp(-VELOCITY_WINDUP, VELOCITY_WINDUP));
+                let asked = velocity + self.velocity_integral * VELOCITY_I;
+                let lead = Vector3::new(c.xy.d / c.xy.p, c.xy.d / c.xy.p, c.z.d / c.z.p);
+                let position = nav.position + asked.component_mul(&lead);
+                self.executor
+                    .controller
+                    .wrench(nav, &Goal { position, yaw }, false)
             }
         }
     }
