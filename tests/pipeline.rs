@@ -232,6 +232,7 @@ fn a_manual_mission_holds_over_a_marker_with_the_callers_controller() {
         }
     }
     // 30 s held within 2 cm of the goal, by the truth.
+    eprintln!("manual wrench: worst error over 30 s {:.1} mm", 1e3 * worst);
     assert!(m.time() >= 40.0);
     assert!(worst < 0.02, "worst error {worst} m");
     assert!(fixes as f64 > 13.0 * 40.0, "{fixes} fixes");
@@ -259,6 +260,10 @@ fn a_manual_set_point_moves_the_vehicle_with_the_built_in_controller() {
         worst = worst.max((tick.truth.position - goal).xy().norm());
     }
     // The authors' PID holds to their goal tolerance (5 cm in x and y).
+    eprintln!(
+        "manual set-point: worst horizontal error {:.1} mm",
+        1e3 * worst
+    );
     assert!(worst < 0.05, "worst error {worst} m");
 }
 
@@ -286,6 +291,7 @@ fn a_manual_velocity_carries_the_vehicle_at_that_speed() {
     // 5 cm/s for 10 s (the first second or so to speed up): about half a
     // metre along x, hardly any across.
     let d = m.twin().pose().0 - from;
+    eprintln!("manual velocity: {:.3} m in 10 s at 5 cm/s", d.x);
     assert!(d.x > 0.4 && d.x < 0.55, "{d:?}");
     assert!(d.y.abs() < 0.05 && d.z.abs() < 0.05, "{d:?}");
     let v = m.twin().velocities().0;
