@@ -178,7 +178,10 @@ struct Keeper {
 
 impl Keeper {
     fn wrench(&mut self, tick: &Tick, velocity: Vector3<f64>, rates: Vector3<f64>) -> Wrench {
-        let (kp, ki, kd) = (40.0, 8.0, 50.0);
+        // About 0.35 Hz on the hull's 20 kg with added mass, near critical
+        // damping: stiff enough to ride the current, slow against the
+        // estimate's 14 Hz jitter.
+        let (kp, ki, kd) = (100.0, 25.0, 100.0);
         let e = self.goal - tick.belief.position;
         self.integral += e * 0.03;
         let f_world = e * kp + self.integral * ki - velocity * kd;
@@ -205,39 +208,45 @@ fn over_marker(m: &Mission, k: usize) -> Vector3<f64> {
 #[test]
 fn a_manual_mission_holds_over_a_marker_with_the_callers_controller() {
     let s = scene("wall.ron");
-    let mut c = config("realistic", 4);
-    c.driver = Driver::Manual;
-    c.time_limit = Some(40.0);
-    let mut m = Mission::new(&s, None, &c).unwrap();
-    assert!(m.actions().is_empty());
-    let goal = over_marker(&m, 0);
-    let mut keeper = Keeper {
-        goal,
-        integral: Vector3::zeros(),
-    };
-    let mut tick = m.step().unwrap();
-    let mut worst: f64 = 0.0;
-    let mut fixes = 0;
-    while !m.finished() {
-        let w = keeper.wrench(&tick, m.nav().velocity, m.nav().rates);
-        m.command(Command::Wrench(w)).unwrap();
-        tick = m.step().unwrap();
-        // The caller sees what the vehicle's own executor would.
-        if tick.fixed.is_some() {
-            fixes += 1;
+    for seed in 1..=4 {
+        let mut c = config("realistic", seed);
+        c.driver = Driver::Manual;
+        c.time_limit = Some(40.0);
+        let mut m = Mission::new(&s, None, &c).unwrap();
+        assert!(m.actions().is_empty());
+        let goal = over_marker(&m, 0);
+        let mut keeper = Keeper {
+            goal,
+            integral: Vector3::zeros(),
+        };
+        let mut tick = m.step().unwrap();
+        let mut worst: f64 = 0.0;
+        let mut fixes = 0;
+        while !m.finished() {
+            let w = keeper.wrench(&tick, m.nav().velocity, m.nav().rates);
+            m.command(Command::Wrench(w)).unwrap();
+            tick = m.step().unwrap();
+            // The caller sees what the vehicle's own executor would.
+            if tick.fixed.is_some() {
+                fixes += 1;
+            }
+            if tick.time >= 10.0 {
+                worst = worst.max((tick.truth.position - goal).norm());
+                assert!(tick.estimate.is_some() && tick.markers_in_view >= 2);
+            }
         }
-        if tick.time >= 10.0 {
-            worst = worst.max((tick.truth.position - goal).norm());
-            assert!(tick.estimate.is_some() && tick.markers_in_view >= 2);
-        }
+        // 30 s held within 2 cm of the goal, by the truth (the estimate's
+        // own error is about 12 mm at worst of that).
+        eprintln!(
+            "manual wrench, seed {seed}: worst error over 30 s {:.1} mm",
+            1e3 * worst
+        );
+        assert!(m.time() >= 40.0);
+        assert!(worst < 0.02, "seed {seed}: worst error {worst} m");
+        assert!(fixes as f64 > 13.0 * 40.0, "{fixes} fixes");
+        let r = m.report();
+        assert!(r.success && r.actions_planned == 0, "{:?}", r.failure);
     }
-    // 30 s held within 2 cm of the goal, by the truth.
-    eprintln!("manual wrench: worst error over 30 s {:.1} mm", 1e3 * worst);
-    assert!(m.time() >= 40.0);
-    assert!(worst < 0.02, "worst error {worst} m");
-    assert!(fixes as f64 > 13.0 * 40.0, "{fixes} fixes");
-    let r = m.report();
-    assert!(r.success && r.actions_planned == 0, "{:?}", r.failure);
 }
 
 #[test]
@@ -270,32 +279,41 @@ fn a_manual_set_point_moves_the_vehicle_with_the_built_in_controller() {
 #[test]
 fn a_manual_velocity_carries_the_vehicle_at_that_speed() {
     let s = scene("wall.ron");
-    let mut c = config("realistic", 8);
-    c.driver = Driver::Manual;
-    c.time_limit = Some(25.0);
-    let mut m = Mission::new(&s, None, &c).unwrap();
-    let start = over_marker(&m, 0);
-    m.command(Command::Setpoint {
-        position: start,
-        yaw: 0.0,
-    })
-    .unwrap();
-    m.run_until(10.0, &mut []).unwrap();
-    let from = m.twin().pose().0;
-    m.command(Command::Velocity {
-        velocity: Vector3::new(0.05, 0.0, 0.0),
-        yaw: 0.0,
-    })
-    .unwrap();
-    m.run_until(20.0, &mut []).unwrap();
-    // 5 cm/s for 10 s (the first second or so to speed up): about half a
-    // metre along x, hardly any across.
-    let d = m.twin().pose().0 - from;
-    eprintln!("manual velocity: {:.3} m in 10 s at 5 cm/s", d.x);
-    assert!(d.x > 0.4 && d.x < 0.55, "{d:?}");
-    assert!(d.y.abs() < 0.05 && d.z.abs() < 0.05, "{d:?}");
-    let v = m.twin().velocities().0;
-    assert!((v.x - 0.05).abs() < 0.015, "{v:?}");
+    for seed in [8, 9, 10] {
+        let mut c = config("realistic", seed);
+        c.driver = Driver::Manual;
+        c.time_limit = Some(25.0);
+        let mut m = Mission::new(&s, None, &c).unwrap();
+        let start = over_marker(&m, 0);
+        m.command(Command::Setpoint {
+            position: start,
+            yaw: 0.0,
+        })
+        .unwrap();
+        m.run_until(10.0, &mut []).unwrap();
+        let from = m.twin().pose().0;
+        m.command(Command::Velocity {
+            velocity: Vector3::new(0.05, 0.0, 0.0),
+            yaw: 0.0,
+        })
+        .unwrap();
+        m.run_until(15.0, &mut []).unwrap();
+        let half = m.twin().pose().0;
+        m.run_until(20.0, &mut []).unwrap();
+        // 5 cm/s for 10 s (the first second or so to speed up): about half
+        // a metre along x, hardly any across; the last 5 s at 5 cm/s on
+        // average (the drag and the current taken up).
+        let end = m.twin().pose().0;
+        let d = end - from;
+        let v = (end.x - half.x) / 5.0;
+        eprintln!(
+            "manual velocity, seed {seed}: {:.3} m in 10 s, {v:.4} m/s over the last 5 s",
+            d.x
+        );
+        assert!(d.x > 0.45 && d.x < 0.55, "{d:?}");
+        assert!(d.y.abs() < 0.05 && d.z.abs() < 0.05, "{d:?}");
+        assert!((v - 0.05).abs() < 0.005, "{v}");
+    }
 }
 
 #[test]

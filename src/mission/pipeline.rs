@@ -24,10 +24,9 @@ use nalgebra::{UnitQuaternion, Vector3};
 use std::collections::VecDeque;
 use std::time::Instant;
 
-/// The integral gain of a velocity command (1/s) and the bound of its
-/// integral (m): drag and current taken up in a few seconds.
-const VELOCITY_I: f64 = 1.0;
-const VELOCITY_WINDUP: f64 = 0.1;
+/// How far a velocity command's moving reference may run ahead of the
+/// belief, m (the thrusters' limit reached, it waits).
+const VELOCITY_REACH: f64 = 0.3;
 
 /// A rigid pose in the world frame (z up).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -62,8 +61,8 @@ pub enum Command {
     /// built-in position controller.
     Setpoint { position: Vector3<f64>, yaw: f64 },
     /// A velocity (world frame, m/s) and yaw for the built-in controller:
-    /// its goal led ahead of the belief so that its proportional and rate
-    /// terms balance at that velocity (integrators held).
+    /// its goal a reference moving at that velocity from where the vehicle
+    /// believed it was when the command began.
     Velocity { velocity: Vector3<f64>, yaw: f64 },
 }
 
@@ -162,8 +161,8 @@ pub struct Mission {
     in_view: usize,
     tally: Tally,
     command: Option<Command>,
-    /// The integral of a velocity command's error, m.
-    velocity_integral: Vector3<f64>,
+    /// Where a velocity command's reference has got to.
+    velocity_reference: Option<Vector3<f64>>,
     fix_lost: bool,
     finished: bool,
     started: Instant,
@@ -244,7 +243,7 @@ impl Mission {
             in_view: 0,
             tally: Tally::default(),
             command: None,
-            velocity_integral: Vector3::zeros(),
+            velocity_reference: None,
             fix_lost: false,
             finished: false,
             started,
@@ -332,7 +331,7 @@ impl Mission {
             ));
         }
         if !matches!(self.command, Some(Command::Velocity { .. })) {
-            self.velocity_integral = Vector3::zeros();
+            self.velocity_reference = None;
         }
         self.command = Some(command);
         Ok(())
@@ -531,20 +530,23 @@ impl Mission {
                     .wrench(nav, &Goal { position, yaw }, seeing)
             }
             Some(Command::Velocity { velocity, yaw }) => {
-                // P·e − D·v = D·(v′ − v) with e = v′·D/P on each axis, v′
-                // the velocity asked for plus the integral of its error (so
-                // that drag and current leave no steady lag).
+                // A reference that moves at the velocity asked for, held
+                // within reach of the belief, and the position controller
+                // on it, led by v·D/P so that the rate term does not brake.
                 let nav = &self.sensors.nav;
                 let c = &self.executor.controller.config;
-                let error = velocity - nav.velocity;
-                self.velocity_integral = (self.velocity_integral + error * c.period)
-                    .map(|v| v.clamp(-VELOCITY_WINDUP, VELOCITY_WINDUP));
-                let asked = velocity + self.velocity_integral * VELOCITY_I;
+                let reference = self.velocity_reference.get_or_insert(nav.position);
+                *reference += velocity * c.period;
+                let behind = *reference - nav.position;
+                if behind.norm() > VELOCITY_REACH {
+                    *reference = nav.position + behind * (VELOCITY_REACH / behind.norm());
+                }
                 let lead = Vector3::new(c.xy.d / c.xy.p, c.xy.d / c.xy.p, c.z.d / c.z.p);
-                let position = nav.position + asked.component_mul(&lead);
+                let position = *reference + velocity.component_mul(&lead);
+                let seeing = nav.fix_age() < 0.5;
                 self.executor
                     .controller
-                    .wrench(nav, &Goal { position, yaw }, false)
+                    .wrench(nav, &Goal { position, yaw }, seeing)
             }
         }
     }
