@@ -141,7 +141,7 @@ pub struct Mission {
     latency: f64,
     actions: Vec<Action>,
     twin: Twin,
-    source: Box<dyn Source>,
+    source: Box<dyn Source + Send>,
     localizer: Localizer,
     map: MarkerMap,
     sensors: Sensors,
@@ -749,4 +749,15 @@ struct TickLog {
     exposed: Option<u64>,
     fixed: Option<u64>,
     events: Vec<Event>,
+}
+
+#[cfg(test)]
+mod tests {
+    /// A mission can move to another thread (a sweep's worker, Python's
+    /// released interpreter lock).
+    #[test]
+    fn a_mission_is_send() {
+        fn send<T: Send>() {}
+        send::<super::Mission>();
+    }
 }

@@ -89,7 +89,7 @@ pub(crate) fn source_for(
     twin: &Twin,
     config: &MissionConfig,
     capacity: usize,
-) -> Result<Box<dyn Source>, RenderError> {
+) -> Result<Box<dyn Source + Send>, RenderError> {
     Ok(match config.localization {
         SourceKind::Rendered => {
             Box::new(Rendered::new(renderer_for(scene, twin, config, capacity)?))
