@@ -3,9 +3,8 @@
 //! faces read back from the device. For a CPU device such as lavapipe,
 //! whose texture sampler runs generic code for every sample, where a
 //! bilinear sample of an 8-bit face here is two 32-bit loads (an AVX2
-//! gather of eight) and integer weights: on a 2-core machine's lavapipe a
-//! 1440×1080 frame took 65 ms with the shader's remap and 18 ms with this
-//! one (faces of 1.6·f; `cargo bench --bench render`). Frames agree with
+//! gather of eight) and integer weights, several times faster (the README
+//! and `cargo bench --bench render` give the figures). Frames agree with
 //! the shader's to one grey level (tests/render.rs). `RemapAt::Auto`, the
 //! default, runs it here on a CPU device and in the shader on a GPU.
 
