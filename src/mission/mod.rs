@@ -17,7 +17,10 @@ pub use noise::ControlNoise;
 pub use observe::{Every, FrameWriter, Observer, Progress};
 pub use pipeline::{Command, Event, Mission, Pose, Tick};
 pub use report::{ErrorStats, HoverStats, Report, Timing, describe};
-pub use sweep::{LevelResult, SweepConfig, SweepResult, sweep, wilson_interval};
+pub use sweep::{
+    Case, CaseResult, LevelResult, Shard, SweepConfig, SweepResult, run_cases, summarize, sweep,
+    wilson_interval,
+};
 
 use crate::error::Error;
 use crate::planning::Plan;

@@ -6,7 +6,7 @@ use crate::error::Error;
 use serde::Serialize;
 
 /// The noise a mission runs under. Every σ is of a Gaussian.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct ControlNoise {
     /// The preset or SPEC this came from, as given.
     pub name: String,

@@ -2,7 +2,7 @@
 //! (rayon), each deterministic by its seed, with the success rate of each
 //! level and its Wilson score interval.
 
-use super::{ControlNoise, Mission, MissionConfig, MissionError, Report};
+use super::{ControlNoise, Mission, MissionConfig, MissionError};
 use crate::localization::SourceKind;
 use crate::planning::Plan;
 use crate::scene::Scene;
@@ -86,6 +86,171 @@ pub fn wilson_interval(k: usize, n: usize) -> [f64; 2] {
     [(centre - half).max(0.0), (centre + half).min(1.0)]
 }
 
+/// One mission of a sweep: its number in the sweep's fixed order (level
+/// by level, seed by seed), its level and its seed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Case {
+    pub index: usize,
+    pub level: usize,
+    pub seed: u64,
+}
+
+impl SweepConfig {
+    /// Every case, in order: case `l · seeds + s` is level `l`, seed
+    /// `first_seed + s`.
+    pub fn cases(&self) -> Vec<Case> {
+        let seeds = self.seeds as usize;
+        (0..self.levels.len() * seeds)
+            .map(|index| Case {
+                index,
+                level: index / seeds,
+                seed: self.first_seed + (index % seeds) as u64,
+            })
+            .collect()
+    }
+}
+
+/// Shard `index` of `count` (counted from 0): the cases whose number is
+/// `index` modulo `count`, so that every shard gets levels and seeds alike.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Shard {
+    pub fn new(index: usize, count: usize) -> Result<Shard, crate::error::Error> {
+        if count == 0 || index >= count {
+            return Err(crate::error::Error::value(
+                "shard",
+                format!("{index}/{count}"),
+                "must be I/N with N ≥ 1 and 0 ≤ I < N (I counts from 0)",
+            ));
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// This shard's cases of `cases`.
+    pub fn of(&self, cases: &[Case]) -> Vec<Case> {
+        cases
+            .iter()
+            .copied()
+            .filter(|c| c.index % self.count == self.index)
+            .collect()
+    }
+}
+
+/// What one case gave, as a shard's output holds it (one JSON line): enough
+/// to merge shards into the table the whole sweep gives.
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+pub struct CaseResult {
+    pub case: usize,
+    /// Cases in the whole sweep, and seeds a level.
+    pub cases: usize,
+    pub seeds: u64,
+    pub scene: String,
+    pub localization: SourceKind,
+    pub level: usize,
+    pub noise: ControlNoise,
+    pub seed: u64,
+    pub success: bool,
+    pub failure: Option<String>,
+    pub blocks_seated: usize,
+    pub two_in_view: f64,
+    pub localization_error: f64,
+    pub simulated_time: f64,
+}
+
+impl CaseResult {
+    pub fn to_json_line(&self) -> String {
+        serde_json::to_string(self).expect("a case serializes") + "\n"
+    }
+}
+
+/// Runs `cases` of the sweep in parallel; `done` is told of each as it
+/// finishes (from the worker threads, in no fixed order). The results come
+/// back in the cases' order.
+pub fn run_cases(
+    scene: &Scene,
+    plan: &Plan,
+    config: &SweepConfig,
+    cases: &[Case],
+    done: &(dyn Fn(&CaseResult) + Sync),
+) -> Result<Vec<CaseResult>, MissionError> {
+    let total = config.levels.len() * config.seeds as usize;
+    cases
+        .par_iter()
+        .map(|c| {
+            let noise = config.levels[c.level].clone();
+            let mut mc = MissionConfig::new(config.localization, noise.clone(), c.seed);
+            mc.camera_latency = config.camera_latency;
+            let r = Mission::new(scene, Some(plan), &mc)?.run()?;
+            let result = CaseResult {
+                case: c.index,
+                cases: total,
+                seeds: config.seeds,
+                scene: scene.name.clone(),
+                localization: config.localization,
+                level: c.level,
+                noise,
+                seed: c.seed,
+                success: r.success,
+                failure: r.failure.clone(),
+                blocks_seated: r.blocks_seated,
+                two_in_view: r.two_in_view,
+                localization_error: r.localization_error.mean,
+                simulated_time: r.simulated_time,
+            };
+            done(&result);
+            Ok(result)
+        })
+        .collect()
+}
+
+/// The table of a sweep from its cases' results (any order; each case
+/// once): per level in order, the success rate with its interval and the
+/// means, over the seeds in order.
+pub fn summarize(results: &[CaseResult]) -> SweepResult {
+    let mut sorted: Vec<&CaseResult> = results.iter().collect();
+    sorted.sort_by_key(|r| r.case);
+    let mut levels: Vec<LevelResult> = Vec::new();
+    let mut start = 0;
+    while start < sorted.len() {
+        let level = sorted[start].level;
+        let end = start + sorted[start..].iter().take_while(|r| r.level == level).count();
+        levels.push(level_result(&sorted[start..end]));
+        start = end;
+    }
+    SweepResult {
+        scene: sorted.first().map(|r| r.scene.clone()).unwrap_or_default(),
+        localization: sorted
+            .first()
+            .map_or(SourceKind::Projected, |r| r.localization),
+        levels,
+    }
+}
+
+fn level_result(cases: &[&CaseResult]) -> LevelResult {
+    let n = cases.len();
+    let k = cases.iter().filter(|r| r.success).count();
+    let mean = |f: &dyn Fn(&CaseResult) -> f64| cases.iter().map(|r| f(r)).sum::<f64>() / n.max(1) as f64;
+    LevelResult {
+        noise: cases[0].noise.clone(),
+        missions: n,
+        successes: k,
+        success_rate: if n > 0 { k as f64 / n as f64 } else { 0.0 },
+        interval: wilson_interval(k, n),
+        mean_blocks_seated: mean(&|r| r.blocks_seated as f64),
+        mean_two_in_view: mean(&|r| r.two_in_view),
+        mean_localization_error: mean(&|r| r.localization_error),
+        failures: cases
+            .iter()
+            .filter(|r| !r.success)
+            .map(|r| (r.seed, r.failure.clone().unwrap_or_default()))
+            .collect(),
+    }
+}
+
 /// Runs every (level, seed) mission in parallel; `done` is called after
 /// each.
 pub fn sweep(
@@ -94,54 +259,11 @@ pub fn sweep(
     config: &SweepConfig,
     done: &(dyn Fn() + Sync),
 ) -> Result<SweepResult, MissionError> {
-    let jobs: Vec<(usize, u64)> = (0..config.levels.len())
-        .flat_map(|l| (0..config.seeds).map(move |s| (l, config.first_seed + s)))
-        .collect();
-    let reports: Vec<Result<(usize, Report), MissionError>> = jobs
-        .par_iter()
-        .map(|&(l, seed)| {
-            let mut mc = MissionConfig::new(config.localization, config.levels[l].clone(), seed);
-            mc.camera_latency = config.camera_latency;
-            let r = Mission::new(scene, Some(plan), &mc).and_then(|mut m| m.run());
-            done();
-            r.map(|r| (l, r))
-        })
-        .collect();
-    let mut by_level: Vec<Vec<Report>> = vec![Vec::new(); config.levels.len()];
-    for r in reports {
-        let (l, report) = r?;
-        by_level[l].push(report);
-    }
-    let levels = by_level
-        .into_iter()
-        .zip(&config.levels)
-        .map(|(reports, noise)| {
-            let n = reports.len();
-            let k = reports.iter().filter(|r| r.success).count();
-            let mean =
-                |f: &dyn Fn(&Report) -> f64| reports.iter().map(f).sum::<f64>() / n.max(1) as f64;
-            LevelResult {
-                noise: noise.clone(),
-                missions: n,
-                successes: k,
-                success_rate: if n > 0 { k as f64 / n as f64 } else { 0.0 },
-                interval: wilson_interval(k, n),
-                mean_blocks_seated: mean(&|r| r.blocks_seated as f64),
-                mean_two_in_view: mean(&|r| r.two_in_view),
-                mean_localization_error: mean(&|r| r.localization_error.mean),
-                failures: reports
-                    .iter()
-                    .filter(|r| !r.success)
-                    .map(|r| (r.seed, r.failure.clone().unwrap_or_default()))
-                    .collect(),
-            }
-        })
-        .collect();
-    Ok(SweepResult {
-        scene: scene.name.clone(),
-        localization: config.localization,
-        levels,
-    })
+    let results = run_cases(scene, plan, config, &config.cases(), &|_| done())?;
+    let mut table = summarize(&results);
+    table.scene = scene.name.clone();
+    table.localization = config.localization;
+    Ok(table)
 }
 
 #[cfg(test)]
