@@ -4,6 +4,7 @@
 //! what happened and overall how the mission went. Sweeps run many missions
 //! in parallel over seeds and noise levels.
 
+mod caselog;
 mod config;
 mod noise;
 mod observe;
@@ -12,6 +13,7 @@ mod report;
 mod setup;
 mod sweep;
 
+pub use caselog::{CaseLines, CaseLog, gather, parse_case_lines, read_case_file};
 pub use config::{CAMERA_RATE, Driver, MissionConfig, check_camera_latency};
 pub use noise::ControlNoise;
 pub use observe::{Every, FrameWriter, Observer, Progress};

@@ -217,7 +217,11 @@ pub fn summarize(results: &[CaseResult]) -> SweepResult {
     let mut start = 0;
     while start < sorted.len() {
         let level = sorted[start].level;
-        let end = start + sorted[start..].iter().take_while(|r| r.level == level).count();
+        let end = start
+            + sorted[start..]
+                .iter()
+                .take_while(|r| r.level == level)
+                .count();
         levels.push(level_result(&sorted[start..end]));
         start = end;
     }
@@ -233,7 +237,8 @@ pub fn summarize(results: &[CaseResult]) -> SweepResult {
 fn level_result(cases: &[&CaseResult]) -> LevelResult {
     let n = cases.len();
     let k = cases.iter().filter(|r| r.success).count();
-    let mean = |f: &dyn Fn(&CaseResult) -> f64| cases.iter().map(|r| f(r)).sum::<f64>() / n.max(1) as f64;
+    let mean =
+        |f: &dyn Fn(&CaseResult) -> f64| cases.iter().map(|r| f(r)).sum::<f64>() / n.max(1) as f64;
     LevelResult {
         noise: cases[0].noise.clone(),
         missions: n,
