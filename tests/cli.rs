@@ -675,6 +675,9 @@ fn sweep_prints_rates_and_writes_csv() {
     assert_eq!(lines.len(), 3, "{csv}");
     assert!(lines[0].starts_with("control_noise,missions,successes,success_rate"));
     assert!(lines[1].starts_with("\"none\",2,2,1,"), "{csv}");
+    // A hover scene builds nothing: `plan` says so, naming the field.
+    let o = tidemark(&["plan", scene.to_str().unwrap()]);
+    assert_refused(&o, &["hover_fusion.ron", "`hover`", "builds nothing"]);
 }
 
 #[test]

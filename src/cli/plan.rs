@@ -41,6 +41,14 @@ pub struct CheckArgs {
 
 pub fn run_plan(args: &PlanArgs) -> Result<ExitCode> {
     let scene = load_building_scene(&args.scene)?;
+    if scene.hover.is_some() {
+        return Err(tidemark::error::Error::field(
+            &scene.file,
+            "hover",
+            "a hover scene holds still and builds nothing: there is no plan to make",
+        )
+        .into());
+    }
     if let Some(out) = &args.out {
         check_output(out, "--out")?;
     }
