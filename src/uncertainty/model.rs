@@ -503,6 +503,41 @@ fn placeholder_validation() -> Validation {
     }
 }
 
+/// The two held-out cases whose C* the model over-predicts most, alone and
+/// fused (the paper's 59% against 99%); `excess` is (C*_pred − C*_meas,
+/// case) for every case.
+fn two_worst(cases: &[Case], mut excess: Vec<(f64, usize)>, alpha: f64) -> TwoWorst {
+    let n = cases.len();
+    excess.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let worst = [excess[0].1, excess[1.min(n - 1)].1];
+    let predicted_pair = [cases[worst[0]].predicted, cases[worst[1]].predicted];
+    let measured_pair = [
+        cases[worst[0]].stats.covariance,
+        cases[worst[1]].stats.covariance,
+    ];
+    let fused_certainty = |pair: &[Matrix3<f64>; 2]| {
+        fuse_covariances(pair)
+            .map(|s| certainty_from_lambda(super::certainty::largest_eigenvalue(&s), alpha))
+            .unwrap_or(f64::NAN)
+    };
+    TwoWorst {
+        positions: worst.map(|k| {
+            let p = cases[k].stats.position;
+            [p.x, p.y, p.z]
+        }),
+        predicted_certainty: worst.map(|k| {
+            certainty_from_lambda(
+                super::certainty::largest_eigenvalue(&cases[k].predicted),
+                alpha,
+            )
+        }),
+        measured_certainty: worst
+            .map(|k| certainty_from_lambda(cases[k].stats.eigenvalues[0], alpha)),
+        predicted_fused_certainty: fused_certainty(&predicted_pair),
+        measured_fused_certainty: fused_certainty(&measured_pair),
+    }
+}
+
 /// Simulates the held-out grid afresh and compares the model's predictions
 /// with what is measured there. With the model's own seed and sample count
 /// it reproduces the figures recorded at calibration.
@@ -576,34 +611,7 @@ pub fn validate(
         }
         exact_margins.push(exact - cp);
     }
-    excess.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let worst = [excess[0].1, excess[1.min(n - 1)].1];
-    let predicted_pair = [cases[worst[0]].predicted, cases[worst[1]].predicted];
-    let measured_pair = [
-        cases[worst[0]].stats.covariance,
-        cases[worst[1]].stats.covariance,
-    ];
-    let fused_certainty = |pair: &[Matrix3<f64>; 2]| {
-        fuse_covariances(pair)
-            .map(|s| certainty_from_lambda(super::certainty::largest_eigenvalue(&s), alpha))
-            .unwrap_or(f64::NAN)
-    };
-    let two_worst = TwoWorst {
-        positions: worst.map(|k| {
-            let p = cases[k].stats.position;
-            [p.x, p.y, p.z]
-        }),
-        predicted_certainty: worst.map(|k| {
-            certainty_from_lambda(
-                super::certainty::largest_eigenvalue(&cases[k].predicted),
-                alpha,
-            )
-        }),
-        measured_certainty: worst
-            .map(|k| certainty_from_lambda(cases[k].stats.eigenvalues[0], alpha)),
-        predicted_fused_certainty: fused_certainty(&predicted_pair),
-        measured_fused_certainty: fused_certainty(&measured_pair),
-    };
+    let two_worst = two_worst(&cases, excess, alpha);
     let ratios = sorted(ratios);
     let angles = sorted(angles);
     let eig_ratios = sorted(eig_ratios);
