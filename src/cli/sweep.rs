@@ -240,15 +240,18 @@ fn run_sweep(args: &RunArgs) -> Result<ExitCode> {
         }
         None => (None, Vec::new()),
     };
-    let mut results: Vec<CaseResult> = done
-        .into_iter()
-        .filter(|r| mine.iter().any(|c| c.index == r.case))
-        .collect();
+    // This shard's cases already done, each once.
+    let wanted: std::collections::BTreeSet<usize> = mine.iter().map(|c| c.index).collect();
+    let mut by_case = std::collections::BTreeMap::new();
+    for r in done.into_iter().filter(|r| wanted.contains(&r.case)) {
+        by_case.entry(r.case).or_insert(r);
+    }
     let todo: Vec<_> = mine
         .iter()
         .copied()
-        .filter(|c| results.iter().all(|r| r.case != c.index))
+        .filter(|c| !by_case.contains_key(&c.index))
         .collect();
+    let mut results: Vec<CaseResult> = by_case.into_values().collect();
     let bar = bar(
         todo.len() as u64,
         "missions [{bar:40}] {pos}/{len}, {eta} left",

@@ -266,11 +266,11 @@ impl Mission {
         for o in observers.iter_mut() {
             o.tick(self, &tick)?;
         }
-        if tick
+        let finished = tick
             .events
             .iter()
-            .any(|e| matches!(e, Event::Finished { .. }))
-        {
+            .any(|e| matches!(e, Event::Finished { .. }));
+        if finished && !observers.is_empty() {
             let report = self.report();
             for o in observers.iter_mut() {
                 o.finished(self, &report)?;
