@@ -5,6 +5,7 @@
 
 mod common;
 
+use tidemark::control::RetryCause;
 use tidemark::localization::SourceKind;
 use tidemark::mission::{ControlNoise, MissionConfig, Report, SweepConfig, run, sweep};
 use tidemark::planning::{Action, Plan, plan};
@@ -180,15 +181,126 @@ fn a_plan_is_carried_out_as_given() {
 }
 
 #[test]
-fn a_grasp_that_misses_fails_the_mission_with_its_reason() {
-    // Far more attitude bias than any sensor has: the vehicle believes it
-    // is over the plate when it is not.
-    let r = short_wall(1, SourceKind::Projected, "attitude_bias=4deg", 400.0);
+fn a_grasp_that_keeps_missing_fails_the_mission_after_the_bounded_retries() {
+    // Far more attitude bias than any sensor has (8°; at 4° a retried
+    // grasp takes the plate): the vehicle believes it is over the plate
+    // when it is not, each time it comes down again.
+    let r = short_wall(1, SourceKind::Projected, "attitude_bias=8deg", 400.0);
     assert!(!r.success);
     let why = r.failure.unwrap();
     assert!(why.starts_with("action 0 "), "{why}");
+    assert!(
+        why.ends_with("the gripper closed on nothing (after 3 retries)"),
+        "{why}"
+    );
     assert_eq!(r.actions.len(), 1);
     assert!(!r.actions[0].success);
+    assert_eq!(r.retries, 3);
+    assert!(
+        r.actions[0]
+            .retries
+            .iter()
+            .all(|t| t.cause == RetryCause::GraspMissed && t.cost > 0.0)
+    );
+}
+
+/// Twice the realistic control noise, the projected source: the margin
+/// that retries and the integrator near the goal bought (a sweep of 20
+/// seeds gave 45% before, 100% after). Seed 4 is the mission whose marker
+/// 0, let go over [6, −1, 0] at action 13, used to slide off the
+/// foundation and fall for ever: the world had no seabed.
+#[test]
+fn two_hop_holds_twice_the_realistic_noise_for_five_seeds() {
+    let s = scene("two_hop.ron");
+    let p = plan(&s, s.cluster_radius).unwrap();
+    let config = SweepConfig {
+        levels: vec![level("realistic*2")],
+        seeds: 5,
+        first_seed: 1,
+        localization: SourceKind::Projected,
+        camera_latency: None,
+    };
+    let result = sweep(&s, &p, &config, &|| {}).unwrap();
+    let l = &result.levels[0];
+    assert_eq!(l.successes, 5, "failures: {:?}", l.failures);
+    assert!((l.mean_blocks_seated - 14.0).abs() < 1e-12);
+    // Every block within α of its slot, by the truth.
+    assert!(
+        l.max_placement_error < s.acceptance,
+        "{}",
+        l.max_placement_error
+    );
+    // Two markers in view on all but a handful of the 170 000 camera ticks
+    // (a retried drop's second settle may see one for a tick).
+    assert!(l.mean_two_in_view > 0.999, "{}", l.mean_two_in_view);
+}
+
+/// The first five actions of `two_hop` at twice the realistic noise, then
+/// action 5 (marker 0 from [0, 0, 0] to [0, −1, 0]) with `seed`; the
+/// first five went without a retry.
+fn action_5(seed: u64, limit: f64) -> tidemark::control::ActionOutcome {
+    let s = scene("two_hop.ron");
+    let mut config = MissionConfig::new(SourceKind::Projected, level("realistic*2"), seed);
+    config.time_limit = Some(limit);
+    let r = run(&s, None, &config, &mut |_| {}).unwrap();
+    assert!(
+        r.actions[..5]
+            .iter()
+            .all(|o| o.success && o.retries.is_empty()),
+        "{:?}",
+        r.failure
+    );
+    let a = r.actions[5].clone();
+    assert!(a.success, "{:?}", a.reason);
+    assert!(a.placement_error.unwrap().seated);
+    assert_eq!(a.retries.len(), 1, "{:?}", a.retries);
+    a
+}
+
+/// Seed 4: the grasp closes on nothing; the vehicle opens, goes back up,
+/// settles and comes down again, and takes the plate.
+#[test]
+fn a_grasp_that_missed_is_tried_again_and_the_action_succeeds() {
+    let a = action_5(4, 400.0);
+    assert_eq!(a.retries[0].cause, RetryCause::GraspMissed);
+    assert_eq!(a.retries[0].reason, "the gripper closed on nothing");
+    // Open, up, settle, down, close: about half a minute.
+    assert!((15.0..60.0).contains(&a.retries[0].cost), "{:?}", a.retries);
+}
+
+/// Seed 2: the plate, taken off centre, binds on its pin and will not come
+/// up; the vehicle lets go, trims back and takes it again.
+#[test]
+fn a_plate_that_binds_on_its_pin_is_let_go_and_taken_again() {
+    let a = action_5(2, 420.0);
+    assert_eq!(a.retries[0].cause, RetryCause::Stuck);
+    assert!(
+        a.retries[0]
+            .reason
+            .starts_with("the load would not come up: "),
+        "{:?}",
+        a.retries
+    );
+}
+
+/// Seed 6: the drop is judged by the depth sensor before the jaws open.
+/// The plate caught on the side of its pin, 36 mm up, and was still
+/// sliding down it when the vehicle came to rest: 23 mm above its seat.
+/// The vehicle goes up with the plate, settles, comes down again, and the
+/// plate seats.
+#[test]
+fn a_drop_that_stood_above_its_seat_is_tried_again_before_the_jaws_open() {
+    let a = action_5(6, 380.0);
+    assert_eq!(a.retries[0].cause, RetryCause::NotSeated);
+    assert!(
+        a.retries[0]
+            .reason
+            .starts_with("brought down onto its seat, the load stood "),
+        "{:?}",
+        a.retries
+    );
+    let e = a.placement_error.unwrap();
+    assert!(e.lateral < 0.002, "{e:?}");
 }
 
 #[test]

@@ -149,7 +149,7 @@ fn the_same_inputs_give_the_same_trajectory() {
 #[test]
 fn an_hour_of_random_thrust_stays_finite() {
     let mut t = twin();
-    t.add_seabed();
+    t.add_seabed(0.0);
     // Blocks standing about where the vehicle roams.
     let grid = GridSpec::default();
     let columns: Vec<[i32; 2]> = (0..4).map(|i| [i, 0]).collect();
@@ -442,4 +442,36 @@ fn the_current_drifts_as_a_gauss_markov_process() {
         b.step();
     }
     assert_eq!(a.water_velocity(), b.water_velocity());
+}
+
+#[test]
+fn a_plate_let_go_beside_the_foundation_comes_to_rest_on_the_seabed() {
+    // A plate let go 0.3 m up, a metre past the wall foundation's last
+    // column, sinks with its weight in water onto the seabed that the
+    // foundation lies on, 0.1 m below the foundation's top (where the
+    // renderer draws the floor), and stays there, level.
+    let scene = tidemark::scene::Scene::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron"),
+    )
+    .unwrap();
+    let mut t = Twin::from_scene(&scene, Vector3::new(0.5, 0.0, 1.5));
+    let floor = -tidemark::physics::FOUNDATION_THICKNESS;
+    assert_eq!(t.seabed(), Some(floor));
+    let last = scene.foundation.iter().map(|p| p[2]).max().unwrap();
+    let x = last as f64 * scene.grid.pitch + 1.0;
+    let plate = t.spawn_plate(&scene.grid, Vector3::new(x, 0.0, 0.3), 0.25);
+    run(&mut t, 15.0);
+    let (p, q) = t.body_pose(plate);
+    assert!((p.z - floor).abs() < 0.002, "underside at {}", p.z);
+    assert!((p.x - x).abs() < 0.01 && p.y.abs() < 0.01, "{p:?}");
+    let up = q * Vector3::z();
+    assert!(up.z > 0.999, "tilted: {up:?}");
+    let before = p;
+    run(&mut t, 5.0);
+    let (after, _) = t.body_pose(plate);
+    assert!(
+        (after - before).norm() < 1e-4,
+        "still moving: {}",
+        (after - before).norm()
+    );
 }

@@ -207,6 +207,19 @@ fn print_report(r: &Report) {
         r.blocks_planned,
         r.marker_moves
     );
+    if r.retries > 0 {
+        say!(
+            "  retries {} ({:.0} s): {}",
+            r.retries,
+            r.retry_time,
+            r.actions
+                .iter()
+                .flat_map(|a| a.retries.iter().map(move |t| (a.index, t)))
+                .map(|(i, t)| format!("action {i} at {:.0} s, {}", t.time, t.reason))
+                .collect::<Vec<_>>()
+                .join("; ")
+        );
+    }
     say!(
         "  camera ticks {}: two or more markers in view {:.1}%, no fix {:.1}%",
         r.camera_ticks,

@@ -286,24 +286,33 @@ fn run_sweep(args: &RunArgs) -> Result<ExitCode> {
 
 fn print_table(result: &SweepResult) {
     say!(
-        "{:<28} {:>8} {:>9} {:>17}  {:>8}",
+        "{:<28} {:>8} {:>9} {:>17}  {:>9} {:>8} {:>10} {:>9}",
         "control noise",
         "missions",
         "success",
         "95% interval",
-        "2 in view"
+        "2 in view",
+        "retries",
+        "retried in",
+        "worst mm"
     );
     for l in &result.levels {
         say!(
-            "{:<28} {:>8} {:>8.0}% {:>7.0}% – {:>4.0}%  {:>8.1}%",
+            "{:<28} {:>8} {:>8.0}% {:>7.0}% – {:>4.0}%  {:>8.1}% {:>8.2} {:>9.0}% {:>9.1}",
             l.noise.name,
             l.missions,
             100.0 * l.success_rate,
             100.0 * l.interval[0],
             100.0 * l.interval[1],
-            100.0 * l.mean_two_in_view
+            100.0 * l.mean_two_in_view,
+            l.mean_retries,
+            100.0 * l.with_retries,
+            1e3 * l.max_placement_error
         );
     }
+    say!(
+        "(retries: a mission's mean; retried in: the share of missions with any; worst: the largest true lateral error of a seated block in a successful mission)"
+    );
 }
 
 fn write_table(out: &Path, result: &SweepResult) -> Result<()> {

@@ -55,6 +55,15 @@ pub struct ExecutorConfig {
     /// their two ends (m): what hangs from the jaws reaches below the
     /// working height. Lower where the route found keeps the load clear.
     pub transit_clearance: f64,
+    /// Retries an action may take (a missed grasp, a load that did not
+    /// seat) before it fails.
+    pub max_retries: usize,
+    /// A load brought down onto its seat is sitting on something, not on
+    /// its pin, when the vehicle comes to rest this much above the height
+    /// at which the load is seated (m): half a pin's height (a socket's rim
+    /// on a pin's tip holds the load up by the whole of it; a load on its
+    /// pin hangs the press above, 1 cm) (`Step::Seat`).
+    pub seat_margin: f64,
 }
 
 impl ExecutorConfig {
@@ -70,6 +79,8 @@ impl ExecutorConfig {
             lost_timeout: 60.0,
             step_timeout: 180.0,
             transit_clearance: World::transit_rise(scene),
+            max_retries: 3,
+            seat_margin: 0.5 * BlockGeometry::for_grid(&scene.grid).pin_height,
         }
     }
 }
@@ -113,9 +124,41 @@ pub struct ActionOutcome {
     pub ticks_two_in_view: u64,
     /// Seconds spent holding without a fix.
     pub hold_time: f64,
+    /// What the vehicle tried again, and why.
+    pub retries: Vec<Retry>,
     /// The block or plate let go, in the twin.
     #[serde(skip)]
     pub body: Option<BlockId>,
+}
+
+/// What made the vehicle try a step of an action again; each is sensed,
+/// never read from the truth.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RetryCause {
+    /// The gripper closed fully on nothing: its jaws met no handle (a
+    /// gripper knows its own closure and whether it closed on a load).
+    GraspMissed,
+    /// A block handed over was not held when the jaws had closed.
+    HandoverMissed,
+    /// Brought down onto its seat, the load stood higher than a load on
+    /// its pin does (the depth sensor): the socket sits on something. The
+    /// load is still held: up, settle, down again.
+    NotSeated,
+    /// A plate taken off centre would not come up off its pin: the
+    /// vehicle, thrusting up, stayed where it was (the depth sensor).
+    /// Open, and the grasp again.
+    Stuck,
+}
+
+/// One retry: its cause in words, when it was sensed, and the seconds it
+/// cost (until the retried step was done, or the next retry began).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Retry {
+    pub cause: RetryCause,
+    pub reason: String,
+    pub time: f64,
+    pub cost: f64,
 }
 
 /// A placement error for reports (metres, radians).
@@ -158,12 +201,22 @@ pub struct Executor {
     step_begun: bool,
     /// The slots the vehicle has seated blocks in, its record of the build.
     built: Vec<Cell>,
+    /// The running action's ways back: the steps that take it from a
+    /// missed grasp (or hand-over) to a fresh one, and from a load that
+    /// did not seat to a fresh press.
+    regrasp: Vec<Step>,
+    reseat: Vec<Step>,
+    /// The steps from a load that will not come up off its pin to a
+    /// fresh grasp (a pickup only; empty otherwise), and where the
+    /// running ascent began (the believed height).
+    unstick: Vec<Step>,
+    ascent_from: f64,
 }
 
 /// The result of one control period.
 pub enum Status {
     Running,
-    Done(ActionOutcome),
+    Done(Box<ActionOutcome>),
 }
 
 /// How much higher than its working height the vehicle takes a block
@@ -215,6 +268,10 @@ impl Executor {
             markers_sum: 0,
             step_begun: false,
             built: Vec::new(),
+            regrasp: Vec::new(),
+            reseat: Vec::new(),
+            unstick: Vec::new(),
+            ascent_from: 0.0,
         }
     }
 
@@ -242,6 +299,7 @@ impl Executor {
         let alt = scene.altitude;
         let layer = scene.grid.layer;
         let mut steps = VecDeque::new();
+        self.unstick.clear();
         match action {
             Action::MoveMarker { marker, from, to } => {
                 let face = scene.marker_face(from);
@@ -258,15 +316,52 @@ impl Executor {
                     close: true,
                     until: None,
                 });
-                steps.push_back(Step::Trim { until: None });
-                steps.push_back(Step::Plunge {
-                    z: over.z,
-                    bottom: None,
-                });
+                // A grasp that closed on nothing: open, the marker back in
+                // the map where it was, up, settle, down, close again.
+                self.regrasp = vec![
+                    Step::Gripper {
+                        close: false,
+                        until: None,
+                    },
+                    Step::Unmask(*marker, *from),
+                    Step::Plunge {
+                        z: over.z,
+                        bottom: None,
+                    },
+                    Step::settle(over),
+                    Step::Plunge {
+                        z: jaws_at(twin, face.z),
+                        bottom: None,
+                    },
+                    Step::Mask(*marker),
+                    Step::Gripper {
+                        close: true,
+                        until: None,
+                    },
+                    Step::Resumed,
+                ];
+                let lift = [
+                    Step::Trim { until: None },
+                    Step::Plunge {
+                        z: over.z,
+                        bottom: None,
+                    },
+                ];
+                // A plate that will not come off its pin (taken off
+                // centre, its socket binds): open, trim back, and the
+                // grasp again from a fresh settle, then up.
+                self.unstick = [
+                    &self.regrasp[..1],
+                    &lift[..1],
+                    &self.regrasp[1..],
+                    &lift[..],
+                ]
+                .concat();
+                steps.extend(lift);
                 let dest = hover(twin, &scene.marker_face(to), alt);
                 arrive(&mut steps, Some(over), dest);
                 let seat = to[2] as f64 * layer + g.plate_top(scene.plate_height);
-                self.release(&mut steps, jaws_at(twin, seat), dest.z, Some(*marker), *to);
+                self.release(&mut steps, jaws_at(twin, seat), dest, Some(*marker), *to);
             }
             Action::PlaceBlock { slot } => {
                 // Empty over the slot, then the block is handed to the
@@ -280,6 +375,15 @@ impl Executor {
                 let up = over + Vector3::new(0.0, 0.0, HANDOVER_LIFT);
                 arrive(&mut steps, None, up);
                 steps.push_back(Step::Handover { until: None });
+                // A block the jaws did not take: open, and another one.
+                self.regrasp = vec![
+                    Step::Gripper {
+                        close: false,
+                        until: None,
+                    },
+                    Step::Handover { until: None },
+                    Step::Resumed,
+                ];
                 steps.push_back(Step::Trim { until: None });
                 steps.push_back(Step::Plunge {
                     z: over.z,
@@ -287,7 +391,7 @@ impl Executor {
                 });
                 steps.push_back(Step::settle(over));
                 let seat = slot[2] as f64 * layer + g.height + g.pin_height;
-                self.release(&mut steps, jaws_at(twin, seat), over.z, None, *slot);
+                self.release(&mut steps, jaws_at(twin, seat), over, None, *slot);
             }
         }
         self.steps = steps;
@@ -310,25 +414,39 @@ impl Executor {
             ticks: 0,
             ticks_two_in_view: 0,
             hold_time: 0.0,
+            retries: Vec::new(),
             body: None,
         });
     }
 
-    /// The end of every action: down until the load's jaws are at
-    /// `seated_jaws` (less the press), open the gripper while holding, trim
-    /// back, up to `back_z`, verify what was let go against `slot`.
+    /// The end of every action: down from `over` until the load's jaws
+    /// are at `seated_jaws` (less the press), check that the load is on
+    /// its pin, open the gripper while holding, trim back, up to where it
+    /// came down from, verify what was let go against `slot`.
     fn release(
-        &self,
+        &mut self,
         steps: &mut VecDeque<Step>,
         seated_jaws: f64,
-        back_z: f64,
+        over: Vector3<f64>,
         marker: Option<usize>,
         slot: Cell,
     ) {
-        steps.push_back(Step::Plunge {
-            z: seated_jaws - self.config.press,
-            bottom: None,
-        });
+        let z = seated_jaws - self.config.press;
+        steps.push_back(Step::Plunge { z, bottom: None });
+        steps.push_back(Step::Seat { z: seated_jaws });
+        // Not on its pin: up with the load, settle over the slot again,
+        // down, and check again.
+        self.reseat = vec![
+            Step::Plunge {
+                z: over.z,
+                bottom: None,
+            },
+            Step::settle(over),
+            Step::Plunge { z, bottom: None },
+            Step::Seat { z: seated_jaws },
+            Step::Resumed,
+        ];
+        let back_z = over.z;
         steps.push_back(Step::Gripper {
             close: false,
             until: None,
@@ -365,13 +483,54 @@ impl Executor {
         }
         self.steps.clear();
         self.phase = Phase::Idle;
-        Status::Done(o)
+        Status::Done(Box::new(o))
     }
 
     fn next_step(&mut self, now: f64) {
         self.steps.pop_front();
         self.step_started = now;
         self.step_begun = false;
+    }
+
+    /// The running step went wrong in a way a real vehicle tries again:
+    /// `again` replaces it (and then the action goes on as planned), once
+    /// more than the retries allowed so far, or the action fails.
+    fn retry(&mut self, now: f64, cause: RetryCause, reason: &str, again: Vec<Step>) -> Status {
+        let Some(o) = self.outcome.as_mut() else {
+            return Status::Running;
+        };
+        if let Some(last) = o.retries.last_mut()
+            && last.cost == 0.0
+        {
+            last.cost = now - last.time;
+        }
+        if o.retries.len() >= self.config.max_retries {
+            let n = o.retries.len();
+            return self.finish(now, Some(format!("{reason} (after {n} retries)")));
+        }
+        o.retries.push(Retry {
+            cause,
+            reason: reason.to_string(),
+            time: now,
+            cost: 0.0,
+        });
+        self.steps.pop_front();
+        for step in again.into_iter().rev() {
+            self.steps.push_front(step);
+        }
+        self.step_started = now;
+        self.step_begun = false;
+        Status::Running
+    }
+
+    /// The retried step is done: what the last retry cost.
+    fn resumed(&mut self, now: f64) {
+        if let Some(last) = self.outcome.as_mut().and_then(|o| o.retries.last_mut())
+            && last.cost == 0.0
+        {
+            last.cost = now - last.time;
+        }
+        self.next_step(now);
     }
 
     /// One control period at `now`: advances the running action and
@@ -410,7 +569,14 @@ impl Executor {
         };
         let blind_ok = matches!(
             step,
-            Step::Plunge { .. } | Step::Gripper { .. } | Step::Handover { .. } | Step::Trim { .. }
+            Step::Plunge { .. }
+                | Step::Gripper { .. }
+                | Step::Handover { .. }
+                | Step::Trim { .. }
+                | Step::Seat { .. }
+                | Step::Mask(_)
+                | Step::Unmask(..)
+                | Step::Resumed
         );
         // The authors' rule: no fix for 2 s, stop and hold.
         if !blind_ok && nav.fix_age() > self.config.fix_timeout {
@@ -553,7 +719,7 @@ mod tests {
             let (_, status) = ex.tick(t, &nav, Some(&fix), &scene, &mut twin, &mut map);
             trace.push((t, ex.goal().position.z, ex.phase()));
             if let Status::Done(outcome) = status {
-                return (trace, Some(outcome), floor);
+                return (trace, Some(*outcome), floor);
             }
             t += period;
         }
@@ -571,7 +737,14 @@ mod tests {
     #[test]
     fn certain_over_its_goal_the_vehicle_plunges_from_where_it_settled() {
         let (trace, _, _) = pickup(0.99, 30.0);
-        let settle = settle_heights(&trace);
+        // The first settle (a missed grasp settles again: see below).
+        let first: Vec<(f64, f64, Phase)> = trace
+            .iter()
+            .copied()
+            .skip_while(|s| s.2 != Phase::Settle)
+            .take_while(|s| s.2 == Phase::Settle)
+            .collect();
+        let settle = settle_heights(&first);
         assert!(!settle.is_empty());
         let z0 = settle[0].1;
         assert!(settle.iter().all(|s| s.1 == z0), "the goal stays put");
@@ -579,6 +752,51 @@ mod tests {
         let settled = settle.last().unwrap().0 - settle[0].0;
         assert!((0.9..1.2).contains(&settled), "{settled}");
         assert!(trace.iter().any(|s| s.2 == Phase::Plunge));
+    }
+
+    /// The twin is never stepped in `pickup`: its gripper never closes on
+    /// the plate, as if every grasp missed.
+    #[test]
+    fn a_grasp_that_closes_on_nothing_is_tried_again_from_a_fresh_settle_a_bounded_number_of_times()
+    {
+        let (trace, outcome, _) = pickup(0.99, 400.0);
+        let outcome = outcome.expect("the action ends");
+        assert!(!outcome.success);
+        let why = outcome.reason.clone().unwrap();
+        assert_eq!(why, "the gripper closed on nothing (after 3 retries)");
+        assert_eq!(outcome.retries.len(), 3);
+        for (k, r) in outcome.retries.iter().enumerate() {
+            assert_eq!(r.cause, RetryCause::GraspMissed);
+            // Open, up, settle, down, close: the gripper's time twice and
+            // more.
+            assert!(r.cost > 2.0 * 3.0, "retry {k}: {r:?}");
+        }
+        // Each attempt: settle, plunge, grasp; between them the jaws open
+        // and the vehicle goes back up to where it settled.
+        let mut phases: Vec<Phase> = trace.iter().map(|s| s.2).collect();
+        phases.dedup();
+        let from_grasp: Vec<Phase> = phases
+            .iter()
+            .copied()
+            .skip_while(|p| *p != Phase::Grasp)
+            .collect();
+        let attempt = [
+            Phase::Grasp,
+            Phase::Release,
+            Phase::Ascend,
+            Phase::Settle,
+            Phase::Plunge,
+        ];
+        for k in 0..3 {
+            assert_eq!(from_grasp[5 * k..5 * k + 5], attempt, "{phases:?}");
+        }
+        assert_eq!(from_grasp[15], Phase::Grasp);
+        let settle = settle_heights(&trace);
+        let heights: Vec<f64> = settle.iter().map(|s| s.1).collect();
+        assert!(
+            heights.iter().all(|z| (z - heights[0]).abs() < 1e-9),
+            "each settle where the first was"
+        );
     }
 
     #[test]

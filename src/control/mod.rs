@@ -5,7 +5,9 @@
 
 mod executor;
 
-pub use executor::{ActionOutcome, Executor, ExecutorConfig, Phase, PlacementErrorRecord, Status};
+pub use executor::{
+    ActionOutcome, Executor, ExecutorConfig, Phase, PlacementErrorRecord, Retry, RetryCause, Status,
+};
 
 use crate::physics::{Hydrodynamics, Thrusters, Wrench};
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
@@ -23,12 +25,21 @@ pub struct Pid {
 /// The controller's gains and limits.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct ControllerConfig {
-    /// The authors' gains (their controller's configuration): x, y P 2.5, I 0.001; z P 1.0, I
-    /// 0.05; yaw P 2.0, I 0.1, D 1.0. The D terms on x, y and z are ours:
-    /// the authors' vehicle had ArduSub's own damping loops under their
-    /// position loop, and without a rate term the lightly damped sway axis
-    /// (no linear damping) rings behind the thrusters' lag and the camera's
-    /// latency.
+    /// The authors' gains (their controller's configuration): x, y P 2.5,
+    /// I 0.001; z P 1.0, I 0.05; yaw P 2.0, I 0.1, D 1.0. Two changes are
+    /// ours. The D terms on x, y and z: the authors' vehicle had ArduSub's
+    /// own damping loops under their position loop, and without a rate
+    /// term the lightly damped sway axis (no linear damping) rings behind
+    /// the thrusters' lag and the camera's latency. And x, y I 0.5 (an
+    /// integral time P/I of 5 s, five times the settle time), within
+    /// `integral_band`: with the authors' 0.001 a steady current is met by
+    /// the proportional term alone, and a 15 cm/s current's drag on sway
+    /// (217 N·s²/m² × (0.15 m/s)² = 4.9 N, `VehicleParams`) holds the
+    /// vehicle 4.9 / (2.5 × 113 N) = 17 mm off its goal, beyond the settle
+    /// tolerance α/2 of the shipped scenes; it took their integrator hours
+    /// to make that up. The bound `integral_limit` 0.1 of the 113 N axis
+    /// limit (four vectored T200s at 45°, 40 N reverse each) is 11 N, a
+    /// sway current of 0.23 m/s.
     pub xy: Pid,
     pub z: Pid,
     pub yaw: Pid,
@@ -42,6 +53,16 @@ pub struct ControllerConfig {
     pub tolerance: [f64; 4],
     /// The integrators' bound, in normalized output.
     pub integral_limit: f64,
+    /// Each integrator (x, y, z, yaw) works only while its axis's error is
+    /// inside this band (m, m, m, rad): near the goal, where what holds
+    /// the vehicle off it is a steady push (a current's drag), not during
+    /// a transit's approach, whose carrot stays 0.1 m ahead and would wind
+    /// it up; and in z, 2 cm: letting go of a load leaves the vehicle
+    /// buoyant by the load's weight in water until the ballast is trimmed
+    /// back (19 N for a plate), 4–5 cm above its goal, and an integrator
+    /// winding up meanwhile drives it a centimetre below its goal after,
+    /// onto what it has just let go. Infinite: always (yaw).
+    pub integral_band: [f64; 4],
 }
 
 impl Default for ControllerConfig {
@@ -49,7 +70,7 @@ impl Default for ControllerConfig {
         ControllerConfig {
             xy: Pid {
                 p: 2.5,
-                i: 0.001,
+                i: 0.5,
                 d: 1.0,
             },
             z: Pid {
@@ -70,6 +91,7 @@ impl Default for ControllerConfig {
             period: 0.03,
             tolerance: [0.05, 0.05, 0.15, 0.05],
             integral_limit: 0.1,
+            integral_band: [0.05, 0.05, 0.02, f64::INFINITY],
         }
     }
 }
@@ -313,8 +335,12 @@ impl Controller {
         if integrate {
             for k in 0..4 {
                 // Conditional integration: not while the axis is saturated
-                // by its proportional term (no wind-up behind a jam).
-                if gains[k].i > 0.0 && (gains[k].p * e[k]).abs() < 1.0 {
+                // by its proportional term (no wind-up behind a jam), nor
+                // outside its band.
+                if gains[k].i > 0.0
+                    && (gains[k].p * e[k]).abs() < 1.0
+                    && e[k].abs() < c.integral_band[k]
+                {
                     self.integral[k] = (self.integral[k] + gains[k].i * e[k] * dt).clamp(-lim, lim);
                 }
             }

@@ -144,6 +144,8 @@ mod tests {
             two_in_view: 0.5 + n as f64 / 7.0,
             localization_error: 0.001 * n as f64,
             simulated_time: 12.5,
+            retries: n % 3,
+            max_placement_error: 0.001,
         }
     }
 

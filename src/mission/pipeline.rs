@@ -513,7 +513,7 @@ impl Mission {
             .model_acceleration(&self.twin.hydro, &wrench);
         self.watch_fix(log);
         if let Status::Done(outcome) = status {
-            self.action_done(outcome, log);
+            self.action_done(*outcome, log);
         }
     }
 
@@ -652,6 +652,21 @@ impl Mission {
             blocks_planned: count(|a| matches!(a, Action::PlaceBlock { .. })),
             blocks_seated: seated,
             marker_moves: count(|a| matches!(a, Action::MoveMarker { .. })),
+            retries: t.outcomes.iter().map(|o| o.retries.len()).sum(),
+            retry_time: t
+                .outcomes
+                .iter()
+                .flat_map(|o| &o.retries)
+                .map(|r| r.cost)
+                .sum(),
+            max_placement_error: t
+                .outcomes
+                .iter()
+                .filter(|o| matches!(o.action, Action::PlaceBlock { .. }))
+                .filter_map(|o| o.placement_error)
+                .filter(|e| e.seated)
+                .map(|e| e.lateral)
+                .fold(0.0, f64::max),
             camera_ticks: t.ticks,
             two_in_view: share(t.two),
             no_fix: share(t.none),

@@ -84,6 +84,13 @@ pub struct Report {
     /// Blocks sitting in their slots, within 5 mm and level, at the end.
     pub blocks_seated: usize,
     pub marker_moves: usize,
+    /// Retries taken over all actions (a missed grasp, a load that did not
+    /// seat), and the seconds they cost.
+    pub retries: usize,
+    pub retry_time: f64,
+    /// The largest true lateral error of a block seated by an action
+    /// against its slot, m (0 without one).
+    pub max_placement_error: f64,
     pub camera_ticks: u64,
     /// Share of camera ticks with two markers or more in view and used.
     pub two_in_view: f64,

@@ -34,6 +34,12 @@ pub struct LevelResult {
     pub mean_blocks_seated: f64,
     pub mean_two_in_view: f64,
     pub mean_localization_error: f64,
+    /// Retries a mission, and the share of missions that needed any.
+    pub mean_retries: f64,
+    pub with_retries: f64,
+    /// The largest true lateral error of a seated block in a successful
+    /// mission, m.
+    pub max_placement_error: f64,
     /// Each failed seed and why.
     pub failures: Vec<(u64, String)>,
 }
@@ -49,11 +55,11 @@ impl SweepResult {
     /// The results as CSV: a header, then one row per level.
     pub fn to_csv(&self) -> String {
         let mut t = String::from(
-            "control_noise,missions,successes,success_rate,ci_low,ci_high,mean_blocks_seated,mean_two_in_view,mean_localization_error\n",
+            "control_noise,missions,successes,success_rate,ci_low,ci_high,mean_blocks_seated,mean_two_in_view,mean_localization_error,mean_retries,with_retries,max_placement_error\n",
         );
         for l in &self.levels {
             t += &format!(
-                "\"{}\",{},{},{},{},{},{},{},{}\n",
+                "\"{}\",{},{},{},{},{},{},{},{},{},{},{}\n",
                 l.noise.name,
                 l.missions,
                 l.successes,
@@ -62,7 +68,10 @@ impl SweepResult {
                 l.interval[1],
                 l.mean_blocks_seated,
                 l.mean_two_in_view,
-                l.mean_localization_error
+                l.mean_localization_error,
+                l.mean_retries,
+                l.with_retries,
+                l.max_placement_error
             );
         }
         t
@@ -159,6 +168,12 @@ pub struct CaseResult {
     pub two_in_view: f64,
     pub localization_error: f64,
     pub simulated_time: f64,
+    /// Retries the mission took, and its largest true lateral error of a
+    /// seated block (m); absent from shard files written before they were.
+    #[serde(default)]
+    pub retries: usize,
+    #[serde(default)]
+    pub max_placement_error: f64,
 }
 
 impl CaseResult {
@@ -200,6 +215,8 @@ pub fn run_cases(
                 two_in_view: r.two_in_view,
                 localization_error: r.localization_error.mean,
                 simulated_time: r.simulated_time,
+                retries: r.retries,
+                max_placement_error: r.max_placement_error,
             };
             done(&result);
             Ok(result)
@@ -248,6 +265,13 @@ fn level_result(cases: &[&CaseResult]) -> LevelResult {
         mean_blocks_seated: mean(&|r| r.blocks_seated as f64),
         mean_two_in_view: mean(&|r| r.two_in_view),
         mean_localization_error: mean(&|r| r.localization_error),
+        mean_retries: mean(&|r| r.retries as f64),
+        with_retries: mean(&|r| if r.retries > 0 { 1.0 } else { 0.0 }),
+        max_placement_error: cases
+            .iter()
+            .filter(|r| r.success)
+            .map(|r| r.max_placement_error)
+            .fold(0.0, f64::max),
         failures: cases
             .iter()
             .filter(|r| !r.success)

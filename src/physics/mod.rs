@@ -10,5 +10,5 @@ mod vehicle;
 
 pub use blocks::BlockGeometry;
 pub use occlusion::{Occluder, Occluders};
-pub use twin::{BlockId, BodyKind, PlacementError, SEATED, Twin, TwinBody};
+pub use twin::{BlockId, BodyKind, FOUNDATION_THICKNESS, PlacementError, SEATED, Twin, TwinBody};
 pub use vehicle::{GRAVITY, Hydrodynamics, Thrusters, Wrench};

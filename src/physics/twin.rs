@@ -53,6 +53,19 @@ fn compound(pieces: &[Vec<Vector3<f64>>], density: f64) -> Collider {
 /// not given, 3 kg is our assumption). It weighs 19 N in water.
 pub const PLATE_MASS: f64 = 3.0;
 
+/// The gripper's closure below which it no longer holds its load. The
+/// jaws hold a handle by its shape, closed around it: once they have
+/// opened a tenth of their travel (1.2 s of the authors' 12 s servo) the
+/// handle is free of them. Held longer, a load on its pin is tied to a
+/// vehicle that the thrusters' noise moves about, and the pin jams in its
+/// socket; letting go at half the travel held it 6 s.
+pub const GRIPPER_LETS_GO: f64 = 0.9;
+
+/// A foundation plate's thickness, m: its top at z = 0, its underside on
+/// the seabed (the authors' foundation was a plate laid on the pool's
+/// floor).
+pub const FOUNDATION_THICKNESS: f64 = 0.1;
+
 /// The gripper's wrist: roll and pitch stiffness (N·m/rad), damping
 /// (N·m·s/rad) and the most torque it holds (N·m). Our values: stiff enough
 /// to carry a plate upright through a transit, soft enough to yield to the
@@ -159,7 +172,8 @@ pub struct Twin {
     bodies: Vec<TwinBody>,
     /// Foundations added: the grid and the columns with a pin.
     foundations: Vec<(GridSpec, Vec<[i32; 2]>)>,
-    seabed: bool,
+    /// The seabed's top, if one was added (m).
+    seabed: Option<f64>,
     /// Side of the markers the plates carry, m (sizes the plates).
     pub marker_size: f64,
 }
@@ -238,15 +252,16 @@ impl Twin {
             rng: crate::rng::stream(0, 0),
             bodies: Vec::new(),
             foundations: Vec::new(),
-            seabed: false,
+            seabed: None,
             marker_size: 0.1143,
         }
     }
 
     /// The twin of a scene: its vehicle, water, step rate and seed, the
-    /// vehicle level at `position`, trimmed neutral by its ballast, and the
+    /// vehicle level at `position`, trimmed neutral by its ballast, the
     /// scene's foundation plates with a pin at every cell (where blocks and
-    /// marker plates may stand).
+    /// marker plates may stand), and the seabed they lie on (the floor the
+    /// renderer draws: one world for the camera and the bodies).
     pub fn from_scene(scene: &crate::scene::Scene, position: Vector3<f64>) -> Twin {
         let mut twin = Twin::new(&scene.vehicle, &scene.water, scene.physics_rate, position);
         twin.seed(scene.seed);
@@ -260,6 +275,14 @@ impl Twin {
                 .collect();
             twin.add_foundation(&scene.grid, &columns);
         }
+        // The foundation plates lie on the seabed the camera sees around
+        // them; without one, the seabed is where the markers stand.
+        let floor = if scene.foundation.is_empty() {
+            0.0
+        } else {
+            -FOUNDATION_THICKNESS
+        };
+        twin.add_seabed(floor);
         twin
     }
 
@@ -273,17 +296,18 @@ impl Twin {
         self.current + self.drift
     }
 
-    /// A seabed (a fixed slab whose top is at z = 0) under everything.
-    pub fn add_seabed(&mut self) {
+    /// A seabed (a fixed slab 500 m on a side whose top is at z = `top`)
+    /// under everything: what slides off a foundation comes to rest on it.
+    pub fn add_seabed(&mut self, top: f64) {
         let body = self.world.bodies.insert(RigidBodyBuilder::fixed().build());
         let slab = ColliderBuilder::cuboid(500.0, 500.0, 1.0)
-            .translation(to_glam(&Vector3::new(0.0, 0.0, -1.0)))
+            .translation(to_glam(&Vector3::new(0.0, 0.0, top - 1.0)))
             .friction(0.5)
             .build();
         self.world
             .colliders
             .insert_with_parent(slab, body, &mut self.world.bodies);
-        self.seabed = true;
+        self.seabed = Some(top);
     }
 
     /// Drives the ballast towards `air` m³ (clamped to its capacity) at its
@@ -365,7 +389,8 @@ impl Twin {
 
     /// Starts closing (`true`) or opening the gripper; either takes the
     /// scene's gripper time. It takes hold when fully closed with a plate's face or
-    /// block top within range, and lets go as soon as it opens past half.
+    /// block top within range, and lets go once it has opened past
+    /// `GRIPPER_LETS_GO`.
     pub fn command_gripper(&mut self, close: bool) {
         self.gripper_closing = close;
     }
@@ -470,7 +495,7 @@ impl Twin {
                 self.handed = None;
             }
         }
-        if self.gripper < 0.5
+        if self.gripper < GRIPPER_LETS_GO
             && let Some((_, j)) = self.held.take()
         {
             self.world.impulse_joints.remove(j, true);
@@ -555,12 +580,12 @@ impl Twin {
         let centre = Vector3::new(
             0.5 * (lo[0] + hi[0]) as f64 * p,
             0.5 * (lo[1] + hi[1]) as f64 * p,
-            -0.05,
+            -0.5 * FOUNDATION_THICKNESS,
         );
         let half = Vector3::new(
             0.5 * (hi[0] - lo[0] + 1) as f64 * p,
             0.5 * (hi[1] - lo[1] + 1) as f64 * p,
-            0.05,
+            0.5 * FOUNDATION_THICKNESS,
         );
         let plate = ColliderBuilder::cuboid(half.x as f32, half.y as f32, half.z as f32)
             .translation(to_glam(&centre))
@@ -676,8 +701,9 @@ impl Twin {
         &self.foundations
     }
 
-    /// Whether a seabed was added.
-    pub fn has_seabed(&self) -> bool {
+    /// The seabed's top (m), if one was added: where the camera sees the
+    /// floor.
+    pub fn seabed(&self) -> Option<f64> {
         self.seabed
     }
 

@@ -870,18 +870,15 @@ fn world_parts(
             hi = hi.sup(&p);
         }
     }
-    let (floor_centre, floor_z) = if lo.x.is_finite() {
-        (Point3::from(0.5 * (lo + hi)), -0.1)
+    // The floor is the twin's seabed, which the bodies rest on.
+    let floor_centre = if lo.x.is_finite() {
+        Point3::from(0.5 * (lo + hi))
     } else {
-        (
-            Point3::origin(),
-            if twin.has_seabed() { 0.0 } else { f64::NAN },
-        )
+        Point3::origin()
     };
-    let floor = if floor_z.is_nan() {
-        Mesh::default()
-    } else {
-        mesh::floor(&floor_centre, 400.0, floor_z - 1e-3)
+    let floor = match twin.seabed() {
+        Some(z) => mesh::floor(&floor_centre, 400.0, z - 1e-3),
+        None => Mesh::default(),
     };
     [
         floor,

@@ -2,7 +2,7 @@
 //! period of it does on the believed state.
 
 use super::route::{Route, loaded_route};
-use super::{Executor, PlacementErrorRecord, Status};
+use super::{Executor, PlacementErrorRecord, RetryCause, Status};
 use crate::control::{Goal, Nav, Phase};
 use crate::localization::{Estimate, MarkerMap};
 use crate::physics::{BlockGeometry, Twin};
@@ -44,6 +44,15 @@ pub(super) enum Step {
     Trim { until: Option<f64> },
     /// Marker `m` taken off the map.
     Mask(usize),
+    /// Marker `m` back in the map at cell `c` (a grasp of it missed).
+    Unmask(usize, Cell),
+    /// At the bottom of a release plunge (`z`: the jaws' height with the
+    /// load seated): the load is on its pin when the vehicle comes to rest
+    /// within `seat_margin` of `z`; if it rests higher, the socket sits on
+    /// something, and the drop is tried again.
+    Seat { z: f64 },
+    /// A retried step is done (the retry's cost is taken).
+    Resumed,
     /// Marker `m` put in the map at cell `c`, and the true placement of
     /// what was let go recorded against `slot`.
     Verify { marker: Option<usize>, slot: Cell },
@@ -75,6 +84,15 @@ pub(super) const REACQUIRE_WAIT: f64 = 6.0;
 pub(super) const REACQUIRE_STEP: f64 = 0.01;
 pub(super) const REACQUIRE_DEPTH: f64 = 0.1;
 pub(super) const REACQUIRE_CLEAR: f64 = 0.015;
+
+/// An ascent with a load that has not risen `STUCK_RISE` m in `STUCK_TIME`
+/// s (at the plunge speed it takes a second) binds on its pin.
+pub(super) const STUCK_RISE: f64 = 0.02;
+pub(super) const STUCK_TIME: f64 = 10.0;
+
+/// At the bottom of a release plunge, the longest the vehicle waits to
+/// come to rest before it judges the seat, s.
+pub(super) const SEAT_WAIT: f64 = 6.0;
 
 /// What a control period knows, for the running primitive.
 pub(super) struct Period<'a> {
@@ -138,6 +156,16 @@ impl Executor {
                 self.next_step(c.now);
                 Status::Running
             }
+            Step::Unmask(m, cell) => {
+                map.set(c.scene, m, cell);
+                self.next_step(c.now);
+                Status::Running
+            }
+            Step::Seat { z } => self.seat(c, z),
+            Step::Resumed => {
+                self.resumed(c.now);
+                Status::Running
+            }
             Step::Verify { marker, slot } => self.verify(c, twin, map, marker, slot),
         }
     }
@@ -155,6 +183,11 @@ impl Executor {
             route,
         } = t;
         self.phase = Phase::Transit;
+        if self.holding.is_some() {
+            // Off its pin and on its way: a bind is no longer the
+            // pickup's to undo.
+            self.unstick.clear();
+        }
         if c.elapsed > self.config.step_timeout {
             return self.finish(c.now, Some("transit timed out".into()));
         }
@@ -328,6 +361,21 @@ impl Executor {
             // while a socket is still on its pin would jam it.
             self.goal.position.x = c.nav.mean_position.x;
             self.goal.position.y = c.nav.mean_position.y;
+            self.ascent_from = c.nav.position.z;
+        }
+        // Lifting a plate off its pin, and not rising: it binds.
+        if z > self.ascent_from + STUCK_RISE
+            && c.elapsed > STUCK_TIME
+            && c.nav.mean_position.z < self.ascent_from + STUCK_RISE
+            && self.holding.is_some()
+            && !self.unstick.is_empty()
+        {
+            let again = self.unstick.clone();
+            let why = format!(
+                "the load would not come up: {:.0} mm in {STUCK_TIME:.0} s",
+                1e3 * (c.nav.mean_position.z - self.ascent_from)
+            );
+            return self.retry(c.now, RetryCause::Stuck, &why, again);
         }
         let dz = z - self.goal.position.z;
         let stepz = self.config.plunge_speed * self.controller.config.period;
@@ -372,9 +420,13 @@ impl Executor {
                     match twin.held() {
                         Some(b) => self.holding = Some(b),
                         None => {
-                            twin.command_gripper(false);
-                            return self
-                                .finish(c.now, Some("the gripper closed on nothing".into()));
+                            let again = self.regrasp.clone();
+                            return self.retry(
+                                c.now,
+                                RetryCause::GraspMissed,
+                                "the gripper closed on nothing",
+                                again,
+                            );
                         }
                     }
                 } else {
@@ -404,13 +456,46 @@ impl Executor {
                 match twin.held() {
                     Some(b) => self.holding = Some(b),
                     None => {
-                        return self.finish(c.now, Some("the handed block was not held".into()));
+                        let again = self.regrasp.clone();
+                        return self.retry(
+                            c.now,
+                            RetryCause::HandoverMissed,
+                            "the handed block was not held",
+                            again,
+                        );
                     }
                 }
                 self.next_step(c.now);
             }
             _ => {}
         }
+        Status::Running
+    }
+
+    /// At the bottom of a release plunge, where the load hangs its press
+    /// above `z`, the height at which it is seated: once the vehicle has
+    /// come to rest (or `SEAT_WAIT` s), its believed (half-second) height
+    /// within the margin of `z` says the load hangs over its seat, its pin
+    /// in the socket; higher, it sits on something, and the drop is tried
+    /// again. The goal stays where the plunge put it: brought lower, the
+    /// vehicle would press a seated load onto what it stands on through
+    /// the rigid grasp, and wedge it.
+    fn seat(&mut self, c: &Period, z: f64) -> Status {
+        self.phase = Phase::Plunge;
+        let resting = c.nav.mean_velocity.z.abs() < 0.003 && c.elapsed >= 1.0;
+        if !resting && c.elapsed < SEAT_WAIT {
+            return Status::Running;
+        }
+        let above = c.nav.mean_position.z - z;
+        if above > self.config.seat_margin {
+            let again = self.reseat.clone();
+            let why = format!(
+                "brought down onto its seat, the load stood {:.0} mm above it",
+                1e3 * above
+            );
+            return self.retry(c.now, RetryCause::NotSeated, &why, again);
+        }
+        self.next_step(c.now);
         Status::Running
     }
 
