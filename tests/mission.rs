@@ -235,44 +235,45 @@ fn two_hop_holds_twice_the_realistic_noise_for_five_seeds() {
     assert!(l.mean_two_in_view > 0.999, "{}", l.mean_two_in_view);
 }
 
-/// The first five actions of `two_hop` at twice the realistic noise, then
-/// action 5 (marker 0 from [0, 0, 0] to [0, −1, 0]) with `seed`; the
-/// first five went without a retry.
-fn action_5(seed: u64, limit: f64) -> tidemark::control::ActionOutcome {
+/// Action `index` of `two_hop` at twice the realistic noise with `seed`
+/// (the mission cut at `limit` s, once it is done): every action before
+/// it succeeded, and it succeeded after one retry, its load seated.
+fn retried(seed: u64, index: usize, limit: f64) -> tidemark::control::ActionOutcome {
     let s = scene("two_hop.ron");
     let mut config = MissionConfig::new(SourceKind::Projected, level("realistic*2"), seed);
     config.time_limit = Some(limit);
     let r = run(&s, None, &config, &mut |_| {}).unwrap();
+    assert!(r.actions.len() > index, "{:?}", r.failure);
     assert!(
-        r.actions[..5]
-            .iter()
-            .all(|o| o.success && o.retries.is_empty()),
+        r.actions[..index].iter().all(|o| o.success),
         "{:?}",
         r.failure
     );
-    let a = r.actions[5].clone();
+    let a = r.actions[index].clone();
     assert!(a.success, "{:?}", a.reason);
-    assert!(a.placement_error.unwrap().seated);
+    let e = a.placement_error.unwrap();
+    assert!(e.seated && e.lateral < 0.002, "{e:?}");
     assert_eq!(a.retries.len(), 1, "{:?}", a.retries);
     a
 }
 
-/// Seed 4: the grasp closes on nothing; the vehicle opens, goes back up,
-/// settles and comes down again, and takes the plate.
+/// Seed 5, action 5 (marker 0 from [0, 0, 0] to [0, −1, 0]): the grasp
+/// closes on nothing; the vehicle opens, goes back up, settles and comes
+/// down again, and takes the plate.
 #[test]
 fn a_grasp_that_missed_is_tried_again_and_the_action_succeeds() {
-    let a = action_5(4, 400.0);
+    let a = retried(5, 5, 420.0);
     assert_eq!(a.retries[0].cause, RetryCause::GraspMissed);
     assert_eq!(a.retries[0].reason, "the gripper closed on nothing");
     // Open, up, settle, down, close: about half a minute.
     assert!((15.0..60.0).contains(&a.retries[0].cost), "{:?}", a.retries);
 }
 
-/// Seed 2: the plate, taken off centre, binds on its pin and will not come
-/// up; the vehicle lets go, trims back and takes it again.
+/// Seed 18, action 11: the plate, taken off centre, binds on its pin and
+/// will not come up; the vehicle lets go, trims back and takes it again.
 #[test]
 fn a_plate_that_binds_on_its_pin_is_let_go_and_taken_again() {
-    let a = action_5(2, 420.0);
+    let a = retried(18, 11, 860.0);
     assert_eq!(a.retries[0].cause, RetryCause::Stuck);
     assert!(
         a.retries[0]
@@ -283,14 +284,13 @@ fn a_plate_that_binds_on_its_pin_is_let_go_and_taken_again() {
     );
 }
 
-/// Seed 6: the drop is judged by the depth sensor before the jaws open.
-/// The plate caught on the side of its pin, 36 mm up, and was still
-/// sliding down it when the vehicle came to rest: 23 mm above its seat.
-/// The vehicle goes up with the plate, settles, comes down again, and the
-/// plate seats.
+/// Seed 8, action 9: the drop is judged by the depth sensor before the
+/// jaws open. Brought down, the plate stood more than half a pin's height
+/// above its seat (caught on the pin's side); the vehicle goes up with
+/// it, settles, comes down again, and the plate seats.
 #[test]
 fn a_drop_that_stood_above_its_seat_is_tried_again_before_the_jaws_open() {
-    let a = action_5(6, 380.0);
+    let a = retried(8, 9, 650.0);
     assert_eq!(a.retries[0].cause, RetryCause::NotSeated);
     assert!(
         a.retries[0]
@@ -299,8 +299,6 @@ fn a_drop_that_stood_above_its_seat_is_tried_again_before_the_jaws_open() {
         "{:?}",
         a.retries
     );
-    let e = a.placement_error.unwrap();
-    assert!(e.lateral < 0.002, "{e:?}");
 }
 
 #[test]

@@ -339,3 +339,52 @@ fn commands_are_refused_where_they_cannot_apply() {
         .to_string();
     assert!(e.contains("camera latency"), "{e}");
 }
+
+/// Station keeping against a steady 15 cm/s current, the oracle's fixes
+/// (no localization noise) and no other noise. The current's drag (about
+/// 5 N on surge or sway, `VehicleParams`' damping) would hold the vehicle
+/// 17–18 mm off its goal against the proportional term alone (P 2.5 of
+/// the 113 N axis limit), and the thrust held against it, which the
+/// vehicle's model of itself reads as an acceleration, would put its
+/// belief 13 mm ahead of the truth (a·T²/β of the α–β filter). The
+/// integrator near the goal and the navigation filter's estimate of the
+/// unexplained acceleration take both out.
+#[test]
+fn station_keeping_holds_its_goal_against_a_steady_current() {
+    let s = scene("wall.ron");
+    let mut c = MissionConfig::new(
+        SourceKind::Oracle,
+        ControlNoise::parse("current=0.15").unwrap(),
+        3,
+    );
+    c.driver = Driver::Manual;
+    c.time_limit = Some(90.0);
+    let mut m = Mission::new(&s, None, &c).unwrap();
+    let goal = m.twin().pose().0;
+    m.command(Command::Setpoint {
+        position: goal,
+        yaw: 0.0,
+    })
+    .unwrap();
+    let mut worst: f64 = 0.0;
+    let (mut late, mut n) = (0.0, 0);
+    while !m.finished() {
+        let tick = m.step().unwrap();
+        let e = (tick.truth.position - goal).xy().norm();
+        if tick.time > 20.0 {
+            worst = worst.max(e);
+        }
+        if tick.time > 60.0 {
+            late += e;
+            n += 1;
+        }
+    }
+    let late = late / n as f64;
+    eprintln!(
+        "station keeping in 0.15 m/s: worst {:.1} mm after 20 s, mean {:.2} mm after 60 s",
+        1e3 * worst,
+        1e3 * late
+    );
+    assert!(worst < 0.003, "worst error after 20 s: {worst} m");
+    assert!(late < 0.001, "mean error after 60 s: {late} m");
+}

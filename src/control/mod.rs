@@ -96,6 +96,11 @@ impl Default for ControllerConfig {
     }
 }
 
+/// The largest unexplained acceleration the filter takes, m/s²: a 0.5 m/s
+/// current's drag on surge or sway (217 N·s²/m² × 0.25 m²/s², 54 N) over
+/// the vehicle's effective mass.
+const DISTURBANCE_LIMIT: f64 = 2.0;
+
 /// What the vehicle believes of its own state: position and velocity
 /// (world frame) from an α–β filter over the fused fixes in x and y and
 /// over the depth sensor in z; attitude and rates from the attitude sensor.
@@ -111,6 +116,14 @@ pub struct Nav {
     pub time: f64,
     /// The model's expected acceleration, world frame.
     pub acceleration: Vector3<f64>,
+    /// The horizontal acceleration the model does not explain, estimated
+    /// from the fixes (world frame, m/s²): a current's drag, mostly, which
+    /// the vehicle's model of itself (its thrust and its damping in still
+    /// water) does not know of. Without it a steady thrust held against a
+    /// current reads to the filter as an acceleration that the fixes keep
+    /// undoing, and the belief settles ahead of the truth by a·T²/β: 13 mm
+    /// in a 15 cm/s current.
+    pub disturbance: Vector2<f64>,
     /// Position and velocity averaged over about half a second.
     pub mean_position: Vector3<f64>,
     pub mean_velocity: Vector3<f64>,
@@ -130,6 +143,7 @@ impl Nav {
             last_fix: f64::NEG_INFINITY,
             time: 0.0,
             acceleration: Vector3::zeros(),
+            disturbance: Vector2::zeros(),
             mean_position: Vector3::zeros(),
             mean_velocity: Vector3::zeros(),
             initialized: false,
@@ -182,6 +196,8 @@ impl Nav {
             0.0,
         );
         let mut a = r * a_body;
+        a.x += self.disturbance.x;
+        a.y += self.disturbance.y;
         a.z = 0.0;
         self.acceleration = a;
     }
@@ -238,12 +254,20 @@ impl Nav {
         } else {
             // α–β gains for a 14 Hz fix with centimetre noise: the position
             // follows within a few fixes, the velocity is smoothed over ~1 s.
+            // And a slow γ on the model's unexplained acceleration (an
+            // α–β–γ filter's third gain, far inside its stable region
+            // γ < 4αβ/(2 − α) = 0.1): it follows a steady current's drag
+            // within about ten seconds, and the fixes' noise and a
+            // contact's brief push hardly move it (at 0.005 the missions
+            // retried a grasp or a drop twice as often).
             let dt = (exposed - self.last_fix).clamp(1e-3, 0.5);
-            let (alpha, beta) = (0.4, 0.1);
+            let (alpha, beta, gamma) = (0.4, 0.1, 0.001);
             for k in 0..2 {
                 let r = position[k] - then[k];
                 self.position[k] += alpha * r;
                 self.velocity[k] += beta * r / dt;
+                self.disturbance[k] = (self.disturbance[k] + 2.0 * gamma * r / (dt * dt))
+                    .clamp(-DISTURBANCE_LIMIT, DISTURBANCE_LIMIT);
                 for (_, later) in self.exposures.iter_mut() {
                     later[k] += alpha * r;
                 }
