@@ -496,14 +496,10 @@ impl Executor {
     /// `again` replaces it (and then the action goes on as planned), once
     /// more than the retries allowed so far, or the action fails.
     fn retry(&mut self, now: f64, cause: RetryCause, reason: &str, again: Vec<Step>) -> Status {
+        self.close_retry(now);
         let Some(o) = self.outcome.as_mut() else {
             return Status::Running;
         };
-        if let Some(last) = o.retries.last_mut()
-            && last.cost == 0.0
-        {
-            last.cost = now - last.time;
-        }
         if o.retries.len() >= self.config.max_retries {
             let n = o.retries.len();
             return self.finish(now, Some(format!("{reason} (after {n} retries)")));
@@ -525,12 +521,18 @@ impl Executor {
 
     /// The retried step is done: what the last retry cost.
     fn resumed(&mut self, now: f64) {
+        self.close_retry(now);
+        self.next_step(now);
+    }
+
+    /// The last retry's cost, from when it was sensed until `now`, unless
+    /// it has one already.
+    fn close_retry(&mut self, now: f64) {
         if let Some(last) = self.outcome.as_mut().and_then(|o| o.retries.last_mut())
             && last.cost == 0.0
         {
             last.cost = now - last.time;
         }
-        self.next_step(now);
     }
 
     /// One control period at `now`: advances the running action and

@@ -96,9 +96,9 @@ impl Default for ControllerConfig {
     }
 }
 
-/// The largest unexplained acceleration the filter takes, m/s²: a 0.5 m/s
-/// current's drag on surge or sway (217 N·s²/m² × 0.25 m²/s², 54 N) over
-/// the vehicle's effective mass.
+/// The largest unexplained acceleration the filter takes, m/s²: about a
+/// 0.45 m/s current's drag on sway (217 N·s²/m² × 0.2 m²/s², 44 N) over
+/// the vehicle's effective sway mass (13.5 + 7.1 kg, `VehicleParams`).
 const DISTURBANCE_LIMIT: f64 = 2.0;
 
 /// What the vehicle believes of its own state: position and velocity
