@@ -26,6 +26,8 @@ fn two_hop_with_the_projected_source_succeeds_for_ten_seeds_at_realistic_noise()
         first_seed: 1,
         localization: SourceKind::Projected,
         camera_latency: None,
+        faults: Vec::new(),
+        responses: Default::default(),
     };
     let result = sweep(&s, &p, &config, &|| {}).unwrap();
     let l = &result.levels[0];
@@ -58,6 +60,8 @@ fn success_falls_with_control_noise_and_below_half_at_rough() {
         first_seed: 101,
         localization: SourceKind::Projected,
         camera_latency: None,
+        faults: Vec::new(),
+        responses: Default::default(),
     };
     let result = sweep(&s, &p, &config, &|| {}).unwrap();
     let rates: Vec<f64> = result.levels.iter().map(|l| l.success_rate).collect();
@@ -183,9 +187,27 @@ fn a_plan_is_carried_out_as_given() {
 #[test]
 fn a_grasp_that_keeps_missing_fails_the_mission_after_the_bounded_retries() {
     // Far more attitude bias than any sensor has (8°; at 4° a retried
-    // grasp takes the plate): the vehicle believes it is over the plate
-    // when it is not, each time it comes down again.
-    let r = short_wall(1, SourceKind::Projected, "attitude_bias=8deg", 400.0);
+    // grasp takes the plate). With the consistency gate the markers'
+    // readings never agree with each other (the bias turns each marker's
+    // line of sight by 8°, centimetres apart across the field), so the
+    // vehicle never acts on them and says so after the minute a lost fix
+    // is held.
+    let s = scene("wall.ron");
+    let mut config = MissionConfig::new(SourceKind::Projected, level("attitude_bias=8deg"), 1);
+    config.time_limit = Some(400.0);
+    let r = run(&s, None, &config, &mut |_| {}).unwrap();
+    let why = r.failure.unwrap();
+    assert!(
+        why.starts_with("no marker fix in the first 60 s: the markers' ")
+            && why.ends_with("readings all disagreed with each other (the consistency gate)"),
+        "{why}"
+    );
+    assert_eq!(r.gate.rejected, r.gate.readings);
+    assert!(r.actions.is_empty());
+    // Without the gate the vehicle believes it is over the plate when it
+    // is not, each time it comes down again.
+    config.responses.gate = false;
+    let r = run(&s, None, &config, &mut |_| {}).unwrap();
     assert!(!r.success);
     let why = r.failure.unwrap();
     assert!(why.starts_with("action 0 "), "{why}");
@@ -219,6 +241,8 @@ fn two_hop_holds_twice_the_realistic_noise_for_five_seeds() {
         first_seed: 1,
         localization: SourceKind::Projected,
         camera_latency: None,
+        faults: Vec::new(),
+        responses: Default::default(),
     };
     let result = sweep(&s, &p, &config, &|| {}).unwrap();
     let l = &result.levels[0];
@@ -257,23 +281,23 @@ fn retried(seed: u64, index: usize, limit: f64) -> tidemark::control::ActionOutc
     a
 }
 
-/// Seed 5, action 5 (marker 0 from [0, 0, 0] to [0, −1, 0]): the grasp
+/// Seed 6, action 14 (marker 2 from [3, 0, 1] to [5, 0, 0]): the grasp
 /// closes on nothing; the vehicle opens, goes back up, settles and comes
 /// down again, and takes the plate.
 #[test]
 fn a_grasp_that_missed_is_tried_again_and_the_action_succeeds() {
-    let a = retried(5, 5, 420.0);
+    let a = retried(6, 14, 1060.0);
     assert_eq!(a.retries[0].cause, RetryCause::GraspMissed);
     assert_eq!(a.retries[0].reason, "the gripper closed on nothing");
     // Open, up, settle, down, close: about half a minute.
     assert!((15.0..60.0).contains(&a.retries[0].cost), "{:?}", a.retries);
 }
 
-/// Seed 18, action 11: the plate, taken off centre, binds on its pin and
+/// Seed 29, action 5: the plate, taken off centre, binds on its pin and
 /// will not come up; the vehicle lets go, trims back and takes it again.
 #[test]
 fn a_plate_that_binds_on_its_pin_is_let_go_and_taken_again() {
-    let a = retried(18, 11, 860.0);
+    let a = retried(29, 5, 450.0);
     assert_eq!(a.retries[0].cause, RetryCause::Stuck);
     assert!(
         a.retries[0]
@@ -284,13 +308,13 @@ fn a_plate_that_binds_on_its_pin_is_let_go_and_taken_again() {
     );
 }
 
-/// Seed 8, action 9: the drop is judged by the depth sensor before the
-/// jaws open. Brought down, the plate stood more than half a pin's height
+/// Seed 9, action 5: the drop is judged by the depth sensor before the
+/// jaws open. Brought down, the plate stood more than the seat margin
 /// above its seat (caught on the pin's side); the vehicle goes up with
 /// it, settles, comes down again, and the plate seats.
 #[test]
 fn a_drop_that_stood_above_its_seat_is_tried_again_before_the_jaws_open() {
-    let a = retried(8, 9, 650.0);
+    let a = retried(9, 5, 420.0);
     assert_eq!(a.retries[0].cause, RetryCause::NotSeated);
     assert!(
         a.retries[0]
@@ -299,6 +323,22 @@ fn a_drop_that_stood_above_its_seat_is_tried_again_before_the_jaws_open() {
         "{:?}",
         a.retries
     );
+}
+
+/// Seed 21, action 4 (the block for [3, 0, 0]): let go and felt for, the
+/// block was under the jaws neither where it was let go nor a pin's
+/// height up (the vehicle had drifted off it); the vehicle opens, goes
+/// up, settles over the slot, comes down and feels again, and finds it
+/// seated.
+#[test]
+fn a_block_not_felt_after_it_was_let_go_is_felt_for_again_from_over_its_slot() {
+    let a = retried(21, 4, 400.0);
+    assert_eq!(a.retries[0].cause, RetryCause::NotFelt);
+    assert_eq!(
+        a.retries[0].reason,
+        "felt for after it was let go, the block was not under the jaws"
+    );
+    assert!((10.0..60.0).contains(&a.retries[0].cost), "{:?}", a.retries);
 }
 
 #[test]

@@ -261,3 +261,32 @@ fn a_bad_authors_file_names_its_entry() {
     .to_string();
     assert!(e.contains("structure[0].x"), "{e}");
 }
+
+#[test]
+fn a_scene_lists_its_faults_and_a_bad_one_is_named() {
+    let s = parse(
+        r#"(structure: Wall(length: 3, height: 1), markers: (start: [(-1, 0, 0), (1, -1, 0), (0, 1, 0)]),
+            faults: [(at: Time(120.0), kind: Blackout(duration: 10.0)),
+                     (at: Action(2), kind: Displace(marker: 1, dx: 0.05, dy: 0.0))])"#,
+    )
+    .unwrap();
+    assert_eq!(s.faults.len(), 2);
+    // The command line's spelling of each reads back the same fault.
+    for f in &s.faults {
+        assert_eq!(&tidemark::scene::Fault::parse(&f.to_string()).unwrap(), f);
+    }
+    assert_err(
+        r#"(structure: Wall(length: 3, height: 1), markers: (start: [(-1, 0, 0), (1, -1, 0), (0, 1, 0)]),
+            faults: [(at: Time(1.0), kind: Phantom(marker: 7, duration: 5.0))])"#,
+        &[
+            "scene.ron",
+            "faults[0]",
+            "marker 7: the scene has 3 marker(s)",
+        ],
+    );
+    assert_err(
+        r#"(structure: Wall(length: 3, height: 1), markers: (start: [(-1, 0, 0), (1, -1, 0), (0, 1, 0)]),
+            faults: [(at: Time(1.0), kind: Thruster(thruster: 8, fraction: 0.0))])"#,
+        &["faults[0]", "thruster 8"],
+    );
+}

@@ -58,6 +58,8 @@ fn shards_cover_every_case_once_for_any_count() {
         first_seed: 3,
         localization: SourceKind::Projected,
         camera_latency: None,
+        faults: Vec::new(),
+        responses: Default::default(),
     };
     let all = config.cases();
     assert_eq!(all.len(), 21);

@@ -70,6 +70,8 @@ pub struct RunArgs {
     /// error: the running primitive, goal, belief and truth.
     #[arg(long)]
     trace: bool,
+    #[command(flatten)]
+    faults: super::FaultArgs,
 }
 
 /// The plan file given, or the scene's own plan (none for a hover).
@@ -103,6 +105,8 @@ fn config(args: &RunArgs, scene: &Scene) -> Result<MissionConfig> {
     config.latency().map_err(flag("--camera-latency"))?;
     config.remap = args.remap.into();
     config.face_size = args.face_size;
+    config.faults = args.faults.faults()?;
+    config.responses = args.faults.responses();
     Ok(config)
 }
 

@@ -33,6 +33,42 @@ macro_rules! say {
 }
 pub(crate) use say;
 
+/// `--fault` and the switches of the vehicle's responses, shared by `run`
+/// and `sweep`.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct FaultArgs {
+    /// Put a fault into the mission, besides the scene's (repeatable):
+    /// KIND,at=SECONDS (or action=N),key=value,… — blackout(for),
+    /// thruster(index, fraction), displace(marker, dx, dy, turn),
+    /// knock(dx, dy), phantom(marker, for), misread(marker, as, for),
+    /// freeze(sensor=depth|attitude, for), bias(sensor, value, for),
+    /// gust(vx, vy, vz, for). E.g. "blackout,at=120,for=10".
+    #[arg(long = "fault", value_name = "SPEC")]
+    pub faults: Vec<String>,
+    /// Leave the consistency gate off marker readings (to measure what it
+    /// is worth).
+    #[arg(long)]
+    pub no_gate: bool,
+}
+
+impl FaultArgs {
+    /// The faults given, each checked (against the scene when the
+    /// mission starts).
+    pub fn faults(&self) -> Result<Vec<tidemark::scene::Fault>, Error> {
+        self.faults
+            .iter()
+            .map(|f| tidemark::scene::Fault::parse(f).map_err(as_flag))
+            .collect()
+    }
+
+    pub fn responses(&self) -> tidemark::mission::Responses {
+        tidemark::mission::Responses {
+            gate: !self.no_gate,
+            ..Default::default()
+        }
+    }
+}
+
 /// `--localization`.
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum Localization {

@@ -62,6 +62,8 @@ struct RunArgs {
     /// Seconds from a frame's exposure to its fix (as for `run`).
     #[arg(long, allow_negative_numbers = true)]
     camera_latency: Option<f64>,
+    #[command(flatten)]
+    faults: super::FaultArgs,
     /// Run shard I of N only (I counts from 0): the cases whose number is I
     /// modulo N. Without it, a Slurm array task or a Kubernetes indexed job
     /// gives the shard (see --shards); elsewhere the whole sweep runs.
@@ -131,6 +133,8 @@ fn config(args: &RunArgs) -> Result<SweepConfig> {
         first_seed: args.first_seed,
         localization: args.localization.into(),
         camera_latency: args.camera_latency,
+        faults: args.faults.faults()?,
+        responses: args.faults.responses(),
     })
 }
 

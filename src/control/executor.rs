@@ -64,6 +64,13 @@ pub struct ExecutorConfig {
     /// on a pin's tip holds the load up by the whole of it; a load on its
     /// pin hangs the press above, 1 cm) (`Step::Seat`).
     pub seat_margin: f64,
+    /// Feel for a block after letting it go (`Step::Feel`).
+    pub feel: bool,
+    /// Hold while the fix is lost (the authors' rule) or a sensor the
+    /// vehicle relies on is faulted (`Nav::sensor_fault`); off, the
+    /// vehicle goes on on what it last believed (to measure what holding
+    /// is worth).
+    pub hold: bool,
 }
 
 impl ExecutorConfig {
@@ -81,6 +88,8 @@ impl ExecutorConfig {
             transit_clearance: World::transit_rise(scene),
             max_retries: 3,
             seat_margin: 0.5 * BlockGeometry::for_grid(&scene.grid).pin_height,
+            feel: true,
+            hold: true,
         }
     }
 }
@@ -149,6 +158,16 @@ pub enum RetryCause {
     /// vehicle, thrusting up, stayed where it was (the depth sensor).
     /// Open, and the grasp again.
     Stuck,
+    /// Felt for after it was let go (the jaws closed on it again), the
+    /// block stood higher than a seated one (the depth sensor), or was
+    /// found only a pin's height up: it was pushed off its pin. Taken up
+    /// and put down again.
+    Unseated,
+    /// Felt for after it was let go, the block was under the jaws neither
+    /// where it was let go nor a pin's height up: the vehicle is not where
+    /// it believes (or the block was pushed away). Open, up, settle over
+    /// the slot again, down and feel once more.
+    NotFelt,
 }
 
 /// One retry: its cause in words, when it was sensed, and the seconds it
@@ -206,6 +225,14 @@ pub struct Executor {
     /// did not seat to a fresh press.
     regrasp: Vec<Step>,
     reseat: Vec<Step>,
+    /// The steps from a block felt off its pin after it was let go (and
+    /// taken again) to a fresh drop.
+    refeel: Vec<Step>,
+    /// Felt for and not found: up, settle, down with open jaws, feel again.
+    refind: Vec<Step>,
+    /// Whether what the jaws hold rests on its seat (`Step::SetDown`), so
+    /// that the vehicle does not carry its weight.
+    resting: bool,
     /// The steps from a load that will not come up off its pin to a
     /// fresh grasp (a pickup only; empty otherwise), and where the
     /// running ascent began (the believed height).
@@ -270,6 +297,9 @@ impl Executor {
             built: Vec::new(),
             regrasp: Vec::new(),
             reseat: Vec::new(),
+            refeel: Vec::new(),
+            refind: Vec::new(),
+            resting: false,
             unstick: Vec::new(),
             ascent_from: 0.0,
         }
@@ -293,8 +323,17 @@ impl Executor {
         self.goal.position = position;
     }
 
-    /// Starts action `index` at time `now`.
-    pub fn start(&mut self, index: usize, action: &Action, scene: &Scene, twin: &Twin, now: f64) {
+    /// Starts action `index` at time `now`; a marker is taken from where
+    /// `map` has it (its cell's face, or where it was re-surveyed).
+    pub fn start(
+        &mut self,
+        index: usize,
+        action: &Action,
+        scene: &Scene,
+        twin: &Twin,
+        map: &MarkerMap,
+        now: f64,
+    ) {
         let g = BlockGeometry::for_grid(&scene.grid);
         let alt = scene.altitude;
         let layer = scene.grid.layer;
@@ -302,7 +341,13 @@ impl Executor {
         self.unstick.clear();
         match action {
             Action::MoveMarker { marker, from, to } => {
-                let face = scene.marker_face(from);
+                let face = map
+                    .faces
+                    .get(*marker)
+                    .copied()
+                    .flatten()
+                    .unwrap_or_else(|| scene.marker_face(from));
+                let uncertainty = map.uncertainty.get(*marker).copied().flatten();
                 let over = hover(twin, &face, alt);
                 arrive(&mut steps, None, over);
                 steps.push_back(Step::Plunge {
@@ -323,7 +368,7 @@ impl Executor {
                         close: false,
                         until: None,
                     },
-                    Step::Unmask(*marker, *from),
+                    Step::Unmask(*marker, *from, face, uncertainty),
                     Step::Plunge {
                         z: over.z,
                         bottom: None,
@@ -361,7 +406,14 @@ impl Executor {
                 let dest = hover(twin, &scene.marker_face(to), alt);
                 arrive(&mut steps, Some(over), dest);
                 let seat = to[2] as f64 * layer + g.plate_top(scene.plate_height);
-                self.release(&mut steps, jaws_at(twin, seat), dest, Some(*marker), *to);
+                self.release(
+                    &mut steps,
+                    jaws_at(twin, seat),
+                    dest,
+                    Some(*marker),
+                    *to,
+                    false,
+                );
             }
             Action::PlaceBlock { slot } => {
                 // Empty over the slot, then the block is handed to the
@@ -391,13 +443,15 @@ impl Executor {
                 });
                 steps.push_back(Step::settle(over));
                 let seat = slot[2] as f64 * layer + g.height + g.pin_height;
-                self.release(&mut steps, jaws_at(twin, seat), over, None, *slot);
+                let feel = self.config.feel;
+                self.release(&mut steps, jaws_at(twin, seat), over, None, *slot, feel);
             }
         }
         self.steps = steps;
         self.started = now;
         self.step_started = now;
         self.step_begun = false;
+        self.resting = false;
         self.released = None;
         self.hold_since = None;
         self.markers_sum = 0;
@@ -422,7 +476,11 @@ impl Executor {
     /// The end of every action: down from `over` until the load's jaws
     /// are at `seated_jaws` (less the press), check that the load is on
     /// its pin, open the gripper while holding, trim back, up to where it
-    /// came down from, verify what was let go against `slot`.
+    /// came down from, verify what was let go against `slot`. With `feel`,
+    /// a block let go is felt for before the vehicle leaves (`Step::Feel`):
+    /// jaws opened to let it go, closed on it again, and the seat judged
+    /// once more; one knocked off its pin meanwhile is taken up and put
+    /// down again.
     fn release(
         &mut self,
         steps: &mut VecDeque<Step>,
@@ -430,10 +488,30 @@ impl Executor {
         over: Vector3<f64>,
         marker: Option<usize>,
         slot: Cell,
+        feel: bool,
     ) {
         let z = seated_jaws - self.config.press;
         steps.push_back(Step::Plunge { z, bottom: None });
-        steps.push_back(Step::Seat { z: seated_jaws });
+        steps.push_back(Step::Seat {
+            z: seated_jaws,
+            felt: false,
+        });
+        let felt = [
+            Step::SetDown {
+                z: seated_jaws,
+                until: None,
+            },
+            Step::LetGo { until: None },
+            Step::Feel {
+                z: seated_jaws,
+                until: None,
+                rose: false,
+            },
+            Step::Seat {
+                z: seated_jaws,
+                felt: true,
+            },
+        ];
         // Not on its pin: up with the load, settle over the slot again,
         // down, and check again.
         self.reseat = vec![
@@ -443,9 +521,46 @@ impl Executor {
             },
             Step::settle(over),
             Step::Plunge { z, bottom: None },
-            Step::Seat { z: seated_jaws },
+            Step::Seat {
+                z: seated_jaws,
+                felt: false,
+            },
             Step::Resumed,
         ];
+        if feel {
+            steps.extend(felt.iter().cloned());
+            // Felt off its pin after letting go: the ballast back for the
+            // load, the same way back, then let go and feel again.
+            self.refeel = [
+                &[Step::Trim { until: None }][..],
+                &self.reseat[..],
+                &felt[..],
+            ]
+            .concat();
+            self.refind = vec![
+                Step::Gripper {
+                    close: false,
+                    until: None,
+                },
+                Step::Plunge {
+                    z: over.z,
+                    bottom: None,
+                },
+                Step::settle(over),
+                Step::Plunge {
+                    z: seated_jaws,
+                    bottom: None,
+                },
+                Step::Feel {
+                    z: seated_jaws,
+                    until: None,
+                    rose: false,
+                },
+                Step::Resumed,
+            ];
+        } else {
+            self.refeel = self.reseat.clone();
+        }
         let back_z = over.z;
         steps.push_back(Step::Gripper {
             close: false,
@@ -457,6 +572,13 @@ impl Executor {
             bottom: None,
         });
         steps.push_back(Step::Verify { marker, slot });
+    }
+
+    /// Whether the load the jaws hold rests on its seat: the vehicle's
+    /// heave feed-forward is then nothing (the seat takes what the
+    /// ballast does not hold up).
+    pub fn load_rests(&self) -> bool {
+        self.resting
     }
 
     /// Counts a camera tick's markers in view for the running action.
@@ -576,25 +698,41 @@ impl Executor {
                 | Step::Handover { .. }
                 | Step::Trim { .. }
                 | Step::Seat { .. }
+                | Step::LetGo { .. }
+                | Step::SetDown { .. }
+                | Step::Feel { .. }
                 | Step::Mask(_)
                 | Step::Unmask(..)
                 | Step::Resumed
         );
+        // The gripper's and the ballast's work goes on whatever a sensor
+        // does; everything that moves the vehicle waits.
+        let waits = matches!(
+            step,
+            Step::Gripper { .. }
+                | Step::Handover { .. }
+                | Step::Trim { .. }
+                | Step::LetGo { .. }
+                | Step::SetDown { .. }
+        );
+        let sensor_out = nav.sensor_fault.is_some() && !waits;
         // The authors' rule: no fix for 2 s, stop and hold.
-        if !blind_ok && nav.fix_age() > self.config.fix_timeout {
+        let lost = !blind_ok && nav.fix_age() > self.config.fix_timeout;
+        if self.config.hold && (sensor_out || lost) {
             let since = *self.hold_since.get_or_insert(now);
             let origin = *self.hold_origin.get_or_insert(nav.position);
             self.phase = Phase::Hold;
             let rise = ((now - since - 10.0) * 0.02).clamp(0.0, 0.5);
             self.goal.position = origin + Vector3::new(0.0, 0.0, rise);
             if now - since > self.config.lost_timeout {
-                return self.finish(
-                    now,
-                    Some(format!(
-                        "lost: no marker fix for {:.0} s",
+                let why = match &nav.sensor_fault {
+                    Some(sensor) if sensor_out => format!(
+                        "held {:.0} s with the {sensor} sensor faulted",
                         self.config.lost_timeout
-                    )),
-                );
+                    ),
+                    _ => format!("lost: no marker fix for {:.0} s", self.config.lost_timeout),
+                };
+                return self.finish(now, Some(why));
             }
             return Status::Running;
         }
@@ -697,11 +835,11 @@ mod tests {
             from,
             to: [from[0], from[1] + 1, from[2]],
         };
-        ex.start(0, &action, &scene, &twin, 0.0);
+        let mut map = MarkerMap::new(&scene);
+        ex.start(0, &action, &scene, &twin, &map, 0.0);
         let floor = jaws_at(&twin, scene.marker_face(&from).z)
             + BlockGeometry::for_grid(&scene.grid).pin_height
             + REACQUIRE_CLEAR;
-        let mut map = MarkerMap::new(&scene);
         let mut nav = Nav::new();
         let mut trace = Vec::new();
         let period = ex.controller.config.period;

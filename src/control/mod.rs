@@ -127,6 +127,10 @@ pub struct Nav {
     /// Position and velocity averaged over about half a second.
     pub mean_position: Vector3<f64>,
     pub mean_velocity: Vector3<f64>,
+    /// A sensor the belief rests on that the vehicle has found faulted
+    /// (`"depth"`, `"attitude"`): its readings are not taken meanwhile,
+    /// and the executor holds.
+    pub sensor_fault: Option<&'static str>,
     initialized: bool,
     /// Camera exposures whose fixes have not arrived, oldest first: when,
     /// and the believed x and y then (moved with every correction since).
@@ -146,6 +150,7 @@ impl Nav {
             disturbance: Vector2::zeros(),
             mean_position: Vector3::zeros(),
             mean_velocity: Vector3::zeros(),
+            sensor_fault: None,
             initialized: false,
             exposures: VecDeque::new(),
         }
@@ -214,6 +219,12 @@ impl Nav {
     pub fn expose(&mut self, time: f64) {
         let then = self.belief_at(time);
         self.exposures.push_back((time, then));
+    }
+
+    /// The belief (x, y) at the oldest exposure whose fix has not arrived:
+    /// what its fix will be weighed against.
+    pub fn pending_exposure(&self) -> Option<Vector2<f64>> {
+        self.exposures.front().map(|(_, then)| *then)
     }
 
     /// The fix of the oldest exposure still out, arriving at `time`

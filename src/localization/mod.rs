@@ -7,10 +7,14 @@
 //! carried marker is masked.
 
 mod detected;
+mod gate;
 mod sensors;
 mod source;
 
 pub use detected::{DetectedMarker, detect_markers};
+pub use gate::{
+    GATE_CHI2, Gated, MOVED_AFTER, MarkerWatch, Prior, SURVEY_READINGS, WatchEvent, gate,
+};
 pub use sensors::{AttitudeSensor, DepthSensor};
 pub use source::{Observation, Oracle, Projected, Rendered, Source, SourceKind};
 
@@ -35,6 +39,9 @@ pub const MAX_TILT: f64 = 0.7;
 pub struct MarkerMap {
     pub faces: Vec<Option<Vector3<f64>>>,
     pub cells: Vec<Option<Cell>>,
+    /// How uncertain a face's position is where it was surveyed rather
+    /// than put down (`MarkerWatch`): added to its readings' covariance.
+    pub uncertainty: Vec<Option<Matrix3<f64>>>,
 }
 
 impl MarkerMap {
@@ -47,6 +54,7 @@ impl MarkerMap {
                 .map(|m| Some(scene.marker_face(&m.start)))
                 .collect(),
             cells: scene.markers.iter().map(|m| Some(m.start)).collect(),
+            uncertainty: vec![None; scene.markers.len()],
         }
     }
 
@@ -54,12 +62,28 @@ impl MarkerMap {
     pub fn mask(&mut self, m: usize) {
         self.faces[m] = None;
         self.cells[m] = None;
+        self.uncertainty[m] = None;
     }
 
     /// Marker `m` now rests in cell `c`.
     pub fn set(&mut self, scene: &Scene, m: usize, c: Cell) {
         self.faces[m] = Some(scene.marker_face(&c));
         self.cells[m] = Some(c);
+        self.uncertainty[m] = None;
+    }
+
+    /// Marker `m` back in cell `c` with the face and uncertainty it had
+    /// (a grasp of it missed).
+    pub fn restore(
+        &mut self,
+        m: usize,
+        c: Cell,
+        face: Vector3<f64>,
+        uncertainty: Option<Matrix3<f64>>,
+    ) {
+        self.faces[m] = Some(face);
+        self.cells[m] = Some(c);
+        self.uncertainty[m] = uncertainty;
     }
 }
 
@@ -175,17 +199,55 @@ impl Localizer {
             let sigma_c = predict_covariance(&relative, &noise, self.lambda_i);
             let camera = face - r_wc * relative;
             let position = camera - world_from_body * self.mount;
+            let mut covariance = r_wc * sigma_c * r_wc.transpose();
+            if let Some(u) = map.uncertainty.get(o.marker).copied().flatten() {
+                covariance += u;
+            }
             out.push(MarkerReading {
                 marker: o.marker,
                 relative,
                 arm: r_wc * relative,
                 reading: Reading {
                     position,
-                    covariance: r_wc * sigma_c * r_wc.transpose(),
+                    covariance,
                 },
             });
         }
         out
+    }
+
+    /// Where an observation puts its marker's face when the vehicle is at
+    /// `position` (a fix from other markers) with attitude
+    /// `world_from_body`, and that reading's covariance (Algorithm 2's, in
+    /// the world frame); `None` outside the calibrated field or tilted.
+    pub fn face_of(
+        &self,
+        scene: &Scene,
+        o: &Observation,
+        position: &Vector3<f64>,
+        world_from_body: &UnitQuaternion<f64>,
+    ) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+        let noise = ScaledNoise {
+            model: &scene.noise,
+            scale: self.noise_scale,
+        };
+        let world_from_camera = world_from_body * self.body_from_camera;
+        let up = world_from_camera.inverse() * Vector3::z();
+        if o.normal.is_some_and(|n| n.dot(&up) < MAX_TILT.cos()) || !noise.in_field(&o.relative) {
+            return None;
+        }
+        let r_wc = *world_from_camera.to_rotation_matrix().matrix();
+        let sigma_c = predict_covariance(&o.relative, &noise, self.lambda_i);
+        let camera = position + world_from_body * self.mount;
+        Some((
+            camera + r_wc * o.relative,
+            r_wc * sigma_c * r_wc.transpose(),
+        ))
+    }
+
+    /// The attitude sensor's σ the localizer believes in, rad.
+    pub fn attitude_sigma(&self) -> f64 {
+        self.attitude
     }
 
     /// The fused estimate of a tick's readings, or `None` without any.

@@ -5,6 +5,35 @@ use super::ControlNoise;
 use crate::error::Error;
 use crate::localization::SourceKind;
 use crate::render::RemapAt;
+use crate::scene::Fault;
+
+/// What the vehicle does about faults, each switchable (for the tests
+/// that show what a response is worth, and the sweeps that measure it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Responses {
+    /// The χ² consistency gate on every fix, and re-surveying markers
+    /// that keep failing it (`localization::gate`).
+    pub gate: bool,
+    /// Re-solving the thrust allocation for the thrusters the telemetry
+    /// says are left.
+    pub reallocate: bool,
+    /// Feeling for a block after letting it go (`Step::Feel`).
+    pub feel: bool,
+    /// Holding while the fix is lost or a sensor is found frozen (off:
+    /// the vehicle goes on on what it last believed).
+    pub hold: bool,
+}
+
+impl Default for Responses {
+    fn default() -> Self {
+        Responses {
+            gate: true,
+            reallocate: true,
+            feel: true,
+            hold: true,
+        }
+    }
+}
 
 /// Camera ticks per second by default: the authors localized at about
 /// 14 Hz.
@@ -45,6 +74,10 @@ pub struct MissionConfig {
     pub face_size: Option<u32>,
     /// Who commands the vehicle.
     pub driver: Driver,
+    /// Faults put into the mission besides the scene's own.
+    pub faults: Vec<Fault>,
+    /// What the vehicle does about them.
+    pub responses: Responses,
 }
 
 impl MissionConfig {
@@ -60,6 +93,8 @@ impl MissionConfig {
             remap: RemapAt::Auto,
             face_size: None,
             driver: Driver::Executor,
+            faults: Vec::new(),
+            responses: Responses::default(),
         }
     }
 

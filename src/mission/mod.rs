@@ -6,6 +6,7 @@
 
 mod caselog;
 mod config;
+mod faults;
 mod noise;
 mod observe;
 mod pipeline;
@@ -14,11 +15,12 @@ mod setup;
 mod sweep;
 
 pub use caselog::{CaseLines, CaseLog, gather, parse_case_lines, read_case_file};
-pub use config::{CAMERA_RATE, Driver, MissionConfig, check_camera_latency};
+pub use config::{CAMERA_RATE, Driver, MissionConfig, Responses, check_camera_latency};
+pub use faults::{FROZEN_AFTER, FaultRecord, Injector, SensorWatch, ThrusterMonitor, WEAK};
 pub use noise::ControlNoise;
 pub use observe::{Every, FrameWriter, Observer, Progress};
 pub use pipeline::{Command, Event, Mission, Pose, Tick};
-pub use report::{ErrorStats, HoverStats, Report, Timing, describe};
+pub use report::{ErrorStats, GateStats, HoverStats, Report, Timing, describe};
 pub use sweep::{
     Case, CaseResult, LevelResult, Shard, SweepConfig, SweepResult, run_cases, summarize, sweep,
     wilson_interval,

@@ -6,6 +6,7 @@
 //! commands the thrusters through the control noise. See ARCHITECTURE.md,
 //! "The loop".
 
+use super::faults::{Injector, SensorWatch, ThrusterMonitor};
 use super::observe::Observer;
 use super::report::{ErrorStats, Report, Timing, describe, hover_stats};
 use super::setup::{build_twin, over_markers, renderer_for, source_for};
@@ -14,12 +15,15 @@ use crate::control::{
     ActionOutcome, Controller, ControllerConfig, Executor, ExecutorConfig, Goal, Nav, Phase, Status,
 };
 use crate::error::{Error, require_positive};
-use crate::localization::{AttitudeSensor, DepthSensor, Estimate, Localizer, MarkerMap, Source};
+use crate::localization::{
+    AttitudeSensor, DepthSensor, Estimate, Localizer, MarkerMap, MarkerWatch, Prior, Source,
+    WatchEvent, gate,
+};
 use crate::physics::{BlockId, Twin, Wrench};
 use crate::planning::{Action, Plan};
 use crate::render::{Frame, RenderError, Renderer};
 use crate::rng::{SimRng, gaussian, stream};
-use crate::scene::{Cell, Scene};
+use crate::scene::{Cell, FaultKind, Scene};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::collections::VecDeque;
 use std::time::Instant;
@@ -27,6 +31,16 @@ use std::time::Instant;
 /// How far a velocity command's moving reference may run ahead of the
 /// belief, m (the thrusters' limit reached, it waits).
 const VELOCITY_REACH: f64 = 0.3;
+
+/// The belief at an exposure witnesses that frame's readings at the gate
+/// while the last fix is this fresh (s): after a longer gap the vehicle
+/// may have drifted further than it knows.
+const PRIOR_FRESH: f64 = 0.5;
+/// How far the belief may be off beyond the last fix's covariance: a
+/// floor (m) and what a speed error of this much (m/s) adds over the time
+/// since (the α–β belief's velocity is good to a few cm/s).
+const PRIOR_FLOOR: f64 = 0.005;
+const PRIOR_SPEED: f64 = 0.05;
 
 /// A rigid pose in the world frame (z up).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -39,16 +53,49 @@ pub struct Pose {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Event {
     /// The executor started action `index`.
-    ActionStarted { index: usize, action: Action },
+    ActionStarted {
+        index: usize,
+        action: Action,
+    },
     /// An action ended, well or not (`outcome.success`).
     ActionFinished(ActionOutcome),
     /// No fix for the executor's fix timeout (2 s): the vehicle holds.
     FixLost,
     /// A fix arrived after a loss.
     FixRegained,
+    /// Fault `index` of the mission (`Report::faults`) struck.
+    FaultStruck {
+        index: usize,
+        fault: String,
+    },
+    /// The consistency gate left out these markers' readings (χ² each).
+    Rejected {
+        markers: Vec<(usize, f64)>,
+    },
+    /// A marker kept failing the gate: taken out of the map to be
+    /// re-surveyed; and back in, `shift` m from where it was.
+    MarkerMoved {
+        marker: usize,
+    },
+    MarkerResurveyed {
+        marker: usize,
+        shift: f64,
+    },
+    /// The thrust allocation re-solved for the thrusters' health as the
+    /// telemetry has it.
+    Reallocated {
+        health: Vec<f64>,
+    },
+    /// A sensor found frozen (`frozen`), or back.
+    SensorFault {
+        sensor: &'static str,
+        frozen: bool,
+    },
     /// The mission is over: every action done, the hover held, a failed
     /// action or the time limit.
-    Finished { success: bool },
+    Finished {
+        success: bool,
+    },
 }
 
 /// What the caller commands in a manual mission, each control tick.
@@ -109,6 +156,7 @@ struct Tally {
     hover_fused: Vec<Vector3<f64>>,
     outcomes: Vec<ActionOutcome>,
     blocks: Vec<(BlockId, Cell)>,
+    gate: super::report::GateStats,
 }
 
 /// The vehicle's sensors and their belief.
@@ -117,10 +165,12 @@ struct Sensors {
     attitude: AttitudeSensor,
     depth: DepthSensor,
     thrust_rng: SimRng,
+    watch: SensorWatch,
+    thrusters: ThrusterMonitor,
 }
 
 impl Sensors {
-    fn new(noise: &super::ControlNoise, seed: u64) -> Sensors {
+    fn new(noise: &super::ControlNoise, seed: u64, thrusters: usize) -> Sensors {
         Sensors {
             nav: Nav::new(),
             attitude: AttitudeSensor::new(
@@ -130,6 +180,8 @@ impl Sensors {
             ),
             depth: DepthSensor::new(noise.depth, stream(seed, 0x6465_7074)),
             thrust_rng: stream(seed, 0x7468_7275),
+            watch: SensorWatch::default(),
+            thrusters: ThrusterMonitor::new(thrusters),
         }
     }
 }
@@ -144,6 +196,11 @@ pub struct Mission {
     source: Box<dyn Source + Send>,
     localizer: Localizer,
     map: MarkerMap,
+    /// The gate's record of each marker, and the faults put in.
+    watch: MarkerWatch,
+    injector: Injector,
+    /// When each marker was taken for moved, while it is surveyed.
+    moved_at: Vec<Option<f64>>,
     sensors: Sensors,
     executor: Executor,
     /// Room for this many bodies in a renderer of this mission.
@@ -164,6 +221,10 @@ pub struct Mission {
     /// Where a velocity command's reference has got to.
     velocity_reference: Option<Vector3<f64>>,
     fix_lost: bool,
+    /// When the fix was lost, and a sensor found frozen (for the faults'
+    /// costs).
+    lost_since: Option<f64>,
+    frozen_since: Option<f64>,
     finished: bool,
     started: Instant,
     wall: Option<f64>,
@@ -199,10 +260,21 @@ impl Mission {
         let (mount, body_from_camera) = twin.camera_mount();
         let localizer = Localizer::new(scene, mount, body_from_camera);
         let map = MarkerMap::new(scene);
-        let mut sensors = Sensors::new(noise, seed);
+        let thrusters = twin.thrusters.efficiency.len();
+        let mut sensors = Sensors::new(noise, seed, thrusters);
         let controller = Controller::new(ControllerConfig::default(), &twin.thrusters);
         let (start, _) = twin.pose();
-        let mut executor = Executor::new(ExecutorConfig::for_scene(scene), controller, start);
+        let mut executor_config = ExecutorConfig::for_scene(scene);
+        executor_config.feel = config.responses.feel;
+        executor_config.hold = config.responses.hold;
+        let mut executor = Executor::new(executor_config, controller, start);
+        let mut faults = scene.faults.clone();
+        for (k, f) in config.faults.iter().enumerate() {
+            f.check(scene.markers.len(), thrusters)
+                .map_err(|reason| Error::value("fault", f, format!("fault {}: {reason}", k + 1)))?;
+            faults.push(f.clone());
+        }
+        let injector = Injector::new(faults, stream(seed, 0x6661_756c));
         if scene.hover.is_some() {
             executor.hold_at(over_markers(scene, &twin, 2));
         }
@@ -227,6 +299,9 @@ impl Mission {
             source,
             localizer,
             map,
+            watch: MarkerWatch::new(scene.markers.len()),
+            injector,
+            moved_at: vec![None; scene.markers.len()],
             sensors,
             executor,
             capacity,
@@ -245,6 +320,8 @@ impl Mission {
             command: None,
             velocity_reference: None,
             fix_lost: false,
+            lost_since: None,
+            frozen_since: None,
             finished: false,
             started,
             wall: None,
@@ -344,14 +421,27 @@ impl Mission {
         log: &mut TickLog,
     ) -> Result<bool, MissionError> {
         let now = self.twin.time;
+        if !self.injector.is_empty() {
+            let running = self.running_action();
+            for k in self.injector.step(now, running, &mut self.twin) {
+                log.events.push(Event::FaultStruck {
+                    index: k,
+                    fault: self.injector.fault(k).to_string(),
+                });
+            }
+        }
         if now >= self.next_camera - 1e-9 {
-            self.expose(now, observers, log)?;
+            if self.injector.blackout(now) {
+                self.next_camera += 1.0 / self.config.camera_rate;
+            } else {
+                self.expose(now, observers, log)?;
+            }
         }
         while let Some(exposed) = self.exposures.front()
             && now >= exposed.time + self.latency - 1e-9
         {
             let exposed = self.exposures.pop_front().expect("an exposure is out");
-            self.fix(now, &exposed)?;
+            self.fix(now, &exposed, log)?;
             log.fixed = Some(exposed.frame);
             let image = self.source.frame();
             for o in observers.iter_mut() {
@@ -403,11 +493,13 @@ impl Mission {
         self.next_camera += 1.0 / self.config.camera_rate;
         self.source.expose(&self.twin, self.frame, now)?;
         let (truth, q) = self.twin.pose();
+        let attitude = self.sensors.attitude.read(&q);
+        let attitude = self.injector.attitude(attitude, now);
         self.exposures.push_back(Exposure {
             frame: self.frame,
             time: now,
             truth,
-            attitude: self.sensors.attitude.read(&q),
+            attitude,
         });
         self.sensors.nav.expose(now);
         log.exposed = Some(self.frame);
@@ -418,17 +510,30 @@ impl Mission {
         Ok(())
     }
 
-    /// An exposure's fix arrives: its markers read and fused.
-    fn fix(&mut self, now: f64, exposed: &Exposure) -> Result<(), RenderError> {
+    /// An exposure's fix arrives: its markers read, gated and fused.
+    fn fix(&mut self, now: f64, exposed: &Exposure, log: &mut TickLog) -> Result<(), RenderError> {
         let observations = self.source.process()?;
-        let readings =
-            self.localizer
-                .readings(&self.scene, &self.map, &observations, &exposed.attitude);
-        self.in_view = readings.len();
-        self.executor.camera_tick(readings.len());
+        let (observations, faked) = if self.injector.is_empty() {
+            (observations, Vec::new())
+        } else {
+            self.injector.observations(observations, exposed.time)
+        };
+        let all = self
+            .localizer
+            .readings(&self.scene, &self.map, &observations, &exposed.attitude);
+        // In view: the markers of the map decoded in the frame, whatever
+        // the gate makes of them (what it leaves out, it counts).
+        let seen = all.len();
+        let readings = if self.config.responses.gate {
+            self.gate(now, exposed, all, &faked, log)
+        } else {
+            all
+        };
+        self.in_view = seen;
+        self.executor.camera_tick(seen);
         let tally = &mut self.tally;
         tally.ticks += 1;
-        if readings.len() >= 2 {
+        if seen >= 2 {
             tally.two += 1;
         }
         let fused = self.localizer.fuse(exposed.time, &readings);
@@ -453,8 +558,119 @@ impl Mission {
                 tally.hover_fused.push(e.position - exposed.truth);
             }
         }
+        if self.config.responses.gate {
+            let events = self.watch.survey(
+                &observations,
+                &e.position,
+                &e.covariance,
+                &exposed.attitude,
+                &self.localizer,
+                &self.scene,
+                &mut self.map,
+            );
+            self.watched(now, events, log);
+        }
         self.estimate = Some(e);
         Ok(())
+    }
+
+    /// The consistency gate on a fix's readings, against each other and
+    /// the belief at the exposure while it is fresh; the watch on the
+    /// markers that keep failing it.
+    fn gate(
+        &mut self,
+        now: f64,
+        exposed: &Exposure,
+        readings: Vec<crate::localization::MarkerReading>,
+        faked: &[usize],
+        log: &mut TickLog,
+    ) -> Vec<crate::localization::MarkerReading> {
+        let nav = &self.sensors.nav;
+        let prior = match (&self.estimate, nav.pending_exposure()) {
+            (Some(last), Some(then)) if nav.fix_age() < PRIOR_FRESH => {
+                let age = (exposed.time - last.time).max(0.0);
+                let grow = PRIOR_FLOOR * PRIOR_FLOOR + (PRIOR_SPEED * age).powi(2);
+                Some(Prior {
+                    position: Vector3::new(then.x, then.y, last.position.z),
+                    covariance: last.covariance + nalgebra::Matrix3::identity() * grow,
+                })
+            }
+            _ => None,
+        };
+        let gated = gate(&readings, prior.as_ref(), self.localizer.attitude_sigma());
+        let good = gated
+            .rejected
+            .iter()
+            .filter(|(m, _)| !faked.contains(m) && self.marker_where_mapped(*m))
+            .count();
+        let stats = &mut self.tally.gate;
+        stats.readings += readings.len() as u64;
+        stats.rejected += gated.rejected.len() as u64;
+        stats.rejected_good += good as u64;
+        if !gated.rejected.is_empty() {
+            for &(m, _) in &gated.rejected {
+                let open = self.injector.open(now, |k| match k {
+                    FaultKind::Displace { marker, .. } => *marker == m,
+                    FaultKind::Phantom { marker, .. } => *marker == m,
+                    FaultKind::Misread { reads_as, .. } => *reads_as == m,
+                    _ => false,
+                });
+                for k in open {
+                    self.injector
+                        .detected(k, now, "the consistency gate (χ² of its reading)");
+                }
+            }
+            log.events.push(Event::Rejected {
+                markers: gated.rejected.clone(),
+            });
+        }
+        let events = self.watch.gated(&gated, &mut self.map);
+        self.watched(now, events, log);
+        gated.kept
+    }
+
+    /// Whether marker `m`'s plate truly lies where the map has its face
+    /// (within a centimetre sideways): its readings are then good ones.
+    fn marker_where_mapped(&self, m: usize) -> bool {
+        let (Some(face), Some(id)) = (self.map.faces[m], self.twin.marker_plate(m)) else {
+            return false;
+        };
+        let (p, _) = self.twin.body_pose(id);
+        (p.xy() - face.xy()).norm() < 0.01
+    }
+
+    /// What the marker watch did, into the faults' records and the events.
+    fn watched(&mut self, now: f64, events: Vec<WatchEvent>, log: &mut TickLog) {
+        for e in events {
+            match e {
+                WatchEvent::Moved { marker } => {
+                    self.tally.gate.markers_moved += 1;
+                    self.moved_at[marker] = Some(now);
+                    for k in self.injector.open(
+                        now,
+                        |f| matches!(f, FaultKind::Displace { marker: m, .. } if *m == marker),
+                    ) {
+                        self.injector.detected(
+                            k,
+                            now,
+                            "the consistency gate: marker taken for moved",
+                        );
+                    }
+                    log.events.push(Event::MarkerMoved { marker });
+                }
+                WatchEvent::Resurveyed { marker, shift, .. } => {
+                    self.tally.gate.markers_resurveyed += 1;
+                    let since = self.moved_at[marker].take().unwrap_or(now);
+                    for k in self.injector.open(
+                        now,
+                        |f| matches!(f, FaultKind::Displace { marker: m, .. } if *m == marker),
+                    ) {
+                        self.injector.recovered(k, now, now - since);
+                    }
+                    log.events.push(Event::MarkerResurveyed { marker, shift });
+                }
+            }
+        }
     }
 
     /// A control tick: the sensors read, the executor (or the caller's
@@ -466,16 +682,81 @@ impl Mission {
         let (_, rates) = self.twin.velocities();
         let s = &mut self.sensors;
         s.nav.predict(now);
-        s.nav.depth(s.depth.read(p.z), period);
-        s.nav.attitude(&s.attitude.read(&q), &rates);
+        let depth = self.injector.depth(s.depth.read(p.z), now);
+        let attitude = self.injector.attitude(s.attitude.read(&q), now);
+        let depth_frozen = s.watch.depth(depth, s.depth.sigma > 0.0);
+        let attitude_frozen = s.watch.attitude(&attitude, s.attitude.sigma > 0.0);
+        if !depth_frozen {
+            s.nav.depth(depth, period);
+        }
+        if !attitude_frozen {
+            s.nav.attitude(&attitude, &rates);
+        }
+        let fault = match (depth_frozen, attitude_frozen) {
+            (true, _) => Some("depth"),
+            (_, true) => Some("attitude"),
+            _ => None,
+        };
+        if fault != s.nav.sensor_fault {
+            let (sensor, frozen) = match (fault, s.nav.sensor_fault) {
+                (Some(f), _) => (f, true),
+                (None, Some(f)) => (f, false),
+                (None, None) => unreachable!("the fault changed"),
+            };
+            s.nav.sensor_fault = fault;
+            log.events.push(Event::SensorFault { sensor, frozen });
+            let name = match sensor {
+                "depth" => crate::scene::SensorName::Depth,
+                _ => crate::scene::SensorName::Attitude,
+            };
+            let open = self.injector.open(
+                now,
+                |k| matches!(k, FaultKind::Freeze { sensor, .. } if *sensor == name),
+            );
+            for k in open {
+                if frozen {
+                    self.injector
+                        .detected(k, now, "the sensor repeated its reading exactly");
+                    self.frozen_since = Some(now);
+                } else {
+                    let since = self.frozen_since.take().unwrap_or(now);
+                    self.injector.recovered(k, now, now - since);
+                }
+            }
+        }
+        if !self.injector.is_empty() {
+            self.injector.control(now, &mut self.twin);
+        }
+        // Never a fix since the start, for as long as a lost one is held.
+        let wait = self.executor.config.lost_timeout;
+        if self.config.driver == Driver::Executor && !self.sensors.nav.has_fix() && now > wait {
+            let g = &self.tally.gate;
+            let why = if g.readings > 0 && g.rejected == g.readings {
+                format!(
+                    "no marker fix in the first {wait:.0} s: the markers' {} readings all disagreed with each other (the consistency gate)",
+                    g.readings
+                )
+            } else {
+                format!("no marker fix in the first {wait:.0} s")
+            };
+            self.failure.get_or_insert(why);
+            self.finish(log);
+            return;
+        }
         if self.config.driver == Driver::Executor
             && !self.started_action
             && self.current < self.actions.len()
-            && s.nav.has_fix()
+            && self.sensors.nav.has_fix()
         {
             let action = &self.actions[self.current];
-            self.executor
-                .start(self.current, action, &self.scene, &self.twin, now);
+            self.executor.start(
+                self.current,
+                action,
+                &self.scene,
+                &self.twin,
+                &self.map,
+                now,
+            );
             self.started_action = true;
             log.events.push(Event::ActionStarted {
                 index: self.current,
@@ -483,8 +764,16 @@ impl Mission {
             });
         }
         // The vehicle knows its ballast and what it carries: the net
-        // weight left over is fed forward to the heave thrust.
-        let surplus = self.twin.ballast - self.twin.neutral_ballast() - self.twin.load_air();
+        // weight left over is fed forward to the heave thrust. While a load
+        // held in the jaws rests on its seat, the seat takes whatever the
+        // ballast's surplus does not hold up (it passes there a little at a
+        // time as the ballast is trimmed): nothing is fed forward, so the
+        // jaws neither press the load harder nor lift it.
+        let surplus = if self.executor.load_rests() {
+            0.0
+        } else {
+            self.twin.ballast - self.twin.neutral_ballast() - self.twin.load_air()
+        };
         self.executor.controller.heave_feedforward =
             -surplus * self.scene.water.density * crate::physics::GRAVITY;
         let (wrench, status) = match self.config.driver {
@@ -507,13 +796,54 @@ impl Mission {
             .into_iter()
             .map(|u| u * (1.0 + noise.thrust * gaussian(rng)) + noise.thrust_add * gaussian(rng))
             .collect();
+        let t = &self.twin.thrusters;
+        let telemetry = self.sensors.thrusters.tick(
+            &t.thrust,
+            &command,
+            (t.max, t.min),
+            t.time_constant,
+            period,
+        );
         self.twin.command_thrusters(command);
+        if let Some(health) = telemetry {
+            self.thrusters_changed(now, health, log);
+        }
         self.sensors
             .nav
             .model_acceleration(&self.twin.hydro, &wrench);
         self.watch_fix(log);
         if let Status::Done(outcome) = status {
             self.action_done(*outcome, log);
+        }
+    }
+
+    /// The thrusters' telemetry says their health changed: the allocation
+    /// re-solved for it (where the responses allow), or the mission stops
+    /// where those left cannot move the vehicle on every axis.
+    fn thrusters_changed(&mut self, now: f64, health: Vec<f64>, log: &mut TickLog) {
+        let open = self
+            .injector
+            .open(now, |k| matches!(k, FaultKind::Thruster { .. }));
+        for &k in &open {
+            self.injector
+                .detected(k, now, "the thrusters' speed telemetry");
+        }
+        if !self.config.responses.reallocate {
+            return;
+        }
+        match self.twin.thrusters.reallocate(&health) {
+            Ok(()) => {
+                for &k in &open {
+                    self.injector.recovered(k, now, 0.0);
+                }
+                log.events.push(Event::Reallocated { health });
+            }
+            Err(why) => {
+                if self.failure.is_none() {
+                    self.failure = Some(format!("thrusters lost: {why}"));
+                }
+                self.finish(log);
+            }
         }
     }
 
@@ -554,9 +884,23 @@ impl Mission {
     /// Loss and return of the fix, as the executor's rule sees them.
     fn watch_fix(&mut self, log: &mut TickLog) {
         let nav = &self.sensors.nav;
+        let now = nav.time;
         let lost = nav.has_fix() && nav.fix_age() > self.executor.config.fix_timeout;
         if lost != self.fix_lost {
             self.fix_lost = lost;
+            let open = self
+                .injector
+                .open(now, |k| matches!(k, FaultKind::Blackout { .. }));
+            for k in open {
+                if lost {
+                    self.injector
+                        .detected(k, now, "no marker fix for 2 s: holding");
+                    self.lost_since = Some(now);
+                } else {
+                    let since = self.lost_since.take().unwrap_or(now);
+                    self.injector.recovered(k, now, now - since);
+                }
+            }
             log.events.push(if lost {
                 Event::FixLost
             } else {
@@ -569,6 +913,26 @@ impl Mission {
         self.started_action = false;
         self.current += 1;
         let ok = outcome.success;
+        if let Action::MoveMarker { marker, .. } = &outcome.action {
+            self.watch.reset(*marker);
+            self.moved_at[*marker] = None;
+        }
+        // A block felt off its pin after it was let go: the knock found.
+        for r in &outcome.retries {
+            if matches!(
+                r.cause,
+                crate::control::RetryCause::Unseated | crate::control::RetryCause::NotFelt
+            ) {
+                for k in self
+                    .injector
+                    .open(r.time, |f| matches!(f, FaultKind::Knock { .. }))
+                {
+                    self.injector
+                        .detected(k, r.time, "felt for after it was let go");
+                    self.injector.recovered(k, r.time + r.cost, r.cost);
+                }
+            }
+        }
         if let (Action::PlaceBlock { slot }, Some(id)) = (&outcome.action, outcome.body) {
             self.tally.blocks.push((id, *slot));
         }
@@ -676,12 +1040,39 @@ impl Mission {
                 .scene
                 .hover
                 .map(|seconds| hover_stats(seconds, &t.hover_single, &t.hover_fused)),
+            gate: super::report::GateStats {
+                enabled: self.config.responses.gate,
+                ..t.gate.clone()
+            },
+            faults: self.fault_records(),
             actions: t.outcomes.clone(),
             timing: Timing {
                 wall_time: wall,
                 real_time_factor: if wall > 0.0 { sim / wall } else { 0.0 },
             },
         }
+    }
+
+    /// The faults' records, those that lasted and ended meanwhile (a gust,
+    /// a misread) closed at their end where the vehicle had nothing to
+    /// recover from.
+    fn fault_records(&self) -> Vec<super::FaultRecord> {
+        let now = self.twin.time;
+        let mut out = self.injector.records.clone();
+        for (k, r) in out.iter_mut().enumerate() {
+            let f = self.injector.fault(k);
+            let lasting = matches!(
+                f.kind,
+                FaultKind::Gust { .. }
+                    | FaultKind::Phantom { .. }
+                    | FaultKind::Misread { .. }
+                    | FaultKind::Bias { .. }
+            );
+            if lasting && r.recovered.is_none() && self.injector.over(k, now) {
+                r.recovered = r.struck.map(|t| t + f.duration());
+            }
+        }
+        out
     }
 
     /// A renderer of this mission's camera (for frames of a source that

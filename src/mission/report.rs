@@ -57,6 +57,22 @@ pub struct HoverStats {
     pub fused_samples: usize,
 }
 
+/// What the consistency gate did over a mission.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct GateStats {
+    /// Whether the gate ran.
+    pub enabled: bool,
+    /// Marker readings tested, and those left out.
+    pub readings: u64,
+    pub rejected: u64,
+    /// Of those left out, the good ones: a real marker's reading, its
+    /// plate where the map has it (the truth tells, for the report).
+    pub rejected_good: u64,
+    /// Markers taken for moved, and put back by their survey.
+    pub markers_moved: u64,
+    pub markers_resurveyed: u64,
+}
+
 /// Wall-clock figures: the only part of a report that differs between
 /// runs of the same scene and seed.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
@@ -99,6 +115,11 @@ pub struct Report {
     pub localization_error: ErrorStats,
     pub simulated_time: f64,
     pub hover: Option<HoverStats>,
+    /// The consistency gate's work.
+    pub gate: GateStats,
+    /// Each fault put in: when it struck, when the vehicle sensed it and
+    /// how, when it was back to work, and what it cost.
+    pub faults: Vec<super::FaultRecord>,
     pub actions: Vec<ActionOutcome>,
     pub timing: Timing,
 }

@@ -20,6 +20,9 @@ pub struct SweepConfig {
     /// Seconds from a frame's exposure to its fix; default one camera
     /// period (see `MissionConfig::camera_latency`).
     pub camera_latency: Option<f64>,
+    /// Faults put into every mission, and the vehicle's responses.
+    pub faults: Vec<crate::scene::Fault>,
+    pub responses: super::Responses,
 }
 
 /// One noise level's missions.
@@ -199,6 +202,8 @@ pub fn run_cases(
             let noise = config.levels[c.level].clone();
             let mut mc = MissionConfig::new(config.localization, noise.clone(), c.seed);
             mc.camera_latency = config.camera_latency;
+            mc.faults = config.faults.clone();
+            mc.responses = config.responses;
             let r = Mission::new(scene, Some(plan), &mc)?.run()?;
             let result = CaseResult {
                 case: c.index,

@@ -10,5 +10,8 @@ mod vehicle;
 
 pub use blocks::BlockGeometry;
 pub use occlusion::{Occluder, Occluders};
-pub use twin::{BlockId, BodyKind, FOUNDATION_THICKNESS, PlacementError, SEATED, Twin, TwinBody};
+pub use twin::{
+    BlockId, BodyKind, FOUNDATION_THICKNESS, GRIPPER_LETS_GO, PlacementError, SEATED, Twin,
+    TwinBody,
+};
 pub use vehicle::{GRAVITY, Hydrodynamics, Thrusters, Wrench};

@@ -745,6 +745,35 @@ impl Twin {
         )
     }
 
+    /// Knocks a resting block or plate: lifted clear of its pin, moved
+    /// (dx, dy) m and turned `turn` rad about the vertical, then let fall
+    /// where it is (a fault: a knock, a current's push). A held body is
+    /// not moved (`false`).
+    pub fn knock_body(&mut self, id: BlockId, dx: f64, dy: f64, turn: f64) -> bool {
+        if self.held.is_some_and(|(h, _)| h == id.0) {
+            return false;
+        }
+        let lift = self.bodies.iter().find(|b| b.id == id).map_or(0.05, |b| {
+            BlockGeometry::for_grid(&b.grid).pin_height + 0.005
+        });
+        let b = &mut self.world.bodies[id.0];
+        let mut pose = *b.position();
+        pose.translation += to_glam(&Vector3::new(dx, dy, lift));
+        pose.rotation = rapier3d::math::Rotation::from_rotation_z(turn as f32) * pose.rotation;
+        b.set_position(pose, true);
+        b.set_linvel(rapier3d::math::Vector::ZERO, true);
+        b.set_angvel(rapier3d::math::Vector::ZERO, true);
+        true
+    }
+
+    /// The plate carrying marker `m` of the scene, if the twin has one.
+    pub fn marker_plate(&self, m: usize) -> Option<BlockId> {
+        self.bodies
+            .iter()
+            .find(|b| matches!(b.kind, BodyKind::Plate { marker: Some(k), .. } if k == m))
+            .map(|b| b.id)
+    }
+
     /// Where a block is against a slot of the grid.
     pub fn placement_error(&self, block: BlockId, grid: &GridSpec, slot: &Cell) -> PlacementError {
         let b = &self.world.bodies[block.0];

@@ -4,7 +4,7 @@
 //! in the body frame: x forward, y left, z up, origin at the centre of
 //! gravity. Pure nalgebra; the rapier world applies what this computes.
 
-use crate::scene::{VehicleParams, WaterParams};
+use crate::scene::{VehicleParams, WaterParams, reachable_inverse, thrust_matrix};
 use nalgebra::{DMatrix, Matrix3, Vector3, Vector6};
 
 /// Standard gravity, m/s².
@@ -87,6 +87,13 @@ pub struct Thrusters {
     pub time_constant: f64,
     /// Current thrust of each thruster, N.
     pub thrust: Vec<f64>,
+    /// What each thruster truly gives of its command: 1 sound, 0 dead (a
+    /// fault; the truth, which the vehicle learns only through its
+    /// monitor).
+    pub efficiency: Vec<f64>,
+    /// The thrusters the allocation counts on, as the vehicle believes
+    /// them (`reallocate`).
+    pub believed: Vec<f64>,
     allocation: DMatrix<f64>,
 }
 
@@ -104,8 +111,28 @@ impl Thrusters {
             min: params.thrust_limits[1],
             time_constant: 0.1,
             thrust: vec![0.0; n],
+            efficiency: vec![1.0; n],
+            believed: vec![1.0; n],
             allocation,
         })
+    }
+
+    /// The allocation re-solved for thrusters that give `health` of their
+    /// command each (0 dead): the pseudo-inverse of the thrust matrix with
+    /// each column scaled by its health, so the wrench comes from the
+    /// thrusters left. The reason, naming the axis, where they no longer
+    /// span every axis (the allocation then stays as it was).
+    pub fn reallocate(&mut self, health: &[f64]) -> Result<(), String> {
+        // Commanded u, thruster i gives h_i·u_i: the wrench is
+        // B·diag(h)·u, and u = (B·diag(h))⁺ w (a dead thruster's column is
+        // zero, and so is its row of the inverse).
+        let mut scaled = thrust_matrix(&self.positions, &self.directions);
+        for (i, h) in health.iter().enumerate().take(scaled.ncols()) {
+            scaled.column_mut(i).scale_mut(h.clamp(0.0, 1.0));
+        }
+        self.allocation = reachable_inverse(&scaled)?;
+        self.believed = health.to_vec();
+        Ok(())
     }
 
     /// Thruster forces for a commanded body wrench: the least-squares
@@ -146,8 +173,8 @@ impl Thrusters {
     /// Advances the thrust of each thruster towards its command by `dt`.
     pub fn update(&mut self, command: &[f64], dt: f64) {
         let k = 1.0 - (-dt / self.time_constant).exp();
-        for (thrust, c) in self.thrust.iter_mut().zip(command) {
-            *thrust += (c.clamp(self.min, self.max) - *thrust) * k;
+        for ((thrust, c), e) in self.thrust.iter_mut().zip(command).zip(&self.efficiency) {
+            *thrust += (c.clamp(self.min, self.max) * e - *thrust) * k;
         }
     }
 

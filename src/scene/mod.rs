@@ -5,10 +5,15 @@
 //! a [`Scene`].
 
 mod checks;
+mod faults;
 mod params;
 mod structure;
 
-pub use params::{BLOCK_DENSITY, ThrusterSpec, VehicleParams, WaterParams, bluerov2_heavy_layout};
+pub use faults::{FAULT_SYNTAX, Fault, FaultKind, SensorName, When};
+pub use params::{
+    BLOCK_DENSITY, ThrusterSpec, VehicleParams, WaterParams, bluerov2_heavy_layout,
+    reachable_inverse, thrust_matrix,
+};
 pub use structure::{Cell, Structure, StructureSpec, read_authors_json};
 
 use crate::camera::{KannalaBrandt, default_camera, load_camera};
@@ -171,6 +176,10 @@ pub struct SceneFile {
     /// paper's hardware check, §VI.B).
     #[serde(default)]
     pub hover: Option<f64>,
+    /// Faults the mission is put through (see `Fault`), e.g.
+    /// `[(at: Time(120.0), kind: Blackout(duration: 10.0))]`.
+    #[serde(default)]
+    pub faults: Vec<Fault>,
 }
 
 /// A marker of the scene.
@@ -211,6 +220,8 @@ pub struct Scene {
     pub physics_rate: f64,
     /// Seconds of station keeping, for a hover mission.
     pub hover: Option<f64>,
+    /// Faults a mission of the scene is put through.
+    pub faults: Vec<Fault>,
 }
 
 impl Scene {
@@ -286,6 +297,11 @@ impl Scene {
         ];
         let markers = marker_defs(&file.markers, &structure.marker_starts, &on, path)?;
         check_layers(&slots, markers.len(), path)?;
+        let thrusters = file.vehicle.thruster_layout().0.len();
+        for (k, f) in file.faults.iter().enumerate() {
+            f.check(markers.len(), thrusters)
+                .map_err(|reason| err(&format!("faults[{k}]"), reason))?;
+        }
         // Whether the markers cover each other where they start is the
         // planner's question (`planning::check_start`), asked by `plan`,
         // a mission and the command line.
@@ -317,6 +333,7 @@ impl Scene {
             water: file.water,
             physics_rate: file.physics_rate,
             hover: file.hover,
+            faults: file.faults.clone(),
         })
     }
 

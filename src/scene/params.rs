@@ -284,27 +284,40 @@ impl VehicleParams {
     /// from thrusts to body wrench), or the wrench axis it cannot produce.
     pub fn thruster_allocation(&self) -> Result<DMatrix<f64>, String> {
         let (positions, directions) = self.thruster_layout();
-        let n = positions.len();
-        let mut b = DMatrix::<f64>::zeros(6, n);
-        for i in 0..n {
-            let t = positions[i].cross(&directions[i]);
-            for k in 0..3 {
-                b[(k, i)] = directions[i][k];
-                b[(3 + k, i)] = t[k];
-            }
-        }
-        let allocation = b.clone().pseudo_inverse(1e-12).map_err(|e| e.to_string())?;
-        // Every axis must be reachable: B B⁺ e_k = e_k.
-        let reach = &b * &allocation;
-        for (k, axis) in AXES.iter().enumerate() {
-            let mut e = Vector6::zeros();
-            e[k] = 1.0;
-            if (&reach * e - e).norm() > 1e-6 {
-                return Err(format!(
-                    "the layout of {n} thruster(s) cannot produce {axis}"
-                ));
-            }
-        }
-        Ok(allocation)
+        reachable_inverse(&thrust_matrix(&positions, &directions))
     }
+}
+
+/// The matrix from thrusts (one column a thruster) to the body wrench.
+pub fn thrust_matrix(positions: &[Vector3<f64>], directions: &[Vector3<f64>]) -> DMatrix<f64> {
+    let n = positions.len();
+    let mut b = DMatrix::<f64>::zeros(6, n);
+    for i in 0..n {
+        let t = positions[i].cross(&directions[i]);
+        for k in 0..3 {
+            b[(k, i)] = directions[i][k];
+            b[(3 + k, i)] = t[k];
+        }
+    }
+    b
+}
+
+/// The pseudo-inverse of a thrust matrix, or the wrench axis its
+/// thrusters cannot produce.
+pub fn reachable_inverse(b: &DMatrix<f64>) -> Result<DMatrix<f64>, String> {
+    let n = b.ncols();
+    let allocation = b.clone().pseudo_inverse(1e-9).map_err(|e| e.to_string())?;
+    // Every axis must be reachable: B B⁺ e_k = e_k.
+    let reach = b * &allocation;
+    for (k, axis) in AXES.iter().enumerate() {
+        let mut e = Vector6::zeros();
+        e[k] = 1.0;
+        if (&reach * e - e).norm() > 1e-6 {
+            let working = (0..n).filter(|&i| b.column(i).norm() > 0.0).count();
+            return Err(format!(
+                "the layout of {working} working thruster(s) cannot produce {axis}"
+            ));
+        }
+    }
+    Ok(allocation)
 }

@@ -44,13 +44,34 @@ pub(super) enum Step {
     Trim { until: Option<f64> },
     /// Marker `m` taken off the map.
     Mask(usize),
-    /// Marker `m` back in the map at cell `c` (a grasp of it missed).
-    Unmask(usize, Cell),
+    /// Marker `m` back in the map at cell `c` with the face and the
+    /// uncertainty the map had for it (a grasp of it missed).
+    Unmask(usize, Cell, Vector3<f64>, Option<nalgebra::Matrix3<f64>>),
     /// At the bottom of a release plunge (`z`: the jaws' height with the
     /// load seated): the load is on its pin when the vehicle comes to rest
     /// within `seat_margin` of `z`; if it rests higher, the socket sits on
-    /// something, and the drop is tried again.
-    Seat { z: f64 },
+    /// something, and the drop is tried again (`felt`: a block felt for
+    /// after it was let go, `RetryCause::Unseated`).
+    Seat { z: f64, felt: bool },
+    /// The load, checked on its pin, set down onto its seat (the jaws at
+    /// `z`, its seated height) and the ballast trimmed back to the bare
+    /// vehicle's while the jaws still hold it: its weight passes to the
+    /// seat a little at a time, and letting go then changes nothing the
+    /// vehicle feels (let go at once, the vehicle, lighter by the load's
+    /// weight in water, bobs centimetres up and down).
+    SetDown { z: f64, until: Option<f64> },
+    /// Open the jaws just far enough to let go of the load.
+    LetGo { until: Option<f64> },
+    /// Close the jaws again on what was let go: a gripper knows whether it
+    /// closed on something. Nothing where it was let go: once more a pin's
+    /// height up (`rose`), where a block pushed onto its pin's tip would
+    /// hang; nothing there either, up, settle over the slot again and feel
+    /// once more (`RetryCause::NotFelt`), within the retries.
+    Feel {
+        z: f64,
+        until: Option<f64>,
+        rose: bool,
+    },
     /// A retried step is done (the retry's cost is taken).
     Resumed,
     /// Marker `m` put in the map at cell `c`, and the true placement of
@@ -93,6 +114,16 @@ pub(super) const STUCK_TIME: f64 = 10.0;
 /// At the bottom of a release plunge, the longest the vehicle waits to
 /// come to rest before it judges the seat, s.
 pub(super) const SEAT_WAIT: f64 = 6.0;
+
+/// The jaws close to feel for a load let go once the vehicle is back
+/// within this of the height it let go at, m.
+pub(super) const FEEL_HEIGHT: f64 = 0.005;
+/// …and not before this long after letting go (s), the rise's time.
+pub(super) const FEEL_WAIT: f64 = 2.0;
+
+/// How far past letting go the jaws open before they close again to feel
+/// for the load (of a full closure).
+pub(super) const LET_GO_MARGIN: f64 = 0.02;
 
 /// What a control period knows, for the running primitive.
 pub(super) struct Period<'a> {
@@ -156,12 +187,15 @@ impl Executor {
                 self.next_step(c.now);
                 Status::Running
             }
-            Step::Unmask(m, cell) => {
-                map.set(c.scene, m, cell);
+            Step::Unmask(m, cell, face, uncertainty) => {
+                map.restore(m, cell, face, uncertainty);
                 self.next_step(c.now);
                 Status::Running
             }
-            Step::Seat { z } => self.seat(c, z),
+            Step::Seat { z, felt } => self.seat(c, z, felt),
+            Step::LetGo { until } => self.let_go(c, twin, until),
+            Step::SetDown { z, until } => self.set_down(c, twin, z, until),
+            Step::Feel { z, until, rose } => self.feel(c, twin, z, until, rose),
             Step::Resumed => {
                 self.resumed(c.now);
                 Status::Running
@@ -480,28 +514,149 @@ impl Executor {
     /// again. The goal stays where the plunge put it: brought lower, the
     /// vehicle would press a seated load onto what it stands on through
     /// the rigid grasp, and wedge it.
-    fn seat(&mut self, c: &Period, z: f64) -> Status {
-        self.phase = Phase::Plunge;
+    fn seat(&mut self, c: &Period, z: f64, felt: bool) -> Status {
+        self.phase = if felt { Phase::Verify } else { Phase::Plunge };
         let resting = c.nav.mean_velocity.z.abs() < 0.003 && c.elapsed >= 1.0;
         if !resting && c.elapsed < SEAT_WAIT {
             return Status::Running;
         }
         let above = c.nav.mean_position.z - z;
         if above > self.config.seat_margin {
-            let again = self.reseat.clone();
-            let why = format!(
-                "brought down onto its seat, the load stood {:.0} mm above it",
-                1e3 * above
-            );
-            return self.retry(c.now, RetryCause::NotSeated, &why, again);
+            return if felt {
+                let again = self.refeel.clone();
+                let why = format!(
+                    "felt for after it was let go, the block stood {:.0} mm above its seat",
+                    1e3 * above
+                );
+                self.retry(c.now, RetryCause::Unseated, &why, again)
+            } else {
+                let again = self.reseat.clone();
+                let why = format!(
+                    "brought down onto its seat, the load stood {:.0} mm above it",
+                    1e3 * above
+                );
+                self.retry(c.now, RetryCause::NotSeated, &why, again)
+            };
         }
         self.next_step(c.now);
+        Status::Running
+    }
+
+    /// See `Step::SetDown`.
+    fn set_down(&mut self, c: &Period, twin: &mut Twin, z: f64, until: Option<f64>) -> Status {
+        self.phase = Phase::Release;
+        self.resting = true;
+        self.goal.position.z = z;
+        match until {
+            None => {
+                let target = twin.neutral_ballast();
+                twin.set_ballast(target);
+                let need = (target - twin.ballast).abs();
+                let rate = twin.hydro.params.ballast_rate;
+                self.set_until(c.now + need / rate + 0.5);
+            }
+            Some(t) if c.now >= t => self.next_step(c.now),
+            _ => {}
+        }
+        Status::Running
+    }
+
+    /// Open the jaws until they have let go (the gripper's own encoder
+    /// past `GRIPPER_LETS_GO`), no further: closed again at once, they take
+    /// what they let go where it came to rest.
+    fn let_go(&mut self, c: &Period, twin: &mut Twin, until: Option<f64>) -> Status {
+        self.phase = Phase::Release;
+        if until.is_none() {
+            twin.command_gripper(false);
+            self.set_until(c.now);
+        }
+        if twin.gripper_closure() < crate::physics::GRIPPER_LETS_GO - LET_GO_MARGIN {
+            self.released = self.holding.take().or(self.released);
+            self.next_step(c.now);
+        }
+        Status::Running
+    }
+
+    /// Close the jaws on what was let go; see `Step::Feel`.
+    fn feel(
+        &mut self,
+        c: &Period,
+        twin: &mut Twin,
+        z: f64,
+        until: Option<f64>,
+        rose: bool,
+    ) -> Status {
+        self.phase = Phase::Verify;
+
+        let time = twin.hydro.params.gripper_time;
+        match until {
+            None => {
+                // Lighter by the load, the vehicle rises a little until the
+                // controller catches up: back where it let go (the goal),
+                // within FEEL_HEIGHT, before the jaws close.
+                let off = (c.nav.position.z - self.goal.position.z).abs();
+                let back = off < FEEL_HEIGHT && c.nav.velocity.z.abs() < 0.01;
+                if (back && c.elapsed > FEEL_WAIT) || c.elapsed > SEAT_WAIT + FEEL_WAIT {
+                    twin.command_gripper(true);
+                    let shut = (1.0 - twin.gripper_closure()) * time;
+                    self.set_until(c.now + shut + 0.5);
+                }
+            }
+            Some(t) if c.now >= t => {
+                if let Some(b) = twin.held() {
+                    self.holding = Some(b);
+                    self.released = None;
+                    if rose {
+                        let again = self.refeel.clone();
+                        return self.retry(
+                            c.now,
+                            RetryCause::Unseated,
+                            "felt for after it was let go, the block was found a pin's height up",
+                            again,
+                        );
+                    }
+                    self.next_step(c.now);
+                } else if !rose {
+                    // Open, up a pin's height (and the press), close again.
+                    let pin = BlockGeometry::for_grid(&c.scene.grid).pin_height;
+                    let up = z + pin - self.config.press;
+                    let again = [
+                        Step::LetGo { until: None },
+                        Step::Plunge {
+                            z: up,
+                            bottom: None,
+                        },
+                        Step::Feel {
+                            z,
+                            until: None,
+                            rose: true,
+                        },
+                    ];
+                    self.steps.pop_front();
+                    for s in again.into_iter().rev() {
+                        self.steps.push_front(s);
+                    }
+                    self.step_started = c.now;
+                    self.step_begun = false;
+                } else {
+                    let again = self.refind.clone();
+                    return self.retry(
+                        c.now,
+                        RetryCause::NotFelt,
+                        "felt for after it was let go, the block was not under the jaws",
+                        again,
+                    );
+                }
+            }
+            _ => {}
+        }
         Status::Running
     }
 
     /// Trim the ballast: neutral plus what the load needs.
     fn trim(&mut self, c: &Period, twin: &mut Twin, until: Option<f64>) -> Status {
         self.phase = Phase::Trim;
+        self.resting = false;
         let target = twin.neutral_ballast() + twin.load_air();
         match until {
             None => {
@@ -584,6 +739,9 @@ impl Executor {
         match self.steps.front_mut() {
             Some(Step::Gripper { until, .. })
             | Some(Step::Handover { until })
+            | Some(Step::LetGo { until })
+            | Some(Step::SetDown { until, .. })
+            | Some(Step::Feel { until, .. })
             | Some(Step::Trim { until }) => *until = Some(t),
             _ => {}
         }

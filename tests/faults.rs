@@ -1,0 +1,351 @@
+//! Faults put into missions, and what the vehicle does about them with
+//! its own sensors: each test runs the fault with the response on, where
+//! the mission must come through, and with it switched off, where it must
+//! not — so that each response is shown to be what carries the mission.
+//! The projected source at realistic noise, `two_hop`, seed 1 unless said.
+
+mod common;
+
+use common::scene;
+use tidemark::control::{Phase, RetryCause};
+use tidemark::localization::SourceKind;
+use tidemark::mission::{ControlNoise, MissionConfig, Report, Responses, run};
+use tidemark::scene::{Fault, Scene};
+
+fn config(faults: &[&str], responses: Responses) -> MissionConfig {
+    let mut c = MissionConfig::new(
+        SourceKind::Projected,
+        ControlNoise::parse("realistic").unwrap(),
+        1,
+    );
+    c.faults = faults.iter().map(|f| Fault::parse(f).unwrap()).collect();
+    c.responses = responses;
+    c
+}
+
+fn mission(s: &Scene, faults: &[&str], responses: Responses) -> Report {
+    run(s, None, &config(faults, responses), &mut |_| {}).unwrap()
+}
+
+fn all_on() -> Responses {
+    Responses::default()
+}
+
+/// Every block the plan has seated within α of its slot, by the truth.
+fn built_within_alpha(r: &Report, s: &Scene) {
+    assert!(r.success, "{:?}", r.failure);
+    assert_eq!(r.blocks_seated, r.blocks_planned);
+    assert!(
+        r.max_placement_error < s.acceptance,
+        "{}",
+        r.max_placement_error
+    );
+}
+
+/// Marker 2's plate, resting at [2, 0, 0] from action 2 to action 9, is
+/// knocked one cell sideways as action 4 begins (onto the free pin at
+/// [2, −1, 0], where it seats: a clean, lasting displacement of 0.205 m).
+const DISPLACE: &str = "displace,action=4,marker=2,dy=-0.205";
+
+#[test]
+fn a_displaced_marker_is_taken_for_moved_resurveyed_and_the_mission_finishes() {
+    let s = scene("two_hop.ron");
+    let r = mission(&s, &[DISPLACE], all_on());
+    built_within_alpha(&r, &s);
+    assert!(
+        r.gate.markers_moved >= 1 && r.gate.markers_resurveyed >= 1,
+        "{:?}",
+        r.gate
+    );
+    let f = &r.faults[0];
+    let (struck, detected, recovered) =
+        (f.struck.unwrap(), f.detected.unwrap(), f.recovered.unwrap());
+    // The gate's first rejection within a few camera ticks; taken for
+    // moved after 14 strikes, back in the map after 28 readings.
+    assert!(detected - struck < 1.0, "{f:?}");
+    assert!(recovered > detected && recovered - struck < 10.0, "{f:?}");
+    // The fused estimate never strays further than the mission without
+    // faults does (its worst fix, 33 mm, in a marker hop's crossing).
+    assert!(
+        r.localization_error.max < 0.04,
+        "{:?}",
+        r.localization_error
+    );
+}
+
+#[test]
+fn without_the_gate_a_displaced_marker_drags_the_belief_off_while_it_claims_certainty() {
+    let s = scene("two_hop.ron");
+    let r = mission(
+        &s,
+        &[DISPLACE],
+        Responses {
+            gate: false,
+            ..all_on()
+        },
+    );
+    assert!(!r.success);
+    // The fused estimate, pulled by the plate's old place, was far more
+    // than α off the truth while C* stood above the requirement: the
+    // drop that followed missed its pin (the depth sensor found it
+    // standing on it), and no block was left off its slot.
+    assert!(
+        r.localization_error.max > 2.0 * s.acceptance,
+        "{:?}",
+        r.localization_error
+    );
+    let failed = r.actions.last().unwrap();
+    assert!(failed.certainty.unwrap() >= s.certainty, "{failed:?}");
+    assert!(r.actions.iter().all(|a| {
+        a.placement_error
+            .is_none_or(|e| !e.seated || e.lateral < s.acceptance)
+    }));
+    assert!(r.faults[0].detected.is_none());
+}
+
+/// Phantoms of every marker while action 33 runs (a marker decoded where
+/// there is none; only an unseen marker's can be told from the real one,
+/// so only that one appears): random readings 0.7–1.4 m from the camera.
+const PHANTOMS: [&str; 3] = [
+    "phantom,action=33,marker=0,for=90",
+    "phantom,action=33,marker=1,for=90",
+    "phantom,action=33,marker=2,for=90",
+];
+
+#[test]
+fn phantom_markers_are_left_out_by_the_gate_and_without_it_drag_the_belief_off() {
+    let s = scene("two_hop.ron");
+    let r = mission(&s, &PHANTOMS, all_on());
+    built_within_alpha(&r, &s);
+    assert!(
+        r.faults.iter().any(|f| f.detected.is_some()),
+        "{:?}",
+        r.faults
+    );
+    assert!(r.gate.rejected > r.gate.rejected_good, "{:?}", r.gate);
+    // The fused estimate never strays further than the mission without
+    // faults does (its worst fix, 33 mm, in a marker hop's crossing).
+    assert!(
+        r.localization_error.max < 0.04,
+        "{:?}",
+        r.localization_error
+    );
+    let r = mission(
+        &s,
+        &PHANTOMS,
+        Responses {
+            gate: false,
+            ..all_on()
+        },
+    );
+    // Fused in, the phantoms pull the estimate decimetres off.
+    assert!(r.localization_error.max > 0.1, "{:?}", r.localization_error);
+}
+
+/// Seed 1's action 5 (marker 0 from [0, 0, 0]) begins at 330 s with a
+/// transit of 0.6 m: the camera goes dark at 331 s for 20 s. Returns the
+/// report and the executor's phase once a second from 2 s into the
+/// blackout (the fix then lost) to its end.
+fn blackout(hold: bool) -> (Report, Vec<Phase>) {
+    use tidemark::mission::Mission;
+    let s = scene("two_hop.ron");
+    let c = config(&["blackout,at=331,for=20"], Responses { hold, ..all_on() });
+    let mut m = Mission::new(&s, None, &c).unwrap();
+    let mut phases = Vec::new();
+    for k in 0..18 {
+        while m.time() < 333.5 + k as f64 {
+            m.step().unwrap();
+        }
+        phases.push(m.executor().phase());
+    }
+    (m.run().unwrap(), phases)
+}
+
+#[test]
+fn through_a_blackout_the_vehicle_holds_and_goes_on_and_without_the_hold_acts_blind() {
+    let (r, phases) = blackout(true);
+    assert!(r.success, "{:?}", r.failure);
+    assert!(phases.iter().all(|p| *p == Phase::Hold), "{phases:?}");
+    let f = &r.faults[0];
+    // Lost 2 s after the frames stopped, regained as they came back.
+    assert!((f.detected.unwrap() - 333.0).abs() < 0.2, "{f:?}");
+    assert!((f.recovered.unwrap() - 351.0).abs() < 0.5, "{f:?}");
+    assert!((f.cost - 18.0).abs() < 0.5, "{f:?}");
+    // Without the hold the transit goes on, on dead reckoning, and the
+    // vehicle waits over its goal for a certain fix.
+    let (_, phases) = blackout(false);
+    assert!(phases.iter().all(|p| *p == Phase::Settle), "{phases:?}");
+}
+
+#[test]
+fn a_dead_thruster_is_found_and_allocated_around_and_without_that_the_mission_fails() {
+    let s = scene("two_hop.ron");
+    let dead = ["thruster,at=100,index=0,fraction=0"];
+    let r = mission(&s, &dead, all_on());
+    built_within_alpha(&r, &s);
+    let f = &r.faults[0];
+    assert_eq!(
+        f.detected_by.as_deref(),
+        Some("the thrusters' speed telemetry")
+    );
+    assert!(f.detected.unwrap() - 100.0 < 15.0, "{f:?}");
+    let r = mission(
+        &s,
+        &dead,
+        Responses {
+            reallocate: false,
+            ..all_on()
+        },
+    );
+    assert!(!r.success);
+    assert!(
+        r.failure.as_deref().unwrap().ends_with("transit timed out"),
+        "{:?}",
+        r.failure
+    );
+}
+
+#[test]
+fn with_both_front_horizontal_thrusters_dead_the_mission_stops_and_says_why() {
+    let s = scene("two_hop.ron");
+    let r = mission(
+        &s,
+        &[
+            "thruster,at=100,index=0,fraction=0",
+            "thruster,at=100,index=1,fraction=0",
+        ],
+        all_on(),
+    );
+    assert!(!r.success);
+    let why = r.failure.unwrap();
+    assert!(
+        why.starts_with("thrusters lost: the layout of 6 working thruster(s) cannot produce "),
+        "{why}"
+    );
+    assert!(r.simulated_time < 130.0, "{}", r.simulated_time);
+}
+
+/// The first block (action 3, slot [1, 0, 0]) knocked 4 cm along x as the
+/// jaws let it go: it lands on its pin's side, not seated, beyond the
+/// jaws' 30 mm reach.
+#[test]
+fn a_block_knocked_off_its_pin_is_felt_for_and_the_action_fails_saying_so() {
+    let s = scene("two_hop.ron");
+    let knock = ["knock,action=3,dx=0.04"];
+    let r = mission(&s, &knock, all_on());
+    assert!(!r.success);
+    let why = r.failure.as_deref().unwrap();
+    assert!(
+        why.ends_with(
+            "felt for after it was let go, the block was not under the jaws (after 3 retries)"
+        ),
+        "{why}"
+    );
+    assert!(
+        r.actions[3]
+            .retries
+            .iter()
+            .all(|t| t.cause == RetryCause::NotFelt)
+    );
+    let f = &r.faults[0];
+    assert_eq!(
+        f.detected_by.as_deref(),
+        Some("felt for after it was let go")
+    );
+    // Without feeling for it the vehicle would go on believing the block
+    // seated: only the twin's own check of the truth finds it.
+    let r = mission(
+        &s,
+        &knock,
+        Responses {
+            feel: false,
+            ..all_on()
+        },
+    );
+    assert!(r.faults[0].detected.is_none());
+    assert!(
+        r.failure
+            .as_deref()
+            .unwrap()
+            .contains("the block did not seat at [1, 0, 0]"),
+        "{:?}",
+        r.failure
+    );
+}
+
+#[test]
+fn a_frozen_depth_sensor_is_found_held_through_and_the_mission_finishes() {
+    let s = scene("two_hop.ron");
+    let r = mission(&s, &["freeze,sensor=depth,at=300,for=30"], all_on());
+    built_within_alpha(&r, &s);
+    let f = &r.faults[0];
+    assert_eq!(
+        f.detected_by.as_deref(),
+        Some("the sensor repeated its reading exactly")
+    );
+    // Three identical readings: three control ticks.
+    assert!(f.detected.unwrap() - 300.0 < 0.2, "{f:?}");
+    assert!((f.recovered.unwrap() - 330.0).abs() < 0.2, "{f:?}");
+}
+
+/// A short sweep with a seeded fault (the phantoms' places are drawn from
+/// the mission's seed): the same result on one rayon thread as on two.
+#[test]
+fn the_same_sweep_gives_the_same_result_on_one_thread_and_on_two() {
+    use tidemark::mission::{SweepConfig, sweep};
+    let s = scene("hover_fusion.ron");
+    let p = tidemark::planning::Plan {
+        actions: Vec::new(),
+        summary: Default::default(),
+    };
+    let c = SweepConfig {
+        levels: vec![ControlNoise::parse("realistic").unwrap()],
+        seeds: 4,
+        first_seed: 1,
+        localization: SourceKind::Projected,
+        camera_latency: None,
+        faults: vec![Fault::parse("phantom,at=10,marker=0,for=20").unwrap()],
+        responses: all_on(),
+    };
+    let on = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| sweep(&s, &p, &c, &|| {}).unwrap().to_json())
+    };
+    assert_eq!(on(1), on(2));
+}
+
+/// A mission alone and the same mission while a sweep runs beside it on
+/// the other core: the same report.
+#[test]
+fn a_mission_beside_a_running_sweep_gives_the_same_report() {
+    use tidemark::mission::{SweepConfig, sweep};
+    let s = scene("hover_fusion.ron");
+    let strip = |mut r: Report| {
+        r.timing = Default::default();
+        r.to_json()
+    };
+    let alone = strip(mission(&s, &["blackout,at=20,for=5"], all_on()));
+    let p = tidemark::planning::Plan {
+        actions: Vec::new(),
+        summary: Default::default(),
+    };
+    let c = SweepConfig {
+        levels: vec![ControlNoise::parse("realistic*2").unwrap()],
+        seeds: 4,
+        first_seed: 7,
+        localization: SourceKind::Projected,
+        camera_latency: None,
+        faults: Vec::new(),
+        responses: all_on(),
+    };
+    let beside = std::thread::scope(|scope| {
+        let load = scope.spawn(|| sweep(&s, &p, &c, &|| {}).unwrap());
+        let r = strip(mission(&s, &["blackout,at=20,for=5"], all_on()));
+        load.join().unwrap();
+        r
+    });
+    assert_eq!(alone, beside);
+}
