@@ -142,6 +142,49 @@ fn phantom_markers_are_left_out_by_the_gate_and_without_it_drag_the_belief_off()
     assert!(r.localization_error.max > 0.1, "{:?}", r.localization_error);
 }
 
+/// Marker 1 (on the block at [11, 0, 1]) read with marker 0's id while
+/// action 33 runs, when marker 0 itself is out of view: a lasting, wrong
+/// reading of a real marker.
+const MISREAD: &str = "misread,action=33,marker=1,as=0,for=60";
+
+#[test]
+fn a_misread_marker_is_left_out_by_the_gate_and_without_it_the_drop_misses() {
+    let s = scene("two_hop.ron");
+    let r = mission(&s, &[MISREAD], all_on());
+    built_within_alpha(&r, &s);
+    assert_eq!(
+        r.faults[0].detected_by.as_deref(),
+        Some("the consistency gate (χ² of its reading)")
+    );
+    assert!(
+        r.localization_error.max < 0.04,
+        "{:?}",
+        r.localization_error
+    );
+    let r = mission(
+        &s,
+        &[MISREAD],
+        Responses {
+            gate: false,
+            ..all_on()
+        },
+    );
+    // The estimate decimetres off while C* stood above the requirement:
+    // the block, brought down beside its pin, stood on it.
+    assert!(!r.success);
+    assert!(r.localization_error.max > 0.1, "{:?}", r.localization_error);
+    let failed = r.actions.last().unwrap();
+    assert!(failed.certainty.unwrap() >= s.certainty, "{failed:?}");
+    assert!(
+        failed
+            .reason
+            .as_deref()
+            .unwrap()
+            .starts_with("brought down onto its seat, the load stood "),
+        "{failed:?}"
+    );
+}
+
 /// Seed 1's action 5 (marker 0 from [0, 0, 0]) begins at 330 s with a
 /// transit of 0.6 m: the camera goes dark at 331 s for 20 s. Returns the
 /// report and the executor's phase once a second from 2 s into the
@@ -225,43 +268,48 @@ fn with_both_front_horizontal_thrusters_dead_the_mission_stops_and_says_why() {
     assert!(r.simulated_time < 130.0, "{}", r.simulated_time);
 }
 
-/// The first block (action 3, slot [1, 0, 0]) knocked 4 cm along x as the
-/// jaws let it go: it lands on its pin's side, not seated, beyond the
-/// jaws' 30 mm reach.
+/// The first block (action 3, slot [1, 0, 0]) knocked 40 mm sideways as
+/// the jaws let it go, away from its neighbours: it lands leaning on its
+/// pin's side, not seated, its handle some 130 mm out — beyond the jaws'
+/// 30 mm reach where it was let go.
+const KNOCK: &str = "knock,action=3,dy=0.04";
+
 #[test]
-fn a_block_knocked_off_its_pin_is_felt_for_and_the_action_fails_saying_so() {
+fn a_block_knocked_off_its_pin_is_felt_for_found_beside_it_and_put_down_again() {
     let s = scene("two_hop.ron");
-    let knock = ["knock,action=3,dx=0.04"];
-    let r = mission(&s, &knock, all_on());
-    assert!(!r.success);
-    let why = r.failure.as_deref().unwrap();
-    assert!(
-        why.ends_with(
-            "felt for after it was let go, the block was not under the jaws (after 3 retries)"
-        ),
-        "{why}"
-    );
-    assert!(
-        r.actions[3]
-            .retries
-            .iter()
-            .all(|t| t.cause == RetryCause::NotFelt)
+    let r = mission(&s, &[KNOCK], all_on());
+    built_within_alpha(&r, &s);
+    // Not felt where it was let go (nor a pin's height up); found by the
+    // probes around the slot, taken up, levelled and seated.
+    let causes: Vec<RetryCause> = r.actions[3].retries.iter().map(|t| t.cause).collect();
+    assert_eq!(causes, [RetryCause::NotFelt, RetryCause::Unseated]);
+    assert_eq!(
+        r.actions[3].retries[1].reason,
+        "felt for after it was let go, the block was found off its seat, beside its pin"
     );
     let f = &r.faults[0];
     assert_eq!(
         f.detected_by.as_deref(),
         Some("felt for after it was let go")
     );
-    // Without feeling for it the vehicle would go on believing the block
+    let (detected, recovered) = (f.detected.unwrap(), f.recovered.unwrap());
+    // The search and the second drop: minutes, not hours.
+    assert!(
+        recovered > detected && recovered - detected < 300.0,
+        "{f:?}"
+    );
+    assert!((f.cost - (recovered - detected)).abs() < 1.0, "{f:?}");
+    // Without feeling for it the vehicle goes on believing the block
     // seated: only the twin's own check of the truth finds it.
     let r = mission(
         &s,
-        &knock,
+        &[KNOCK],
         Responses {
             feel: false,
             ..all_on()
         },
     );
+    assert!(!r.success);
     assert!(r.faults[0].detected.is_none());
     assert!(
         r.failure
@@ -271,6 +319,23 @@ fn a_block_knocked_off_its_pin_is_felt_for_and_the_action_fails_saying_so() {
         "{:?}",
         r.failure
     );
+}
+
+/// Knocked 42 mm towards marker 0's plate, the block leans on it, its
+/// handle where the probes do not reach: the action fails, saying so.
+#[test]
+fn a_knocked_block_the_probes_do_not_find_fails_its_action_saying_so() {
+    let s = scene("two_hop.ron");
+    let r = mission(&s, &["knock,action=3,dx=-0.03,dy=0.03"], all_on());
+    assert!(!r.success);
+    assert!(
+        r.failure.as_deref().unwrap().ends_with(
+            "the block let go was not found: not under the jaws where it was let go, nor around its slot"
+        ),
+        "{:?}",
+        r.failure
+    );
+    assert!(r.faults[0].detected.is_some() && r.faults[0].recovered.is_none());
 }
 
 #[test]

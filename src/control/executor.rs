@@ -165,8 +165,9 @@ pub enum RetryCause {
     Unseated,
     /// Felt for after it was let go, the block was under the jaws neither
     /// where it was let go nor a pin's height up: the vehicle is not where
-    /// it believes (or the block was pushed away). Open, up, settle over
-    /// the slot again, down and feel once more.
+    /// it believes, or the block was pushed off its pin. Open, up, settle
+    /// over the slot again, down, and probe with the jaws at the seat and
+    /// on a ring around it (`Step::Probe`).
     NotFelt,
 }
 
@@ -228,7 +229,10 @@ pub struct Executor {
     /// The steps from a block felt off its pin after it was let go (and
     /// taken again) to a fresh drop.
     refeel: Vec<Step>,
-    /// Felt for and not found: up, settle, down with open jaws, feel again.
+    /// Found beside its pin by a probe: up clear, level, and down again.
+    relift: Vec<Step>,
+    /// Felt for and not found: up, settle, down, and probe with the jaws
+    /// at the seat and around it.
     refind: Vec<Step>,
     /// Whether what the jaws hold rests on its seat (`Step::SetDown`), so
     /// that the vehicle does not carry its weight.
@@ -299,6 +303,7 @@ impl Executor {
             reseat: Vec::new(),
             refeel: Vec::new(),
             refind: Vec::new(),
+            relift: Vec::new(),
             resting: false,
             unstick: Vec::new(),
             ascent_from: 0.0,
@@ -412,7 +417,7 @@ impl Executor {
                     dest,
                     Some(*marker),
                     *to,
-                    false,
+                    None,
                 );
             }
             Action::PlaceBlock { slot } => {
@@ -443,7 +448,10 @@ impl Executor {
                 });
                 steps.push_back(Step::settle(over));
                 let seat = slot[2] as f64 * layer + g.height + g.pin_height;
-                let feel = self.config.feel;
+                let feel = self.config.feel.then(|| {
+                    let (out, up) = g.knocked_handle();
+                    (out, up, g.height + g.pin_height + 0.02)
+                });
                 self.release(&mut steps, jaws_at(twin, seat), over, None, *slot, feel);
             }
         }
@@ -476,8 +484,10 @@ impl Executor {
     /// The end of every action: down from `over` until the load's jaws
     /// are at `seated_jaws` (less the press), check that the load is on
     /// its pin, open the gripper while holding, trim back, up to where it
-    /// came down from, verify what was let go against `slot`. With `feel`,
-    /// a block let go is felt for before the vehicle leaves (`Step::Feel`):
+    /// came down from, verify what was let go against `slot`. With `feel`
+    /// (where a knocked block's handle rests: `BlockGeometry::
+    /// knocked_handle`), a block let go is felt for before the vehicle
+    /// leaves (`Step::Feel`):
     /// jaws opened to let it go, closed on it again, and the seat judged
     /// once more; one knocked off its pin meanwhile is taken up and put
     /// down again.
@@ -488,7 +498,7 @@ impl Executor {
         over: Vector3<f64>,
         marker: Option<usize>,
         slot: Cell,
-        feel: bool,
+        feel: Option<(f64, f64, f64)>,
     ) {
         let z = seated_jaws - self.config.press;
         steps.push_back(Step::Plunge { z, bottom: None });
@@ -527,7 +537,7 @@ impl Executor {
             },
             Step::Resumed,
         ];
-        if feel {
+        if let Some((out, up, clear)) = feel {
             steps.extend(felt.iter().cloned());
             // Felt off its pin after letting go: the ballast back for the
             // load, the same way back, then let go and feel again.
@@ -537,11 +547,25 @@ impl Executor {
                 &felt[..],
             ]
             .concat();
-            self.refind = vec![
-                Step::Gripper {
-                    close: false,
-                    until: None,
-                },
+            // Found beside its pin, taken leaning: up its own height and
+            // more, where the jaws draw it level clear of its neighbours,
+            // then the same way down.
+            self.relift = [
+                &[
+                    Step::Trim { until: None },
+                    Step::Plunge {
+                        z: over.z + clear,
+                        bottom: None,
+                    },
+                ][..],
+                &self.reseat[..],
+                &felt[..],
+            ]
+            .concat();
+            // Felt for and not found: from over the slot again, the jaws
+            // close at the seat, then around it where a knocked block lies.
+            let mut refind = vec![
+                Step::LetGo { until: None },
                 Step::Plunge {
                     z: over.z,
                     bottom: None,
@@ -551,13 +575,29 @@ impl Executor {
                     z: seated_jaws,
                     bottom: None,
                 },
-                Step::Feel {
-                    z: seated_jaws,
+                Step::Probe {
+                    goal: Vector3::new(over.x, over.y, seated_jaws),
                     until: None,
-                    rose: false,
+                    ring: false,
+                    last: false,
                 },
-                Step::Resumed,
             ];
+            for k in 0..steps::PROBES {
+                let a = std::f64::consts::TAU * k as f64 / steps::PROBES as f64;
+                refind.push(Step::LetGo { until: None });
+                refind.push(Step::Probe {
+                    goal: Vector3::new(
+                        over.x + out * a.cos(),
+                        over.y + out * a.sin(),
+                        seated_jaws + up,
+                    ),
+                    until: None,
+                    ring: true,
+                    last: k + 1 == steps::PROBES,
+                });
+            }
+            refind.push(Step::Resumed);
+            self.refind = refind;
         } else {
             self.refeel = self.reseat.clone();
         }
@@ -701,6 +741,7 @@ impl Executor {
                 | Step::LetGo { .. }
                 | Step::SetDown { .. }
                 | Step::Feel { .. }
+                | Step::Probe { .. }
                 | Step::Mask(_)
                 | Step::Unmask(..)
                 | Step::Resumed

@@ -917,19 +917,29 @@ impl Mission {
             self.watch.reset(*marker);
             self.moved_at[*marker] = None;
         }
-        // A block felt off its pin after it was let go: the knock found.
-        for r in &outcome.retries {
-            if matches!(
-                r.cause,
-                crate::control::RetryCause::Unseated | crate::control::RetryCause::NotFelt
-            ) {
-                for k in self
-                    .injector
-                    .open(r.time, |f| matches!(f, FaultKind::Knock { .. }))
-                {
-                    self.injector
-                        .detected(k, r.time, "felt for after it was let go");
-                    self.injector.recovered(k, r.time + r.cost, r.cost);
+        // A block felt off its pin (or not felt) after it was let go: the
+        // knock found at the first such retry, and recovered from at the
+        // end of the last where the action then went well.
+        let felt: Vec<&crate::control::Retry> = outcome
+            .retries
+            .iter()
+            .filter(|r| {
+                matches!(
+                    r.cause,
+                    crate::control::RetryCause::Unseated | crate::control::RetryCause::NotFelt
+                )
+            })
+            .collect();
+        if let (Some(first), Some(last)) = (felt.first(), felt.last()) {
+            let knocks = self
+                .injector
+                .open(first.time, |f| matches!(f, FaultKind::Knock { .. }));
+            for k in knocks {
+                self.injector
+                    .detected(k, first.time, "felt for after it was let go");
+                if ok {
+                    let cost = felt.iter().map(|r| r.cost).sum();
+                    self.injector.recovered(k, last.time + last.cost, cost);
                 }
             }
         }

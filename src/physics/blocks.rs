@@ -67,6 +67,22 @@ impl BlockGeometry {
         self.socket_mouth - self.pin_tip
     }
 
+    /// Where the handle (grasp point, `height + pin_height` over the
+    /// underside centre) of a block pushed just beyond its pin's capture
+    /// comes to rest: the socket's near rim on the pin's tip, the far edge
+    /// down on the seat, so the block leans away by θ = atan(pin_height /
+    /// (half_side + capture)) (0.34 rad at 0.205 m pitch, as the twin shows
+    /// it). Returns the handle's distance sideways from the slot's centre
+    /// and its height over a seated block's handle (m).
+    pub fn knocked_handle(&self) -> (f64, f64) {
+        let capture = self.capture_radius();
+        let lean = (self.pin_height / (self.half_side + capture)).atan();
+        let top = self.height + self.pin_height;
+        let out = capture + top * lean.sin();
+        let up = self.half_side * lean.sin() - top * (1.0 - lean.cos());
+        (out, up)
+    }
+
     /// Height of a seated block's underside above what it stands on: it
     /// stands on its flat underside.
     pub fn seated_gap(&self) -> f64 {

@@ -61,6 +61,12 @@ pub const PLATE_MASS: f64 = 3.0;
 /// socket; letting go at half the travel held it 6 s.
 pub const GRIPPER_LETS_GO: f64 = 0.9;
 
+/// A handle taken leaning more than this (rad) is drawn level as it is
+/// lifted clear (the jaws' V seats it under the load's weight, at
+/// `LEVEL_RATE` rad/s); less, it is held as it was taken.
+pub const GRIP_LEVELS: f64 = 0.05;
+pub const LEVEL_RATE: f64 = 0.2;
+
 /// A foundation plate's thickness, m: its top at z = 0, its underside on
 /// the seabed (the authors' foundation was a plate laid on the pool's
 /// floor).
@@ -158,6 +164,11 @@ pub struct Twin {
     held: Option<(RigidBodyHandle, ImpulseJointHandle)>,
     /// Height the held body was taken from (its frame's origin), m.
     held_from: f64,
+    /// Whether the held load was taken leaning, to be drawn level once
+    /// it is clear of its neighbours (`centre_load`), and whether that has
+    /// begun.
+    levelling: bool,
+    level_begun: bool,
     /// A block handed to the gripper, kept at the jaws until they close.
     handed: Option<RigidBodyHandle>,
     /// Bodies the gripper can take, with the grasp point in their frame.
@@ -244,6 +255,8 @@ impl Twin {
             gripper_closing: false,
             held: None,
             held_from: 0.0,
+            levelling: false,
+            level_begun: false,
             handed: None,
             graspable: Vec::new(),
             drift: Vector3::zeros(),
@@ -466,6 +479,12 @@ impl Twin {
                 // Held where it was taken; the handle then draws it onto
                 // the jaws once it is off its pin (see `centre_load`).
                 let anchor_world = body.transform_point(to_glam(&grasp));
+                // A handle taken leaning (a block knocked onto its pin's
+                // side) is drawn level by the jaws' shape once the load is
+                // lifted clear (`centre_load`).
+                let up = body.rotation * rapier3d::math::Vector::Z;
+                self.levelling = (up.z as f64).clamp(-1.0, 1.0).acos() > GRIP_LEVELS;
+                self.level_begun = false;
                 let frame1 = rapier3d::math::Pose::from_parts(
                     vehicle.inverse().transform_point(anchor_world),
                     vehicle.rotation.inverse() * body.rotation,
@@ -526,13 +545,35 @@ impl Twin {
         }
         let jaws = to_glam(&self.jaws());
         let step = (0.01 * self.dt) as f32;
+        // Drawn level at LEVEL_RATE once lifted its own height and a pin,
+        // above the neighbours it leaned against.
+        if self.levelling && z > self.held_from + g.height + g.pin_height {
+            self.level_begun = true;
+        }
+        let level = if self.levelling && self.level_begun {
+            let body = self.world.bodies[h].position().rotation;
+            let x = body * rapier3d::math::Vector::X;
+            let target = rapier3d::math::Rotation::from_rotation_z(x.y.atan2(x.x));
+            let vehicle = self.world.bodies[self.vehicle].position().rotation;
+            Some(vehicle.inverse() * target)
+        } else {
+            None
+        };
         if let Some(joint) = self.world.impulse_joints.get_mut(j, false) {
             let mut frame = joint.data.local_frame1;
             let d = jaws - frame.translation;
             if d.length() > 1e-6 {
                 frame.translation += d * (step / d.length()).min(1.0);
-                joint.data.set_local_frame1(frame);
             }
+            if let Some(target) = level {
+                let angle = frame.rotation.angle_between(target) as f64;
+                if angle < 1e-3 {
+                    self.levelling = false;
+                }
+                let t = ((LEVEL_RATE * self.dt) / angle.max(1e-9)).min(1.0);
+                frame.rotation = frame.rotation.slerp(target, t as f32);
+            }
+            joint.data.set_local_frame1(frame);
         }
     }
 

@@ -72,6 +72,18 @@ pub(super) enum Step {
         until: Option<f64>,
         rose: bool,
     },
+    /// Close the jaws at `goal` (the vehicle held still there first) to
+    /// find a block let go that was not where it was let go: found at its
+    /// seat, the probes left are skipped and the seat judged again
+    /// (`Step::Seat`); found on the ring around it (`ring`), it is off its
+    /// pin and taken up and put down again (`RetryCause::Unseated`); not
+    /// found, the next probe; not found by the `last`, the action fails.
+    Probe {
+        goal: Vector3<f64>,
+        until: Option<f64>,
+        ring: bool,
+        last: bool,
+    },
     /// A retried step is done (the retry's cost is taken).
     Resumed,
     /// Marker `m` put in the map at cell `c`, and the true placement of
@@ -124,6 +136,17 @@ pub(super) const FEEL_WAIT: f64 = 2.0;
 /// How far past letting go the jaws open before they close again to feel
 /// for the load (of a full closure).
 pub(super) const LET_GO_MARGIN: f64 = 0.02;
+
+/// Where the jaws probe for a block that was let go and then not felt:
+/// once at its seat, then on a ring of `PROBES` points around the slot
+/// where the handle of a block knocked beyond its pin's capture comes to
+/// rest (`BlockGeometry::knocked_handle`: 130 mm out and 15 mm up at
+/// 0.205 m pitch). The jaws take a handle within 30 mm
+/// (`gripper_range`): sixteen probes on that ring lie 51 mm apart, so a
+/// handle anywhere on it is within 26 mm of one.
+pub(super) const PROBES: usize = 16;
+/// The vehicle closes the jaws at a probe once within this of it (m)…
+pub(super) const PROBE_NEAR: f64 = 0.006;
 
 /// What a control period knows, for the running primitive.
 pub(super) struct Period<'a> {
@@ -196,6 +219,12 @@ impl Executor {
             Step::LetGo { until } => self.let_go(c, twin, until),
             Step::SetDown { z, until } => self.set_down(c, twin, z, until),
             Step::Feel { z, until, rose } => self.feel(c, twin, z, until, rose),
+            Step::Probe {
+                goal,
+                until,
+                ring,
+                last,
+            } => self.probe(c, twin, goal, until, ring, last),
             Step::Resumed => {
                 self.resumed(c.now);
                 Status::Running
@@ -653,6 +682,71 @@ impl Executor {
         Status::Running
     }
 
+    /// See `Step::Probe`.
+    fn probe(
+        &mut self,
+        c: &Period,
+        twin: &mut Twin,
+        goal: Vector3<f64>,
+        until: Option<f64>,
+        ring: bool,
+        last: bool,
+    ) -> Status {
+        self.phase = Phase::Verify;
+        self.goal.position = goal;
+        match until {
+            None => {
+                let near = (c.nav.mean_position - goal).norm() < PROBE_NEAR
+                    && c.nav.mean_velocity.norm() < 0.01;
+                if (near && c.elapsed > FEEL_WAIT) || c.elapsed > SEAT_WAIT + FEEL_WAIT {
+                    twin.command_gripper(true);
+                    let time = twin.hydro.params.gripper_time;
+                    let shut = (1.0 - twin.gripper_closure()) * time;
+                    self.set_until(c.now + shut + 0.5);
+                }
+            }
+            Some(t) if c.now >= t => {
+                if let Some(b) = twin.held() {
+                    self.holding = Some(b);
+                    self.released = None;
+                    let this = self.steps.pop_front();
+                    while matches!(
+                        self.steps.front(),
+                        Some(Step::Probe { .. }) | Some(Step::LetGo { .. })
+                    ) {
+                        self.steps.pop_front();
+                    }
+                    if ring {
+                        if let Some(step) = this {
+                            self.steps.push_front(step);
+                        }
+                        let again = self.relift.clone();
+                        return self.retry(
+                            c.now,
+                            RetryCause::Unseated,
+                            "felt for after it was let go, the block was found off its seat, beside its pin",
+                            again,
+                        );
+                    }
+                    self.step_started = c.now;
+                    self.step_begun = false;
+                } else if last {
+                    return self.finish(
+                        c.now,
+                        Some(
+                            "the block let go was not found: not under the jaws where it was let go, nor around its slot"
+                                .into(),
+                        ),
+                    );
+                } else {
+                    self.next_step(c.now);
+                }
+            }
+            _ => {}
+        }
+        Status::Running
+    }
+
     /// Trim the ballast: neutral plus what the load needs.
     fn trim(&mut self, c: &Period, twin: &mut Twin, until: Option<f64>) -> Status {
         self.phase = Phase::Trim;
@@ -742,6 +836,7 @@ impl Executor {
             | Some(Step::LetGo { until })
             | Some(Step::SetDown { until, .. })
             | Some(Step::Feel { until, .. })
+            | Some(Step::Probe { until, .. })
             | Some(Step::Trim { until }) => *until = Some(t),
             _ => {}
         }
