@@ -127,6 +127,41 @@ struct Survey {
     readings: usize,
 }
 
+impl Survey {
+    /// One reading of the face with its covariance (the reading's and the
+    /// fix's it was placed by). Each must agree with the survey's own
+    /// estimate so far: a marker still moving, or readings that are not of
+    /// a marker at all (a phantom decoded at random places), start the
+    /// survey again and never complete it. Complete after
+    /// `SURVEY_READINGS` agreeing readings: the face and its covariance.
+    fn add(
+        &mut self,
+        face: Vector3<f64>,
+        spread: Matrix3<f64>,
+    ) -> Option<(Vector3<f64>, Matrix3<f64>)> {
+        let info = spread.try_inverse()?;
+        if self.readings > 0
+            && let Some(c) = self.information.try_inverse()
+        {
+            let d = face - c * self.weighted;
+            let far = (spread + c)
+                .try_inverse()
+                .is_none_or(|w| (d.transpose() * w * d)[(0, 0)] > GATE_CHI2);
+            if far {
+                *self = Survey::default();
+            }
+        }
+        self.information += info;
+        self.weighted += info * face;
+        self.readings += 1;
+        if self.readings < SURVEY_READINGS {
+            return None;
+        }
+        let c = self.information.try_inverse()?;
+        Some((c * self.weighted, c))
+    }
+}
+
 /// What the watch did in a tick.
 #[derive(Clone, Debug, PartialEq)]
 pub enum WatchEvent {
@@ -227,32 +262,7 @@ impl MarkerWatch {
             let Some((face, sigma)) = localizer.face_of(scene, o, position, world_from_body) else {
                 continue;
             };
-            let spread = sigma + covariance;
-            let Some(info) = spread.try_inverse() else {
-                continue;
-            };
-            // Each reading must agree with the survey's own estimate so
-            // far: a marker still moving, or readings that are not of a
-            // marker at all (a phantom decoded at random places), start
-            // the survey again and never complete it.
-            if s.readings > 0
-                && let Some(c) = s.information.try_inverse()
-            {
-                let d = face - c * s.weighted;
-                let far = (spread + c)
-                    .try_inverse()
-                    .is_none_or(|w| (d.transpose() * w * d)[(0, 0)] > GATE_CHI2);
-                if far {
-                    *s = Survey::default();
-                }
-            }
-            s.information += info;
-            s.weighted += info * face;
-            s.readings += 1;
-            if s.readings >= SURVEY_READINGS
-                && let Some(c) = s.information.try_inverse()
-            {
-                let face = c * s.weighted;
+            if let Some((face, c)) = s.add(face, sigma + covariance) {
                 let shift = self.was[o.marker].map_or(0.0, |w| (face - w).norm());
                 map.faces[o.marker] = Some(face);
                 map.uncertainty[o.marker] = Some(c);
@@ -328,6 +338,79 @@ mod tests {
         assert_eq!(g.kept.len(), 1);
         assert_eq!(g.kept[0].marker, 0);
         assert_eq!(g.rejected[0].0, 1);
+    }
+
+    #[test]
+    fn a_survey_of_agreeing_readings_completes_at_their_mean_and_random_ones_never() {
+        let spread = Matrix3::identity() * 0.005f64.powi(2);
+        let mut s = Survey::default();
+        let mut done = None;
+        for k in 0..SURVEY_READINGS {
+            // ±3 mm about (1, 2, 0): within the 5 mm σ.
+            let wobble = if k % 2 == 0 { 0.003 } else { -0.003 };
+            let r = s.add(Vector3::new(1.0 + wobble, 2.0, 0.0), spread);
+            assert_eq!(r.is_some(), k + 1 == SURVEY_READINGS);
+            done = done.or(r);
+        }
+        let (face, c) = done.unwrap();
+        assert!((face - Vector3::new(1.0, 2.0, 0.0)).norm() < 1e-9);
+        // The covariance of the mean of 28 readings: σ²/28.
+        assert!((c[(0, 0)] - 0.005f64.powi(2) / SURVEY_READINGS as f64).abs() < 1e-12);
+        // Readings scattered by decimetres (a phantom's) restart it each
+        // time they disagree: 1000 never complete a survey.
+        let mut s = Survey::default();
+        let mut rng = crate::rng::stream(3, 4);
+        for _ in 0..1000 {
+            let at = Vector3::new(
+                0.3 * crate::rng::gaussian(&mut rng),
+                0.3 * crate::rng::gaussian(&mut rng),
+                0.0,
+            );
+            assert!(s.add(at, spread).is_none());
+        }
+    }
+
+    #[test]
+    fn a_marker_failing_the_gate_fix_after_fix_is_taken_out_of_the_map() {
+        let scene = crate::scene::Scene::parse(
+            "(structure: Wall(length: 3, height: 1), markers: (start: [(-1, 0, 0), (1, -1, 0), (0, 1, 0)]))",
+            std::path::Path::new("watch.ron"),
+        )
+        .unwrap();
+        let mut map = MarkerMap::new(&scene);
+        let mut w = MarkerWatch::new(3);
+        let good = reading(0, Vector3::zeros(), 0.005);
+        let failing = Gated {
+            kept: vec![good.clone()],
+            rejected: vec![(2, 80.0)],
+        };
+        for _ in 1..MOVED_AFTER {
+            assert!(w.gated(&failing, &mut map).is_empty());
+        }
+        // A fix it passes in between starts the count again.
+        let passing = Gated {
+            kept: vec![good.clone(), reading(2, Vector3::zeros(), 0.005)],
+            rejected: Vec::new(),
+        };
+        w.gated(&passing, &mut map);
+        for _ in 1..MOVED_AFTER {
+            assert!(w.gated(&failing, &mut map).is_empty());
+        }
+        assert_eq!(
+            w.gated(&failing, &mut map),
+            vec![WatchEvent::Moved { marker: 2 }]
+        );
+        assert!(map.faces[2].is_none() && w.surveying(2));
+        assert!(map.faces[0].is_some() && map.faces[1].is_some());
+        // Rejected with nothing kept to say the others agree: no strike.
+        let mut w = MarkerWatch::new(3);
+        let alone = Gated {
+            kept: Vec::new(),
+            rejected: vec![(0, 50.0), (2, 50.0)],
+        };
+        for _ in 0..2 * MOVED_AFTER {
+            assert!(w.gated(&alone, &mut map).is_empty());
+        }
     }
 
     #[test]
