@@ -31,6 +31,13 @@ fn all_on() -> Responses {
     Responses::default()
 }
 
+/// Every response but what `change` switches off.
+fn with(change: impl FnOnce(&mut Responses)) -> Responses {
+    let mut r = all_on();
+    change(&mut r);
+    r
+}
+
 /// Every block the plan has seated within α of its slot, by the truth.
 fn built_within_alpha(r: &Report, s: &Scene) {
     assert!(r.success, "{:?}", r.failure);
@@ -76,14 +83,7 @@ fn a_displaced_marker_is_taken_for_moved_resurveyed_and_the_mission_finishes() {
 #[test]
 fn without_the_gate_a_displaced_marker_drags_the_belief_off_while_it_claims_certainty() {
     let s = scene("two_hop.ron");
-    let r = mission(
-        &s,
-        &[DISPLACE],
-        Responses {
-            gate: false,
-            ..all_on()
-        },
-    );
+    let r = mission(&s, &[DISPLACE], with(|r| r.gate = false));
     assert!(!r.success);
     // The fused estimate, pulled by the plate's old place, was far more
     // than α off the truth while C* stood above the requirement: the
@@ -130,14 +130,7 @@ fn phantom_markers_are_left_out_by_the_gate_and_without_it_drag_the_belief_off()
         "{:?}",
         r.localization_error
     );
-    let r = mission(
-        &s,
-        &PHANTOMS,
-        Responses {
-            gate: false,
-            ..all_on()
-        },
-    );
+    let r = mission(&s, &PHANTOMS, with(|r| r.gate = false));
     // Fused in, the phantoms pull the estimate decimetres off.
     assert!(r.localization_error.max > 0.1, "{:?}", r.localization_error);
 }
@@ -161,14 +154,7 @@ fn a_misread_marker_is_left_out_by_the_gate_and_without_it_the_drop_misses() {
         "{:?}",
         r.localization_error
     );
-    let r = mission(
-        &s,
-        &[MISREAD],
-        Responses {
-            gate: false,
-            ..all_on()
-        },
-    );
+    let r = mission(&s, &[MISREAD], with(|r| r.gate = false));
     // The estimate decimetres off while C* stood above the requirement:
     // the block, brought down beside its pin, stood on it.
     assert!(!r.success);
@@ -232,14 +218,7 @@ fn a_dead_thruster_is_found_and_allocated_around_and_without_that_the_mission_fa
         Some("the thrusters' speed telemetry")
     );
     assert!(f.detected.unwrap() - 100.0 < 15.0, "{f:?}");
-    let r = mission(
-        &s,
-        &dead,
-        Responses {
-            reallocate: false,
-            ..all_on()
-        },
-    );
+    let r = mission(&s, &dead, with(|r| r.reallocate = false));
     assert!(!r.success);
     assert!(
         r.failure.as_deref().unwrap().ends_with("transit timed out"),
@@ -301,14 +280,7 @@ fn a_block_knocked_off_its_pin_is_felt_for_found_beside_it_and_put_down_again() 
     assert!((f.cost - (recovered - detected)).abs() < 1.0, "{f:?}");
     // Without feeling for it the vehicle goes on believing the block
     // seated: only the twin's own check of the truth finds it.
-    let r = mission(
-        &s,
-        &[KNOCK],
-        Responses {
-            feel: false,
-            ..all_on()
-        },
-    );
+    let r = mission(&s, &[KNOCK], with(|r| r.feel = false));
     assert!(!r.success);
     assert!(r.faults[0].detected.is_none());
     assert!(
