@@ -315,7 +315,7 @@ pub fn reachable_inverse(b: &DMatrix<f64>) -> Result<DMatrix<f64>, String> {
         if (&reach * e - e).norm() > 1e-6 {
             let working = (0..n).filter(|&i| b.column(i).norm() > 0.0).count();
             return Err(format!(
-                "the layout of {working} working thruster(s) cannot produce {axis}"
+                "the layout of {working} working thruster(s) cannot produce {axis} on its own"
             ));
         }
     }
