@@ -616,8 +616,6 @@ impl Executor {
         rose: bool,
     ) -> Status {
         self.phase = Phase::Verify;
-
-        let time = twin.hydro.params.gripper_time;
         match until {
             None => {
                 // Lighter by the load, the vehicle rises a little until the
@@ -626,9 +624,7 @@ impl Executor {
                 let off = (c.nav.position.z - self.goal.position.z).abs();
                 let back = off < FEEL_HEIGHT && c.nav.velocity.z.abs() < 0.01;
                 if (back && c.elapsed > FEEL_WAIT) || c.elapsed > SEAT_WAIT + FEEL_WAIT {
-                    twin.command_gripper(true);
-                    let shut = (1.0 - twin.gripper_closure()) * time;
-                    self.set_until(c.now + shut + 0.5);
+                    self.close_to_feel(c, twin);
                 }
             }
             Some(t) if c.now >= t => {
@@ -682,6 +678,15 @@ impl Executor {
         Status::Running
     }
 
+    /// Close the jaws from where they are (opened just past letting go)
+    /// and wait out their travel and half a second: the running `Feel` or
+    /// `Probe` then asks whether they hold anything.
+    fn close_to_feel(&mut self, c: &Period, twin: &mut Twin) {
+        twin.command_gripper(true);
+        let shut = (1.0 - twin.gripper_closure()) * twin.hydro.params.gripper_time;
+        self.set_until(c.now + shut + 0.5);
+    }
+
     /// See `Step::Probe`.
     fn probe(
         &mut self,
@@ -699,10 +704,7 @@ impl Executor {
                 let near = (c.nav.mean_position - goal).norm() < PROBE_NEAR
                     && c.nav.mean_velocity.norm() < 0.01;
                 if (near && c.elapsed > FEEL_WAIT) || c.elapsed > SEAT_WAIT + FEEL_WAIT {
-                    twin.command_gripper(true);
-                    let time = twin.hydro.params.gripper_time;
-                    let shut = (1.0 - twin.gripper_closure()) * time;
-                    self.set_until(c.now + shut + 0.5);
+                    self.close_to_feel(c, twin);
                 }
             }
             Some(t) if c.now >= t => {
