@@ -342,14 +342,15 @@ fn a_block_not_felt_after_it_was_let_go_is_felt_for_again_from_over_its_slot() {
 }
 
 #[test]
-#[ignore = "the whole rendered mission, about 15 minutes here: `.ci/run` runs it as its own step"]
+#[ignore = "the whole rendered mission, about 25 minutes here: `.ci/run` runs it as its own step"]
 fn two_hop_with_the_rendered_source_succeeds() {
     // The real loop for the whole mission: wgpu frames at the camera's
     // 1440×1080 through the detector, square-marker PnP and fusion, each
     // fix a camera period after its frame, all 38 actions of the two-hop
-    // plan (about 2310 s simulated). Lavapipe, the remap on the host's
-    // cores as `RemapAt::Auto` puts it there, runs it at about 2.5× real
-    // time on two cores: the longest test of the suite, about 15 minutes.
+    // plan. Lavapipe, the remap on the host's cores as `RemapAt::Auto` puts
+    // it there, takes about 25 minutes on two cores (1459 s on 2026-12-21,
+    // each block set down, let go and felt for): the longest test of the
+    // suite.
     let s = scene("two_hop.ron");
     let _ = common::gpu();
     let config = MissionConfig::new(SourceKind::Rendered, level("realistic"), 1);
