@@ -15,14 +15,15 @@ impl Detector {
         image: &Gray,
         quad: &[Vector2<f64>; 4],
         camera: Option<&KannalaBrandt>,
-    ) -> Option<(Detection, f64)> {
+    ) -> Result<(Detection, f64), Miss> {
         let cells = Cells {
             image,
-            to_pixel: cell_to_pixel(quad, camera, self.dict.marker_cells() as f64)?,
+            to_pixel: cell_to_pixel(quad, camera, self.dict.marker_cells() as f64)
+                .ok_or(Miss::Unreadable)?,
         };
         let frame = self.read_frame(&cells)?;
-        let (code, margin) = read_bits(&cells, self.dict.bits, &frame)?;
-        let (hamming, id, turns) = self.best_match(code)?;
+        let (code, margin) = read_bits(&cells, self.dict.bits, &frame).ok_or(Miss::Unreadable)?;
+        let (hamming, id, turns) = self.best_match(code).ok_or(Miss::Near)?;
         // The read grid equals the codeword turned `turns` quarter turns
         // clockwise: the marker's top-left corner is quad[turns].
         let k = turns as usize;
@@ -33,20 +34,24 @@ impl Detector {
             hamming,
             margin,
         };
-        Some((detection, frame.white - frame.black))
+        Ok((detection, frame.white - frame.black))
     }
 
     /// The border's black and the quiet zone's white, if they read as a
     /// whole marker's: black all round the border, white all round the
     /// zone, and no side of the zone darker than the light's smooth fall.
-    fn read_frame(&self, cells: &Cells) -> Option<Frame> {
+    fn read_frame(&self, cells: &Cells) -> Result<Frame, Miss> {
         let n = self.dict.marker_cells();
         let m = n as f64;
         let mut black = Vec::new();
         for i in 0..n {
             for j in 0..n {
                 if i == 0 || j == 0 || i == n - 1 || j == n - 1 {
-                    black.push(cells.value(j as f64 + 0.5, i as f64 + 0.5)?);
+                    black.push(
+                        cells
+                            .value(j as f64 + 0.5, i as f64 + 0.5)
+                            .ok_or(Miss::Unreadable)?,
+                    );
                 }
             }
         }
@@ -64,7 +69,7 @@ impl Detector {
             }
         }
         if ring.len() < 2 * n {
-            return None;
+            return Err(Miss::Unreadable);
         }
         let mut white: Vec<f64> = ring.iter().map(|s| s.3).collect();
         black.sort_by(f64::total_cmp);
@@ -72,20 +77,28 @@ impl Detector {
         let b = black[black.len() / 2];
         let wv = white[white.len() / 2];
         if wv - b < self.config.min_contrast {
-            return None;
+            return Err(Miss::Unreadable);
         }
         let threshold = 0.5 * (b + wv);
         // The border must read black and the quiet zone white all round:
         // a marker partly hidden (behind a block, off a plate) fails here.
-        // A sixth of the quiet zone may read grey: on a plate seen far off
-        // the axis the zone is under two pixels wide on its foreshortened
-        // sides, and blends with the border.
+        // Two border cells may read grey (on a marker 12 px a side, cells
+        // of 1.5 px blur into their white neighbours), and a sixth of the
+        // quiet zone: on a plate seen far off the axis the zone is under
+        // two pixels wide on its foreshortened sides, and blends with the
+        // border.
         let stray = black.iter().filter(|&&v| v > threshold).count();
         let grey = white.iter().filter(|&&v| v < threshold).count();
-        if stray > 1 || grey * 6 > white.len() || dark_side(&ring, wv - b) {
-            return None;
+        if stray > 2 || grey * 6 > white.len() || dark_side(&ring, wv - b) {
+            // A border that reads black but for a few cells: a marker
+            // whose corners are off by a pixel may read so.
+            return Err(if stray <= 3 {
+                Miss::Near
+            } else {
+                Miss::Unreadable
+            });
         }
-        Some(Frame {
+        Ok(Frame {
             black: b,
             white: wv,
             threshold,
@@ -102,6 +115,18 @@ impl Detector {
             .min_by_key(|&(d, _, _)| d)?;
         (best <= self.max_hamming).then_some((best, id, turns))
     }
+}
+
+/// Why a quadrilateral did not decode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Miss {
+    /// Off the image, without contrast, or its border not black.
+    Unreadable,
+    /// A black border, but the quiet zone or the codeword reads off: the
+    /// corners may be off by a pixel (a small or blurred marker's region
+    /// lies inside its edge and rounds its corners), worth reading again
+    /// on corners refined on the edges.
+    Near,
 }
 
 /// A marker's black, white and the threshold between, as its frame reads.
@@ -331,6 +356,6 @@ mod tests {
             height: size as u32,
             pixels: &px,
         };
-        assert!(det.decode(&image, &quad, None).is_none());
+        assert_eq!(det.decode(&image, &quad, None).err(), Some(Miss::Near));
     }
 }

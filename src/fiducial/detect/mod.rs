@@ -1,11 +1,14 @@
 //! The marker detector, on mono 8-bit frames: a local-contrast threshold,
-//! connected dark regions, a quadrilateral from each region's convex hull,
+//! connected dark regions (labelled on runs, so a textured seabed's many
+//! dark blobs cost little), a quadrilateral from each region's convex hull,
 //! bits sampled through the quadrilateral's homography and decoded in all
-//! four rotations against the dictionary, then the corners refined on the
-//! image: points along each side at the half-way crossing between the black
-//! border and the white quiet zone, fitted (with a camera, as great circles
-//! of bearings, exact under the fisheye; without one, as image lines) and
-//! intersected.
+//! four rotations against the dictionary (a quadrilateral whose border reads
+//! black but whose quiet zone or codeword reads off is read again on
+//! corners refined first: a small or blurred marker's region lies inside
+//! its edge), then the corners refined on the image: points along each side
+//! at the half-way crossing between the black border and the white quiet
+//! zone, fitted (with a camera, as great circles of bearings, exact under
+//! the fisheye; without one, as image lines) and intersected.
 
 mod decode;
 mod quad;
@@ -15,6 +18,7 @@ mod threshold;
 
 use super::dictionary::Dictionary;
 use crate::camera::KannalaBrandt;
+use decode::Miss;
 use nalgebra::{Vector2, Vector3};
 use quad::quad;
 use refine::refine;
@@ -174,13 +178,27 @@ impl Detector {
         if w < 8 || h < 8 || image.pixels.len() < w * h {
             return Vec::new();
         }
-        let mut dark = threshold(image, self.config.min_contrast);
+        let dark = threshold(image, self.config.min_contrast);
         let mut out: Vec<Detection> = Vec::new();
-        for region in regions(&mut dark, w, h) {
+        for region in regions(&dark, w, h) {
             let Some(quad) = quad(&region, self.config.min_side) else {
                 continue;
             };
-            let Some((mut d, contrast)) = self.decode(image, &quad, camera) else {
+            // A small or blurred marker: its region's outline lies inside
+            // the edge and rounds the corners, so the cells and the quiet
+            // zone read off; the corners found on its edges read true.
+            let decoded = match self.decode(image, &quad, camera) {
+                Err(Miss::Near) => refine(
+                    image,
+                    &quad,
+                    self.dict.marker_cells(),
+                    camera,
+                    self.config.min_contrast,
+                )
+                .and_then(|q| self.decode(image, &q, camera).ok()),
+                read => read.ok(),
+            };
+            let Some((mut d, contrast)) = decoded else {
                 continue;
             };
             let Some(corners) = refine(

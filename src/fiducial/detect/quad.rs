@@ -7,10 +7,11 @@ use nalgebra::Vector2;
 /// A quadrilateral from a region's outline: the hull's extreme points,
 /// if the hull is close to that quadrilateral.
 pub(super) fn quad(region: &Region, min_side: f64) -> Option<[Vector2<f64>; 4]> {
-    if region.boundary.len() < 16 {
+    if region.outline.len() < 16 {
         return None;
     }
-    let hull = convex_hull(&region.boundary);
+    // The outline comes in order of rows, then columns.
+    let hull = hull_of_sorted(&region.outline);
     if hull.len() < 4 {
         return None;
     }
@@ -76,14 +77,20 @@ pub(super) fn quad(region: &Region, min_side: f64) -> Option<[Vector2<f64>; 4]> 
     Some(quad)
 }
 
-/// Convex hull (Andrew's monotone chain), counter-clockwise in a y-up
-/// sense, without collinear points.
-pub(super) fn convex_hull(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
+/// Convex hull (Andrew's monotone chain), without collinear points.
+#[cfg(test)]
+fn convex_hull(points: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
     let mut p: Vec<Vector2<f64>> = points.to_vec();
-    p.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    p.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
     p.dedup();
+    hull_of_sorted(&p)
+}
+
+/// The convex hull of distinct points sorted by y, then x (Andrew's
+/// monotone chain, y standing for its x), without collinear points.
+fn hull_of_sorted(p: &[Vector2<f64>]) -> Vec<Vector2<f64>> {
     if p.len() < 3 {
-        return p;
+        return p.to_vec();
     }
     let cross = |o: &Vector2<f64>, a: &Vector2<f64>, b: &Vector2<f64>| (a - o).perp(&(b - o));
     let mut hull: Vec<Vector2<f64>> = Vec::with_capacity(2 * p.len());
@@ -145,7 +152,9 @@ mod tests {
                 boundary.push(Vector2::new(p.x.round(), p.y.round()));
             }
         }
-        Region { boundary }
+        boundary.sort_by(|a, b| a.y.total_cmp(&b.y).then(a.x.total_cmp(&b.x)));
+        boundary.dedup();
+        Region { outline: boundary }
     }
 
     #[test]
