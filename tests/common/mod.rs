@@ -1,6 +1,8 @@
 //! Helpers shared by the tests.
 #![allow(dead_code)]
 
+pub mod drawn;
+
 use nalgebra::{UnitQuaternion, Vector3};
 use tidemark::physics::Twin;
 use tidemark::render::{Gpu, MarkerSet};
