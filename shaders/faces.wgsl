@@ -29,6 +29,8 @@ override BEAM: f32 = 2.0;
 override CAUSTICS: bool = false;
 // Mono output: the faces hold luminance alone.
 override MONO: bool = false;
+// The seabed's texture (scene::Seabed): 0 flat, 1 sand, 2 gravel.
+override SEABED: f32 = 0.0;
 // Reflectance of a marker's black and white cells (src/render/look.rs).
 override PRINT_BLACK: f32 = 0.04;
 override PRINT_WHITE: f32 = 0.85;
@@ -122,10 +124,80 @@ fn shade(in: VertexOut, albedo: vec3<f32>) -> vec4<f32> {
     return vec4<f32>(out, 1.0);
 }
 
-// Everything but marker faces: the instance's albedo.
+// A hash of a lattice point and a key to [0, 1).
+fn hash(i: vec2<i32>, key: u32) -> f32 {
+    var h = (bitcast<u32>(i.x) * 0x8da6b343u) ^ (bitcast<u32>(i.y) * 0xd8163841u) ^ (key * 0xcb1ab31fu);
+    h = (h ^ (h >> 16u)) * 0x7feb352du;
+    h = (h ^ (h >> 15u)) * 0x846ca68bu;
+    h = h ^ (h >> 16u);
+    return f32(h >> 8u) / 16777216.0;
+}
+
+// Value noise in [0, 1): lattice values, smoothly interpolated.
+fn value_noise(p: vec2<f32>, key: u32) -> f32 {
+    let i = floor(p);
+    let f = p - i;
+    let s = f * f * (3.0 - 2.0 * f);
+    let c = vec2<i32>(i);
+    let a = mix(hash(c, key), hash(c + vec2<i32>(1, 0), key), s.x);
+    let b = mix(hash(c + vec2<i32>(0, 1), key), hash(c + vec2<i32>(1, 1), key), s.x);
+    return mix(a, b, s.y);
+}
+
+// Sand: five octaves of value noise from 30 cm down to about 1 cm, as a
+// factor on the floor's reflectance (mean 1, within ±45%).
+fn sand(p: vec2<f32>) -> f32 {
+    var v = 0.0;
+    var amp = 0.5;
+    var wave = 0.3;
+    for (var k = 0u; k < 5u; k = k + 1u) {
+        v = v + amp * value_noise(p / wave, k);
+        amp = amp * 0.55;
+        wave = wave * 0.45;
+    }
+    // v lies in [0, 1.66) with mean 0.83.
+    return 0.55 + 0.54 * v;
+}
+
+// Gravel: a pebble in each 3.5 cm cell, jittered, elliptical, 1–2 cm
+// across, its reflectance from a fifth of the sand's to 1.2 times it; sand
+// between.
+fn gravel(p: vec2<f32>) -> f32 {
+    let g = 0.035;
+    let c = vec2<i32>(floor(p / g));
+    var out = sand(p);
+    for (var dy = -1; dy <= 1; dy = dy + 1) {
+        for (var dx = -1; dx <= 1; dx = dx + 1) {
+            let cell = c + vec2<i32>(dx, dy);
+            let centre = (vec2<f32>(cell) + vec2<f32>(hash(cell, 11u), hash(cell, 12u))) * g;
+            let r = g * (0.15 + 0.15 * hash(cell, 13u));
+            let e = 0.6 + 0.8 * hash(cell, 14u);
+            let d = p - centre;
+            let inside = d.x * d.x * e + d.y * d.y / e < r * r;
+            let shade = 0.2 + hash(cell, 15u);
+            out = select(out, shade, inside);
+        }
+    }
+    return out;
+}
+
+// The seabed's reflectance factor at world point p (x, y), by SEABED.
+fn seabed(p: vec2<f32>) -> f32 {
+    if SEABED == 1.0 {
+        return sand(p);
+    } else if SEABED == 2.0 {
+        return gravel(p);
+    }
+    return 1.0;
+}
+
+// Everything but marker faces: the instance's albedo; the floor's (layer
+// −2) textured as the seabed.
 @fragment
 fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
-    return shade(in, in.albedo.rgb);
+    let world = look.camera.xyz - in.to_camera;
+    let texture = select(1.0, seabed(world.xy), in.albedo.a < -1.5);
+    return shade(in, in.albedo.rgb * texture);
 }
 
 // Marker faces (their own pipeline, so no other fragment pays for this):

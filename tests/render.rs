@@ -739,3 +739,85 @@ fn a_rendered_source_processes_frames_in_the_order_it_exposed_them() {
     assert_eq!(late.process().expect("frame 1"), second);
     assert!(late.process().is_err(), "nothing is left to process");
 }
+
+#[test]
+fn a_textured_seabed_changes_the_floor_alone_and_the_markers_read_as_on_a_flat_one() {
+    use tidemark::fiducial::{Detector, DetectorConfig, Dictionary, Gray};
+    use tidemark::scene::Seabed;
+    let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scene");
+    let mut survey = Survey::new(&scene, 4);
+    let (p, q) = survey.advance_to(0.0);
+    let frame_of = |seabed: Seabed| {
+        let mut s = RenderSettings::for_camera(&scene.camera);
+        s.noise = SensorNoise::none();
+        s.altitude = scene.altitude;
+        s.seabed = seabed;
+        // Daylight enough to see the floor by.
+        s.water.ambient = [0.4, 0.4, 0.4];
+        survey_frame(&scene, &survey, s, (&p, &q), 0, 0.0)
+    };
+    let flat = frame_of(Seabed::Flat);
+    let sand = frame_of(Seabed::Sand);
+    let gravel = frame_of(Seabed::Gravel);
+    // Where each differs from the flat floor, and by how much.
+    let differ = |f: &Frame| -> Vec<usize> {
+        (0..f.pixels.len())
+            .filter(|&k| f.pixels[k].abs_diff(flat.pixels[k]) > 2)
+            .collect()
+    };
+    let (on_sand, on_gravel) = (differ(&sand), differ(&gravel));
+    let n = flat.pixels.len();
+    assert!(
+        on_sand.len() > n / 50 && on_gravel.len() > n / 50,
+        "{} {}",
+        on_sand.len(),
+        on_gravel.len()
+    );
+    assert_ne!(sand.pixels, gravel.pixels);
+    // The textures vary the floor about its mean reflectance: over the
+    // pixels they change, the mean stays within a quarter of the flat one's.
+    for (f, k, what) in [(&sand, &on_sand, "sand"), (&gravel, &on_gravel, "gravel")] {
+        let mean = |g: &Frame| k.iter().map(|&i| g.pixels[i] as f64).sum::<f64>() / k.len() as f64;
+        let ratio = mean(f) / mean(&flat);
+        assert!((0.75..1.25).contains(&ratio), "{what}: {ratio}");
+    }
+    // Nothing but the floor changes: the markers (well inside their
+    // borders) are the same pixels, and read the same.
+    let truth = frame_truth(&survey.twin, &survey.markers, &scene.camera, &p, &q, 0, 0.0);
+    assert!(truth.markers.len() >= 3);
+    let w = flat.width as usize;
+    for m in &truth.markers {
+        let c: Vec<Vector2<f64>> = m.corners_px.iter().map(|&c| Vector2::from(c)).collect();
+        let centre = c.iter().sum::<Vector2<f64>>() / 4.0;
+        for t in 0..=20 {
+            for s in 0..=20 {
+                let (a, b) = (t as f64 / 20.0, s as f64 / 20.0);
+                let top = c[0] + (c[1] - c[0]) * a;
+                let bottom = c[3] + (c[2] - c[3]) * a;
+                let x = centre + (top + (bottom - top) * b - centre) * 0.8;
+                let k = x.y.round() as usize * w + x.x.round() as usize;
+                assert_eq!(gravel.pixels[k], flat.pixels[k], "marker {} at {x:?}", m.id);
+            }
+        }
+    }
+    let det = Detector::new(Dictionary::of(scene.family), DetectorConfig::default());
+    let read = |f: &Frame| {
+        let g = Gray {
+            width: f.width,
+            height: f.height,
+            pixels: &f.pixels,
+        };
+        det.detect(&g, Some(&scene.camera))
+    };
+    let (a, b) = (read(&flat), read(&gravel));
+    assert_eq!(a.len(), truth.markers.len());
+    assert_eq!(
+        a.iter().map(|d| d.id).collect::<Vec<_>>(),
+        b.iter().map(|d| d.id).collect::<Vec<_>>()
+    );
+    for (x, y) in a.iter().zip(&b) {
+        for i in 0..4 {
+            assert!((x.corners[i] - y.corners[i]).norm() < 0.05, "{x:?} {y:?}");
+        }
+    }
+}

@@ -77,6 +77,7 @@ fn a_short_scene_takes_the_design_defaults() {
     assert_eq!(s.acceptance, 0.02);
     assert_eq!(s.vehicle.mass, 13.5);
     assert_eq!(s.water.density, 1000.0);
+    assert_eq!(s.seabed, tidemark::scene::Seabed::Flat);
     assert_eq!(s.camera.fx, 394.21);
     assert_eq!(
         s.markers.iter().map(|m| m.id).collect::<Vec<_>>(),
@@ -156,6 +157,15 @@ fn bad_scenes_name_file_field_and_reason() {
         &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, colour: \"red\")"),
         &["line 1", "colour"],
     );
+    assert_err(
+        &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, seabed: Mud)"),
+        &["line 1", "Mud", "Gravel"],
+    );
+    let s = parse(&format!(
+        "(structure: Wall(length: 4, height: 1), {MARKERS}, seabed: Gravel)"
+    ))
+    .unwrap();
+    assert_eq!(s.seabed, tidemark::scene::Seabed::Gravel);
     assert_err(
         "(structure: Wall(length: 4, height: 1), markers: (start: [(0, 0, 0)]))",
         &["`markers.start`", "at least two"],

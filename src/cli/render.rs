@@ -139,6 +139,7 @@ fn render_frames(
     settings.seed = args.seed.unwrap_or(scene.seed);
     settings.supersample = args.samples;
     settings.altitude = scene.altitude;
+    settings.seabed = scene.seabed;
     settings.remap = args.remap.into();
     settings.face_size = args.face_size;
     if args.no_noise {

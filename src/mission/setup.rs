@@ -61,6 +61,7 @@ pub(crate) fn renderer_for(
     }
     settings.seed = config.seed;
     settings.altitude = scene.altitude;
+    settings.seabed = scene.seabed;
     settings.remap = config.remap;
     settings.face_size = config.face_size;
     Renderer::new(

@@ -34,6 +34,8 @@ pub struct RenderSettings {
     /// host for a CPU device, the shader for a GPU.
     pub remap: RemapAt,
     pub water: WaterLook,
+    /// The seabed's texture (the scene's `seabed`).
+    pub seabed: crate::scene::Seabed,
     pub noise: SensorNoise,
     /// Seed of the sensor noise.
     pub seed: u64,
@@ -59,6 +61,7 @@ impl RenderSettings {
             single_sample_spread: 1.25,
             remap: RemapAt::Auto,
             water: WaterLook::default(),
+            seabed: crate::scene::Seabed::Flat,
             noise: SensorNoise::default(),
             seed: 0,
             altitude: 1.0,

@@ -613,7 +613,10 @@ impl Renderer {
                 count += 1;
             };
             match kind {
-                Kind::Floor | Kind::Foundation => push(&mut self.scratch, &identity, -1.0),
+                // The floor's layer −2 asks the shader for the seabed's
+                // texture.
+                Kind::Floor => push(&mut self.scratch, &identity, -2.0),
+                Kind::Foundation => push(&mut self.scratch, &identity, -1.0),
                 Kind::Vehicle => {
                     let (p, q) = twin.pose();
                     push(&mut self.scratch, &pose_matrix(&p, &q), -1.0)
@@ -1373,6 +1376,14 @@ fn face_pipelines(
         ("PRINT_BLACK", super::look::PRINT_BLACK),
         ("PRINT_WHITE", super::look::PRINT_WHITE),
         ("MONO", f64::from(settings.mono)),
+        (
+            "SEABED",
+            match settings.seabed {
+                crate::scene::Seabed::Flat => 0.0,
+                crate::scene::Seabed::Sand => 1.0,
+                crate::scene::Seabed::Gravel => 2.0,
+            },
+        ),
     ];
     let face_stage = |entry| Stage {
         entry,

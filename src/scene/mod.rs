@@ -11,7 +11,7 @@ mod structure;
 
 pub use faults::{FAULT_SYNTAX, Fault, FaultKind, SensorName, When};
 pub use params::{
-    BLOCK_DENSITY, ThrusterSpec, VehicleParams, WaterParams, bluerov2_heavy_layout,
+    BLOCK_DENSITY, Seabed, ThrusterSpec, VehicleParams, WaterParams, bluerov2_heavy_layout,
     reachable_inverse, thrust_matrix,
 };
 pub use structure::{Cell, Structure, StructureSpec, read_authors_json};
@@ -166,6 +166,9 @@ pub struct SceneFile {
     pub vehicle: VehicleParams,
     #[serde(default)]
     pub water: WaterParams,
+    /// What the seabed looks like to the camera (default `Flat`).
+    #[serde(default)]
+    pub seabed: Seabed,
     /// Physics step rate, Hz (default 200).
     #[serde(default = "default_rate")]
     pub physics_rate: f64,
@@ -217,6 +220,7 @@ pub struct Scene {
     pub altitude: f64,
     pub vehicle: VehicleParams,
     pub water: WaterParams,
+    pub seabed: Seabed,
     pub physics_rate: f64,
     /// Seconds of station keeping, for a hover mission.
     pub hover: Option<f64>,
@@ -331,6 +335,7 @@ impl Scene {
             altitude: file.altitude,
             vehicle: file.vehicle,
             water: file.water,
+            seabed: file.seabed,
             physics_rate: file.physics_rate,
             hover: file.hover,
             faults: file.faults.clone(),

@@ -91,6 +91,26 @@ impl Default for VehicleParams {
     }
 }
 
+/// What the seabed under the foundation looks like to the camera (a
+/// scene's `seabed`). Its mean reflectance stays the flat floor's (0.55,
+/// 0.50, 0.38 in red, green, blue: pale sand; the reflectance of sandy
+/// bottoms is 0.2–0.5 across the visible, Maritorena, Morel & Gentili,
+/// Limnology and Oceanography 39(7), 1994); the textures vary it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Seabed {
+    /// Even: the floor of a clean pool, and the renderer's floor before
+    /// textures (the default, so frames of existing scenes stay as they
+    /// were).
+    #[default]
+    Flat,
+    /// Sand: fractal value noise from 1 to 30 cm, the reflectance varying
+    /// by up to ±45% about its mean.
+    Sand,
+    /// Gravel: pebbles about 3.5 cm apart (1–2 cm across), from dark
+    /// (a fifth of the sand's reflectance) to light (1.2 times it), on sand.
+    Gravel,
+}
+
 /// The water the twin runs in.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
