@@ -14,7 +14,7 @@
 #[path = "../tests/common/drawn.rs"]
 mod drawn;
 
-use drawn::{Caster, Floor, Layout, Look, Tally, random_scene};
+use drawn::{Caster, Layout, Look, Tally, random_scene};
 use std::time::Instant;
 use tidemark::fiducial::{Detector, DetectorConfig, Dictionary, Gray};
 use tidemark::render::{Gpu, RenderSettings, Renderer, Survey};
@@ -112,17 +112,9 @@ fn recall(frames: usize, clean: usize, out: Option<&String>) {
         for k in 0..frames {
             let seed = 1000 * (family as u64 + 1) + k as u64;
             let (plates, seabed) = random_scene(&caster, &dict, &Layout::hard(), seed);
-            let mut look = Look::hard();
-            // Exposure from dim to bright, frame by frame.
-            look.gain *= 0.5 + (k % 5) as f64 * 0.25;
-            let frame = caster.draw(&plates, &seabed, &look, seed);
-            let image = Gray {
-                width: frame.width,
-                height: frame.height,
-                pixels: &frame.pixels,
-            };
+            let frame = caster.draw(&plates, &seabed, &Look::varied(k as u64), seed);
             let start = Instant::now();
-            let found = det.detect(&image, Some(&camera));
+            let found = det.detect(&frame.gray(), Some(&camera));
             times.push(start.elapsed().as_secs_f64() * 1e3);
             let rows: Vec<(u32, [nalgebra::Vector2<f64>; 4])> =
                 found.iter().map(|d| (d.id, d.corners)).collect();
@@ -150,25 +142,11 @@ fn recall(frames: usize, clean: usize, out: Option<&String>) {
     }
     let mut false_positives = vec![0; detectors.len()];
     let dict = Dictionary::of(tidemark::scene::Family::ArucoOriginal);
-    for k in 0..clean {
-        let mut layout = Layout::hard();
-        layout.markers = 0;
-        layout.distractors = 8;
-        layout.floor = if k % 2 == 0 {
-            Floor::Gravel
-        } else {
-            Floor::Sand
-        };
-        let seed = 500_000 + k as u64;
-        let (plates, seabed) = random_scene(&caster, &dict, &layout, seed);
-        let mut look = Look::hard();
-        look.gain *= 0.5 + (k % 5) as f64 * 0.25;
-        let frame = caster.draw(&plates, &seabed, &look, seed);
-        let image = Gray {
-            width: frame.width,
-            height: frame.height,
-            pixels: &frame.pixels,
-        };
+    for k in 0..clean as u64 {
+        let seed = 500_000 + k;
+        let (plates, seabed) = random_scene(&caster, &dict, &Layout::marker_free(k), seed);
+        let frame = caster.draw(&plates, &seabed, &Look::varied(k), seed);
+        let image = frame.gray();
         for (det, fp) in detectors.iter().zip(&mut false_positives) {
             *fp += det.detect(&image, Some(&camera)).len();
         }
@@ -244,14 +222,9 @@ fn main() {
         let dict = Dictionary::of(family);
         let (plates, seabed) = random_scene(&caster, &dict, &Layout::hard(), 1);
         let frame = caster.draw(&plates, &seabed, &Look::hard(), 1);
-        let image = Gray {
-            width: frame.width,
-            height: frame.height,
-            pixels: &frame.pixels,
-        };
         let det = Detector::new(dict, DetectorConfig::default());
         let what = format!("gravel, {}", family.name());
-        time(&what, "camera", &det, &image, Some(&camera));
+        time(&what, "camera", &det, &frame.gray(), Some(&camera));
     }
 }
 

@@ -11,16 +11,8 @@ mod common;
 use common::drawn::{Caster, Floor, Layout, Look, Plate, Print, Seabed, Tally, random_scene};
 use nalgebra::{Vector2, Vector3};
 use tidemark::camera::default_camera;
-use tidemark::fiducial::{Detector, DetectorConfig, Dictionary, Gray};
+use tidemark::fiducial::{Detector, DetectorConfig, Dictionary};
 use tidemark::scene::Family;
-
-fn gray(f: &common::drawn::DrawnFrame) -> Gray<'_> {
-    Gray {
-        width: f.width,
-        height: f.height,
-        pixels: &f.pixels,
-    }
-}
 
 #[test]
 fn the_caster_draws_the_marker_the_truth_says_where_the_camera_model_puts_it() {
@@ -96,11 +88,9 @@ fn tally(family: Family, frames: u64, first_seed: u64) -> Tally {
     for k in 0..frames {
         let seed = first_seed + k;
         let (plates, seabed) = random_scene(&caster, &dict, &Layout::hard(), seed);
-        let mut look = Look::hard();
-        look.gain *= 0.5 + (k % 5) as f64 * 0.25;
-        let frame = caster.draw(&plates, &seabed, &look, seed);
+        let frame = caster.draw(&plates, &seabed, &Look::varied(k), seed);
         let found: Vec<(u32, [Vector2<f64>; 4])> = det
-            .detect(&gray(&frame), Some(&camera))
+            .detect(&frame.gray(), Some(&camera))
             .iter()
             .map(|d| (d.id, d.corners))
             .collect();
@@ -154,21 +144,11 @@ fn marker_free_frames_of_gravel_sand_and_distractors_give_no_detection() {
         .collect();
     let dict = Dictionary::of(Family::ArucoOriginal);
     for k in 0..24u64 {
-        let mut layout = Layout::hard();
-        layout.markers = 0;
-        layout.distractors = 8;
-        layout.floor = if k % 2 == 0 {
-            Floor::Gravel
-        } else {
-            Floor::Sand
-        };
-        let (plates, seabed) = random_scene(&caster, &dict, &layout, 90_000 + k);
+        let (plates, seabed) = random_scene(&caster, &dict, &Layout::marker_free(k), 90_000 + k);
         assert!(plates.len() >= 4, "frame {k}: {} distractors", plates.len());
-        let mut look = Look::hard();
-        look.gain *= 0.5 + (k % 5) as f64 * 0.25;
-        let frame = caster.draw(&plates, &seabed, &look, 90_000 + k);
+        let frame = caster.draw(&plates, &seabed, &Look::varied(k), 90_000 + k);
         for det in &detectors {
-            let found = det.detect(&gray(&frame), Some(&camera));
+            let found = det.detect(&frame.gray(), Some(&camera));
             assert!(
                 found.is_empty(),
                 "frame {k}, {}: {:?}",

@@ -249,6 +249,14 @@ impl Look {
         }
     }
 
+    /// The hard look at frame `k`'s exposure: from half to 1.5 times the
+    /// gain, over five frames.
+    pub fn varied(k: u64) -> Look {
+        let mut look = Look::hard();
+        look.gain *= 0.5 + (k % 5) as f64 * 0.25;
+        look
+    }
+
     fn beam(&self, b: &Vector3<f64>) -> f64 {
         let a = KannalaBrandt::off_axis_angle(b) / 80f64.to_radians();
         (1.0 - (1.0 - self.lamp_edge) * a * a).max(0.5 * self.lamp_edge)
@@ -281,6 +289,17 @@ pub struct DrawnFrame {
     pub height: u32,
     pub pixels: Vec<u8>,
     pub markers: Vec<DrawnMarker>,
+}
+
+impl DrawnFrame {
+    /// The frame as the detector takes it.
+    pub fn gray(&self) -> tidemark::fiducial::Gray<'_> {
+        tidemark::fiducial::Gray {
+            width: self.width,
+            height: self.height,
+            pixels: &self.pixels,
+        }
+    }
 }
 
 /// The caster for one camera: its pixels' bearings computed once.
@@ -493,6 +512,21 @@ impl Layout {
             side: (0.05, 0.1143),
             tilt: 45.0,
             floor: Floor::Gravel,
+        }
+    }
+
+    /// Frame `k` of a marker-free set: eight distractors, on gravel and
+    /// sand in turn.
+    pub fn marker_free(k: u64) -> Layout {
+        Layout {
+            markers: 0,
+            distractors: 8,
+            floor: if k.is_multiple_of(2) {
+                Floor::Gravel
+            } else {
+                Floor::Sand
+            },
+            ..Layout::hard()
         }
     }
 }

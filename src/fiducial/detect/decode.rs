@@ -90,9 +90,10 @@ impl Detector {
         let stray = black.iter().filter(|&&v| v > threshold).count();
         let grey = white.iter().filter(|&&v| v < threshold).count();
         if stray > 2 || grey * 6 > white.len() || dark_side(&ring, wv - b) {
-            // A border that reads black but for a few cells: a marker
-            // whose corners are off by a pixel may read so.
-            return Err(if stray <= 3 {
+            // A border that reads black but for a third of its cells: a
+            // small marker whose corners are off by a pixel reads so, and
+            // its cells read true on corners found on its edges.
+            return Err(if stray * 3 <= black.len() {
                 Miss::Near
             } else {
                 Miss::Unreadable
@@ -122,8 +123,9 @@ impl Detector {
 pub(super) enum Miss {
     /// Off the image, without contrast, or its border not black.
     Unreadable,
-    /// A black border, but the quiet zone or the codeword reads off: the
-    /// corners may be off by a pixel (a small or blurred marker's region
+    /// A border black but for a third of its cells at most, and the rest
+    /// reads off (border, quiet zone or codeword): the corners may be off
+    /// by a pixel (a small or blurred marker's region
     /// lies inside its edge and rounds its corners), worth reading again
     /// on corners refined on the edges.
     Near,
