@@ -612,15 +612,21 @@ pub fn random_scene(
                     n,
                 }
             } else if uniform(&mut rng) < 0.5 {
-                let discs = (0..1 + (uniform(&mut rng) * 6.0) as usize)
-                    .map(|_| {
-                        (
-                            between(&mut rng, (0.2, 0.8)),
-                            between(&mut rng, (0.2, 0.8)),
-                            between(&mut rng, (0.04, 0.12)),
-                        )
-                    })
-                    .collect();
+                // Discs drawn again while they print a marker.
+                let discs = loop {
+                    let discs: Vec<(f64, f64, f64)> = (0..1 + (uniform(&mut rng) * 6.0) as usize)
+                        .map(|_| {
+                            (
+                                between(&mut rng, (0.2, 0.8)),
+                                between(&mut rng, (0.2, 0.8)),
+                                between(&mut rng, (0.04, 0.12)),
+                            )
+                        })
+                        .collect();
+                    if !prints_a_codeword(&discs) {
+                        break discs;
+                    }
+                };
                 Print::Blobs(discs)
             } else {
                 Print::Checker(3 + (uniform(&mut rng) * 6.0) as usize)
@@ -653,6 +659,50 @@ pub fn random_scene(
         }
     }
     (plates, seabed)
+}
+
+/// Whether a print of white discs on a black square is a marker: read as
+/// a marker of either family would read it (its black square a marker's
+/// border; each data cell white where most of nine points about its
+/// centre, a fifth of a cell apart, lie in a disc), it is a codeword within
+/// two bits in some quarter turn. ArUco original's id 0 is a black square
+/// with one white column of cells, which three discs in a line print.
+fn prints_a_codeword(discs: &[(f64, f64, f64)]) -> bool {
+    use tidemark::fiducial::{Family, rotate};
+    Family::ALL.iter().any(|&family| {
+        let dict = Dictionary::of(family);
+        let (bits, m) = (dict.bits, dict.marker_cells() as f64);
+        let cell = (7.0 / 9.0) / m;
+        let white = |u: f64, v: f64| {
+            discs
+                .iter()
+                .any(|&(x, y, r)| (u - x).powi(2) + (v - y).powi(2) < r * r)
+        };
+        let mut code = 0u64;
+        for r in 0..bits {
+            for c in 0..bits {
+                let (u, v) = (
+                    1.0 / 9.0 + (c as f64 + 1.5) * cell,
+                    1.0 / 9.0 + (r as f64 + 1.5) * cell,
+                );
+                let inside = (0..9)
+                    .filter(|k| {
+                        let (du, dv) = ((k % 3) as f64 - 1.0, (k / 3) as f64 - 1.0);
+                        white(u + 0.2 * cell * du, v + 0.2 * cell * dv)
+                    })
+                    .count();
+                code = (code << 1) | u64::from(inside >= 5);
+            }
+        }
+        (0..dict.len() as u32).any(|id| {
+            let mut c = dict.code(id).expect("an id of the dictionary");
+            (0..4).any(|_| {
+                let near = (c ^ code).count_ones() <= 2;
+                c = rotate(c, bits);
+                near
+            })
+        })
+    })
 }
 
 /// The plate's box in the image, 4 px out; `None` if part of it has no
