@@ -125,9 +125,9 @@ pub(super) enum Miss {
     Unreadable,
     /// A border black but for a third of its cells at most, and the rest
     /// reads off (border, quiet zone or codeword): the corners may be off
-    /// by a pixel (a small or blurred marker's region
-    /// lies inside its edge and rounds its corners), worth reading again
-    /// on corners refined on the edges.
+    /// by a pixel (a small or blurred marker's region lies inside its edge
+    /// and rounds its corners), worth reading again on corners refined on
+    /// the edges.
     Near,
 }
 
