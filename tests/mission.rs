@@ -346,8 +346,8 @@ fn a_block_not_felt_after_it_was_let_go_is_felt_for_again_from_over_its_slot() {
 fn two_hop_with_the_rendered_source_succeeds() {
     // The real loop for the whole mission: wgpu frames at the camera's
     // 1440×1080 through the detector, square-marker PnP and fusion, each
-    // fix a camera period after its frame, all 38 actions of the two-hop
-    // plan. Lavapipe, the remap on the host's cores as `RemapAt::Auto` puts
+    // fix a camera period after its frame, all 42 actions of the two-hop
+    // plan (planned with the bundled detection field). Lavapipe, the remap on the host's cores as `RemapAt::Auto` puts
     // it there, takes about 25 minutes on two cores (1459 s on 2026-12-21,
     // each block set down, let go and felt for): the longest test of the
     // suite.
@@ -356,7 +356,11 @@ fn two_hop_with_the_rendered_source_succeeds() {
     let config = MissionConfig::new(SourceKind::Rendered, level("realistic"), 1);
     let r = run(&s, None, &config, &mut |_| {}).unwrap();
     assert!(r.success, "{:?}", r.failure);
-    assert_eq!((r.actions_done, r.blocks_seated), (38, 14));
+    let planned = tidemark::planning::plan(&s, s.cluster_radius).unwrap();
+    assert_eq!(
+        (r.actions_done, r.blocks_seated),
+        (planned.actions.len(), 14)
+    );
     for o in &r.actions {
         let e = o.placement_error.unwrap();
         assert!(e.seated && e.lateral < 0.002, "{o:?}");

@@ -1,4 +1,5 @@
-//! `tidemark noise calibrate | validate`: the fiducial noise model.
+//! `tidemark noise calibrate | validate | field`: the fiducial noise model
+//! and the detection field.
 
 use super::{as_flag, bar, check_output, say};
 use anyhow::{Context, Result};
@@ -7,6 +8,8 @@ use std::path::PathBuf;
 use tidemark::camera::{default_camera, load_camera};
 use tidemark::error::Error;
 use tidemark::io::write_atomic;
+use tidemark::render::{FieldConfig, measure_field};
+use tidemark::scene::Scene;
 use tidemark::uncertainty::{
     CalibrationConfig, NoiseModel, Validation, calibrate, eigenvector_svg, validate,
 };
@@ -18,6 +21,29 @@ pub enum NoiseCommand {
     Calibrate(CalibrateArgs),
     /// Check a model on the held-out positions against fresh simulations.
     Validate(ValidateArgs),
+    /// Measure where the detector finds the scene's markers: recall over
+    /// the noise model's grid of relative positions on rendered frames
+    /// (the scene's camera, lamp, water and seabed); writes the detection
+    /// field a scene's `markers.field` names.
+    Field(FieldArgs),
+}
+
+#[derive(Args)]
+pub struct FieldArgs {
+    /// The scene whose camera, markers and look to measure.
+    scene: PathBuf,
+    /// Rendered trials a grid point (each frame holds a quarter of a depth
+    /// layer's points: 40 frames a trial on the default grid).
+    #[arg(long, default_value_t = 32)]
+    trials: u32,
+    /// Largest tilt of a plate from level, degrees.
+    #[arg(long, default_value_t = 3.0, allow_negative_numbers = true)]
+    max_tilt: f64,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Where to write the field (JSON).
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Args)]
@@ -72,13 +98,77 @@ pub struct ValidateArgs {
     plot: Option<PathBuf>,
 }
 
+const FRAMES: &str = "{msg} [{bar:40}] {pos}/{len} frames, {eta} left";
 const POSITIONS: &str = "{msg} [{bar:40}] {pos}/{len} positions, {eta} left";
 
 pub fn run(command: &NoiseCommand) -> Result<()> {
     match command {
         NoiseCommand::Calibrate(args) => run_calibrate(args),
         NoiseCommand::Validate(args) => run_validate(args),
+        NoiseCommand::Field(args) => run_field(args),
     }
+}
+
+fn run_field(args: &FieldArgs) -> Result<()> {
+    let scene = Scene::load(&args.scene)?;
+    if args.trials == 0 {
+        return Err(Error::value("--trials", 0, "must be at least 1").into());
+    }
+    if !(args.max_tilt.is_finite() && (0.0..=45.0).contains(&args.max_tilt)) {
+        return Err(Error::value("--max-tilt", args.max_tilt, "must lie in 0…45 degrees").into());
+    }
+    check_output(&args.out, "--out")?;
+    let mut config = FieldConfig::for_scene(&scene, args.trials);
+    config.max_tilt_deg = args.max_tilt;
+    config.seed = args.seed;
+    let bar = bar(config.frames(), FRAMES);
+    bar.set_message("measuring recall");
+    let field = measure_field(&scene, &config, &mut |done, _| bar.set_position(done))?;
+    bar.finish_and_clear();
+    write_atomic(&args.out, field.to_json().as_bytes())?;
+    let g = &field.grid;
+    let points = g.len();
+    let full = field
+        .found
+        .iter()
+        .filter(|&&n| n == field.trials.per_point)
+        .count();
+    say!(
+        "detection field  {} ({} markers of {} m, camera {}x{} fx {:.2}, seabed {})",
+        args.out.display(),
+        field.family.name(),
+        field.marker_size,
+        field.camera.width,
+        field.camera.height,
+        field.camera.fx,
+        field.trials.seabed
+    );
+    say!(
+        "trials           {} frames, {} a point, plates tilted up to {}°, seed {}",
+        field.trials.frames,
+        field.trials.per_point,
+        field.trials.max_tilt_deg,
+        field.trials.seed
+    );
+    say!(
+        "found always     {full} of {points} grid points; misreads {}",
+        field.trials.misreads
+    );
+    for k in 0..g.counts[2] {
+        let layer = (0..g.counts[1])
+            .flat_map(|j| (0..g.counts[0]).map(move |i| (i, j)))
+            .filter(|&(i, j)| field.accepted_at(i, j, k))
+            .count();
+        say!(
+            "  z {:.3} m      {layer:>4} of {} points pass (recall ≥ {} at 5% significance: ≤ {} misses)",
+            g.coord(2, k),
+            g.counts[0] * g.counts[1],
+            field.threshold,
+            field.allowed_misses()
+        );
+    }
+    say!("reach on axis    {:.2} m", field.reach_on_axis());
+    Ok(())
 }
 
 fn run_calibrate(args: &CalibrateArgs) -> Result<()> {

@@ -132,14 +132,12 @@ fn render_frames(
     let _ = std::fs::remove_file(&probe);
 
     let gpu = Gpu::new()?;
-    let mut settings = RenderSettings::for_camera(&scene.camera);
+    let mut settings = RenderSettings::for_scene(scene);
     settings.width = width;
     settings.height = height;
     settings.mono = !args.rgb;
     settings.seed = args.seed.unwrap_or(scene.seed);
     settings.supersample = args.samples;
-    settings.altitude = scene.altitude;
-    settings.seabed = scene.seabed;
     settings.remap = args.remap.into();
     settings.face_size = args.face_size;
     if args.no_noise {

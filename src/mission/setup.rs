@@ -54,14 +54,12 @@ pub(crate) fn renderer_for(
     capacity: usize,
 ) -> Result<Renderer, RenderError> {
     let gpu = Gpu::new()?;
-    let mut settings = RenderSettings::for_camera(&scene.camera);
+    let mut settings = RenderSettings::for_scene(scene);
     if let Some((w, h)) = config.frame_size {
         settings.width = w;
         settings.height = h;
     }
     settings.seed = config.seed;
-    settings.altitude = scene.altitude;
-    settings.seabed = scene.seabed;
     settings.remap = config.remap;
     settings.face_size = config.face_size;
     Renderer::new(

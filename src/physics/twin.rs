@@ -807,6 +807,18 @@ impl Twin {
         true
     }
 
+    /// Puts a block or plate at `position` (its underside centre) with
+    /// orientation `q`, at rest: for scripted scenes (the detection field's
+    /// frames) that are drawn, not stepped.
+    pub fn set_body_pose(&mut self, id: BlockId, position: &Vector3<f64>, q: &UnitQuaternion<f64>) {
+        let b = &mut self.world.bodies[id.0];
+        let r = rapier3d::math::Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32);
+        b.set_rotation(r, true);
+        b.set_translation(to_glam(position), true);
+        b.set_linvel(rapier3d::math::Vector::ZERO, true);
+        b.set_angvel(rapier3d::math::Vector::ZERO, true);
+    }
+
     /// The plate carrying marker `m` of the scene, if the twin has one.
     pub fn marker_plate(&self, m: usize) -> Option<BlockId> {
         self.bodies

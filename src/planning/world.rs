@@ -53,6 +53,9 @@ pub enum Unseen {
     /// Its position lies outside the field the noise model was calibrated
     /// over.
     OutsideNoiseField,
+    /// Where the detector's measured recall (the scene's detection field)
+    /// is below its threshold: the recall there.
+    Undetected(f64),
     /// Farther than the scene's `markers.range` (the distance, m).
     BeyondRange(f64),
     /// A corner lies outside the lens's valid field.
@@ -70,6 +73,11 @@ impl std::fmt::Display for Unseen {
         match self {
             Unseen::Carried => write!(f, "carried"),
             Unseen::OutsideNoiseField => write!(f, "outside the noise model's field"),
+            Unseen::Undetected(p) => write!(
+                f,
+                "where the detector finds a marker {:.0}% of the time",
+                100.0 * p
+            ),
             Unseen::BeyondRange(d) => write!(f, "{d:.2} m away, beyond markers.range"),
             Unseen::OutsideLens => write!(f, "outside the lens's field"),
             Unseen::OffSensor => write!(f, "off the sensor"),
@@ -332,6 +340,12 @@ impl<'a> World<'a> {
         let r = camera_from_world(&(face - camera));
         if !noise.in_field(&r) {
             return Err(Unseen::OutsideNoiseField);
+        }
+        if let Some(field) = &scene.detection
+            && !field.in_view(&r, scene.marker_size)
+        {
+            let scaled = r * (field.marker_size / scene.marker_size);
+            return Err(Unseen::Undetected(field.recall(&scaled)));
         }
         if let Some(max) = scene.marker_range
             && r.norm() > max

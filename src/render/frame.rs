@@ -70,6 +70,17 @@ impl RenderSettings {
     }
 }
 
+impl RenderSettings {
+    /// The settings a scene's camera is rendered with: its camera's size,
+    /// the exposure for its working altitude, its seabed; seed 0.
+    pub fn for_scene(scene: &crate::scene::Scene) -> Self {
+        let mut s = RenderSettings::for_camera(&scene.camera);
+        s.altitude = scene.altitude;
+        s.seabed = scene.seabed;
+        s
+    }
+}
+
 /// The markers the scene's plates carry: their family, ids (indexed by the
 /// twin's marker index) and side, m.
 #[derive(Clone, Debug, PartialEq)]

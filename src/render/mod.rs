@@ -4,6 +4,7 @@
 //! the readback; plus the ground truth each frame's sidecar records.
 
 mod cube;
+mod field;
 mod frame;
 mod gpu;
 mod kit;
@@ -17,6 +18,7 @@ mod tables;
 mod truth;
 
 pub use cube::{DEFAULT_FACE_TEXELS, scaled_camera};
+pub use field::{CORNER_TOLERANCE, FieldConfig, measure_field};
 pub use frame::{Frame, MarkerSet, RenderSettings};
 pub use gpu::{Gpu, RenderError};
 pub use look::{PRINT_BLACK, PRINT_WHITE, SensorNoise, WaterLook, luminance};

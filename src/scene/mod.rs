@@ -18,7 +18,7 @@ pub use structure::{Cell, Structure, StructureSpec, read_authors_json};
 
 use crate::camera::{KannalaBrandt, default_camera, load_camera};
 use crate::error::Error;
-use crate::uncertainty::NoiseModel;
+use crate::uncertainty::{DetectionField, NoiseModel};
 use checks::{
     check_ballast, check_layers, check_numbers, check_slots, foundation_plates, marker_defs,
 };
@@ -89,10 +89,31 @@ pub struct MarkerSpec {
     pub size: f64,
     /// Height of the marker face above what the plate rests on, m.
     pub plate_height: f64,
-    /// Farthest the camera uses a marker from (camera to face centre), m:
-    /// where the rendered frames' detector still finds it. `None`: as far
-    /// as the noise model's calibrated field reaches.
+    /// What counts as a marker in view (besides the lens, the sensor and
+    /// occlusion): where the detector finds it (the default), or the noise
+    /// model's calibrated field alone (the paper's simulations).
+    pub view: MarkerView,
+    /// A cap on top of the field: the farthest the camera uses a marker
+    /// from (camera to face centre), m. `None`: no cap.
     pub range: Option<f64>,
+}
+
+/// Where a marker counts as in view, for the planner, the checker and the
+/// vehicle's executor.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub enum MarkerView {
+    /// Where the bundled detection field of the family says the detector
+    /// finds it (0.1143 m markers under the default camera, lamp and
+    /// water, measured on rendered frames; other sizes scaled by
+    /// similarity).
+    #[default]
+    Detected,
+    /// Where the detection field in this file (`tidemark noise field`,
+    /// relative to the scene) says so.
+    Field(String),
+    /// Wherever the noise model's calibrated field reaches: the paper's
+    /// simulations (§VI.A), with no detector in the loop.
+    NoiseModel,
 }
 
 impl Default for MarkerSpec {
@@ -105,6 +126,7 @@ impl Default for MarkerSpec {
             // The face stands 2 cm above the tops of the blocks of its own
             // layer (0.230 m), so its neighbours do not hide it.
             plate_height: 0.25,
+            view: MarkerView::Detected,
             range: None,
         }
     }
@@ -212,6 +234,9 @@ pub struct Scene {
     pub plate_height: f64,
     /// See `MarkerSpec::range`.
     pub marker_range: Option<f64>,
+    /// Where the detector finds the markers (`MarkerSpec::view`); `None`:
+    /// the noise model's field alone decides.
+    pub detection: Option<DetectionField>,
     pub camera: KannalaBrandt,
     pub noise: NoiseModel,
     pub certainty: f64,
@@ -263,6 +288,24 @@ impl Scene {
         let noise = match &file.noise_model {
             Some(rel) => NoiseModel::load(&dir.join(rel))?,
             None => NoiseModel::default_model(),
+        };
+        let detection = match &file.markers.view {
+            MarkerView::Field(rel) => {
+                let f = DetectionField::load(&dir.join(rel))?;
+                if f.family != file.markers.family {
+                    return Err(err(
+                        "markers.view",
+                        format!(
+                            "{rel} was measured for {} markers, the scene's are {}",
+                            f.family.name(),
+                            file.markers.family.name()
+                        ),
+                    ));
+                }
+                Some(f)
+            }
+            MarkerView::Detected => Some(DetectionField::default_for(file.markers.family)),
+            MarkerView::NoiseModel => None,
         };
         let acceptance = file.acceptance.unwrap_or(noise.alpha);
         if !(acceptance.is_finite() && acceptance > 0.0) {
@@ -326,6 +369,7 @@ impl Scene {
             family: file.markers.family,
             marker_size: file.markers.size,
             marker_range: file.markers.range,
+            detection,
             plate_height: file.markers.plate_height,
             camera,
             noise,

@@ -4,6 +4,7 @@
 //! the calibrated largest-eigenvalue predictor β with its validation.
 
 mod certainty;
+mod field;
 mod fuse;
 mod model;
 pub mod one_d;
@@ -17,6 +18,7 @@ pub use certainty::{
     certainty, certainty_from_lambda, erf, largest_eigenvalue, sphere_probability,
     symmetric_eigenvalues,
 };
+pub use field::{DetectionField, FIELD_FORMAT, FIELD_VERSION, FieldTrials};
 pub use fuse::{FuseError, Reading, common_rotation, fuse, fuse_covariances};
 pub use model::{
     CalibrationConfig, Case, DEFAULT_NOISE_MODEL_JSON, Grid, MODEL_FORMAT, MODEL_VERSION,

@@ -41,7 +41,8 @@ impl Grid {
         self.len() == 0
     }
 
-    fn coord(&self, a: usize, i: usize) -> f64 {
+    /// The `i`-th coordinate along axis `a`.
+    pub fn coord(&self, a: usize, i: usize) -> f64 {
         let n = self.counts[a];
         let t = if self.midpoints {
             (i as f64 + 0.5) / n as f64
