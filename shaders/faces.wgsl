@@ -21,6 +21,7 @@ struct Look {
     water: vec4<f32>,        // rgb: backscatter radiance far away
     ambient: vec4<f32>,      // rgb: light from above; w: caustic strength
     misc: vec4<f32>,         // x: time, s; y: exposure
+    daylight: vec4<f32>,     // rgb: K_d of the light from above / ln 2, 1/m; w: the surface's height
 };
 
 // Fixed for a renderer (pipeline constants, so unused paths compile out):
@@ -107,8 +108,12 @@ fn shade(in: VertexOut, albedo: vec3<f32>) -> vec4<f32> {
         beam = pow(axis, BEAM);
     }
     let lamp = look.lamp_pos.w * beam * max(dot(n, l), 0.0) / (dl * dl) * t;
-    // Light from above, brighter on what faces up, with optional caustics.
-    var sky = look.ambient.rgb * (0.55 + 0.45 * n.z);
+    // Light from above, brighter on what faces up, falling with depth
+    // below the surface (K_d 0: the same everywhere), with optional
+    // caustics.
+    let height = look.camera.z - to_camera.z;
+    let below = max(look.daylight.w - height, 0.0);
+    var sky = look.ambient.rgb * exp2(-look.daylight.rgb * below) * (0.55 + 0.45 * n.z);
     if CAUSTICS {
         sky = sky * (1.0 + look.ambient.w * caustic(look.camera.xy - to_camera.xy, look.misc.x) * max(n.z, 0.0));
     }

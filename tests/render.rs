@@ -297,6 +297,64 @@ fn water_attenuates_and_veils_as_beer_lambert_says() {
 }
 
 #[test]
+fn daylight_falls_with_depth_below_the_surface_as_e_to_the_minus_k_d_depth() {
+    // Lamp off, daylight only, RGB: a white cell facing up D m below the
+    // surface and d m from the camera reads ρ E e^{−K_d D} e^{−cd} +
+    // B (1 − e^{−cd}) per channel, E the radiance just below the surface.
+    let twin = lone_marker();
+    let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    let d = 0.8;
+    let p = Vector3::new(0.0, 0.0, FACE + d);
+    let w = Vector3::new(-0.5 * SIDE * 8.0 / 7.0, 0.0, FACE);
+    for depth in [0.0, 2.0, 5.0] {
+        let mut s = clean_settings();
+        s.mono = false;
+        s.water = WaterLook {
+            attenuation: [0.37, 0.0865, 0.0392],
+            backscatter: [0.02, 0.04, 0.05],
+            ambient: [0.9, 0.9, 0.9],
+            ambient_attenuation: [0.35, 0.064, 0.019],
+            surface: FACE + depth,
+            lamp_power: 0.0,
+            caustics: 0.0,
+            exposure: Some(1.0),
+            ..WaterLook::default()
+        };
+        let water = s.water.clone();
+        let mut r = renderer(&twin, s);
+        let camera = r.camera().clone();
+        let frame = r.render(&twin, &p, &down, 0, 0.0).expect("frame");
+        let px = camera.project(&(down.inverse() * (w - p))).unwrap();
+        for c in 0..3 {
+            let t = (-water.attenuation[c] * d).exp();
+            let sky = water.ambient[c] * (-water.ambient_attenuation[c] * depth).exp();
+            let expect = PRINT_WHITE * sky * t + water.backscatter[c] * (1.0 - t);
+            let got = frame.at(px.x.round() as u32, px.y.round() as u32, c as u32) as f64 / 255.0;
+            assert!(
+                (got - expect).abs() < 2.5 / 255.0,
+                "{depth} m deep, channel {c}: {got:.4} vs {expect:.4}"
+            );
+        }
+    }
+    // A scene's daylight reaches the renderer; a bad one is refused by
+    // name.
+    let text = |d: &str| {
+        format!(
+            "(structure: Wall(length: 4, height: 1), markers: (start: [(-1, 0, 0), (0, -1, 0), (-1, -1, 0)]), daylight: Some(({d})))"
+        )
+    };
+    let path = std::path::Path::new("day.ron");
+    let scene = Scene::parse(&text("surface_radiance: (7.0, 7.0, 7.0), depth: 2.5"), path).unwrap();
+    let s = RenderSettings::for_scene(&scene);
+    assert_eq!((s.water.ambient, s.water.surface), ([7.0; 3], 2.5));
+    assert_eq!(s.water.ambient_attenuation, [0.35, 0.064, 0.019]);
+    let e = Scene::parse(&text("depth: -1.0"), path)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("day.ron: field `daylight.depth`"), "{e}");
+}
+
+#[test]
 fn sensor_noise_has_the_model_sigma_and_follows_the_seed() {
     let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scene");
     let mut survey = Survey::new(&scene, 0);

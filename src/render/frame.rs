@@ -72,11 +72,17 @@ impl RenderSettings {
 
 impl RenderSettings {
     /// The settings a scene's camera is rendered with: its camera's size,
-    /// the exposure for its working altitude, its seabed; seed 0.
+    /// the exposure for its working altitude, its seabed and daylight;
+    /// seed 0.
     pub fn for_scene(scene: &crate::scene::Scene) -> Self {
         let mut s = RenderSettings::for_camera(&scene.camera);
         s.altitude = scene.altitude;
         s.seabed = scene.seabed;
+        if let Some(d) = &scene.daylight {
+            s.water.ambient = d.surface_radiance;
+            s.water.ambient_attenuation = d.diffuse_attenuation;
+            s.water.surface = d.depth;
+        }
         s
     }
 }

@@ -14,8 +14,14 @@ pub struct WaterLook {
     pub attenuation: [f64; 3],
     /// Radiance of the water's veil far from the camera (backscatter).
     pub backscatter: [f64; 3],
-    /// Light from above on a surface facing up.
+    /// Light from above on a white surface facing up, at `surface`.
     pub ambient: [f64; 3],
+    /// How the light from above falls with depth below `surface`:
+    /// e^(−K_d·depth), K_d per channel, 1/m (0: the same everywhere).
+    pub ambient_attenuation: [f64; 3],
+    /// Height of the water's surface in the world frame, m (where
+    /// `ambient` is as given).
+    pub surface: f64,
     /// The vehicle's lamp at the camera: radiance it gives a white surface
     /// facing it 1 m away (before the water), and its beam's cosine power
     /// (0: even over the whole field; 1 and 2 are cheapest to shade).
@@ -34,6 +40,8 @@ impl Default for WaterLook {
             attenuation: [0.37, 0.0865, 0.0392],
             backscatter: [0.01, 0.06, 0.08],
             ambient: [0.05, 0.14, 0.17],
+            ambient_attenuation: [0.0; 3],
+            surface: 0.0,
             lamp_power: 1.0,
             lamp_beam: 2.0,
             caustics: 0.0,
@@ -47,7 +55,15 @@ pub const PRINT_WHITE: f64 = 0.85;
 pub const PRINT_BLACK: f64 = 0.04;
 
 impl WaterLook {
-    /// The exposure to use at a working distance `altitude` (m).
+    /// The light from above on a white surface facing up at height `z`
+    /// (world frame), per channel.
+    pub fn ambient_at(&self, z: f64) -> [f64; 3] {
+        let depth = (self.surface - z).max(0.0);
+        [0, 1, 2].map(|c| self.ambient[c] * (-self.ambient_attenuation[c] * depth).exp())
+    }
+
+    /// The exposure to use at a working distance `altitude` (m) above the
+    /// world's z = 0 (the foundation's top).
     pub fn exposure_for(&self, altitude: f64) -> f64 {
         if let Some(e) = self.exposure {
             return e;
@@ -57,7 +73,7 @@ impl WaterLook {
         for (c, v) in rgb.iter_mut().enumerate() {
             let t = (-self.attenuation[c] * d).exp();
             let lamp = self.lamp_power / (d * d) * t;
-            let sky = self.ambient[c];
+            let sky = self.ambient_at(0.0)[c];
             *v = PRINT_WHITE * (lamp + sky) * t + self.backscatter[c] * (1.0 - t);
         }
         let y = luminance(rgb);

@@ -696,7 +696,7 @@ impl Renderer {
         let w = &self.settings.water;
         let axis = world_from_camera * Vector3::z();
         let f3 = |v: [f64; 3], w: f64| [v[0] as f32, v[1] as f32, v[2] as f32, w as f32];
-        let mut look = Vec::with_capacity(112);
+        let mut look = Vec::with_capacity(128);
         push_f32(&mut look, &f3([position.x, position.y, position.z], 1.0));
         push_f32(
             &mut look,
@@ -708,6 +708,10 @@ impl Renderer {
         push_f32(&mut look, &f3(w.backscatter, 0.0));
         push_f32(&mut look, &f3(w.ambient, w.caustics));
         push_f32(&mut look, &[time as f32, self.exposure as f32, 0.0, 0.0]);
+        push_f32(
+            &mut look,
+            &f3(w.ambient_attenuation.map(|k| k / ln2), w.surface),
+        );
         q.write_buffer(&self.look_uniform, 0, &look);
         let n = &self.settings.noise;
         let mut lens = Vec::with_capacity(32);
@@ -1091,7 +1095,7 @@ fn uniforms(device: &wgpu::Device) -> (wgpu::Buffer, wgpu::Buffer, wgpu::Buffer)
     let face_uniforms = uniform("faces", FACE_STRIDE * 6);
     let look_uniform = device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("look"),
-        size: 7 * 16,
+        size: 8 * 16,
         usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         mapped_at_creation: false,
     });

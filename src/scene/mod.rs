@@ -11,8 +11,8 @@ mod structure;
 
 pub use faults::{FAULT_SYNTAX, Fault, FaultKind, SensorName, When};
 pub use params::{
-    BLOCK_DENSITY, Seabed, ThrusterSpec, VehicleParams, WaterParams, bluerov2_heavy_layout,
-    reachable_inverse, thrust_matrix,
+    BLOCK_DENSITY, Daylight, Seabed, ThrusterSpec, VehicleParams, WaterParams,
+    bluerov2_heavy_layout, reachable_inverse, thrust_matrix,
 };
 pub use structure::{Cell, Structure, StructureSpec, read_authors_json};
 
@@ -191,6 +191,10 @@ pub struct SceneFile {
     /// What the seabed looks like to the camera (default `Flat`).
     #[serde(default)]
     pub seabed: Seabed,
+    /// Daylight from the surface (default `None`: the renderer's dim
+    /// constant light from above).
+    #[serde(default)]
+    pub daylight: Option<Daylight>,
     /// Physics step rate, Hz (default 200).
     #[serde(default = "default_rate")]
     pub physics_rate: f64,
@@ -246,6 +250,7 @@ pub struct Scene {
     pub vehicle: VehicleParams,
     pub water: WaterParams,
     pub seabed: Seabed,
+    pub daylight: Option<Daylight>,
     pub physics_rate: f64,
     /// Seconds of station keeping, for a hover mission.
     pub hover: Option<f64>,
@@ -279,6 +284,9 @@ impl Scene {
         check_numbers(&file, path)?;
         file.vehicle.validate(path)?;
         file.water.validate(path)?;
+        if let Some(d) = &file.daylight {
+            d.validate(path)?;
+        }
         check_ballast(&file, path)?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let camera = match &file.camera {
@@ -380,6 +388,7 @@ impl Scene {
             vehicle: file.vehicle,
             water: file.water,
             seabed: file.seabed,
+            daylight: file.daylight.clone(),
             physics_rate: file.physics_rate,
             hover: file.hover,
             faults: file.faults.clone(),

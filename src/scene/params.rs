@@ -111,6 +111,62 @@ pub enum Seabed {
     Gravel,
 }
 
+/// Daylight from the surface, for the camera: it lights what faces up as
+/// the lamp does, falling with depth below the surface as e^(−K_d·depth)
+/// (the diffuse attenuation of downwelling light). Without it (a scene's
+/// `daylight: None`, the default) the light from above is the renderer's
+/// dim constant, the same at every depth, so frames of existing scenes
+/// stay as they were. The daylit water's own veil looking down (its
+/// irradiance reflectance, about 2% in clear water: Morel & Prieur,
+/// Limnology and Oceanography 22(4), 1977) is left out.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Daylight {
+    /// Radiance of a white level surface just below the water's surface,
+    /// red, green, blue, in the lamp's units (the lamp gives 1 to a white
+    /// surface facing it 1 m away). An indoor pool's few hundred lux
+    /// against a 1500 lm lamp's beam is about 0.3; an overcast sky about
+    /// 7, the noon sun about 70.
+    pub surface_radiance: [f64; 3],
+    /// Height of the water's surface above the foundation's top, m.
+    pub depth: f64,
+    /// K_d per channel, 1/m. Default: clear water's at 650, 550 and 450
+    /// nm (0.35, 0.064, 0.019 1/m; Smith & Baker, Applied Optics 20(2),
+    /// 1981).
+    pub diffuse_attenuation: [f64; 3],
+}
+
+impl Default for Daylight {
+    fn default() -> Self {
+        Daylight {
+            surface_radiance: [0.3, 0.3, 0.3],
+            depth: 3.0,
+            diffuse_attenuation: [0.35, 0.064, 0.019],
+        }
+    }
+}
+
+impl Daylight {
+    /// Checks the values a scene gave; `file` names it in errors.
+    pub fn validate(&self, file: &std::path::Path) -> Result<(), crate::error::Error> {
+        let err = |field: &str, v: f64, why: &str| {
+            crate::error::Error::field(file, format!("daylight.{field}"), format!("{v}: {why}"))
+        };
+        if !(self.depth.is_finite() && self.depth > 0.0) {
+            return Err(err("depth", self.depth, "must be positive"));
+        }
+        for (name, values) in [
+            ("surface_radiance", self.surface_radiance),
+            ("diffuse_attenuation", self.diffuse_attenuation),
+        ] {
+            if let Some(v) = values.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
+                return Err(err(name, *v, "must be zero or positive"));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The water the twin runs in.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
