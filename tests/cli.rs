@@ -705,3 +705,60 @@ fn output_into_a_pipe_closed_early_ends_quietly() {
     assert_eq!(status.code(), Some(141), "stderr: {err}");
     assert!(err.is_empty(), "{err}");
 }
+
+#[test]
+fn noise_field_measures_a_field_a_scene_can_name_and_refuses_bad_flags() {
+    // One trial a grid point: 40 frames (ten depths, a quarter of a layer
+    // a frame), a file a scene then reads through `markers.view`.
+    let dir = scratch("field");
+    let out = dir.join("field.json");
+    let o = tidemark(&[
+        "noise",
+        "field",
+        &scene("wall.ron"),
+        "--trials",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("40 frames, 1 a point"), "{text}");
+    let field = tidemark::uncertainty::DetectionField::load(&out).unwrap();
+    assert_eq!((field.trials.per_point, field.trials.frames), (1, 40));
+    let ron = dir.join("scene.ron");
+    std::fs::write(
+        &ron,
+        "(structure: Wall(length: 4, height: 1), markers: (start: [(-1, 0, 0), (0, -1, 0), (-1, -1, 0)], view: Field(\"field.json\")), altitude: 0.6)",
+    )
+    .unwrap();
+    let s = tidemark::scene::Scene::load(&ron).unwrap();
+    assert_eq!(s.detection, Some(field));
+    let o = tidemark(&[
+        "noise",
+        "field",
+        &scene("wall.ron"),
+        "--trials",
+        "0",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["--trials"]);
+    let o = tidemark(&[
+        "noise",
+        "field",
+        &scene("wall.ron"),
+        "--out",
+        dir.join("no/f.json").to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["--out", "folder does not exist"]);
+    let o = tidemark(&[
+        "noise",
+        "field",
+        &dir.join("none.ron").to_string_lossy(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["none.ron"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -79,16 +79,25 @@ fn the_bundled_fields_find_nothing_where_the_lamp_leaves_no_contrast() {
     }
 }
 
+/// A scene of the default look (the lamp alone, no daylight) whose
+/// markers are of `family`, counted in view by the bundled field.
+fn lamp_only(family: Family) -> Scene {
+    let text = format!(
+        "(structure: Wall(length: 10, height: 2), markers: (start: [(-1, 0, 0), (1, -1, 0), (0, 1, 0)], family: {family:?}, view: Detected), altitude: 0.6)"
+    );
+    Scene::parse(&text, Path::new("lamp_only.ron")).unwrap()
+}
+
 #[test]
-fn a_fresh_measurement_agrees_with_the_bundled_field() {
+fn a_fresh_measurement_agrees_with_the_bundled_fields() {
     // Every fourth point across, every third in depth: the plates 1 m
     // apart in a frame instead of 0.25 m, another seed.
-    for (scene, family) in [
-        ("wall.ron", Family::ArucoOriginal),
-        ("wall_apriltag.ron", Family::AprilTag36h11),
+    for scene in [
+        lamp_only(Family::ArucoOriginal),
+        lamp_only(Family::AprilTag36h11),
     ] {
-        let scene = common::scene(scene);
-        let bundled = DetectionField::default_for(family);
+        let family = scene.family;
+        let bundled = scene.detection.clone().expect("a detection field");
         let b = bundled.grid;
         let grid = Grid {
             lo: b.lo,
@@ -149,7 +158,7 @@ fn the_planner_does_not_count_a_marker_where_the_detector_misses_it() {
     // line, and the first place it is not, the reason is the detector's
     // recall there, not the lens, the sensor or the noise model's box
     // (which reaches 1.5 m to the side).
-    let scene = common::scene("wall.ron");
+    let scene = lamp_only(Family::ArucoOriginal);
     let world = World::new(&scene);
     let face = scene.marker_face(&scene.markers[0].start);
     let f = scene
@@ -228,4 +237,37 @@ fn a_scene_s_field_of_another_family_is_refused_by_name() {
     .to_string();
     assert!(e.contains("none.json"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_plan_by_the_noise_model_is_checked_against_the_detector_too() {
+    // two_hop counts markers by the noise model's field (and its 1.1 m
+    // range); the detector check replays its plan as if they counted only
+    // where the bundled field finds them, which is what the checker says
+    // of the same plan in a scene that counts by the field.
+    let s = common::scene("two_hop.ron");
+    assert!(s.detection.is_none());
+    let p = tidemark::planning::plan(&s, s.cluster_radius).unwrap();
+    let d = tidemark::planning::detector_check(&s, &p).expect("a noise-model scene");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/two_hop.ron");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let by_field = Scene::parse(
+        &text.replacen("markers: (", "markers: (\n        view: Detected,", 1),
+        &path,
+    )
+    .unwrap();
+    let c = tidemark::planning::check(&by_field, &p);
+    assert_eq!(d.two_in_view, c.two_in_view);
+    assert!(
+        d.short > 0 && d.two_in_view > 0.5 && d.two_in_view < 1.0,
+        "{d:?}"
+    );
+    assert!(
+        d.first_short
+            .as_deref()
+            .unwrap()
+            .contains("where the detector finds"),
+        "{d:?}"
+    );
+    assert!(tidemark::planning::detector_check(&by_field, &p).is_none());
 }

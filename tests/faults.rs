@@ -2,13 +2,11 @@
 //! its own sensors: each test runs the fault with the response on, where
 //! the mission must come through, and with it switched off, where it must
 //! not — so that each response is shown to be what carries the mission.
-//! The projected source at realistic noise, `two_hop`, seed 1 unless said,
-//! planned as it was before the detection field (see
-//! `common::two_hop_as_before`).
+//! The projected source at realistic noise, `two_hop`, seed 1 unless said.
 
 mod common;
 
-use common::{scene, two_hop_as_before as two_hop};
+use common::scene;
 use tidemark::control::{Phase, RetryCause};
 use tidemark::localization::SourceKind;
 use tidemark::mission::{ControlNoise, MissionConfig, Report, Responses, run};
@@ -58,7 +56,7 @@ const DISPLACE: &str = "displace,action=4,marker=2,dy=-0.205";
 
 #[test]
 fn a_displaced_marker_is_taken_for_moved_resurveyed_and_the_mission_finishes() {
-    let s = two_hop();
+    let s = scene("two_hop.ron");
     let r = mission(&s, &[DISPLACE], all_on());
     built_within_alpha(&r, &s);
     assert!(
@@ -84,7 +82,7 @@ fn a_displaced_marker_is_taken_for_moved_resurveyed_and_the_mission_finishes() {
 
 #[test]
 fn without_the_gate_a_displaced_marker_drags_the_belief_off_while_it_claims_certainty() {
-    let s = two_hop();
+    let s = scene("two_hop.ron");
     let r = mission(&s, &[DISPLACE], with(|r| r.gate = false));
     assert!(!r.success);
     // The fused estimate, pulled by the plate's old place, was far more
@@ -116,7 +114,7 @@ const PHANTOMS: [&str; 3] = [
 
 #[test]
 fn phantom_markers_are_left_out_by_the_gate_and_without_it_drag_the_belief_off() {
-    let s = two_hop();
+    let s = scene("two_hop.ron");
     let r = mission(&s, &PHANTOMS, all_on());
     built_within_alpha(&r, &s);
     assert!(
@@ -144,7 +142,7 @@ const MISREAD: &str = "misread,action=33,marker=1,as=0,for=60";
 
 #[test]
 fn a_misread_marker_is_left_out_by_the_gate_and_without_it_the_drop_misses() {
-    let s = two_hop();
+    let s = scene("two_hop.ron");
     let r = mission(&s, &[MISREAD], all_on());
     built_within_alpha(&r, &s);
     assert_eq!(
@@ -179,7 +177,7 @@ fn a_misread_marker_is_left_out_by_the_gate_and_without_it_the_drop_misses() {
 /// blackout (the fix then lost) to its end.
 fn blackout(hold: bool) -> (Report, Vec<Phase>) {
     use tidemark::mission::Mission;
-    let s = two_hop();
+    let s = scene("two_hop.ron");
     let c = config(&["blackout,at=331,for=20"], Responses { hold, ..all_on() });
     let mut m = Mission::new(&s, None, &c).unwrap();
     let mut phases = Vec::new();
@@ -210,7 +208,7 @@ fn through_a_blackout_the_vehicle_holds_and_goes_on_and_without_the_hold_acts_bl
 
 #[test]
 fn a_dead_thruster_is_found_and_allocated_around_and_without_that_the_mission_fails() {
-    let s = two_hop();
+    let s = scene("two_hop.ron");
     let dead = ["thruster,at=100,index=0,fraction=0"];
     let r = mission(&s, &dead, all_on());
     built_within_alpha(&r, &s);
@@ -231,7 +229,7 @@ fn a_dead_thruster_is_found_and_allocated_around_and_without_that_the_mission_fa
 
 #[test]
 fn with_both_front_horizontal_thrusters_dead_the_mission_stops_and_says_why() {
-    let s = two_hop();
+    let s = scene("two_hop.ron");
     let r = mission(
         &s,
         &[
@@ -257,7 +255,7 @@ const KNOCK: &str = "knock,action=3,dy=0.04";
 
 #[test]
 fn a_block_knocked_off_its_pin_is_felt_for_found_beside_it_and_put_down_again() {
-    let s = two_hop();
+    let s = scene("two_hop.ron");
     let r = mission(&s, &[KNOCK], all_on());
     built_within_alpha(&r, &s);
     // Not felt where it was let go (nor a pin's height up); found by the
@@ -299,7 +297,7 @@ fn a_block_knocked_off_its_pin_is_felt_for_found_beside_it_and_put_down_again() 
 /// handle where the probes do not reach: the action fails, saying so.
 #[test]
 fn a_knocked_block_the_probes_do_not_find_fails_its_action_saying_so() {
-    let s = two_hop();
+    let s = scene("two_hop.ron");
     let r = mission(&s, &["knock,action=3,dx=-0.03,dy=0.03"], all_on());
     assert!(!r.success);
     assert!(
@@ -314,7 +312,7 @@ fn a_knocked_block_the_probes_do_not_find_fails_its_action_saying_so() {
 
 #[test]
 fn a_frozen_depth_sensor_is_found_held_through_and_the_mission_finishes() {
-    let s = two_hop();
+    let s = scene("two_hop.ron");
     let r = mission(&s, &["freeze,sensor=depth,at=300,for=30"], all_on());
     built_within_alpha(&r, &s);
     let f = &r.faults[0];

@@ -33,14 +33,14 @@ fn two_hop_with_the_projected_source_succeeds_for_ten_seeds_at_realistic_noise()
     let l = &result.levels[0];
     assert_eq!(l.missions, 10);
     assert_eq!(l.successes, 10, "failures: {:?}", l.failures);
-    // Every block seated, and two markers or more in view on all but a
-    // few of the camera ticks of every mission (about 36 000 a mission):
-    // the planner's hops all have a crossing that keeps two markers in
-    // view past the plate in the jaws, with a quarter pitch to spare for
-    // the vehicle's straying, and the vehicle flies it (measured: 0.99994,
-    // the rest a plate's grasp seen from a little lower than planned).
+    // Every block seated, and two markers or more in view on every camera
+    // tick of every mission (about 33 000 a mission): the planner's hops
+    // all have a crossing that keeps two markers in view past the plate in
+    // the jaws, with a quarter pitch to spare for the vehicle's straying,
+    // and the vehicle flies it; the noise model's field reaches the plates
+    // beside one being grasped.
     assert!((l.mean_blocks_seated - 14.0).abs() < 1e-12);
-    assert!(l.mean_two_in_view > 0.9999, "{}", l.mean_two_in_view);
+    assert_eq!(l.mean_two_in_view, 1.0);
     // Localization is good to the centimetre the connectors need.
     assert!(
         l.mean_localization_error < 0.012,
@@ -263,9 +263,7 @@ fn two_hop_holds_twice_the_realistic_noise_for_five_seeds() {
 /// (the mission cut at `limit` s, once it is done): every action before
 /// it succeeded, and it succeeded after one retry, its load seated.
 fn retried(seed: u64, index: usize, limit: f64) -> tidemark::control::ActionOutcome {
-    // The retries are found on the plan two_hop had before the detection
-    // field.
-    let s = common::two_hop_as_before();
+    let s = scene("two_hop.ron");
     let mut config = MissionConfig::new(SourceKind::Projected, level("realistic*2"), seed);
     config.time_limit = Some(limit);
     let r = run(&s, None, &config, &mut |_| {}).unwrap();
@@ -348,8 +346,8 @@ fn a_block_not_felt_after_it_was_let_go_is_felt_for_again_from_over_its_slot() {
 fn two_hop_with_the_rendered_source_succeeds() {
     // The real loop for the whole mission: wgpu frames at the camera's
     // 1440×1080 through the detector, square-marker PnP and fusion, each
-    // fix a camera period after its frame, all 42 actions of the two-hop
-    // plan (planned with the bundled detection field). Lavapipe, the remap on the host's cores as `RemapAt::Auto` puts
+    // fix a camera period after its frame, all 38 actions of the two-hop
+    // plan. Lavapipe, the remap on the host's cores as `RemapAt::Auto` puts
     // it there, takes about 25 minutes on two cores (1459 s on 2026-12-21,
     // each block set down, let go and felt for): the longest test of the
     // suite.
@@ -358,11 +356,7 @@ fn two_hop_with_the_rendered_source_succeeds() {
     let config = MissionConfig::new(SourceKind::Rendered, level("realistic"), 1);
     let r = run(&s, None, &config, &mut |_| {}).unwrap();
     assert!(r.success, "{:?}", r.failure);
-    let planned = tidemark::planning::plan(&s, s.cluster_radius).unwrap();
-    assert_eq!(
-        (r.actions_done, r.blocks_seated),
-        (planned.actions.len(), 14)
-    );
+    assert_eq!((r.actions_done, r.blocks_seated), (38, 14));
     for o in &r.actions {
         let e = o.placement_error.unwrap();
         assert!(e.seated && e.lateral < 0.002, "{o:?}");

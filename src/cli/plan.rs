@@ -7,7 +7,7 @@ use clap::Args;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use tidemark::io::write_atomic;
-use tidemark::planning::{Check, Plan, check, plan, radius_table};
+use tidemark::planning::{Check, DetectorCheck, Plan, check, detector_check, plan, radius_table};
 use tidemark::scene::Scene;
 
 #[derive(Args)]
@@ -62,13 +62,13 @@ pub fn run_plan(args: &PlanArgs) -> Result<ExitCode> {
     if let Some(out) = &args.out {
         write_atomic(out, p.to_json().as_bytes())?;
     }
+    let detector = detector_check(&scene, &p);
     if args.json {
-        say!(
-            "{}",
-            serde_json::to_string_pretty(&c.summary(&scene, Some(radius), false))?
-        );
+        let mut summary = c.summary(&scene, Some(radius), false);
+        summary.detector = detector;
+        say!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
-        print_check(&scene, Some(radius), &c);
+        print_check(&scene, Some(radius), &c, detector.as_ref());
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -101,13 +101,13 @@ pub fn run_check(args: &CheckArgs) -> Result<ExitCode> {
     let scene = load_building_scene(&args.scene)?;
     let p = Plan::load(&args.plan, &scene)?;
     let c = check(&scene, &p);
+    let detector = detector_check(&scene, &p);
     if args.json {
-        say!(
-            "{}",
-            serde_json::to_string_pretty(&c.summary(&scene, None, true))?
-        );
+        let mut summary = c.summary(&scene, None, true);
+        summary.detector = detector;
+        say!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
-        print_check(&scene, None, &c);
+        print_check(&scene, None, &c, detector.as_ref());
     }
     Ok(if c.feasible() {
         ExitCode::SUCCESS
@@ -116,7 +116,7 @@ pub fn run_check(args: &CheckArgs) -> Result<ExitCode> {
     })
 }
 
-fn print_check(scene: &Scene, radius: Option<f64>, c: &Check) {
+fn print_check(scene: &Scene, radius: Option<f64>, c: &Check, detector: Option<&DetectorCheck>) {
     say!(
         "scene            {} ({}): {} slots in {} layers, {} markers",
         scene.name,
@@ -150,6 +150,17 @@ fn print_check(scene: &Scene, radius: Option<f64>, c: &Check) {
             c.crossings,
             c.marker_moves
         );
+    }
+    if let Some(d) = detector {
+        say!(
+            "detector         two markers where the detector finds them (the {} field, lamp alone) at {:.1}% of steps; {} step(s) short",
+            scene.family.name(),
+            100.0 * d.two_in_view,
+            d.short
+        );
+        if let Some(first) = &d.first_short {
+            say!("                 first: {first}");
+        }
     }
     if let Some(w) = c.worst.map(|i| &c.steps[i]) {
         say!(

@@ -88,6 +88,7 @@ impl Check {
             feasible: self.feasible(),
             problems: &self.problems,
             step_checks: steps.then_some(&self.steps),
+            detector: None,
         }
     }
 }
@@ -112,6 +113,58 @@ pub struct CheckSummary<'a> {
     /// Every checked step: pose, markers in view, C*.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub step_checks: Option<&'a [StepCheck]>,
+    /// The plan where the detector finds the markers (`detector_check`),
+    /// for a scene that counts them by the noise model's field.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub detector: Option<DetectorCheck>,
+}
+
+/// A plan checked as if markers counted in view only where the detector
+/// finds them (the bundled detection field of the scene's family): what
+/// the rendered loop will see, for a scene that plans by the noise model's
+/// field alone.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct DetectorCheck {
+    /// Share of steps with at least two markers in view by the field.
+    pub two_in_view: f64,
+    /// Steps with fewer markers in view by the field than they need.
+    pub short: usize,
+    /// The first of them, as the checker words it.
+    pub first_short: Option<String>,
+}
+
+/// `scene`'s plan checked against the bundled detection field of its
+/// family; `None` where the scene already counts markers by a field.
+pub fn detector_check(scene: &Scene, plan: &Plan) -> Option<DetectorCheck> {
+    if scene.detection.is_some() {
+        return None;
+    }
+    let mut detected = scene.clone();
+    detected.detection = Some(crate::uncertainty::DetectionField::default_for(
+        scene.family,
+    ));
+    let c = check(&detected, plan);
+    let short: Vec<&StepCheck> = c
+        .steps
+        .iter()
+        .filter(|s| {
+            s.infeasible
+                .as_deref()
+                .is_some_and(|w| w.contains("in view"))
+        })
+        .collect();
+    Some(DetectorCheck {
+        two_in_view: c.two_in_view,
+        short: short.len(),
+        first_short: short.first().and_then(|s| {
+            s.infeasible.as_ref().map(|w| {
+                format!(
+                    "action {} ({:?} at ({}, {}, {})): {w}",
+                    s.action, s.kind, s.cell[0], s.cell[1], s.cell[2]
+                )
+            })
+        }),
+    })
 }
 
 /// One row of the paper's Table I: the plan at cluster radius `radius`.

@@ -15,7 +15,10 @@ mod plan_file;
 mod tour;
 mod world;
 
-pub use check::{Check, CheckSummary, RadiusRow, StepCheck, StepKind, check, radius_table};
+pub use check::{
+    Check, CheckSummary, DetectorCheck, RadiusRow, StepCheck, StepKind, check, detector_check,
+    radius_table,
+};
 pub use cluster::{cluster_until_radius, farthest_members, kmeans, spread};
 pub use layers::plan;
 pub use plan_file::{Action, Plan, Summary};

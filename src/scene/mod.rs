@@ -90,8 +90,8 @@ pub struct MarkerSpec {
     /// Height of the marker face above what the plate rests on, m.
     pub plate_height: f64,
     /// What counts as a marker in view (besides the lens, the sensor and
-    /// occlusion): where the detector finds it (the default), or the noise
-    /// model's calibrated field alone (the paper's simulations).
+    /// occlusion): the noise model's calibrated field (the default), or
+    /// where the detector finds it.
     pub view: MarkerView,
     /// A cap on top of the field: the farthest the camera uses a marker
     /// from (camera to face centre), m. `None`: no cap.
@@ -99,21 +99,23 @@ pub struct MarkerSpec {
 }
 
 /// Where a marker counts as in view, for the planner, the checker and the
-/// vehicle's executor.
+/// vehicle's executor (besides the lens, the sensor, occlusion and
+/// `markers.range`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub enum MarkerView {
+    /// Wherever the noise model's calibrated field reaches (the default,
+    /// and the paper's simulations, §VI.A). The checker still reports how
+    /// many steps the bundled detection field sees two markers at.
+    #[default]
+    NoiseModel,
     /// Where the bundled detection field of the family says the detector
     /// finds it (0.1143 m markers under the default camera, lamp and
     /// water, measured on rendered frames; other sizes scaled by
     /// similarity).
-    #[default]
     Detected,
     /// Where the detection field in this file (`tidemark noise field`,
     /// relative to the scene) says so.
     Field(String),
-    /// Wherever the noise model's calibrated field reaches: the paper's
-    /// simulations (§VI.A), with no detector in the loop.
-    NoiseModel,
 }
 
 impl Default for MarkerSpec {
@@ -126,7 +128,7 @@ impl Default for MarkerSpec {
             // The face stands 2 cm above the tops of the blocks of its own
             // layer (0.230 m), so its neighbours do not hide it.
             plate_height: 0.25,
-            view: MarkerView::Detected,
+            view: MarkerView::NoiseModel,
             range: None,
         }
     }

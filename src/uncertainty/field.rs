@@ -292,13 +292,15 @@ impl DetectionField {
 
     /// Whether a marker of side `side` at relative position `r` is in view:
     /// at the position where a marker of the field's size makes the same
-    /// image (r scaled by the sizes' ratio, as the noise model is), the
-    /// grid points that passed `accepted_at` outweigh those that did not
-    /// (their indicator interpolated as `recall` is, at least one half:
-    /// the 99 % line lies between a passing and a failing point).
+    /// image (r scaled by the sizes' ratio, as the noise model is), every
+    /// grid point the interpolation along the ray draws on passed
+    /// `accepted_at`. Between a passing and a failing point the recall is
+    /// not known to reach the threshold (the lamp's edge falls from all
+    /// found to none within one cell: 64 of 64 at 64.6° off the axis, 1 of
+    /// 64 at 67.9°, 0.36 m deep), so there it is not in view.
     pub fn in_view(&self, r: &Vector3<f64>, side: f64) -> bool {
         let r = r * (self.marker_size / side);
-        self.along_rays(&r, |i, j, k| f64::from(u8::from(self.accepted_at(i, j, k)))) >= 0.5
+        self.along_rays(&r, |i, j, k| f64::from(u8::from(self.accepted_at(i, j, k)))) >= 1.0 - 1e-9
     }
 
     /// The largest distance from the camera at which a marker straight
@@ -369,14 +371,14 @@ mod tests {
         assert_eq!(f.recall(&Vector3::new(1.01, 0.0, 1.0)), 0.0);
         // 99 % in 10 trials lets one miss pass (P = 9.6 % of one or
         // more), not two (P = 0.43 %): only the first layer passes, and
-        // the line lies half way to the second.
+        // nothing beyond it is known to be seen.
         assert_eq!(f.allowed_misses(), 1);
-        assert!(f.in_view(&Vector3::new(0.0, 0.0, 0.74), 0.1));
-        assert!(!f.in_view(&Vector3::new(0.0, 0.0, 0.76), 0.1));
+        assert!(f.in_view(&Vector3::new(0.0, 0.0, 0.5), 0.1));
+        assert!(!f.in_view(&Vector3::new(0.0, 0.0, 0.51), 0.1));
         // A marker twice the size makes the image of one at half the
         // distance.
-        assert!(f.in_view(&Vector3::new(0.0, 0.0, 1.48), 0.2));
-        assert!((f.reach_on_axis() - 0.75).abs() < 0.01);
+        assert!(f.in_view(&Vector3::new(0.0, 0.0, 1.0), 0.2));
+        assert!((f.reach_on_axis() - 0.5).abs() < 0.01);
     }
 
     #[test]

@@ -19,25 +19,6 @@ pub fn scene(name: &str) -> tidemark::scene::Scene {
     tidemark::scene::Scene::load(&path).expect("a bundled scene loads")
 }
 
-/// `two_hop.ron` with a marker in view wherever the noise model's field
-/// reaches out to 1.1 m from the camera, as the scene counted them before
-/// the detection field: tests that script faults or retries against that
-/// plan's actions (which marker is out of view at action 33, where action
-/// 5's transit begins, which grasp misses at twice the noise) use it. What
-/// they test, the vehicle's responses, does not depend on how the plan
-/// counted markers.
-pub fn two_hop_as_before() -> tidemark::scene::Scene {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/two_hop.ron");
-    let text = std::fs::read_to_string(&path).expect("two_hop.ron");
-    let pinned = text.replacen(
-        "markers: (",
-        "markers: (\n        view: NoiseModel,\n        range: 1.1,",
-        1,
-    );
-    assert_ne!(pinned, text, "two_hop.ron has a `markers` block");
-    tidemark::scene::Scene::parse(&pinned, &path).expect("two_hop as before loads")
-}
-
 /// The Vulkan device, or a failure that says how to get one.
 pub fn gpu() -> Gpu {
     match Gpu::new() {
