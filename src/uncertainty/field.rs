@@ -8,7 +8,7 @@
 //! measures one (`render::measure_field`); `assets/` holds one a family for
 //! the default camera, lamp and water.
 
-use super::model::Grid;
+use super::model::{Grid, check_tag};
 use crate::camera::KannalaBrandt;
 use crate::error::Error;
 use crate::fiducial::Family;
@@ -107,36 +107,14 @@ impl DetectionField {
     pub fn parse(text: &str, file: &Path) -> Result<DetectionField, Error> {
         let value: serde_json::Value =
             serde_json::from_str(text).map_err(|e| Error::field(file, "(json)", e.to_string()))?;
-        match value.get("format").and_then(|v| v.as_str()) {
-            Some(FIELD_FORMAT) => {}
-            Some(other) => {
-                return Err(Error::field(
-                    file,
-                    "format",
-                    format!("\"{other}\": expected \"{FIELD_FORMAT}\""),
-                ));
-            }
-            None => {
-                return Err(Error::field(
-                    file,
-                    "format",
-                    format!("missing: expected \"{FIELD_FORMAT}\""),
-                ));
-            }
-        }
-        match value.get("version").and_then(|v| v.as_u64()) {
-            Some(v) if v == FIELD_VERSION as u64 => {}
-            Some(v) => {
-                return Err(Error::field(
-                    file,
-                    "version",
-                    format!(
-                        "{v}: this build reads version {FIELD_VERSION}; measure again with `tidemark noise field`"
-                    ),
-                ));
-            }
-            None => return Err(Error::field(file, "version", "missing")),
-        }
+        check_tag(
+            &value,
+            file,
+            FIELD_FORMAT,
+            FIELD_VERSION,
+            "a tidemark detection field",
+            "measure again with `tidemark noise field`",
+        )?;
         let field: DetectionField = serde_json::from_value(value)
             .map_err(|e| Error::field(file, "(field)", e.to_string()))?;
         field.check(file)?;

@@ -285,36 +285,14 @@ impl NoiseModel {
             line: e.line(),
             reason: e.to_string(),
         })?;
-        match value.get("format").and_then(|v| v.as_str()) {
-            Some(MODEL_FORMAT) => {}
-            Some(other) => {
-                return Err(Error::field(
-                    file,
-                    "format",
-                    format!("`{other}` is not a tidemark noise model"),
-                ));
-            }
-            None => {
-                return Err(Error::field(
-                    file,
-                    "format",
-                    format!("missing: expected \"{MODEL_FORMAT}\""),
-                ));
-            }
-        }
-        match value.get("version").and_then(|v| v.as_u64()) {
-            Some(v) if v == MODEL_VERSION as u64 => {}
-            Some(v) => {
-                return Err(Error::field(
-                    file,
-                    "version",
-                    format!(
-                        "{v}: this build reads version {MODEL_VERSION}; recalibrate with `tidemark noise calibrate`"
-                    ),
-                ));
-            }
-            None => return Err(Error::field(file, "version", "missing")),
-        }
+        check_tag(
+            &value,
+            file,
+            MODEL_FORMAT,
+            MODEL_VERSION,
+            "a tidemark noise model",
+            "recalibrate with `tidemark noise calibrate`",
+        )?;
         let model: NoiseModel = serde_json::from_value(value)
             .map_err(|e| Error::field(file, "(model)", e.to_string()))?;
         model
@@ -368,6 +346,44 @@ impl NoiseModel {
 
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("a model serializes") + "\n"
+    }
+}
+
+/// Checks a JSON file's `format` tag and `version` (what `what` is, and
+/// what to do about another version: `remedy`).
+pub(super) fn check_tag(
+    value: &serde_json::Value,
+    file: &Path,
+    format: &str,
+    version: u32,
+    what: &str,
+    remedy: &str,
+) -> Result<(), Error> {
+    match value.get("format").and_then(|v| v.as_str()) {
+        Some(f) if f == format => {}
+        Some(other) => {
+            return Err(Error::field(
+                file,
+                "format",
+                format!("`{other}` is not {what}"),
+            ));
+        }
+        None => {
+            return Err(Error::field(
+                file,
+                "format",
+                format!("missing: expected \"{format}\""),
+            ));
+        }
+    }
+    match value.get("version").and_then(|v| v.as_u64()) {
+        Some(v) if v == version as u64 => Ok(()),
+        Some(v) => Err(Error::field(
+            file,
+            "version",
+            format!("{v}: this build reads version {version}; {remedy}"),
+        )),
+        None => Err(Error::field(file, "version", "missing")),
     }
 }
 
