@@ -73,6 +73,17 @@ pub fn measure_field(
     let face_top = geometry.plate_top(scene.plate_height);
     // The most plates one frame holds: every other point each way.
     let per_frame = nx.div_ceil(2) * ny.div_ceil(2);
+    let ids = scene.family.id_count() as usize;
+    let gpu = Gpu::new()?;
+    let layers = gpu.limits.max_texture_array_layers as usize;
+    if per_frame > ids.min(layers) {
+        return Err(RenderError::Markers {
+            count: per_frame,
+            reason: format!(
+                "a grid of {nx}×{ny} points puts a quarter of a layer in a frame, more than the family's {ids} ids or the device's {layers} texture layers"
+            ),
+        });
+    }
     let mut twin = Twin::new(
         &scene.vehicle,
         &scene.water,
@@ -97,7 +108,6 @@ pub fn measure_field(
     };
     let mut settings = RenderSettings::for_scene(scene);
     settings.seed = config.seed;
-    let gpu = Gpu::new()?;
     let mut renderer = Renderer::new(
         gpu,
         &scene.camera,

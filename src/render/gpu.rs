@@ -29,6 +29,8 @@ pub enum RenderError {
     Readback(String),
     #[error("the scene has {bodies} bodies to draw; this renderer was made for {capacity}")]
     Capacity { bodies: usize, capacity: usize },
+    #[error("{count} markers in one frame: {reason}")]
+    Markers { count: usize, reason: String },
 }
 
 struct Unpark(std::thread::Thread);
