@@ -348,9 +348,9 @@ fn two_hop_with_the_rendered_source_succeeds() {
     // 1440×1080 through the detector, square-marker PnP and fusion, each
     // fix a camera period after its frame, all 38 actions of the two-hop
     // plan. Lavapipe, the remap on the host's cores as `RemapAt::Auto` puts
-    // it there, takes about 25 minutes on two cores (1459 s on 2026-12-21,
-    // each block set down, let go and felt for): the longest test of the
-    // suite.
+    // it there, takes 17–25 minutes on two cores (1002 s alone, 1459 s
+    // sharing them with a build, on 2026-12-21; each block set down, let
+    // go and felt for): the longest test of the suite.
     let s = scene("two_hop.ron");
     let _ = common::gpu();
     let config = MissionConfig::new(SourceKind::Rendered, level("realistic"), 1);

@@ -23,8 +23,8 @@ pub enum NoiseCommand {
     Validate(ValidateArgs),
     /// Measure where the detector finds the scene's markers: recall over
     /// the noise model's grid of relative positions on rendered frames
-    /// (the scene's camera, lamp, water and seabed); writes the detection
-    /// field a scene's `markers.field` names.
+    /// (the scene's camera, lamp, daylight, water and seabed); writes the
+    /// detection field a scene's `markers.view: Field("…")` names.
     Field(FieldArgs),
 }
 
@@ -33,8 +33,9 @@ pub struct FieldArgs {
     /// The scene whose camera, markers and look to measure.
     scene: PathBuf,
     /// Rendered trials a grid point (each frame holds a quarter of a depth
-    /// layer's points: 40 frames a trial on the default grid).
-    #[arg(long, default_value_t = 32)]
+    /// layer's points: 40 frames a trial on the default grid; the bundled
+    /// fields took 64).
+    #[arg(long, default_value_t = 64)]
     trials: u32,
     /// Largest tilt of a plate from level, degrees.
     #[arg(long, default_value_t = 3.0, allow_negative_numbers = true)]

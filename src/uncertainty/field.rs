@@ -30,10 +30,11 @@ pub struct FieldTrials {
     /// Trials a grid point (each a rendered frame with the marker there).
     pub per_point: u32,
     /// Largest tilt of a plate from level, degrees (a plate seated on a
-    /// block and the vehicle's roll and pitch), drawn uniformly in angle.
-    pub max_tilt_deg: f64,
-    /// The plates' yaw is drawn uniformly over a quarter turn (a square
+    /// block and the vehicle's roll and pitch), drawn uniformly in angle;
+    /// the plates' yaw is drawn uniformly over a quarter turn (a square
     /// marker repeats every quarter turn).
+    pub max_tilt_deg: f64,
+    /// Seed of the draws and of the sensor noise.
     pub seed: u64,
     /// The seabed the frames were drawn over.
     pub seabed: String,
