@@ -811,10 +811,15 @@ impl Twin {
     /// orientation `q`, at rest: for scripted scenes (the detection field's
     /// frames) that are drawn, not stepped.
     pub fn set_body_pose(&mut self, id: BlockId, position: &Vector3<f64>, q: &UnitQuaternion<f64>) {
-        let b = &mut self.world.bodies[id.0];
+        self.turn_and_stop(id.0, q);
+        self.world.bodies[id.0].set_translation(to_glam(position), true);
+    }
+
+    /// Turns body `handle` to orientation `q` and stops it.
+    fn turn_and_stop(&mut self, handle: RigidBodyHandle, q: &UnitQuaternion<f64>) {
+        let b = &mut self.world.bodies[handle];
         let r = rapier3d::math::Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32);
         b.set_rotation(r, true);
-        b.set_translation(to_glam(position), true);
         b.set_linvel(rapier3d::math::Vector::ZERO, true);
         b.set_angvel(rapier3d::math::Vector::ZERO, true);
     }
@@ -879,11 +884,7 @@ impl Twin {
 
     /// Sets the vehicle's orientation (and stops it).
     pub fn set_orientation(&mut self, q: &UnitQuaternion<f64>) {
-        let b = &mut self.world.bodies[self.vehicle];
-        let r = rapier3d::math::Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32);
-        b.set_rotation(r, true);
-        b.set_linvel(rapier3d::math::Vector::ZERO, true);
-        b.set_angvel(rapier3d::math::Vector::ZERO, true);
+        self.turn_and_stop(self.vehicle, q);
     }
 
     /// Puts the vehicle at `position` with orientation `q`, at rest (for

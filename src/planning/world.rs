@@ -344,8 +344,7 @@ impl<'a> World<'a> {
         if let Some(field) = &scene.detection
             && !field.in_view(&r, scene.marker_size)
         {
-            let scaled = r * (field.marker_size / scene.marker_size);
-            return Err(Unseen::Undetected(field.recall(&scaled)));
+            return Err(Unseen::Undetected(field.recall_of(&r, scene.marker_size)));
         }
         if let Some(max) = scene.marker_range
             && r.norm() > max

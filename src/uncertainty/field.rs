@@ -278,8 +278,19 @@ impl DetectionField {
     /// found to none within one cell: 64 of 64 at 64.6° off the axis, 1 of
     /// 64 at 67.9°, 0.36 m deep), so there it is not in view.
     pub fn in_view(&self, r: &Vector3<f64>, side: f64) -> bool {
-        let r = r * (self.marker_size / side);
+        let r = self.same_image(r, side);
         self.along_rays(&r, |i, j, k| f64::from(u8::from(self.accepted_at(i, j, k)))) >= 1.0 - 1e-9
+    }
+
+    /// The recall of a marker of side `side` at `r`, as `in_view` scales it.
+    pub fn recall_of(&self, r: &Vector3<f64>, side: f64) -> f64 {
+        self.recall(&self.same_image(r, side))
+    }
+
+    /// Where a marker of the field's size makes the image a marker of side
+    /// `side` makes at `r`.
+    fn same_image(&self, r: &Vector3<f64>, side: f64) -> Vector3<f64> {
+        r * (self.marker_size / side)
     }
 
     /// The largest distance from the camera at which a marker straight
