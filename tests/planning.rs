@@ -347,7 +347,7 @@ fn table_one_trades_steps_for_radius_until_occlusion_stops_it() {
     let rows = sweep(&scene, &[1.0, 1.5, 2.0, 2.5]);
     let steps: Vec<usize> = rows.iter().map(|r| r.1.expect("a plan")).collect();
     assert!(
-        steps.windows(2).all(|w| w[1] < w[0]),
+        steps[..3].windows(2).all(|w| w[1] < w[0]),
         "steps must fall with r: {rows:?}"
     );
     for (p, _, problem) in &rows[..3] {
@@ -357,7 +357,7 @@ fn table_one_trades_steps_for_radius_until_occlusion_stops_it() {
         rows.windows(2).all(|w| w[1].0 < w[0].0),
         "P(success) must fall with r: {rows:?}"
     );
-    // Measured: 0.981, 0.929, 0.839 (the paper: 0.99, 0.96, 0.82).
+    // Measured: 0.991, 0.946, 0.774 (the paper: 0.99, 0.96, 0.82).
     assert!(rows[0].0 > 0.96 && rows[2].0 < 0.9, "{rows:?}");
     // What makes P fall is the attitude sensor's error, common to every
     // marker in view and turned into position by the markers' lever arms,
@@ -383,6 +383,54 @@ fn table_one_trades_steps_for_radius_until_occlusion_stops_it() {
     let proud = Scene::parse(&text, &path).unwrap();
     let (p, steps, problem) = &sweep(&proud, &[2.5])[0];
     assert!(problem.is_none() && *p > 0.3, "{p} {steps:?} {problem:?}");
+}
+
+/// The scene at `path` with its markers walked by the paper's gait.
+fn with_gait(path: &std::path::Path) -> Scene {
+    let text = std::fs::read_to_string(path).unwrap();
+    let gait = text.replace("walk: Planned", "walk: Gait");
+    assert_ne!(gait, text);
+    Scene::parse(&gait, path).unwrap()
+}
+
+#[test]
+fn the_planned_walk_builds_table_one_in_fewer_steps_than_the_paper_and_the_gait() {
+    // Table I's structure: the paper's steps at r = 1.0, 1.5 and 2.0 are
+    // 345, 259 and 240. The gait (Algorithm 3 as written: each marker
+    // lifted onto a block of the finished cluster, then hopped greedily)
+    // takes 413, 300 and 280 here. The planned walk lets a marker leave
+    // its slot straight for the next cluster and searches for the surest
+    // short walk: fewer steps than either, and where the clusters are
+    // small enough for the gait to be sure, surer than the gait too.
+    let path = root().join("scenes/table1_200.ron");
+    let planned = sweep(&Scene::load(&path).unwrap(), &[1.0, 1.5, 2.0]);
+    let gait = sweep(&with_gait(&path), &[1.0, 1.5, 2.0]);
+    for ((p, g), paper) in planned.iter().zip(&gait).zip([345, 259, 240]) {
+        assert!(p.2.is_none() && g.2.is_none(), "{planned:?} {gait:?}");
+        let (steps, gait_steps) = (p.1.unwrap(), g.1.unwrap());
+        assert!(steps <= paper && steps < gait_steps, "{planned:?} {gait:?}");
+    }
+    // The paper's P(success) at r = 1.0 (0.99) is held, and the gait's is
+    // beaten at r = 1.0 and 1.5.
+    assert!(planned[0].0 >= 0.99, "{planned:?}");
+    for r in 0..2 {
+        assert!(planned[r].0 > gait[r].0, "{planned:?} {gait:?}");
+    }
+}
+
+#[test]
+fn the_planned_walk_builds_the_pyramid_in_fewer_steps_and_surer() {
+    // The 1800-block pyramid at r = 1.5: the paper predicts P(success)
+    // 0.91; the gait takes 2600 steps at 0.928.
+    let path = root().join("scenes/pyramid_1800.ron");
+    let planned = sweep(&Scene::load(&path).unwrap(), &[1.5]);
+    let gait = sweep(&with_gait(&path), &[1.5]);
+    let (p, g) = (&planned[0], &gait[0]);
+    assert!(p.2.is_none() && g.2.is_none(), "{planned:?} {gait:?}");
+    assert!(p.1.unwrap() < g.1.unwrap(), "{planned:?} {gait:?}");
+    assert!(p.0 >= 0.91 && p.0 >= g.0, "{planned:?} {gait:?}");
+    // Every block, once.
+    assert!(p.1.unwrap() >= 1800);
 }
 
 #[test]

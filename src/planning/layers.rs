@@ -4,11 +4,12 @@
 //! blocks, one layer up.
 
 use super::cluster::{self, cluster_until_radius, farthest_members};
+use super::search::TRIES;
 use super::tour::find_tour;
 use super::{Action, Plan, Planner, Summary, World, check_start, components, plan_error};
 use super::{unfilled, xy};
 use crate::error::{Error, require_positive};
-use crate::scene::{Cell, Scene};
+use crate::scene::{Cell, Scene, Walk};
 use nalgebra::Vector2;
 use std::collections::HashSet;
 
@@ -24,8 +25,12 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
     };
     check_start(scene)?;
     let mut clusters = 0;
+    let mut finished = None;
     for layer in 0..scene.layer_count() as i32 {
-        clusters += planner.plan_layer(layer)?;
+        clusters += planner.plan_layer(layer, &mut finished)?;
+    }
+    if let Some(f) = finished {
+        planner.lift_markers(&f)?;
     }
     let actions = planner.actions;
     let blocks = actions
@@ -46,10 +51,23 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
     })
 }
 
+/// A cluster whose free slots are filled, its markers still standing in
+/// the rest: they leave on the walk to the next cluster, or are lifted onto
+/// its blocks.
+pub(super) struct Finished {
+    layer: i32,
+    /// The slots the markers stand in.
+    dest: Vec<Cell>,
+    /// The cells on top of the cluster's blocks.
+    on_top: HashSet<Cell>,
+}
+
 impl Planner<'_> {
     /// One layer: its clusters toured from the markers' centroid, each
-    /// walked to, filled and climbed out of; how many clusters it took.
-    fn plan_layer(&mut self, layer: i32) -> Result<usize, Error> {
+    /// walked to and filled; how many clusters it took. The markers leave
+    /// each finished cluster on the walk to the next, this layer's or the
+    /// next layer's (`finished` carries the last one over).
+    fn plan_layer(&mut self, layer: i32, finished: &mut Option<Finished>) -> Result<usize, Error> {
         let scene = self.scene;
         let (m, radius) = (scene.markers.len(), self.radius);
         let cells: Vec<Cell> = scene
@@ -79,7 +97,7 @@ impl Planner<'_> {
                 .iter()
                 .map(|&i| cells[i])
                 .collect();
-            if let Err(why) = self.walk_cautiously(&dest) {
+            if let Err(why) = self.arrive(&dest, finished) {
                 let c = cells[members[0]];
                 let component = comp[members[0]];
                 let n = comp.iter().filter(|&&x| x == component).count();
@@ -96,9 +114,73 @@ impl Planner<'_> {
                 ));
             }
             self.place_free(&dest, members, &cells, &pts);
-            self.lift_markers(layer, &dest, members, &cells)?;
+            *finished = Some(Finished {
+                layer,
+                on_top: members
+                    .iter()
+                    .map(|&i| [cells[i][0], cells[i][1], cells[i][2] + 1])
+                    .collect(),
+                dest,
+            });
         }
         Ok(clusters.len())
+    }
+
+    /// Brings the markers to `dest`, out of the `finished` cluster's
+    /// slots if there is one (each slot filled as its marker leaves): the
+    /// planned walk with crossings in view, failing that (or with
+    /// `Walk::Gait`) the markers lifted and the gait, failing that the
+    /// planned walk with blind crossings allowed.
+    fn arrive(&mut self, dest: &[Cell], finished: &mut Option<Finished>) -> Result<(), String> {
+        let leaving: Vec<Cell> = finished
+            .as_ref()
+            .map(|f| f.dest.clone())
+            .unwrap_or_default();
+        let planned = self.scene.walk == Walk::Planned;
+        if planned && self.walk_planned(&leaving, dest, true) {
+            *finished = None;
+            return Ok(());
+        }
+        let (world, done) = (self.world.clone(), self.actions.len());
+        let gait = match finished.take() {
+            Some(f) => self
+                .lift_markers(&f)
+                .map_err(|e| e.to_string())
+                .and_then(|()| self.walk_cautiously(dest)),
+            None => self.walk_cautiously(dest),
+        };
+        match gait {
+            Err(_) if planned => {
+                self.world = world;
+                self.actions.truncate(done);
+                if self.walk_planned(&leaving, dest, false) {
+                    Ok(())
+                } else {
+                    gait
+                }
+            }
+            _ => gait,
+        }
+    }
+
+    /// The planned walk's hops carried out, each slot of `leaving` filled
+    /// once its marker has left; whether the search found a walk.
+    fn walk_planned(&mut self, leaving: &[Cell], dest: &[Cell], cross: bool) -> bool {
+        let need = self.scene.certainty;
+        let Some(hops) = TRIES
+            .into_iter()
+            .find_map(|how| self.planned_walk(leaving, dest, cross, need, how))
+        else {
+            return false;
+        };
+        for (k, c) in hops {
+            let from = self.world.markers[k].expect("a resting marker");
+            self.move_marker(k, c);
+            if leaving.contains(&from) {
+                self.place(from);
+            }
+        }
+        true
     }
 
     /// PLACEBLOCK for a cluster's free slots, farthest from the markers
@@ -130,18 +212,9 @@ impl Planner<'_> {
 
     /// Each marker onto a placed block of the cluster, one layer up, and a
     /// block where it stood; first a marker whose pickup the others cover.
-    fn lift_markers(
-        &mut self,
-        layer: i32,
-        dest: &[Cell],
-        members: &[usize],
-        cells: &[Cell],
-    ) -> Result<(), Error> {
-        let in_cluster: HashSet<Cell> = members
-            .iter()
-            .map(|&i| [cells[i][0], cells[i][1], cells[i][2] + 1])
-            .collect();
-        let mut waiting = dest.to_vec();
+    fn lift_markers(&mut self, finished: &Finished) -> Result<(), Error> {
+        let (layer, in_cluster) = (finished.layer, &finished.on_top);
+        let mut waiting = finished.dest.clone();
         let mut lifted: Vec<usize> = Vec::new();
         while !waiting.is_empty() {
             let pick = (0..waiting.len())
@@ -158,7 +231,7 @@ impl Planner<'_> {
                 .world
                 .marker_at(&d)
                 .expect("a marker at its destination");
-            let Some(up) = self.lift_spot(layer, &d, mk, &waiting, &lifted, &in_cluster) else {
+            let Some(up) = self.lift_spot(layer, &d, mk, &waiting, &lifted, in_cluster) else {
                 return Err(plan_error(
                     self.scene,
                     "foundation",

@@ -12,6 +12,7 @@ mod gait;
 mod layers;
 pub mod one_d;
 mod plan_file;
+mod search;
 mod tour;
 mod world;
 

@@ -185,6 +185,19 @@ impl<'a> World<'a> {
         *h = (*h).max(c[2] + 1);
     }
 
+    /// Takes the block out of `c` again, the top of its column (a search
+    /// trying configurations undoes its placements with it).
+    pub fn unplace(&mut self, c: Cell) {
+        if self.placed.remove(&c) {
+            self.occluders.set(c, Occluder::Empty);
+            if c[2] > 0 {
+                self.heights.insert((c[0], c[1]), c[2]);
+            } else {
+                self.heights.remove(&(c[0], c[1]));
+            }
+        }
+    }
+
     /// Picks marker `m` up (it no longer occludes or localizes).
     pub fn lift(&mut self, m: usize) {
         if let Some(c) = self.markers[m].take() {
@@ -405,11 +418,26 @@ impl<'a> World<'a> {
     ) -> Option<Crossing> {
         let least = 0.125 * self.scene.grid.pitch;
         let wide = Self::STRAY.max(least);
-        self.crossing_with(from, goal, hang, wide).or_else(|| {
-            (wide > least)
-                .then(|| self.crossing_with(from, goal, hang, least))
-                .flatten()
-        })
+        self.crossing_with(from, goal, hang, wide, false)
+            .or_else(|| {
+                (wide > least)
+                    .then(|| self.crossing_with(from, goal, hang, least, false))
+                    .flatten()
+            })
+    }
+
+    /// As `crossing`, straight up, across and down only (no side shifts),
+    /// with the load `World::STRAY` wider: a cheap test that nearly always
+    /// decides as `crossing` does where it passes (the planned walk's
+    /// search checks every hop it weighs with it).
+    pub fn straight_crossing(
+        &self,
+        from: &Vector3<f64>,
+        goal: &Vector3<f64>,
+        hang: f64,
+    ) -> Option<Crossing> {
+        let wide = Self::STRAY.max(0.125 * self.scene.grid.pitch);
+        self.crossing_with(from, goal, hang, wide, true)
     }
 
     /// `crossing` with the load taken `margin` m wider each side.
@@ -419,6 +447,7 @@ impl<'a> World<'a> {
         goal: &Vector3<f64>,
         hang: f64,
         margin: f64,
+        straight: bool,
     ) -> Option<Crossing> {
         let step = 0.25 * self.scene.grid.pitch;
         let need = 2.min(self.markers.len().saturating_sub(1));
@@ -460,6 +489,9 @@ impl<'a> World<'a> {
                     shift: Vector2::zeros(),
                     land: Vector2::zeros(),
                 });
+            }
+            if straight {
+                continue;
             }
             let lands: Vec<Vector2<f64>> = offsets
                 .iter()

@@ -98,6 +98,23 @@ pub struct MarkerSpec {
     pub range: Option<f64>,
 }
 
+/// How the planner walks the markers from one cluster to the next.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Walk {
+    /// The paper's Algorithm 3 as written: each marker lifted onto the
+    /// nearest block of the finished cluster, then the greedy hopping gait.
+    /// The default: the shipped missions are carried out with its plans.
+    #[default]
+    Gait,
+    /// A search over the markers' configurations for the fewest, surest
+    /// hops, a marker leaving a finished cluster's slot hopping straight
+    /// on (`planning::search`); the gait where the search finds no walk.
+    /// Its plans check as well as the gait's, but the twin has not carried
+    /// them all out: `dave_74` planned so stalls at its 13th action, a
+    /// plate lowered onto the slab's first layer.
+    Planned,
+}
+
 /// Where a marker counts as in view, for the planner, the checker and the
 /// vehicle's executor (besides the lens, the sensor, occlusion and
 /// `markers.range`).
@@ -183,6 +200,9 @@ pub struct SceneFile {
     /// Cluster radius r of Algorithm 3, m (default 1.0).
     #[serde(default = "default_radius")]
     pub cluster_radius: f64,
+    /// How the markers walk between clusters (default `Gait`).
+    #[serde(default)]
+    pub walk: Walk,
     /// Height of the camera above the top of what it works on, m.
     #[serde(default = "default_altitude")]
     pub altitude: f64,
@@ -248,6 +268,7 @@ pub struct Scene {
     pub certainty: f64,
     pub acceptance: f64,
     pub cluster_radius: f64,
+    pub walk: Walk,
     pub altitude: f64,
     pub vehicle: VehicleParams,
     pub water: WaterParams,
@@ -386,6 +407,7 @@ impl Scene {
             certainty: file.certainty,
             acceptance,
             cluster_radius: file.cluster_radius,
+            walk: file.walk,
             altitude: file.altitude,
             vehicle: file.vehicle,
             water: file.water,
