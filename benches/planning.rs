@@ -1,12 +1,13 @@
 //! Planning plus checking (Algorithm 3, then the plan checker) for the
 //! shipped Table I structure (200 blocks), the 1800-block pyramid and a
-//! 20 656-block pyramid at the same scale: median wall time of
-//! `TIDEMARK_BENCH_RUNS` runs (default 5; 1 for the largest).
+//! 20 656-block pyramid at the same scale, each with the planned walk
+//! (`walk: Planned`, as the scenes set) and with the paper's gait: median
+//! wall time of `TIDEMARK_BENCH_RUNS` runs (default 5; 1 for the largest).
 
 use std::path::Path;
 use std::time::Instant;
 use tidemark::planning::{check, plan};
-use tidemark::scene::Scene;
+use tidemark::scene::{Scene, Walk};
 
 fn time(scene: &Scene, runs: usize) -> (f64, usize, f64) {
     let mut times = Vec::new();
@@ -46,14 +47,23 @@ fn main() {
         .replace("\"pyramid_1800\"", "\"pyramid_20656\"");
     let big = Scene::parse(&text, &root.join("scenes/pyramid_20656.ron")).unwrap();
     for (scene, n) in [(&table1, runs), (&pyramid, runs), (&big, 1)] {
-        let (median, steps, p) = time(scene, n);
-        println!(
-            "{:>14}: {:>6} blocks, {:>6} steps, P(success) {:.4}: plan + check median {:.3} s over {n} run(s)",
-            scene.name,
-            scene.slots.len(),
-            steps,
-            p,
-            median
-        );
+        // Each with the planned walk the scene asks for, and with the
+        // paper's gait.
+        let gait = {
+            let mut s = scene.clone();
+            s.walk = Walk::Gait;
+            s
+        };
+        for (walk, scene) in [("planned", scene), ("gait", &gait)] {
+            let (median, steps, p) = time(scene, n);
+            println!(
+                "{:>14} ({walk:>7}): {:>6} blocks, {:>6} steps, P(success) {:.4}: plan + check median {:.3} s over {n} run(s)",
+                scene.name,
+                scene.slots.len(),
+                steps,
+                p,
+                median
+            );
+        }
     }
 }
