@@ -36,16 +36,24 @@ impl Planner<'_> {
     /// Whether marker `k` could be flown from where it rests to `to` with
     /// two markers in view past it all the way.
     pub(super) fn crossable(&mut self, k: usize, to: &Cell) -> bool {
+        self.flown(k, to, false)
+    }
+
+    /// As `crossable`, with `straight`: straight up, across and down only
+    /// (`World::straight_crossing`).
+    pub(super) fn flown(&mut self, k: usize, to: &Cell, straight: bool) -> bool {
         let from = self.world.markers[k].expect("a resting marker");
         let (a, b) = (
             self.world.camera_for_marker(&from),
             self.world.camera_for_marker(to),
         );
         self.world.lift(k);
-        let ok = self
-            .world
-            .crossing(&a, &b, self.world.plate_hang())
-            .is_some();
+        let hang = self.world.plate_hang();
+        let ok = if straight {
+            self.world.straight_crossing(&a, &b, hang).is_some()
+        } else {
+            self.world.crossing(&a, &b, hang).is_some()
+        };
         self.world.drop_marker(k, from);
         ok
     }

@@ -263,20 +263,7 @@ impl Planner<'_> {
         }
         self.world.drop_marker(k, from);
         let risk = risk?;
-        if !cross {
-            return Some((risk, true));
-        }
-        let (a, b) = (
-            self.world.camera_for_marker(&from),
-            self.world.camera_for_marker(&c),
-        );
-        self.world.lift(k);
-        let straight = self
-            .world
-            .straight_crossing(&a, &b, self.world.plate_hang())
-            .is_some();
-        self.world.drop_marker(k, from);
-        Some((risk, straight))
+        Some((risk, !cross || self.flown(k, &c, true)))
     }
 
     /// The least-cost walk (see the module) from where the markers rest to
@@ -335,25 +322,7 @@ impl Planner<'_> {
             {
                 continue;
             }
-            if nodes[node].stage == Stage::Sideways {
-                checks += 1;
-                let (Some(p), Some((k, c))) = (parent, nodes[node].hop) else {
-                    continue;
-                };
-                let from = nodes[p].cells.clone();
-                self.enter(leaving, &from);
-                if self.crossable(k, &c) {
-                    nodes[node].stage = Stage::Checked;
-                    order += 1;
-                    open.push(Open {
-                        estimate: cost + self.to_go(&nodes[node].cells, destinations, longest),
-                        order,
-                        node,
-                    });
-                }
-                continue;
-            }
-            if nodes[node].stage == Stage::Queued {
+            if nodes[node].stage != Stage::Checked {
                 checks += 1;
                 if checks > CHECKS {
                     break;
@@ -363,6 +332,19 @@ impl Planner<'_> {
                 };
                 let from = nodes[p].cells.clone();
                 self.enter(leaving, &from);
+                if nodes[node].stage == Stage::Sideways {
+                    if self.crossable(k, &c) {
+                        nodes[node].stage = Stage::Checked;
+                        order += 1;
+                        let estimate = cost + self.to_go(&nodes[node].cells, destinations, longest);
+                        open.push(Open {
+                            estimate,
+                            order,
+                            node,
+                        });
+                    }
+                    continue;
+                }
                 let Some((risk, straight)) =
                     self.hop_risk(k, c, leaving.contains(&from[k]), cross, need)
                 else {
