@@ -23,15 +23,18 @@
 //!   side-step costs `SIDESTEP` more and has its crossing checked in full
 //!   only when the search comes back to it.
 //!
-//! Its cost is one step plus a weight (`TRIES`) × the risk it adds
-//! to the plan (−ln C* of each of those steps), so that of walks with as
-//! many steps the one with the surest ends is found, and a step is spent
-//! where it takes off more than 1/weight of risk. The heuristic counts the markers
-//! that stand on no destination (each needs a hop at least), and those too
-//! far from theirs for one hop twice (a hop never spans more than the
-//! rest spots it is drawn from), so A* finds a walk of least cost among the
-//! hops it considers: for each marker, the hops that bring the markers
-//! nearest their destinations (`TRIES`).
+//! Its cost is one step plus a weight (`TRIES`) × the risk it adds to the
+//! plan (−ln C* of each of those steps), so that of walks with as many
+//! steps the one with the surest ends is found, and a step is spent where
+//! it takes off more than 1/weight of risk. The heuristic counts the
+//! markers that stand on no destination (each needs a hop at least), and
+//! those too far from theirs for one hop twice (a hop never spans more
+//! than the rest spots it is drawn from), plus a small tie-break on the
+//! distance still to go; so A* finds a walk of least cost, up to that
+//! tie-break, among the hops it considers: for each marker, the hops that
+//! bring the markers nearest their destinations (`TRIES`). The heuristic
+//! carries no risk, so a high weight widens the search: that is what the
+//! budgets bound.
 
 use super::assign::assign;
 use super::{Planner, xy};
