@@ -110,8 +110,8 @@ pub enum Walk {
     /// hops, a marker leaving a finished cluster's slot hopping straight
     /// on (`planning::search`); the gait where the search finds no walk.
     /// Its plans check as well as the gait's, but the twin has not carried
-    /// them all out: `dave_74` planned so stalls at its 13th action, a
-    /// plate lowered onto the slab's first layer.
+    /// them all out: `dave_74` planned so stalls at its 13th action, its
+    /// plate snagged on the pins of first-layer blocks it is flown across.
     Planned,
 }
 
