@@ -22,22 +22,29 @@ impl Planner<'_> {
         self.actions.push(Action::PlaceBlock { slot });
     }
 
-    /// The cells a marker could rest in now, near `near`: the top of every
-    /// foundation column that holds no marker.
-    pub(super) fn rest_spots(&self, near: &Cell) -> Vec<Cell> {
+    /// How many cells from where it rests a marker's hop can end, along
+    /// each grid axis: no marker sees another farther than the calibrated
+    /// field reaches, so a hop cannot end beyond the reach of the others,
+    /// which are themselves within reach of this one: twice the reach
+    /// bounds it.
+    pub(super) fn hop_cells(&self) -> i32 {
         let s = self.scene;
-        // No marker sees another farther than the calibrated field reaches,
-        // so a hop cannot end beyond the reach of the others, which are
-        // themselves within reach of this one: twice the reach bounds it.
-        let noise = self.world.noise();
         let field = &s.noise.predictor.log_spline;
-        let reach = noise.scale
+        let reach = self.world.noise().scale
             * field.hi[0]
                 .abs()
                 .max(field.lo[0].abs())
                 .max(field.hi[1].abs())
                 .max(field.lo[1].abs());
-        let cells = (2.0 * reach / s.grid.pitch).ceil() as i32 + 1;
+        (2.0 * reach / s.grid.pitch).ceil() as i32 + 1
+    }
+
+    /// The cells a marker could rest in now, near `near` (within
+    /// `hop_cells`): the top of every foundation column that holds no
+    /// marker.
+    pub(super) fn rest_spots(&self, near: &Cell) -> Vec<Cell> {
+        let s = self.scene;
+        let cells = self.hop_cells();
         let mut out = Vec::new();
         for j in
             (near[1] - cells).max(s.foundation_min[1])..=(near[1] + cells).min(s.foundation_max[1])

@@ -166,10 +166,9 @@ impl Planner<'_> {
     /// The planned walk's hops carried out, each slot of `leaving` filled
     /// once its marker has left; whether the search found a walk.
     fn walk_planned(&mut self, leaving: &[Cell], dest: &[Cell], cross: bool) -> bool {
-        let need = self.scene.certainty;
         let Some(hops) = TRIES
             .into_iter()
-            .find_map(|how| self.planned_walk(leaving, dest, cross, need, how))
+            .find_map(|how| self.planned_walk(leaving, dest, cross, how))
         else {
             return false;
         };

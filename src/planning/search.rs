@@ -152,17 +152,9 @@ impl Planner<'_> {
         }
     }
 
-    /// The longest hop the rest spots allow, m (see `rest_spots`).
+    /// The longest hop the rest spots allow, m (see `hop_cells`).
     fn longest_hop(&self) -> f64 {
-        let s = self.scene;
-        let field = &s.noise.predictor.log_spline;
-        let reach = self.world.noise().scale
-            * field.hi[0]
-                .abs()
-                .max(field.lo[0].abs())
-                .max(field.hi[1].abs())
-                .max(field.lo[1].abs());
-        std::f64::consts::SQRT_2 * ((2.0 * reach / s.grid.pitch).ceil() + 1.0) * s.grid.pitch
+        std::f64::consts::SQRT_2 * self.hop_cells() as f64 * self.scene.grid.pitch
     }
 
     /// The heuristic: hops still needed at least (markers on no
@@ -194,9 +186,9 @@ impl Planner<'_> {
         cells: &[Cell],
         destinations: &[Cell],
         longest: f64,
-        need: f64,
         tries: usize,
     ) -> Vec<(usize, Cell, f64)> {
+        let need = self.scene.certainty;
         let two = 2.min(cells.len() - 1);
         let mut out = Vec::new();
         for k in 0..cells.len() {
@@ -229,14 +221,8 @@ impl Planner<'_> {
     /// where it stood if it leaves a slot; `None` when a step is not
     /// covered; and, with `cross`, whether the plate can be flown straight
     /// across in view.
-    fn hop_risk(
-        &mut self,
-        k: usize,
-        c: Cell,
-        vacates: bool,
-        cross: bool,
-        need: f64,
-    ) -> Option<(f64, bool)> {
+    fn hop_risk(&mut self, k: usize, c: Cell, vacates: bool, cross: bool) -> Option<(f64, bool)> {
+        let need = self.scene.certainty;
         let two = 2.min(self.world.markers.len() - 1);
         let from = self.world.markers[k].expect("a resting marker");
         self.world.lift(k);
@@ -245,34 +231,33 @@ impl Planner<'_> {
             Some(k),
             Some(self.world.plate_hang()),
         );
-        let mut risk = None;
-        if drop.visible.len() >= two && drop.certainty >= need {
-            let mut r = -drop.certainty.ln();
-            let mut ok = true;
-            if vacates {
-                self.world.drop_marker(k, c);
-                let place = self.world.view_holding(
-                    &self.world.camera_for_slot(&from),
-                    None,
-                    Some(self.world.block_hang()),
-                );
-                self.world.lift(k);
-                ok = place.visible.len() >= 2 && place.certainty >= need;
-                r -= place.certainty.ln();
-            }
-            if ok {
-                risk = Some(r);
-            }
-        }
+        let covered = drop.visible.len() >= two && drop.certainty >= need;
+        let place = (covered && vacates).then(|| {
+            self.world.drop_marker(k, c);
+            let view = self.world.view_holding(
+                &self.world.camera_for_slot(&from),
+                None,
+                Some(self.world.block_hang()),
+            );
+            self.world.lift(k);
+            view
+        });
         self.world.drop_marker(k, from);
-        let risk = risk?;
+        if !covered
+            || place
+                .as_ref()
+                .is_some_and(|p| p.visible.len() < 2 || p.certainty < need)
+        {
+            return None;
+        }
+        let risk = -drop.certainty.ln() - place.map_or(0.0, |p| p.certainty.ln());
         Some((risk, !cross || self.flown(k, &c, true)))
     }
 
     /// The least-cost walk (see the module) from where the markers rest to
     /// `destinations`, markers interchangeable, vacating every `leaving`
-    /// slot, every pickup and drop at C* ≥ `need`, risk weighed at `weight`
-    /// steps a unit and, with `cross`, every plate flown across in view; the
+    /// slot, every pickup and drop at C* ≥ the scene's certainty, risk
+    /// weighed at `how.weight` steps a unit and, with `cross`, every plate flown across in view; the
     /// hops in order, or `None` when the search finds none within its
     /// budget. The world is left as it was.
     ///
@@ -287,7 +272,6 @@ impl Planner<'_> {
         leaving: &[Cell],
         destinations: &[Cell],
         cross: bool,
-        need: f64,
         how: Try,
     ) -> Option<Vec<(usize, Cell)>> {
         let weight = how.weight;
@@ -348,8 +332,7 @@ impl Planner<'_> {
                     }
                     continue;
                 }
-                let Some((risk, straight)) =
-                    self.hop_risk(k, c, leaving.contains(&from[k]), cross, need)
+                let Some((risk, straight)) = self.hop_risk(k, c, leaving.contains(&from[k]), cross)
                 else {
                     continue;
                 };
@@ -385,7 +368,7 @@ impl Planner<'_> {
                 break;
             }
             self.enter(leaving, &cells);
-            for (k, c, risk) in self.hops_from(&cells, destinations, longest, need, how.hops) {
+            for (k, c, risk) in self.hops_from(&cells, destinations, longest, how.hops) {
                 let mut next = cells.clone();
                 next[k] = c;
                 let g = cost + 1.0 + weight * risk;
@@ -469,7 +452,7 @@ mod tests {
         let before = p.world.view(&camera, None);
         let dest: Vec<Cell> = vec![[3, 0, 0], [5, 0, 0], [4, 2, 0]];
         let hops = p
-            .planned_walk(&leaving, &dest, true, scene.certainty, TRIES[0])
+            .planned_walk(&leaving, &dest, true, TRIES[0])
             .expect("a walk");
         // The search put the world back.
         assert_eq!(p.world.placed, placed);

@@ -427,9 +427,9 @@ impl<'a> World<'a> {
     }
 
     /// As `crossing`, straight up, across and down only (no side shifts),
-    /// with the load `World::STRAY` wider: a cheap test that nearly always
-    /// decides as `crossing` does where it passes (the planned walk's
-    /// search checks every hop it weighs with it).
+    /// with the load `World::STRAY` wider: a cheap test (the planned walk's
+    /// search makes it of every hop it weighs); where it finds a crossing,
+    /// `crossing` finds one too.
     pub fn straight_crossing(
         &self,
         from: &Vector3<f64>,
