@@ -115,23 +115,49 @@ impl Occluders {
     /// Whether the box `lo`..`hi` overlaps a block or plate (or reaches
     /// below the foundation's top, z = 0).
     pub fn overlaps(&self, lo: &Vector3<f64>, hi: &Vector3<f64>) -> bool {
+        self.overlaps_with_pins(lo, hi, 0.0, 0.0)
+    }
+
+    /// As `overlaps`, with each block's pin standing on its top as well: a
+    /// square column `pin_half` m each side of the block's axis and
+    /// `pin_height` m tall (a box round the pin's cone at its base). A load
+    /// flown low over a layer must clear the pins, which the layer's boxes
+    /// alone, stopping at its top, do not show.
+    pub fn overlaps_with_pins(
+        &self,
+        lo: &Vector3<f64>,
+        hi: &Vector3<f64>,
+        pin_half: f64,
+        pin_height: f64,
+    ) -> bool {
         if lo.z < 0.0 {
             return true;
         }
         let cell = |v: f64, s: f64, o: f64| (v / s + o).floor() as i32;
         let (i0, i1) = (cell(lo.x, self.pitch, 0.5), cell(hi.x, self.pitch, 0.5));
         let (j0, j1) = (cell(lo.y, self.pitch, 0.5), cell(hi.y, self.pitch, 0.5));
-        let (k0, k1) = (cell(lo.z, self.layer, 0.0), cell(hi.z, self.layer, 0.0));
+        // A pin reaches up out of the layer below the box's bottom.
+        let k0 = cell(lo.z - pin_height, self.layer, 0.0);
+        let k1 = cell(hi.z, self.layer, 0.0);
         let target = Aabb::new(vec(lo), vec(hi));
         for k in k0..=k1 {
             for j in j0..=j1 {
                 for i in i0..=i1 {
                     let c = [i, j, k];
-                    if self
-                        .aabb(c, self.get(c))
-                        .is_some_and(|b| b.intersects(&target))
-                    {
+                    let what = self.get(c);
+                    if self.aabb(c, what).is_some_and(|b| b.intersects(&target)) {
                         return true;
+                    }
+                    if what == Occluder::Block && pin_height > 0.0 {
+                        let (x, y) = (i as f64 * self.pitch, j as f64 * self.pitch);
+                        let top = (k + 1) as f64 * self.layer;
+                        let pin = Aabb::new(
+                            vec(&Vector3::new(x - pin_half, y - pin_half, top)),
+                            vec(&Vector3::new(x + pin_half, y + pin_half, top + pin_height)),
+                        );
+                        if pin.intersects(&target) {
+                            return true;
+                        }
                     }
                 }
             }
@@ -273,5 +299,33 @@ mod tests {
         assert!(!o.blocked(&above, &Vector3::new(0.0, 0.0, 0.0), Some([0, 0, 0]), 1e-6));
         // A point on top of the block is not hidden by the block itself.
         assert!(!o.blocked(&above, &Vector3::new(0.1, 0.1, 1.0), None, 1e-4));
+    }
+
+    #[test]
+    fn a_load_low_over_a_block_clears_its_top_but_not_its_pin() {
+        let mut o = Occluders::new(1.0, 1.0, [-5, -5], [5, 5], 3, 0.5, 0.1);
+        o.set([0, 0, 0], Occluder::Block);
+        // A plate's box 0.1 m thick, its underside 0.05 m over the top.
+        let at = |x: f64, z: f64| {
+            (
+                Vector3::new(x - 0.25, -0.25, z),
+                Vector3::new(x + 0.25, 0.25, z + 0.1),
+            )
+        };
+        let (lo, hi) = at(0.0, 1.05);
+        assert!(!o.overlaps(&lo, &hi));
+        // A pin 0.2 m tall and 0.2 m wide on the block's axis reaches it,
+        assert!(o.overlaps_with_pins(&lo, &hi, 0.1, 0.2));
+        // a shorter one does not,
+        assert!(!o.overlaps_with_pins(&lo, &hi, 0.1, 0.04));
+        // nor does the pin reach a load beside it, over the block's edge.
+        let (lo, hi) = at(0.4, 1.05);
+        assert!(o.overlaps_with_pins(&lo, &hi, 0.2, 0.2));
+        assert!(!o.overlaps_with_pins(&lo, &hi, 0.1, 0.2));
+        // The pin of a block in the layer below the box's cell is found:
+        // the box's underside sits in layer 1, the pin stands in it.
+        let (lo, hi) = at(0.0, 1.15);
+        assert!(o.overlaps_with_pins(&lo, &hi, 0.1, 0.2));
+        assert!(!o.overlaps_with_pins(&lo, &hi, 0.1, 0.1));
     }
 }

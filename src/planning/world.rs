@@ -275,11 +275,16 @@ impl<'a> World<'a> {
     }
 
     /// Whether a body hanging `hang` m deep from the jaws, with the camera
-    /// at `camera`, stays `margin` m clear of every block and plate.
+    /// at `camera`, stays `margin` m clear of every block and plate, and of
+    /// the pins on the blocks' tops (which stand a fifth of the pitch above
+    /// the layer: a plate flown just over a layer snags on them).
     pub fn load_clear(&self, camera: &Vector3<f64>, hang: f64, margin: f64) -> bool {
         let (lo, hi) = self.load_box(camera, hang);
         let m = Vector3::repeat(margin);
-        !self.occluders.overlaps(&(lo - m), &(hi + m))
+        let g = BlockGeometry::for_grid(&self.scene.grid);
+        !self
+            .occluders
+            .overlaps_with_pins(&(lo - m), &(hi + m), g.pin_base, g.pin_height)
     }
 
     /// Whether the segment from the camera to `p` passes through a body

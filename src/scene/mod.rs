@@ -103,15 +103,14 @@ pub struct MarkerSpec {
 pub enum Walk {
     /// The paper's Algorithm 3 as written: each marker lifted onto the
     /// nearest block of the finished cluster, then the greedy hopping gait.
-    /// The default: the shipped missions are carried out with its plans.
+    /// The default: the fault tests and the rendered `two_hop` are written
+    /// against its plans for `two_hop` and `wall`.
     #[default]
     Gait,
     /// A search over the markers' configurations for the fewest, surest
     /// hops, a marker leaving a finished cluster's slot hopping straight
     /// on (`planning::search`); the gait where the search finds no walk.
-    /// Its plans check as well as the gait's, but the twin has not carried
-    /// them all out: `dave_74` planned so stalls at its 13th action, its
-    /// plate snagged on the pins of first-layer blocks it is flown across.
+    /// `table1_200`, `pyramid_1800` and `dave_74` are planned so.
     Planned,
 }
 
