@@ -4,13 +4,16 @@
 //! the camera's full 1440×1080 (its remap where `auto` puts it for the
 //! device, then in the shader and on the host's cores) and at 720×540,
 //! runs the mission's first `--seconds` simulated seconds (default 60), so
-//! that the figure comes back in minutes on a CPU. `cargo bench --bench
-//! mission [-- --seconds S]`.
+//! that the figure comes back in minutes on a CPU. Then the cost of
+//! recording (`mission::Recorder`, as `run --record` writes it): each
+//! source with and without a recording to a temporary file, alternating,
+//! the medians of three. `cargo bench --bench mission [-- --seconds S]
+//! [--recording]` (`--recording`: that part alone).
 
 use std::path::Path;
 use std::time::Instant;
 use tidemark::localization::SourceKind;
-use tidemark::mission::{ControlNoise, MissionConfig, run};
+use tidemark::mission::{ControlNoise, Mission, MissionConfig, Recorder, run};
 use tidemark::render::{Gpu, RemapAt};
 use tidemark::scene::Scene;
 
@@ -41,6 +44,10 @@ fn main() {
     let scene = Scene::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/two_hop.ron"))
         .expect("the bundled scene loads");
     let noise = ControlNoise::realistic();
+    if args.iter().any(|a| a == "--recording") {
+        recording(&scene, &noise, seconds);
+        return;
+    }
 
     let mut rtf = Vec::new();
     let mut sim = Vec::new();
@@ -94,5 +101,50 @@ fn main() {
             }
             Err(e) => println!("rendered source: {e}"),
         }
+    }
+    recording(&scene, &noise, seconds);
+}
+
+/// One mission, recorded or not: wall seconds, simulated seconds, bytes
+/// recorded.
+fn timed(scene: &Scene, config: &MissionConfig, record: bool) -> (f64, f64, u64) {
+    let path = std::env::temp_dir().join(format!("tidemark-bench-{}.mcap", std::process::id()));
+    let t = Instant::now();
+    let mut mission = Mission::new(scene, None, config).expect("the mission starts");
+    let (report, bytes) = if record {
+        let mut r = Recorder::create(&path, &mission, 1).expect("the recording opens");
+        let report = mission.run_with(&mut [&mut r]).expect("the mission runs");
+        (report, r.finish().expect("the recording closes").bytes)
+    } else {
+        (mission.run().expect("the mission runs"), 0)
+    };
+    let wall = t.elapsed().as_secs_f64();
+    let _ = std::fs::remove_file(&path);
+    (wall, report.simulated_time, bytes)
+}
+
+/// The recorder's cost on each source.
+fn recording(scene: &Scene, noise: &ControlNoise, seconds: f64) {
+    for (source, limit) in [
+        (SourceKind::Projected, None),
+        (SourceKind::Rendered, Some(seconds)),
+    ] {
+        let mut config = MissionConfig::new(source, noise.clone(), 1);
+        config.time_limit = limit;
+        let (mut plain, mut recorded, mut size, mut sim) = (Vec::new(), Vec::new(), 0, 0.0);
+        for _ in 0..3 {
+            plain.push(timed(scene, &config, false).0);
+            let (wall, s, bytes) = timed(scene, &config, true);
+            recorded.push(wall);
+            (size, sim) = (bytes, s);
+        }
+        let (a, b) = (median(plain), median(recorded));
+        println!(
+            "two_hop, {} source, recording: {b:.2} s against {a:.2} s without ({:+.1}%), {:.1} MB for {sim:.0} s simulated ({:.1} kB a simulated second)",
+            source.name(),
+            100.0 * (b / a - 1.0),
+            size as f64 / 1e6,
+            size as f64 / 1e3 / sim
+        );
     }
 }

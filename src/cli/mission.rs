@@ -10,10 +10,11 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 use tidemark::error::Error;
 use tidemark::io::write_atomic;
 use tidemark::mission::{
-    ControlNoise, Every, FrameWriter, Mission, MissionConfig, Observer, Progress, Report,
+    ControlNoise, Every, FrameWriter, Mission, MissionConfig, Observer, Progress, Recorder, Report,
 };
 use tidemark::planning::{Plan, check, plan};
 use tidemark::scene::Scene;
@@ -42,6 +43,16 @@ pub struct RunArgs {
     /// Write every camera frame here as PNG.
     #[arg(long)]
     frames: Option<PathBuf>,
+    /// Record the mission to this MCAP file for Foxglove: camera images
+    /// (rendered source), transforms, the 3-D scene, detections, the
+    /// mission's numbers and its log. Ctrl-C stops the mission and closes
+    /// the recording, flagged as interrupted.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// With --record: record every N-th camera image (1: all; 0: none).
+    /// A rendered frame is about 0.6 MB as PNG, 8–9 MB a simulated second.
+    #[arg(long, default_value_t = 1, requires = "record")]
+    record_images: u32,
     /// Size of rendered frames WxH; default: the camera's.
     #[arg(long)]
     size: Option<String>,
@@ -116,6 +127,9 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     if let Some(out) = &args.report {
         check_output(out, "--report")?;
     }
+    if let Some(out) = &args.record {
+        check_output(out, "--record")?;
+    }
     let plan = if scene.hover.is_some() {
         None
     } else {
@@ -132,6 +146,15 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     let mut mission = Mission::new(&scene, plan.as_ref(), &config).map_err(mission_flags)?;
     let mut frames = match &args.frames {
         Some(dir) => Some(FrameWriter::new(&mission, dir).map_err(mission_flags)?),
+        None => None,
+    };
+    let mut recorder = match &args.record {
+        Some(path) => {
+            let r =
+                Recorder::create(path, &mission, args.record_images).map_err(flag("--record"))?;
+            catch_interrupts();
+            Some(r)
+        }
         None => None,
     };
     let spinner = std::io::stderr().is_terminal().then(|| {
@@ -157,18 +180,69 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     if let Some(f) = &mut frames {
         observers.push(f);
     }
-    let report = mission.run_with(&mut observers)?;
+    if let Some(r) = &mut recorder {
+        observers.push(r);
+    }
+    while !mission.finished() && !INTERRUPTED.load(Ordering::SeqCst) {
+        mission.step_with(&mut observers)?;
+    }
+    drop(observers);
     if let Some(b) = spinner {
         b.finish_and_clear();
     }
+    let recorded = recorder.map(|r| r.finish()).transpose()?;
+    if !mission.finished() {
+        eprintln!(
+            "interrupted at {:.1} s simulated, {} of {} actions done; no report written",
+            mission.time(),
+            mission.actions_finished(),
+            mission.actions().len()
+        );
+        if let Some(r) = &recorded {
+            eprintln!(
+                "recording closed, flagged as interrupted: {} ({} messages)",
+                r.path.display(),
+                r.messages
+            );
+        }
+        return Ok(ExitCode::from(130));
+    }
+    let report = mission.report();
     if let Some(out) = &args.report {
         write_atomic(out, report.to_json().as_bytes())?;
     }
     print_report(&report);
+    if let Some(r) = &recorded {
+        say!(
+            "  recorded {} messages ({} images, {:.1} MB) to {}",
+            r.messages,
+            r.images,
+            r.bytes as f64 / 1e6,
+            r.path.display()
+        );
+    }
     if args.require_success && !report.success {
         return Ok(ExitCode::from(1));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Set by SIGINT or SIGTERM while a recording runs: the mission stops at
+/// the next tick and the recording is closed, flagged as interrupted.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn interrupted(_: libc::c_int) {
+    INTERRUPTED.store(true, Ordering::SeqCst);
+}
+
+fn catch_interrupts() {
+    let handler = interrupted as extern "C" fn(libc::c_int);
+    // SAFETY: the handler only stores to an atomic, which is
+    // async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGINT, handler as libc::sighandler_t);
+        libc::signal(libc::SIGTERM, handler as libc::sighandler_t);
+    }
 }
 
 /// `--trace`: the vehicle's state in one line.

@@ -323,6 +323,20 @@ impl Executor {
         &self.goal
     }
 
+    /// Where the running action goes from here: the goals of its transits,
+    /// settles and probes still to come, in order (the vehicle's centre,
+    /// world frame). Empty between actions.
+    pub fn waypoints(&self) -> Vec<Vector3<f64>> {
+        self.steps
+            .iter()
+            .filter_map(|s| match s {
+                Step::Transit { goal, .. } | Step::Settle { goal, .. } => Some(*goal),
+                Step::Probe { goal, .. } => Some(*goal),
+                _ => None,
+            })
+            .collect()
+    }
+
     /// Holds still at `position` (a hover mission, or between actions).
     pub fn hold_at(&mut self, position: Vector3<f64>) {
         self.goal.position = position;

@@ -10,7 +10,7 @@
 
 use crate::camera::KannalaBrandt;
 use crate::fiducial::{
-    Detector, DetectorConfig, Dictionary, Gray, MarkerPose, solve_square_bearings,
+    Detection, Detector, DetectorConfig, Dictionary, Gray, MarkerPose, solve_square_bearings,
 };
 use crate::physics::Twin;
 use crate::render::{Frame, MarkerSet, RenderError, Renderer, frame_truth};
@@ -80,6 +80,10 @@ impl SourceKind {
 pub trait Source {
     fn kind(&self) -> SourceKind;
 
+    /// The camera the source sees through (a rendered source's scaled to
+    /// its frames' size).
+    fn camera(&self) -> &KannalaBrandt;
+
     /// Exposes camera tick `frame` at `time`, the camera at its pose in
     /// the twin now.
     fn expose(&mut self, twin: &Twin, frame: u64, time: f64) -> Result<(), RenderError>;
@@ -102,6 +106,12 @@ pub trait Source {
     /// The frame `process` last looked at, where there is one.
     fn frame(&self) -> Option<&Frame> {
         None
+    }
+
+    /// What the detector found in that frame (every decoded marker, the
+    /// scene's or not), where the source detects.
+    fn detections(&self) -> &[Detection] {
+        &[]
     }
 }
 
@@ -166,6 +176,10 @@ impl Source for Oracle {
         SourceKind::Oracle
     }
 
+    fn camera(&self) -> &KannalaBrandt {
+        &self.camera
+    }
+
     fn expose(&mut self, twin: &Twin, frame: u64, time: f64) -> Result<(), RenderError> {
         let seen = visible(twin, &self.markers, &self.camera, frame, time)
             .into_iter()
@@ -212,6 +226,10 @@ impl Source for Projected {
         SourceKind::Projected
     }
 
+    fn camera(&self) -> &KannalaBrandt {
+        &self.camera
+    }
+
     fn expose(&mut self, twin: &Twin, frame: u64, time: f64) -> Result<(), RenderError> {
         let mut out = Vec::new();
         for (marker, px, _) in visible(twin, &self.markers, &self.camera, frame, time) {
@@ -256,6 +274,7 @@ pub struct Rendered {
     /// flight, if any, comes after them).
     collected: VecDeque<Frame>,
     frame: Option<Frame>,
+    detections: Vec<Detection>,
 }
 
 impl Rendered {
@@ -270,6 +289,7 @@ impl Rendered {
             detector: Detector::new(dict, config),
             collected: VecDeque::new(),
             frame: None,
+            detections: Vec::new(),
         }
     }
 }
@@ -277,6 +297,10 @@ impl Rendered {
 impl Source for Rendered {
     fn kind(&self) -> SourceKind {
         SourceKind::Rendered
+    }
+
+    fn camera(&self) -> &KannalaBrandt {
+        self.renderer.camera()
     }
 
     fn expose(&mut self, twin: &Twin, frame: u64, time: f64) -> Result<(), RenderError> {
@@ -341,10 +365,15 @@ impl Source for Rendered {
             }
         }
         self.frame = Some(image);
+        self.detections = detections;
         Ok(out)
     }
 
     fn frame(&self) -> Option<&Frame> {
         self.frame.as_ref()
+    }
+
+    fn detections(&self) -> &[Detection] {
+        &self.detections
     }
 }

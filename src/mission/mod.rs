@@ -10,6 +10,7 @@ mod faults;
 mod noise;
 mod observe;
 mod pipeline;
+mod record;
 mod report;
 mod setup;
 mod sweep;
@@ -20,7 +21,8 @@ pub use faults::{FROZEN_AFTER, FaultRecord, Injector, SensorWatch, ThrusterMonit
 pub use noise::ControlNoise;
 pub use observe::{Every, FrameWriter, Observer, Progress};
 pub use pipeline::{Command, Event, Mission, Pose, Tick};
-pub use report::{ErrorStats, GateStats, HoverStats, Report, Timing, describe};
+pub use record::{Recorded, Recorder, TOPICS, body_frame};
+pub use report::{ErrorStats, GateStats, HoverStats, Report, Series, Timing, describe};
 pub use sweep::{
     Case, CaseResult, LevelResult, Shard, SweepConfig, SweepResult, run_cases, summarize, sweep,
     wilson_interval,

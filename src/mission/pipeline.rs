@@ -157,6 +157,7 @@ struct Tally {
     outcomes: Vec<ActionOutcome>,
     blocks: Vec<(BlockId, Cell)>,
     gate: super::report::GateStats,
+    series: super::report::Series,
 }
 
 /// The vehicle's sensors and their belief.
@@ -316,7 +317,10 @@ impl Mission {
             failure: None,
             estimate: None,
             in_view: 0,
-            tally: Tally::default(),
+            tally: Tally {
+                series: super::report::Series::new(),
+                ..Default::default()
+            },
             command: None,
             velocity_reference: None,
             fix_lost: false,
@@ -340,6 +344,8 @@ impl Mission {
             while !self.physics_step(observers, &mut tick)? && !self.finished {}
         }
         let tick = self.tick(tick);
+        let error = self.last_fix_error();
+        self.tally.series.sample(&tick, error);
         for o in observers.iter_mut() {
             o.tick(self, &tick)?;
         }
@@ -1056,6 +1062,7 @@ impl Mission {
             },
             faults: self.fault_records(),
             actions: t.outcomes.clone(),
+            series: t.series.clone(),
             timing: Timing {
                 wall_time: wall,
                 real_time_factor: if wall > 0.0 { sim / wall } else { 0.0 },
@@ -1151,6 +1158,22 @@ impl Mission {
     /// renders one.
     pub fn frame(&self) -> Option<&Frame> {
         self.source.frame()
+    }
+
+    /// The camera the mission's source sees through (scaled to the
+    /// rendered frames' size).
+    pub fn camera(&self) -> &crate::camera::KannalaBrandt {
+        self.source.camera()
+    }
+
+    /// The last fix's error: |fused estimate − truth at its exposure| (m).
+    pub fn last_fix_error(&self) -> Option<f64> {
+        self.tally.errors.last().map(|e| e.norm())
+    }
+
+    /// What the detector found in that frame, where the source detects.
+    pub fn detections(&self) -> &[crate::fiducial::Detection] {
+        self.source.detections()
     }
 
     /// Seconds from a frame's exposure to its fix.

@@ -75,6 +75,88 @@ pub struct GateStats {
 
 /// Wall-clock figures: the only part of a report that differs between
 /// runs of the same scene and seed.
+/// The mission over time, for plots and for checking a recording: one
+/// sample a `period` of simulated time, at the first control tick at or
+/// after it. The period starts at `Series::PERIOD` and doubles (every other
+/// sample dropped) whenever the series would pass `Series::MAX` samples, so
+/// a mission of any length leaves a few thousand.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct Series {
+    pub period: f64,
+    /// Simulated time, s.
+    pub time: Vec<f64>,
+    /// The vehicle's true position and what it believed (world frame, m).
+    pub truth: Vec<[f64; 3]>,
+    pub belief: Vec<[f64; 3]>,
+    /// The last fix's error, |fused estimate − truth at its exposure| (m);
+    /// none before the first fix.
+    pub error: Vec<Option<f64>>,
+    /// C* of the last fused estimate (0 before the first).
+    pub certainty: Vec<f64>,
+    /// Markers in view and used in the last fix.
+    pub markers_in_view: Vec<usize>,
+    /// The running action's index, if one runs.
+    pub action: Vec<Option<usize>>,
+}
+
+impl Series {
+    /// The first sampling period, s.
+    pub const PERIOD: f64 = 0.5;
+    /// At most this many samples.
+    pub const MAX: usize = 4096;
+
+    pub(crate) fn new() -> Series {
+        Series {
+            period: Series::PERIOD,
+            ..Default::default()
+        }
+    }
+
+    /// Takes the tick's sample if one is due.
+    pub(crate) fn sample(&mut self, tick: &super::Tick, error: Option<f64>) {
+        if let Some(&last) = self.time.last()
+            && tick.time < last + self.period - 1e-9
+        {
+            return;
+        }
+        let v = |p: &Vector3<f64>| [p.x, p.y, p.z];
+        self.time.push(tick.time);
+        self.truth.push(v(&tick.truth.position));
+        self.belief.push(v(&tick.belief.position));
+        self.error.push(error);
+        self.certainty
+            .push(tick.estimate.as_ref().map_or(0.0, |e| e.certainty));
+        self.markers_in_view.push(tick.markers_in_view);
+        self.action.push(tick.action);
+        if self.time.len() > Series::MAX {
+            self.thin();
+        }
+    }
+
+    /// Every other sample, from the first: the period doubled.
+    fn thin(&mut self) {
+        fn halve<T: Clone>(v: &mut Vec<T>) {
+            *v = v.iter().step_by(2).cloned().collect();
+        }
+        halve(&mut self.time);
+        halve(&mut self.truth);
+        halve(&mut self.belief);
+        halve(&mut self.error);
+        halve(&mut self.certainty);
+        halve(&mut self.markers_in_view);
+        halve(&mut self.action);
+        self.period *= 2.0;
+    }
+
+    pub fn len(&self) -> usize {
+        self.time.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.time.is_empty()
+    }
+}
+
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct Timing {
     pub wall_time: f64,
@@ -121,6 +203,8 @@ pub struct Report {
     /// how, when it was back to work, and what it cost.
     pub faults: Vec<super::FaultRecord>,
     pub actions: Vec<ActionOutcome>,
+    /// The mission over time (decimated to at most `Series::MAX` samples).
+    pub series: Series,
     pub timing: Timing,
 }
 

@@ -1,0 +1,309 @@
+//! `run --record`: the MCAP file read back with the `mcap` crate's reader
+//! (not the writer's own code) and checked against what the same run
+//! wrote besides it: the frames `--frames` writes, the report's series.
+
+use foxglove::Decode;
+use foxglove::messages as fx;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("tidemark-record-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn scene(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+fn tidemark(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_tidemark"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn spawn(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_tidemark"))
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Every metadata record of a file, by name.
+fn metadata(bytes: &[u8]) -> BTreeMap<String, BTreeMap<String, String>> {
+    mcap::read::ChunkFlattener::new(bytes)
+        .unwrap()
+        .filter_map(|r| match r.unwrap() {
+            mcap::records::Record::Metadata(m) => Some((m.name, m.metadata)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn nanos(t: f64) -> u64 {
+    (t * 1e9).round() as u64
+}
+
+#[test]
+fn a_recorded_wall_reads_back_as_the_run_and_its_frames() {
+    let dir = scratch("wall");
+    let (file, frames, report) = (
+        dir.join("wall.mcap"),
+        dir.join("frames"),
+        dir.join("report.json"),
+    );
+    let o = tidemark(&[
+        "run",
+        &scene("wall.ron"),
+        "--time-limit",
+        "20",
+        "--record",
+        s(&file),
+        "--frames",
+        s(&frames),
+        "--report",
+        s(&report),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let bytes = std::fs::read(&file).unwrap();
+
+    // The channels and their schemas, from the file's own records.
+    let messages: Vec<mcap::Message> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .collect();
+    let mut channels: BTreeMap<String, (String, String)> = BTreeMap::new();
+    for m in &messages {
+        let schema = m.channel.schema.as_ref().map_or("", |s| s.name.as_str());
+        channels.insert(
+            m.channel.topic.clone(),
+            (schema.to_string(), m.channel.message_encoding.clone()),
+        );
+    }
+    let want = [
+        (
+            "/camera/calibration",
+            "foxglove.CameraCalibration",
+            "protobuf",
+        ),
+        ("/camera/image", "foxglove.CompressedImage", "protobuf"),
+        ("/detections", "foxglove.ImageAnnotations", "protobuf"),
+        ("/log", "foxglove.Log", "protobuf"),
+        ("/mission", "tidemark.Tick", "json"),
+        ("/scene", "foxglove.SceneUpdate", "protobuf"),
+        ("/tf", "foxglove.FrameTransforms", "protobuf"),
+    ];
+    let got: Vec<(&str, &str, &str)> = channels
+        .iter()
+        .map(|(t, (s, e))| (t.as_str(), s.as_str(), e.as_str()))
+        .collect();
+    assert_eq!(got, want);
+
+    // Timestamps never go back on any channel.
+    let mut last: BTreeMap<&str, u64> = BTreeMap::new();
+    for m in &messages {
+        let t = last.entry(m.channel.topic.as_str()).or_insert(0);
+        assert!(
+            m.log_time >= *t,
+            "{} went back at {}",
+            m.channel.topic,
+            m.log_time
+        );
+        *t = m.log_time;
+    }
+
+    // One image per camera tick whose fix arrived, each the very PNG that
+    // --frames wrote for it, and an annotation beside each.
+    let on = |topic: &'static str| messages.iter().filter(move |m| m.channel.topic == topic);
+    let images: Vec<fx::CompressedImage> = on("/camera/image")
+        .map(|m| fx::CompressedImage::decode(&m.data[..]).unwrap())
+        .collect();
+    let ticks = report["camera_ticks"].as_u64().unwrap() as usize;
+    assert!(ticks > 200, "{ticks} camera ticks in 20 s");
+    assert_eq!(images.len(), ticks);
+    assert_eq!(on("/detections").count(), ticks);
+    let mut pngs: Vec<PathBuf> = std::fs::read_dir(&frames)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    pngs.sort();
+    assert_eq!(pngs.len(), ticks);
+    for (image, png) in images.iter().zip(&pngs) {
+        assert_eq!(image.format, "png");
+        assert!(image.data[..] == std::fs::read(png).unwrap()[..], "{png:?}");
+    }
+    // The detector's quads: the markers it found, a few pixels from the
+    // sidecar's (the second set of quads on each image).
+    let found = on("/detections")
+        .map(|m| fx::ImageAnnotations::decode(&m.data[..]).unwrap())
+        .filter(|a| !a.texts.is_empty())
+        .count();
+    assert!(
+        found > ticks * 9 / 10,
+        "markers found on {found} of {ticks}"
+    );
+
+    // The calibration is the camera's, Kannala–Brandt.
+    let cal: Vec<fx::CameraCalibration> = on("/camera/calibration")
+        .map(|m| fx::CameraCalibration::decode(&m.data[..]).unwrap())
+        .collect();
+    assert_eq!(cal.len(), 1);
+    assert_eq!(cal[0].distortion_model, "kannala_brandt");
+    assert_eq!((cal[0].width, cal[0].height), (1440, 1080));
+    assert_eq!(cal[0].d.len(), 4);
+
+    // The vehicle's true transform at each of the report's samples is the
+    // report's truth there.
+    let mut vehicle: BTreeMap<u64, [f64; 3]> = BTreeMap::new();
+    for m in on("/tf") {
+        for t in fx::FrameTransforms::decode(&m.data[..]).unwrap().transforms {
+            if t.parent_frame_id == "world" && t.child_frame_id == "vehicle" {
+                let v = t.translation.unwrap();
+                vehicle.insert(m.log_time, [v.x, v.y, v.z]);
+            }
+        }
+    }
+    let series = &report["series"];
+    let times = series["time"].as_array().unwrap();
+    assert!(times.len() >= 39, "{} samples", times.len());
+    for (t, truth) in times.iter().zip(series["truth"].as_array().unwrap()) {
+        let at = vehicle[&nanos(t.as_f64().unwrap())];
+        for k in 0..3 {
+            assert!((at[k] - truth[k].as_f64().unwrap()).abs() < 1e-9, "{t}");
+        }
+    }
+
+    // The mission channel, once a control tick, and the end record.
+    let ticks_json: Vec<serde_json::Value> = on("/mission")
+        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .collect();
+    assert!(ticks_json.len() > 600, "{}", ticks_json.len());
+    assert!(
+        ticks_json
+            .iter()
+            .any(|t| t["markers_in_view"].as_u64() >= Some(2))
+    );
+    let logs: Vec<String> = on("/log")
+        .map(|m| fx::Log::decode(&m.data[..]).unwrap().message)
+        .collect();
+    assert!(
+        logs.iter().any(|l| l.starts_with("action 0 started")),
+        "{logs:?}"
+    );
+    let meta = metadata(&bytes);
+    assert_eq!(meta["tidemark"]["localization"], "rendered");
+    assert_eq!(meta["tidemark.end"]["interrupted"], "false");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Waits until the file holds `size` bytes (or a minute passes).
+fn grown(path: &Path, size: u64) {
+    let start = Instant::now();
+    while std::fs::metadata(path).map_or(0, |m| m.len()) < size
+        && start.elapsed() < Duration::from_secs(60)
+    {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn a_recording_cut_short_reads_up_to_its_last_chunk_and_an_interrupted_one_says_so() {
+    let dir = scratch("cut");
+    let file = dir.join("killed.mcap");
+    let args = ["run", &scene("two_hop.ron"), "--localization", "projected"];
+    // Killed outright: no footer, no end record.
+    let mut child = spawn(&[&args[..], &["--record", s(&file)]].concat());
+    grown(&file, 4 << 20);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let bytes = std::fs::read(&file).unwrap();
+    assert!(
+        mcap::read::footer(&bytes).is_err(),
+        "a killed file has no footer"
+    );
+    let mut read = 0;
+    let mut tf = 0;
+    for m in
+        mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
+            .unwrap()
+    {
+        let Ok(m) = m else { break };
+        read += 1;
+        if m.channel.topic == "/tf" {
+            fx::FrameTransforms::decode(&m.data[..]).unwrap();
+            tf += 1;
+        }
+    }
+    assert!(read > 1000 && tf > 300, "{read} messages, {tf} on /tf");
+    assert!(!metadata_lenient(&bytes).contains_key("tidemark.end"));
+
+    // Interrupted (SIGINT): the mission stops, the file is closed whole
+    // and says so; no report; exit 130.
+    let file = dir.join("interrupted.mcap");
+    let report = dir.join("report.json");
+    let child = spawn(&[&args[..], &["--record", s(&file), "--report", s(&report)]].concat());
+    grown(&file, 2 << 20);
+    // SAFETY: a signal to our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(130));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("flagged as interrupted"));
+    assert!(!report.exists());
+    let bytes = std::fs::read(&file).unwrap();
+    assert!(mcap::MessageStream::new(&bytes).unwrap().all(|m| m.is_ok()));
+    let meta = metadata(&bytes);
+    assert_eq!(meta["tidemark.end"]["interrupted"], "true");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The metadata records before the first damaged record.
+fn metadata_lenient(bytes: &[u8]) -> BTreeMap<String, BTreeMap<String, String>> {
+    mcap::read::ChunkFlattener::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
+        .unwrap()
+        .map_while(|r| r.ok())
+        .filter_map(|r| match r {
+            mcap::records::Record::Metadata(m) => Some((m.name, m.metadata)),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn an_unwritable_recording_path_is_refused_before_the_mission_starts() {
+    let dir = scratch("bad");
+    let file = dir.join("no/such/folder/x.mcap");
+    let o = tidemark(&[
+        "run",
+        &scene("wall.ron"),
+        "--localization",
+        "projected",
+        "--record",
+        s(&file),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--record") && err.contains("folder does not exist"),
+        "{err}"
+    );
+    // Refused before the mission: nothing of it printed.
+    assert!(o.stdout.is_empty());
+    let _ = std::fs::remove_dir_all(&dir);
+}
