@@ -19,6 +19,7 @@ pub mod localization;
 pub mod mission;
 pub mod physics;
 pub mod planning;
+pub mod plot;
 pub mod render;
 pub mod scene;
 pub mod uncertainty;

@@ -37,6 +37,7 @@ enum Command {
     /// Run missions over seeds and control-noise levels in parallel and
     /// print the success rate of each level.
     Sweep(cli::sweep::SweepArgs),
+    Plot(cli::plot::PlotArgs),
 }
 
 /// A value clap refused, in one line as every other refusal
@@ -87,6 +88,7 @@ fn main() -> ExitCode {
         Command::Detect(args) => cli::detect::run(args),
         Command::Run(args) => cli::mission::run(args),
         Command::Sweep(args) => cli::sweep::run(args),
+        Command::Plot(args) => cli::plot::run(args),
     };
     match result {
         Ok(code) => code,

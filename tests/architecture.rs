@@ -19,6 +19,7 @@ const LAYERS: &[&[&str]] = &[
     &["localization"],
     &["control"],
     &["mission"],
+    &["plot"],
 ];
 
 fn src() -> PathBuf {

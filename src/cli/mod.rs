@@ -5,6 +5,7 @@ pub mod detect;
 pub mod mission;
 pub mod noise;
 pub mod plan;
+pub mod plot;
 pub mod render;
 pub mod sweep;
 

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use tidemark::camera::{default_camera, load_camera};
 use tidemark::error::Error;
 use tidemark::io::write_atomic;
+use tidemark::plot::{Format, eigenvector_figures, render};
 use tidemark::render::{FieldConfig, measure_field};
 use tidemark::scene::Scene;
 use tidemark::uncertainty::{
@@ -213,10 +214,8 @@ fn run_validate(args: &ValidateArgs) -> Result<()> {
     };
     if let Some(plot) = &args.plot {
         check_output(plot, "--plot")?;
-        if plot.extension().and_then(|e| e.to_str()) != Some("svg") {
-            return Err(
-                Error::value("--plot", plot.display(), "only .svg output is supported").into(),
-            );
+        if Format::of(plot).is_none() {
+            return Err(Error::value("--plot", plot.display(), "must end in .png or .svg").into());
         }
     }
     let samples = args.samples.unwrap_or(model.samples);
@@ -226,7 +225,13 @@ fn run_validate(args: &ValidateArgs) -> Result<()> {
     let (validation, cases) = validate(&model, samples, seed, &|n| bar.inc(n)).map_err(as_flag)?;
     bar.finish_and_clear();
     if let Some(plot) = &args.plot {
-        write_atomic(plot, eigenvector_svg(&cases).as_bytes())?;
+        let bytes = match Format::of(plot) {
+            Some(Format::Png) => {
+                render(&eigenvector_figures(&cases), Format::Png).map_err(|e| Error::io(plot, e))?
+            }
+            _ => eigenvector_svg(&cases).into_bytes(),
+        };
+        write_atomic(plot, &bytes)?;
     }
     if args.json {
         say!(

@@ -7,7 +7,10 @@ use clap::Args;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use tidemark::io::write_atomic;
-use tidemark::planning::{Check, DetectorCheck, Plan, check, detector_check, plan, radius_table};
+use tidemark::planning::{
+    Check, DetectorCheck, Plan, RadiusRow, check, detector_check, plan, radius_table,
+};
+use tidemark::plot::{Format, render, table_one_figure};
 use tidemark::scene::Scene;
 
 #[derive(Args)]
@@ -23,6 +26,10 @@ pub struct PlanArgs {
     /// Plan at each of these radii and print the paper's Table I.
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
     sweep_radius: Vec<f64>,
+    /// With --sweep-radius: draw the table (P(success) and steps against
+    /// r) to this .png or .svg file.
+    #[arg(long, requires = "sweep_radius")]
+    plot: Option<PathBuf>,
     /// Print JSON instead of text.
     #[arg(long)]
     json: bool,
@@ -53,7 +60,25 @@ pub fn run_plan(args: &PlanArgs) -> Result<ExitCode> {
         check_output(out, "--out")?;
     }
     if !args.sweep_radius.is_empty() {
-        print_radius_table(&scene, &args.sweep_radius, args.json)?;
+        let format = match &args.plot {
+            Some(p) => {
+                check_output(p, "--plot")?;
+                Some(Format::of(p).ok_or_else(|| {
+                    tidemark::error::Error::value("--plot", p.display(), "must end in .png or .svg")
+                })?)
+            }
+            None => None,
+        };
+        let rows = print_radius_table(&scene, &args.sweep_radius, args.json)?;
+        if let (Some(p), Some(format)) = (&args.plot, format) {
+            let rows: Vec<(f64, usize, f64)> = rows
+                .iter()
+                .filter_map(|r| r.steps.map(|s| (r.radius, s, r.p_success)))
+                .collect();
+            let bytes = render(&table_one_figure(&scene.name, &rows), format)
+                .map_err(|e| tidemark::error::Error::io(p, e))?;
+            write_atomic(p, &bytes)?;
+        }
         return Ok(ExitCode::SUCCESS);
     }
     let radius = args.radius.unwrap_or(scene.cluster_radius);
@@ -74,11 +99,11 @@ pub fn run_plan(args: &PlanArgs) -> Result<ExitCode> {
 }
 
 /// The paper's Table I: P(success) and steps at each radius.
-fn print_radius_table(scene: &Scene, radii: &[f64], json: bool) -> Result<()> {
+fn print_radius_table(scene: &Scene, radii: &[f64], json: bool) -> Result<Vec<RadiusRow>> {
     let rows = radius_table(scene, radii);
     if json {
         say!("{}", serde_json::to_string_pretty(&rows)?);
-        return Ok(());
+        return Ok(rows);
     }
     say!("{:>8}  {:>14}  {:>8}  note", "r", "P(success)", "# steps");
     for row in &rows {
@@ -94,7 +119,7 @@ fn print_radius_table(scene: &Scene, radii: &[f64], json: bool) -> Result<()> {
             row.problem.as_deref().unwrap_or("")
         );
     }
-    Ok(())
+    Ok(rows)
 }
 
 pub fn run_check(args: &CheckArgs) -> Result<ExitCode> {

@@ -1062,6 +1062,19 @@ impl Mission {
             },
             faults: self.fault_records(),
             actions: t.outcomes.clone(),
+            required_certainty: self.scene.certainty,
+            slots: self
+                .actions
+                .iter()
+                .filter_map(|a| match a {
+                    Action::PlaceBlock { slot } => {
+                        let c = self.scene.slot_center(slot);
+                        Some([c.x, c.y, c.z])
+                    }
+                    Action::MoveMarker { .. } => None,
+                })
+                .collect(),
+            block_side: 2.0 * crate::physics::BlockGeometry::for_grid(&self.scene.grid).half_side,
             series: t.series.clone(),
             timing: Timing {
                 wall_time: wall,

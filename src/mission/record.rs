@@ -238,6 +238,7 @@ impl Recorder {
             ("localization", config.localization.name().to_string()),
             ("control_noise", config.noise.name.clone()),
             ("seed", config.seed.to_string()),
+            ("certainty", mission.scene().certainty.to_string()),
             ("actions", mission.actions().len().to_string()),
             ("images", images.to_string()),
             ("image_every", image_every.to_string()),

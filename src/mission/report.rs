@@ -77,7 +77,7 @@ pub struct GateStats {
 /// runs of the same scene and seed.
 /// The mission over time, for plots and for checking a recording: one
 /// sample a `period` of simulated time, at the first control tick at or
-/// after it. The period starts at `Series::PERIOD` and doubles (every other
+/// after each multiple of it. The period starts at `Series::PERIOD` and doubles (every other
 /// sample dropped) whenever the series would pass `Series::MAX` samples, so
 /// a mission of any length leaves a few thousand.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
@@ -112,10 +112,11 @@ impl Series {
         }
     }
 
-    /// Takes the tick's sample if one is due.
+    /// Takes the tick's sample if one is due: the first tick at or after
+    /// each multiple of the period.
     pub(crate) fn sample(&mut self, tick: &super::Tick, error: Option<f64>) {
         if let Some(&last) = self.time.last()
-            && tick.time < last + self.period - 1e-9
+            && (tick.time / self.period + 1e-9).floor() <= (last / self.period + 1e-9).floor()
         {
             return;
         }
@@ -203,6 +204,11 @@ pub struct Report {
     /// how, when it was back to work, and what it cost.
     pub faults: Vec<super::FaultRecord>,
     pub actions: Vec<ActionOutcome>,
+    /// The scene's required C*, the planned blocks' slot centres (world
+    /// frame, m) and a block's side (m): what plots draw the series over.
+    pub required_certainty: f64,
+    pub slots: Vec<[f64; 3]>,
+    pub block_side: f64,
     /// The mission over time (decimated to at most `Series::MAX` samples).
     pub series: Series,
     pub timing: Timing,
