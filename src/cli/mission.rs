@@ -2,12 +2,11 @@
 //! for (a progress line, a trace, the camera's frames).
 
 use super::{
-    Localization, Remap, check_output, flag, load_building_scene, mission_flags, parse_size, say,
+    Localization, Remap, bar, check_output, flag, load_building_scene, mission_flags, parse_size,
+    say,
 };
 use anyhow::Result;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
-use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -157,20 +156,27 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         }
         None => None,
     };
-    let spinner = std::io::stderr().is_terminal().then(|| {
-        let b = ProgressBar::new_spinner();
-        b.set_style(ProgressStyle::with_template("{spinner} {msg}").expect("valid template"));
-        b
-    });
+    // Progress on a terminal: actions done of the plan (a hover: seconds
+    // held of its length), with the ETA.
+    let (total, unit) = match scene.hover {
+        Some(h) if mission.actions().is_empty() => (h.ceil() as u64, "s held"),
+        _ => (mission.actions().len() as u64, "actions"),
+    };
+    let progress = bar(
+        total,
+        &format!("{{bar:30}} {{pos}}/{{len}} {unit}  ETA {{eta}}  {{msg}}"),
+    );
     let mut line = Every::new(1.0, |m: &Mission| {
-        if let Some(b) = &spinner {
-            let p = Progress::of(m);
-            b.set_message(format!(
-                "t {:>6.0} s  action {}/{}  {:?}  {} marker(s) in view  C* {:.3}",
-                p.time, p.action, p.actions, p.phase, p.markers_in_view, p.certainty
-            ));
-            b.tick();
-        }
+        let p = Progress::of(m);
+        progress.set_position(if unit == "actions" {
+            p.action as u64
+        } else {
+            p.time as u64
+        });
+        progress.set_message(format!(
+            "t {:.0} s  {:?}  {} marker(s) in view  C* {:.3}",
+            p.time, p.phase, p.markers_in_view, p.certainty
+        ));
     });
     let mut trace = Every::new(1.0, trace_line);
     let mut observers: Vec<&mut dyn Observer> = vec![&mut line];
@@ -187,9 +193,7 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         mission.step_with(&mut observers)?;
     }
     drop(observers);
-    if let Some(b) = spinner {
-        b.finish_and_clear();
-    }
+    progress.finish_and_clear();
     let recorded = recorder.map(|r| r.finish()).transpose()?;
     if !mission.finished() {
         eprintln!(
