@@ -343,6 +343,7 @@ fn the_same_sweep_gives_the_same_result_on_one_thread_and_on_two() {
         camera_latency: None,
         faults: vec![Fault::parse("phantom,at=10,marker=0,for=20").unwrap()],
         responses: all_on(),
+        record: None,
     };
     let on = |threads: usize| {
         rayon::ThreadPoolBuilder::new()
@@ -377,6 +378,7 @@ fn a_mission_beside_a_running_sweep_gives_the_same_report() {
         camera_latency: None,
         faults: Vec::new(),
         responses: all_on(),
+        record: None,
     };
     let beside = std::thread::scope(|scope| {
         let load = scope.spawn(|| sweep(&s, &p, &c, &|| {}).unwrap());

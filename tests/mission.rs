@@ -28,6 +28,7 @@ fn two_hop_with_the_projected_source_succeeds_for_ten_seeds_at_realistic_noise()
         camera_latency: None,
         faults: Vec::new(),
         responses: Default::default(),
+        record: None,
     };
     let result = sweep(&s, &p, &config, &|| {}).unwrap();
     let l = &result.levels[0];
@@ -62,6 +63,7 @@ fn success_falls_with_control_noise_and_below_half_at_rough() {
         camera_latency: None,
         faults: Vec::new(),
         responses: Default::default(),
+        record: None,
     };
     let result = sweep(&s, &p, &config, &|| {}).unwrap();
     let rates: Vec<f64> = result.levels.iter().map(|l| l.success_rate).collect();
@@ -243,6 +245,7 @@ fn two_hop_holds_twice_the_realistic_noise_for_five_seeds() {
         camera_latency: None,
         faults: Vec::new(),
         responses: Default::default(),
+        record: None,
     };
     let result = sweep(&s, &p, &config, &|| {}).unwrap();
     let l = &result.levels[0];

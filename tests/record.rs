@@ -307,3 +307,50 @@ fn an_unwritable_recording_path_is_refused_before_the_mission_starts() {
     assert!(o.stdout.is_empty());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_sweep_records_each_case_to_its_own_file() {
+    let dir = scratch("sweep");
+    let (record, cases) = (dir.join("recordings"), dir.join("cases.jsonl"));
+    let o = tidemark(&[
+        "sweep",
+        &scene("hover_fusion.ron"),
+        "--seeds",
+        "2",
+        "--control-noise",
+        "realistic;realistic*2",
+        "--cases",
+        s(&cases),
+        "--record",
+        s(&record),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lines = std::fs::read_to_string(&cases).unwrap();
+    let results: Vec<serde_json::Value> = lines
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(results.len(), 4);
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&record)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 4);
+    for r in &results {
+        let (case, seed) = (r["case"].as_u64().unwrap(), r["seed"].as_u64().unwrap());
+        let file = record.join(format!("case_{case:04}_seed{seed}.mcap"));
+        let meta = metadata(&std::fs::read(&file).unwrap());
+        assert_eq!(meta["tidemark"]["seed"], seed.to_string());
+        assert_eq!(
+            meta["tidemark"]["control_noise"],
+            r["noise"]["name"].as_str().unwrap()
+        );
+        let end = &meta["tidemark.end"];
+        assert_eq!(end["interrupted"], "false");
+        assert_eq!(end["success"], r["success"].to_string());
+        let t: f64 = end["simulated_time"].parse().unwrap();
+        assert_eq!(t, r["simulated_time"].as_f64().unwrap());
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -60,6 +60,7 @@ fn shards_cover_every_case_once_for_any_count() {
         camera_latency: None,
         faults: Vec::new(),
         responses: Default::default(),
+        record: None,
     };
     let all = config.cases();
     assert_eq!(all.len(), 21);

@@ -13,7 +13,7 @@ use std::sync::Mutex;
 use tidemark::error::Error;
 use tidemark::io::write_atomic;
 use tidemark::mission::{
-    CAMERA_RATE, CaseLog, CaseResult, ControlNoise, Shard, SweepConfig, SweepResult,
+    CAMERA_RATE, CaseLog, CaseRecording, CaseResult, ControlNoise, Shard, SweepConfig, SweepResult,
     check_camera_latency, gather, run_cases, summarize, wilson_interval,
 };
 use tidemark::scene::Scene;
@@ -62,6 +62,13 @@ struct RunArgs {
     /// Seconds from a frame's exposure to its fix (as for `run`).
     #[arg(long, allow_negative_numbers = true)]
     camera_latency: Option<f64>,
+    /// Record every case to DIR/case_NNNN_seedS.mcap (as `run --record`;
+    /// DIR is created if missing).
+    #[arg(long, value_name = "DIR")]
+    record: Option<PathBuf>,
+    /// With --record: every N-th camera image of a rendered case (0: none).
+    #[arg(long, default_value_t = 1, requires = "record")]
+    record_images: u32,
     #[command(flatten)]
     faults: super::FaultArgs,
     /// Run shard I of N only (I counts from 0): the cases whose number is I
@@ -135,6 +142,10 @@ fn config(args: &RunArgs) -> Result<SweepConfig> {
         camera_latency: args.camera_latency,
         faults: args.faults.faults()?,
         responses: args.faults.responses(),
+        record: args.record.as_ref().map(|dir| CaseRecording {
+            dir: dir.clone(),
+            image_every: args.record_images,
+        }),
     })
 }
 
@@ -219,6 +230,10 @@ fn run_sweep(args: &RunArgs) -> Result<ExitCode> {
     let config = config(args)?;
     if let Some(out) = &args.out {
         check_output(out, "--out")?;
+    }
+    if let Some(dir) = &args.record {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Error::value("--record", dir.display(), e.to_string()))?;
     }
     let shard = shard(args)?;
     if shard.is_some() && args.cases.is_none() {

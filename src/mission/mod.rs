@@ -24,8 +24,8 @@ pub use pipeline::{Command, Event, Mission, Pose, Tick};
 pub use record::{Recorded, Recorder, TOPICS, body_frame};
 pub use report::{ErrorStats, GateStats, HoverStats, Report, Series, Timing, describe};
 pub use sweep::{
-    Case, CaseResult, LevelResult, Shard, SweepConfig, SweepResult, run_cases, summarize, sweep,
-    wilson_interval,
+    Case, CaseRecording, CaseResult, LevelResult, Shard, SweepConfig, SweepResult, run_cases,
+    summarize, sweep, wilson_interval,
 };
 
 use crate::error::Error;

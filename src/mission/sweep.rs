@@ -23,6 +23,24 @@ pub struct SweepConfig {
     /// Faults put into every mission, and the vehicle's responses.
     pub faults: Vec<crate::scene::Fault>,
     pub responses: super::Responses,
+    /// Record every case to an MCAP file in a folder (`Recorder`).
+    pub record: Option<CaseRecording>,
+}
+
+/// Where a sweep's cases are recorded: `dir/case_NNNN_seedS.mcap`, every
+/// `image_every`-th camera image kept (`Recorder::create`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CaseRecording {
+    pub dir: std::path::PathBuf,
+    pub image_every: u32,
+}
+
+impl CaseRecording {
+    /// The file of case `case`.
+    pub fn path(&self, case: &Case) -> std::path::PathBuf {
+        self.dir
+            .join(format!("case_{:04}_seed{}.mcap", case.index, case.seed))
+    }
 }
 
 /// One noise level's missions.
@@ -204,7 +222,17 @@ pub fn run_cases(
             mc.camera_latency = config.camera_latency;
             mc.faults = config.faults.clone();
             mc.responses = config.responses;
-            let r = Mission::new(scene, Some(plan), &mc)?.run()?;
+            let mut mission = Mission::new(scene, Some(plan), &mc)?;
+            let r = match &config.record {
+                Some(rec) => {
+                    let mut recorder =
+                        super::Recorder::create(&rec.path(c), &mission, rec.image_every)?;
+                    let r = mission.run_with(&mut [&mut recorder])?;
+                    recorder.finish()?;
+                    r
+                }
+                None => mission.run()?,
+            };
             let result = CaseResult {
                 case: c.index,
                 cases: total,
