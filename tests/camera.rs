@@ -247,3 +247,130 @@ fn undistortion_inverts_the_distortion_to_the_last_bits() {
         assert_eq!(plain.undistort_theta(theta_d), Some(theta_d));
     }
 }
+
+/// The authors' tank calibration (a Spinnaker driver file of our own with
+/// their numbers), skew included.
+fn tank() -> KannalaBrandt {
+    load_camera(&assets("blackfly_senko_tank_spinnaker.yaml")).unwrap()
+}
+
+#[test]
+fn a_spinnaker_driver_file_reads_with_its_skew() {
+    let c = tank();
+    assert_eq!(
+        (c.fx, c.fy, c.cx, c.cy),
+        (443.461445, 442.918447, 729.970964, 536.589714)
+    );
+    assert_eq!(c.skew, -0.768603);
+    assert_eq!(
+        c.k,
+        [
+            0.019230488157817856,
+            -0.005150626645486822,
+            0.006663809618276714,
+            -0.0016422394287517912
+        ]
+    );
+    assert_eq!((c.width, c.height), (1440, 1080));
+    let text = std::fs::read_to_string(assets("blackfly_senko_tank_spinnaker.yaml")).unwrap();
+    // Two cameras: the master's row is read, and without a master the
+    // file is refused.
+    let two = text
+        .replace(
+            "cam_ids:\n- 19395495\n",
+            "cam_ids:\n- 11111111\n- 19395495\n",
+        )
+        .replace(
+            "distortion_coeffs:\n",
+            "distortion_coeffs:\n- [0.1, 0.0, 0.0, 0.0]\n",
+        )
+        .replace(
+            "intrinsic_coeffs:\n",
+            "intrinsic_coeffs:\n- [500.0, 0.0, 700.0, 0.0, 500.0, 500.0, 0.0, 0.0, 1.0]\n",
+        );
+    let c2 = parse_camera(&two, Path::new("two.yaml")).unwrap();
+    assert_eq!((c2.fx, c2.skew, c2.k[0]), (c.fx, c.skew, c.k[0]));
+    let e = parse_camera(
+        &two.replace("master_cam: 19395495\n", ""),
+        Path::new("two.yaml"),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("two.yaml: field `master_cam`: missing"), "{e}");
+    // The label rule: four coefficients under `plumb_bob` are the fisheye
+    // model's; five are the pinhole model's and refused; others named.
+    let e = error_of(&text.replace("-0.0016422394287517912]", "-0.0016422394287517912, 0.0]"));
+    assert!(
+        e.contains("distortion_coeffs") && e.contains("5 coefficients"),
+        "{e}"
+    );
+    let e = error_of(&text.replace(
+        "distortion_model: plumb_bob",
+        "distortion_model: rational_polynomial",
+    ));
+    assert!(
+        e.contains("distortion_model") && e.contains("rational_polynomial"),
+        "{e}"
+    );
+    assert_eq!(
+        parse_camera(
+            &text.replace("plumb_bob", "equidistant"),
+            Path::new("a.yaml")
+        )
+        .unwrap(),
+        c
+    );
+    let e = error_of(&text.replace("-0.768603, 729.970964", "-0.768603"));
+    assert!(
+        e.contains("intrinsic_coeffs[0]") && e.contains("expected 9 values"),
+        "{e}"
+    );
+    let e = error_of(&text.replace("-0.768603", "-300.0"));
+    assert!(
+        e.contains("intrinsic_coeffs[0][0][1]") || e.contains("skew"),
+        "{e}"
+    );
+}
+
+#[test]
+fn skewed_projection_matches_opencvs_fisheye_formula_written_out() {
+    // cv::fisheye: x_d = θ_d a / r, y_d = θ_d b / r for (a, b) = (X, Y) / Z;
+    // u = fx (x_d + α y_d) + cx, v = fy y_d + cy, with α = K₀₁ / fx.
+    let c = tank();
+    let alpha = c.skew / c.fx;
+    for &(theta, phi, dist) in &[
+        (0.2, 0.4, 1.0),
+        (0.9, 2.2, 0.7),
+        (1.4, -1.1, 2.0),
+        (1.75, 3.0, 1.0),
+    ] {
+        let p = dir(theta, phi) * dist;
+        let r = (p.x * p.x + p.y * p.y).sqrt();
+        let t = r.atan2(p.z);
+        let (t2, k) = (t * t, c.k);
+        let td = t * (1.0 + k[0] * t2 + k[1] * t2 * t2 + k[2] * t2.powi(3) + k[3] * t2.powi(4));
+        let (xd, yd) = (td * p.x / r, td * p.y / r);
+        let want = Vector2::new(c.fx * (xd + alpha * yd) + c.cx, c.fy * yd + c.cy);
+        let got = c.project(&p).unwrap();
+        assert!((got - want).norm() < 1e-9, "θ={theta}: {got} vs {want}");
+        // Its own inverse, and its Jacobian by finite differences.
+        let back = c.unproject(&got).unwrap();
+        assert!((back - p.normalize()).norm() < 1e-9, "θ={theta}");
+        let (_, jac) = c.project_with_jacobian(&p).unwrap();
+        let h = 1e-6;
+        for a in 0..3 {
+            let (mut hi, mut lo) = (p, p);
+            hi[a] += h;
+            lo[a] -= h;
+            let fd = (c.project(&hi).unwrap() - c.project(&lo).unwrap()) / (2.0 * h);
+            for row in 0..2 {
+                assert!((jac[(row, a)] - fd[row]).abs() < 1e-5 * (1.0 + fd[row].abs()));
+            }
+        }
+    }
+    // Skew shears: a point straight below the axis (y_d > 0) moves left
+    // of cx by |skew| y_d.
+    let p = Vector3::new(0.0, 0.5, 1.0);
+    let u = c.project(&p).unwrap();
+    assert!(u.x < c.cx && (c.cx - u.x - 0.768603 * (u.y - c.cy) / c.fy).abs() < 1e-9);
+}

@@ -1,7 +1,10 @@
 //! Readers for fisheye calibration files: OpenCV FileStorage YAML
 //! (`%YAML:1.0`, `!!opencv-matrix`), ROS `camera_info` YAML with
-//! `distortion_model: equidistant`, and Kalibr camchains (`pinhole` +
-//! `equidistant`). Every missing or malformed field is an error that names the
+//! `distortion_model: equidistant`, Kalibr camchains (`pinhole` +
+//! `equidistant`), and the parameter files of the Spinnaker camera driver
+//! the authors' stack runs (`cam_ids`, `intrinsic_coeffs`,
+//! `distortion_coeffs`, one row a camera; see `Reader::driver` for how
+//! its `distortion_model` label is read). Every missing or malformed field is an error that names the
 //! file and the field; a calibration in another lens model is refused rather
 //! than misread as Kannala–Brandt.
 
@@ -54,10 +57,13 @@ pub fn parse_camera(text: &str, file: &Path) -> Result<KannalaBrandt, Error> {
     if doc.get("camera_matrix").is_some() || doc.get("K").is_some() {
         return reader.opencv_or_ros(&doc);
     }
+    if doc.get("intrinsic_coeffs").is_some() {
+        return reader.driver(&doc);
+    }
     Err(Error::field(
         file,
         "camera_matrix",
-        "missing: expected an OpenCV FileStorage or ROS camera_info file (camera_matrix, distortion_coefficients, image_width, image_height) or a Kalibr camchain (cam0: camera_model, intrinsics, distortion_model, distortion_coeffs, resolution)",
+        "missing: expected an OpenCV FileStorage or ROS camera_info file (camera_matrix, distortion_coefficients, image_width, image_height), a Kalibr camchain (cam0: camera_model, intrinsics, distortion_model, distortion_coeffs, resolution) or a Spinnaker driver file (cam_ids, intrinsic_coeffs, distortion_coeffs, image_width, image_height)",
     ))
 }
 
@@ -226,12 +232,7 @@ impl Reader<'_> {
                 format!("expected a 3x3 matrix, found {} values", kmat.len()),
             ));
         }
-        if kmat[1].abs() > 1e-9 * kmat[0].abs() {
-            return Err(self.err(kkey, format!("skew {} is not supported", kmat[1])));
-        }
-        if kmat[3] != 0.0 || kmat[6] != 0.0 || kmat[7] != 0.0 || kmat[8] != 1.0 {
-            return Err(self.err(kkey, "is not an intrinsic matrix [fx 0 cx; 0 fy cy; 0 0 1]"));
-        }
+        self.intrinsic_matrix(&kmat, kkey)?;
         let d = self.matrix(doc, dkey)?;
         if d.len() != 4 {
             return Err(self.err(
@@ -256,6 +257,150 @@ impl Reader<'_> {
             (width, height),
             &format!("{kkey}."),
         )?;
+        let cam = self.skewed(cam, kmat[1], kkey)?;
+        self.max_field(cam, doc, "")
+    }
+
+    /// Checks a row-major 3×3 intrinsic matrix [fx s cx; 0 fy cy; 0 0 1].
+    fn intrinsic_matrix(&self, kmat: &[f64], key: &str) -> Result<(), Error> {
+        if kmat[3] != 0.0 || kmat[6] != 0.0 || kmat[7] != 0.0 || kmat[8] != 1.0 {
+            return Err(self.err(key, "is not an intrinsic matrix [fx s cx; 0 fy cy; 0 0 1]"));
+        }
+        Ok(())
+    }
+
+    fn skewed(&self, cam: KannalaBrandt, skew: f64, key: &str) -> Result<KannalaBrandt, Error> {
+        cam.with_skew(skew).map_err(|e| match e {
+            Error::Value { value, reason, .. } => {
+                self.err(&format!("{key}[0][1]"), format!("skew {value}: {reason}"))
+            }
+            other => other,
+        })
+    }
+
+    /// A Spinnaker camera-driver file (`spinnaker_sdk_camera_driver`'s
+    /// parameters, as the authors' `param/flir_senko_*.yaml`): `cam_ids`,
+    /// one row a camera in `intrinsic_coeffs` (row-major 3×3, skew
+    /// included) and `distortion_coeffs`, `image_width`, `image_height`.
+    /// The camera read is `master_cam`'s row where the file names one, or
+    /// the only one.
+    ///
+    /// The label rule: the driver copies `distortion_model` into the ROS
+    /// `camera_info` it publishes, and the authors' files say `plumb_bob`
+    /// while their localization reads the four coefficients with OpenCV's
+    /// fisheye model. ROS's `plumb_bob` has five coefficients (k1, k2, p1,
+    /// p2, k3), so a driver file labelled `plumb_bob` with exactly four is
+    /// read as Kannala–Brandt k1..k4; one with five is refused as the
+    /// pinhole model it is. The fisheye names are read as fisheye too;
+    /// any other label is refused.
+    fn driver(&self, doc: &Yaml) -> Result<KannalaBrandt, Error> {
+        let ids = self
+            .required(doc, "cam_ids", "cam_ids")?
+            .as_seq()
+            .ok_or_else(|| self.err("cam_ids", "expected a list of camera serial numbers"))?;
+        let row = match doc.get("master_cam") {
+            Some(Yaml::Null) | None if ids.len() == 1 => 0,
+            Some(Yaml::Null) | None => {
+                return Err(self.err(
+                    "master_cam",
+                    format!(
+                        "missing: the file holds {} cameras; name the one to read",
+                        ids.len()
+                    ),
+                ));
+            }
+            Some(m) => {
+                let want = m.as_str().unwrap_or("");
+                ids.iter()
+                    .position(|id| id.as_str() == Some(want))
+                    .ok_or_else(|| {
+                        self.err("master_cam", format!("`{want}` is not one of cam_ids"))
+                    })?
+            }
+        };
+        let rows = |key: &str, width: usize| -> Result<Vec<f64>, Error> {
+            let v = self.required(doc, key, key)?;
+            let list = v.as_seq().ok_or_else(|| {
+                self.err(
+                    key,
+                    format!("expected one row a camera, found {}", describe(v)),
+                )
+            })?;
+            let field = format!("{key}[{row}]");
+            let r = list.get(row).ok_or_else(|| {
+                self.err(
+                    &field,
+                    format!("missing: {} row(s) for {} camera(s)", list.len(), ids.len()),
+                )
+            })?;
+            let r = self.numbers(r, &field)?;
+            if r.len() != width {
+                return Err(self.err(
+                    &field,
+                    format!("expected {width} values, found {}", r.len()),
+                ));
+            }
+            Ok(r)
+        };
+        let kmat = rows("intrinsic_coeffs", 9)?;
+        let field = format!("intrinsic_coeffs[{row}]");
+        self.intrinsic_matrix(&kmat, &field)?;
+        let d = {
+            let v = self.required(doc, "distortion_coeffs", "distortion_coeffs")?;
+            let r = v
+                .as_seq()
+                .and_then(|l| l.get(row))
+                .ok_or_else(|| self.err(&format!("distortion_coeffs[{row}]"), "missing"))?;
+            self.numbers(r, &format!("distortion_coeffs[{row}]"))?
+        };
+        let label = doc
+            .get("distortion_model")
+            .and_then(Yaml::as_str)
+            .unwrap_or("")
+            .to_ascii_lowercase();
+        let fisheye = FISHEYE_NAMES.contains(&label.as_str());
+        match (label.as_str(), d.len()) {
+            (_, 4) if fisheye || label == "plumb_bob" => {}
+            ("plumb_bob", n) => {
+                return Err(self.err(
+                    "distortion_coeffs",
+                    format!("{n} coefficients labelled `plumb_bob`: the pinhole model, which tidemark does not read (four, labelled so, are read as the fisheye model's k1..k4)"),
+                ));
+            }
+            (_, n) if fisheye => {
+                return Err(self.err(
+                    "distortion_coeffs",
+                    format!("the fisheye model has 4 coefficients k1..k4, found {n}"),
+                ));
+            }
+            ("", _) => {
+                return Err(self.err(
+                    "distortion_model",
+                    "missing: the file does not say which lens model its coefficients are for",
+                ));
+            }
+            (other, _) => {
+                return Err(self.err(
+                    "distortion_model",
+                    format!("`{other}` is not the fisheye (Kannala–Brandt) model"),
+                ));
+            }
+        }
+        let width = self.dimension(
+            self.required(doc, "image_width", "image_width")?,
+            "image_width",
+        )?;
+        let height = self.dimension(
+            self.required(doc, "image_height", "image_height")?,
+            "image_height",
+        )?;
+        let cam = self.build(
+            [kmat[0], kmat[4], kmat[2], kmat[5]],
+            [d[0], d[1], d[2], d[3]],
+            (width, height),
+            &format!("{field}."),
+        )?;
+        let cam = self.skewed(cam, kmat[1], &field)?;
         self.max_field(cam, doc, "")
     }
 

@@ -1,7 +1,8 @@
 //! The Kannala–Brandt fisheye model in OpenCV's convention:
 //! θ = atan2(√(X²+Y²), Z), θ_d = θ (1 + k1 θ² + k2 θ⁴ + k3 θ⁶ + k4 θ⁸),
-//! u = fx θ_d X / r + cx, v = fy θ_d Y / r + cy (Kannala & Brandt 2006; the
-//! `cv::fisheye` documentation). Camera frame as OpenCV: x right, y down,
+//! u = fx x_d + s y_d + cx, v = fy y_d + cy with (x_d, y_d) = θ_d (X, Y) / r
+//! and s the intrinsic matrix's skew K₀₁ (OpenCV writes it fx·α; Kannala &
+//! Brandt 2006; the `cv::fisheye` documentation). Camera frame as OpenCV: x right, y down,
 //! z forward. Points may lie beyond 90° off the axis (Z < 0) while θ stays
 //! inside the lens's valid field.
 
@@ -16,6 +17,10 @@ pub struct KannalaBrandt {
     pub fy: f64,
     pub cx: f64,
     pub cy: f64,
+    /// The skew K₀₁ of the intrinsic matrix [fx s cx; 0 fy cy; 0 0 1],
+    /// pixels (0 for most calibrations).
+    #[serde(default)]
+    pub skew: f64,
     /// k1..k4 of θ_d = θ(1 + k1θ² + k2θ⁴ + k3θ⁶ + k4θ⁸).
     pub k: [f64; 4],
     pub width: u32,
@@ -44,6 +49,7 @@ impl KannalaBrandt {
             fy,
             cx,
             cy,
+            skew: 0.0,
             k,
             width,
             height,
@@ -52,6 +58,24 @@ impl KannalaBrandt {
         cam.validate()?;
         cam.max_theta = cam.derived_max_theta();
         Ok(cam)
+    }
+
+    /// The same camera with skew `skew` (K₀₁, pixels); its valid field is
+    /// derived again.
+    pub fn with_skew(mut self, skew: f64) -> Result<Self, Error> {
+        if !skew.is_finite() || skew.abs() > 0.1 * self.fx {
+            return Err(Error::value(
+                "skew",
+                skew,
+                "must be finite and under a tenth of fx",
+            ));
+        }
+        let derived = (self.max_theta - self.derived_max_theta()).abs() < 1e-12;
+        self.skew = skew;
+        if derived {
+            self.max_theta = self.derived_max_theta();
+        }
+        Ok(self)
     }
 
     /// The same camera with its valid field set explicitly (radians); it is
@@ -77,7 +101,7 @@ impl KannalaBrandt {
         for (name, v) in [("fx", self.fx), ("fy", self.fy)] {
             crate::error::require_positive(name, v)?;
         }
-        for (name, v) in [("cx", self.cx), ("cy", self.cy)] {
+        for (name, v) in [("cx", self.cx), ("cy", self.cy), ("skew", self.skew)] {
             if !v.is_finite() {
                 return Err(Error::value(name, v, "must be finite"));
             }
@@ -159,7 +183,8 @@ impl KannalaBrandt {
         let reach = corners
             .iter()
             .map(|&(u, v)| {
-                (((u - self.cx) / self.fx).powi(2) + ((v - self.cy) / self.fy).powi(2)).sqrt()
+                let (x, y) = self.normalized(&Vector2::new(u, v));
+                (x * x + y * y).sqrt()
             })
             .fold(0.0, f64::max);
         if self.distort(limit) <= reach {
@@ -233,9 +258,10 @@ impl KannalaBrandt {
         } else {
             1.0 / p.z
         };
+        let (xd, yd) = (s * p.x, s * p.y);
         Some(Vector2::new(
-            self.fx * s * p.x + self.cx,
-            self.fy * s * p.y + self.cy,
+            self.fx * xd + self.skew * yd + self.cx,
+            self.fy * yd + self.cy,
         ))
     }
 
@@ -258,34 +284,29 @@ impl KannalaBrandt {
             let ds_dr = (dtd * z / rho2 - s) / r;
             let ds_dz = -dtd / rho2;
             let (dsx, dsy) = (ds_dr * x / r, ds_dr * y / r);
+            // Rows: ∂x_d and ∂y_d.
             Matrix2x3::new(
-                self.fx * (s + x * dsx),
-                self.fx * x * dsy,
-                self.fx * x * ds_dz,
-                self.fy * y * dsx,
-                self.fy * (s + y * dsy),
-                self.fy * y * ds_dz,
+                s + x * dsx,
+                x * dsy,
+                x * ds_dz,
+                y * dsx,
+                s + y * dsy,
+                y * ds_dz,
             )
         } else {
             // On the axis the model is a pinhole to first order.
-            Matrix2x3::new(
-                self.fx / z,
-                0.0,
-                -self.fx * x / (z * z),
-                0.0,
-                self.fy / z,
-                -self.fy * y / (z * z),
-            )
+            Matrix2x3::new(1.0 / z, 0.0, -x / (z * z), 0.0, 1.0 / z, -y / (z * z))
         };
-        Some((px, jac))
+        // u = fx x_d + skew y_d + cx, v = fy y_d + cy.
+        let k = nalgebra::Matrix2::new(self.fx, self.skew, 0.0, self.fy);
+        Some((px, k * jac))
     }
 
     /// The unit bearing of a pixel, or `None` beyond the valid field. Valid
     /// past 90° off the axis: the bearing then has a negative z.
     #[inline]
     pub fn unproject(&self, px: &Vector2<f64>) -> Option<Vector3<f64>> {
-        let mx = (px.x - self.cx) / self.fx;
-        let my = (px.y - self.cy) / self.fy;
+        let (mx, my) = self.normalized(px);
         let theta_d = (mx * mx + my * my).sqrt();
         if theta_d < 1e-300 {
             return Some(Vector3::new(0.0, 0.0, 1.0));
@@ -293,6 +314,14 @@ impl KannalaBrandt {
         let theta = self.undistort_theta(theta_d)?;
         let s = theta.sin() / theta_d;
         Some(Vector3::new(mx * s, my * s, theta.cos()))
+    }
+
+    /// A pixel's distorted normalized coordinates (x_d, y_d): the
+    /// intrinsic matrix undone.
+    #[inline]
+    pub fn normalized(&self, px: &Vector2<f64>) -> (f64, f64) {
+        let my = (px.y - self.cy) / self.fy;
+        ((px.x - self.cx - self.skew * my) / self.fx, my)
     }
 
     /// Whether a pixel lies on the sensor.

@@ -749,10 +749,10 @@ impl Observer for Recorder {
                     height: c.height,
                     distortion_model: "kannala_brandt".into(),
                     d: c.k.to_vec(),
-                    k: vec![c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
+                    k: vec![c.fx, c.skew, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
                     r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
                     p: vec![
-                        c.fx, 0.0, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
+                        c.fx, c.skew, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
                     ],
                 },
             ));

@@ -62,6 +62,7 @@ pub fn scaled_camera(camera: &KannalaBrandt, width: u32, height: u32) -> Kannala
     KannalaBrandt {
         fx: camera.fx * sx,
         fy: camera.fy * sy,
+        skew: camera.skew * sx,
         cx: (camera.cx + 0.5) * sx - 0.5,
         cy: (camera.cy + 0.5) * sy - 0.5,
         width,
@@ -118,8 +119,7 @@ pub(super) fn pixel_bearing(
     y: f64,
     limit: f64,
 ) -> Option<(Vector3<f64>, f64)> {
-    let mx = (x - camera.cx) / camera.fx;
-    let my = (y - camera.cy) / camera.fy;
+    let (mx, my) = camera.normalized(&Vector2::new(x, y));
     let td = (mx * mx + my * my).sqrt();
     let t = camera.undistort_theta_within(td, limit)?;
     if td <= 1e-300 {
