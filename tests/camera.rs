@@ -301,9 +301,23 @@ fn a_spinnaker_driver_file_reads_with_its_skew() {
     // model's; five are the pinhole model's and refused; others named.
     let e = error_of(&text.replace("-0.0016422394287517912]", "-0.0016422394287517912, 0.0]"));
     assert!(
-        e.contains("distortion_coeffs") && e.contains("5 coefficients"),
+        e.contains("distortion_coeffs[0]") && e.contains("5 coefficients"),
         "{e}"
     );
+    assert!(
+        e.contains("lens_model: fisheye"),
+        "the way out is named: {e}"
+    );
+    // The land calibration's way: five coefficients, the fifth 0, read as
+    // fisheye where the file says `lens_model: fisheye`.
+    let five = text.replace("-0.0016422394287517912]", "-0.0016422394287517912, 0.0]");
+    let forced = parse_camera(&format!("{five}lens_model: fisheye\n"), Path::new("a.yaml"));
+    assert_eq!(forced.unwrap(), c);
+    let e = error_of(&format!(
+        "{}lens_model: fisheye\n",
+        five.replace(", 0.0]", ", 0.01]")
+    ));
+    assert!(e.contains("the fisheye model has 4 coefficients"), "{e}");
     let e = error_of(&text.replace(
         "distortion_model: plumb_bob",
         "distortion_model: rational_polynomial",

@@ -287,12 +287,16 @@ impl Reader<'_> {
     ///
     /// The label rule: the driver copies `distortion_model` into the ROS
     /// `camera_info` it publishes, and the authors' files say `plumb_bob`
-    /// while their localization reads the four coefficients with OpenCV's
+    /// while their localization reads the coefficients with OpenCV's
     /// fisheye model. ROS's `plumb_bob` has five coefficients (k1, k2, p1,
-    /// p2, k3), so a driver file labelled `plumb_bob` with exactly four is
-    /// read as Kannala–Brandt k1..k4; one with five is refused as the
-    /// pinhole model it is. The fisheye names are read as fisheye too;
-    /// any other label is refused.
+    /// p2, k3), so a file labelled `plumb_bob` with exactly four cannot be
+    /// it and is read as Kannala–Brandt k1..k4 (their tank calibration).
+    /// Five under `plumb_bob` are the pinhole model's as far as the file
+    /// can say (their land calibration's fifth is 0, as a pinhole k3 often
+    /// is), so they are refused unless the file adds `lens_model: fisheye`,
+    /// tidemark's override, which reads the first four (the fifth must be
+    /// 0). The fisheye names as the label read as fisheye too; any other
+    /// label is refused.
     fn driver(&self, doc: &Yaml) -> Result<KannalaBrandt, Error> {
         let ids = self
             .required(doc, "cam_ids", "cam_ids")?
@@ -358,25 +362,46 @@ impl Reader<'_> {
             .and_then(Yaml::as_str)
             .unwrap_or("")
             .to_ascii_lowercase();
-        let fisheye = FISHEYE_NAMES.contains(&label.as_str());
+        let fisheye_name = |l: &str| FISHEYE_NAMES.contains(&l.to_ascii_lowercase().as_str());
+        let forced = match doc.get("lens_model") {
+            None | Some(Yaml::Null) => false,
+            Some(v) => match v.as_str() {
+                Some(m) if fisheye_name(m) => true,
+                _ => {
+                    return Err(self.err(
+                        "lens_model",
+                        format!("{}: tidemark reads only `fisheye` here", describe(v)),
+                    ));
+                }
+            },
+        };
+        let dfield = format!("distortion_coeffs[{row}]");
+        // A fifth coefficient of 0 (a plumb_bob k3 slot left empty) is
+        // dropped where the file is read as fisheye.
+        let four = d.len() == 4 || (d.len() == 5 && d[4] == 0.0);
         match (label.as_str(), d.len()) {
-            (_, 4) if fisheye || label == "plumb_bob" => {}
+            _ if forced || fisheye_name(&label) => {
+                if !four {
+                    return Err(self.err(
+                        &dfield,
+                        format!(
+                            "the fisheye model has 4 coefficients k1..k4, found {}",
+                            d.len()
+                        ),
+                    ));
+                }
+            }
+            ("plumb_bob", 4) => {}
             ("plumb_bob", n) => {
                 return Err(self.err(
-                    "distortion_coeffs",
-                    format!("{n} coefficients labelled `plumb_bob`: the pinhole model, which tidemark does not read (four, labelled so, are read as the fisheye model's k1..k4)"),
-                ));
-            }
-            (_, n) if fisheye => {
-                return Err(self.err(
-                    "distortion_coeffs",
-                    format!("the fisheye model has 4 coefficients k1..k4, found {n}"),
+                    &dfield,
+                    format!("{n} coefficients labelled `plumb_bob`: the pinhole model (k1, k2, p1, p2, k3), which tidemark does not read; if they are the fisheye model's k1..k4 (and a 0), as in the authors' land calibration, add `lens_model: fisheye` to the file"),
                 ));
             }
             ("", _) => {
                 return Err(self.err(
                     "distortion_model",
-                    "missing: the file does not say which lens model its coefficients are for",
+                    "missing: the file does not say which lens model its coefficients are for (add `lens_model: fisheye` if they are Kannala–Brandt k1..k4)",
                 ));
             }
             (other, _) => {
