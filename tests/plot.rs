@@ -2,30 +2,11 @@
 //! valid PNG (decoded by the `image` crate) or SVG, drawing the series it
 //! was given, point for point.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("tidemark-plot-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn scene(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("scenes")
-        .join(name)
-        .display()
-        .to_string()
-}
-
-fn tidemark(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tidemark"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+use common::{scene_path, scratch, tidemark};
+use std::path::Path;
+use std::process::Output;
 
 fn ok(o: &Output) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -61,11 +42,11 @@ fn png(path: &Path, w: u32, h: u32, n: usize) {
 
 #[test]
 fn a_missions_report_and_its_recording_plot_the_same_series() {
-    let dir = scratch("mission");
+    let dir = scratch("plot-mission");
     let (report, record) = (dir.join("report.json"), dir.join("run.mcap"));
     ok(&tidemark(&[
         "run",
-        &scene("wall.ron"),
+        &scene_path("wall.ron"),
         "--localization",
         "projected",
         "--time-limit",
@@ -127,11 +108,11 @@ fn a_missions_report_and_its_recording_plot_the_same_series() {
 
 #[test]
 fn a_sweep_plots_its_rates_with_their_intervals_and_table_one_its_rows() {
-    let dir = scratch("sweep");
+    let dir = scratch("plot-sweep");
     let out = dir.join("sweep.json");
     ok(&tidemark(&[
         "sweep",
-        &scene("hover_fusion.ron"),
+        &scene_path("hover_fusion.ron"),
         "--seeds",
         "3",
         "--control-noise",
@@ -151,27 +132,23 @@ fn a_sweep_plots_its_rates_with_their_intervals_and_table_one_its_rows() {
     assert!(svg.matches(&format!("fill=\"{FIRST}\"")).count() >= 3);
     png(&figs.join("success.png"), 1000, 420, 30);
 
-    let table = dir.join("table.png");
-    ok(&tidemark(&[
-        "plan",
-        &scene("table1_200.ron"),
-        "--sweep-radius",
-        "1.0,1.5",
-        "--plot",
-        s(&table),
-    ]));
-    png(&table, 1000, 840, 50);
-    let table = dir.join("table.svg");
-    ok(&tidemark(&[
-        "plan",
-        &scene("table1_200.ron"),
-        "--sweep-radius",
-        "1.0,1.5",
-        "--plot",
-        s(&table),
-    ]));
-    let svg = std::fs::read_to_string(&table).unwrap();
-    assert_eq!(series(&svg, FIRST), [2, 2], "P and steps at two radii");
+    for ext in ["png", "svg"] {
+        let table = dir.join(format!("table.{ext}"));
+        ok(&tidemark(&[
+            "plan",
+            &scene_path("table1_200.ron"),
+            "--sweep-radius",
+            "1.0,1.5",
+            "--plot",
+            s(&table),
+        ]));
+        if ext == "png" {
+            png(&table, 1000, 840, 50);
+        } else {
+            let svg = std::fs::read_to_string(&table).unwrap();
+            assert_eq!(series(&svg, FIRST), [2, 2], "P and steps at two radii");
+        }
+    }
 
     let fig = dir.join("fig3b.png");
     ok(&tidemark(&[

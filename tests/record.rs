@@ -2,34 +2,15 @@
 //! (not the writer's own code) and checked against what the same run
 //! wrote besides it: the frames `--frames` writes, the report's series.
 
+mod common;
+
+use common::{scene_path, scratch, tidemark};
 use foxglove::Decode;
 use foxglove::messages as fx;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("tidemark-record-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn scene(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("scenes")
-        .join(name)
-        .display()
-        .to_string()
-}
-
-fn tidemark(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_tidemark"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 fn spawn(args: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_tidemark"))
@@ -61,7 +42,7 @@ fn nanos(t: f64) -> u64 {
 
 #[test]
 fn a_recorded_wall_reads_back_as_the_run_and_its_frames() {
-    let dir = scratch("wall");
+    let dir = scratch("record-wall");
     let (file, frames, report) = (
         dir.join("wall.mcap"),
         dir.join("frames"),
@@ -69,7 +50,7 @@ fn a_recorded_wall_reads_back_as_the_run_and_its_frames() {
     );
     let o = tidemark(&[
         "run",
-        &scene("wall.ron"),
+        &scene_path("wall.ron"),
         "--time-limit",
         "20",
         "--record",
@@ -225,9 +206,14 @@ fn grown(path: &Path, size: u64) {
 
 #[test]
 fn a_recording_cut_short_reads_up_to_its_last_chunk_and_an_interrupted_one_says_so() {
-    let dir = scratch("cut");
+    let dir = scratch("record-cut");
     let file = dir.join("killed.mcap");
-    let args = ["run", &scene("two_hop.ron"), "--localization", "projected"];
+    let args = [
+        "run",
+        &scene_path("two_hop.ron"),
+        "--localization",
+        "projected",
+    ];
     // Killed outright: no footer, no end record.
     let mut child = spawn(&[&args[..], &["--record", s(&file)]].concat());
     grown(&file, 4 << 20);
@@ -287,11 +273,11 @@ fn metadata_lenient(bytes: &[u8]) -> BTreeMap<String, BTreeMap<String, String>> 
 
 #[test]
 fn an_unwritable_recording_path_is_refused_before_the_mission_starts() {
-    let dir = scratch("bad");
+    let dir = scratch("record-bad");
     let file = dir.join("no/such/folder/x.mcap");
     let o = tidemark(&[
         "run",
-        &scene("wall.ron"),
+        &scene_path("wall.ron"),
         "--localization",
         "projected",
         "--record",
@@ -310,11 +296,11 @@ fn an_unwritable_recording_path_is_refused_before_the_mission_starts() {
 
 #[test]
 fn a_sweep_records_each_case_to_its_own_file() {
-    let dir = scratch("sweep");
+    let dir = scratch("record-sweep");
     let (record, cases) = (dir.join("recordings"), dir.join("cases.jsonl"));
     let o = tidemark(&[
         "sweep",
-        &scene("hover_fusion.ron"),
+        &scene_path("hover_fusion.ron"),
         "--seeds",
         "2",
         "--control-noise",

@@ -243,14 +243,7 @@ impl Reader<'_> {
                 ),
             ));
         }
-        let width = self.dimension(
-            self.required(doc, "image_width", "image_width")?,
-            "image_width",
-        )?;
-        let height = self.dimension(
-            self.required(doc, "image_height", "image_height")?,
-            "image_height",
-        )?;
+        let (width, height) = self.image_size(doc)?;
         let cam = self.build(
             [kmat[0], kmat[4], kmat[2], kmat[5]],
             [d[0], d[1], d[2], d[3]],
@@ -259,6 +252,12 @@ impl Reader<'_> {
         )?;
         let cam = self.skewed(cam, kmat[1], kkey)?;
         self.max_field(cam, doc, "")
+    }
+
+    /// `image_width` and `image_height`.
+    fn image_size(&self, doc: &Yaml) -> Result<(u32, u32), Error> {
+        let dim = |key: &str| self.dimension(self.required(doc, key, key)?, key);
+        Ok((dim("image_width")?, dim("image_height")?))
     }
 
     /// Checks a row-major 3×3 intrinsic matrix [fx s cx; 0 fy cy; 0 0 1].
@@ -411,14 +410,7 @@ impl Reader<'_> {
                 ));
             }
         }
-        let width = self.dimension(
-            self.required(doc, "image_width", "image_width")?,
-            "image_width",
-        )?;
-        let height = self.dimension(
-            self.required(doc, "image_height", "image_height")?,
-            "image_height",
-        )?;
+        let (width, height) = self.image_size(doc)?;
         let cam = self.build(
             [kmat[0], kmat[4], kmat[2], kmat[5]],
             [d[0], d[1], d[2], d[3]],

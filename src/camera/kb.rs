@@ -258,11 +258,14 @@ impl KannalaBrandt {
         } else {
             1.0 / p.z
         };
-        let (xd, yd) = (s * p.x, s * p.y);
-        Some(Vector2::new(
-            self.fx * xd + self.skew * yd + self.cx,
-            self.fy * yd + self.cy,
-        ))
+        // Evaluated as without skew when there is none, to the last bit
+        // (missions are chaotic: a rounding changes their course).
+        let u = if self.skew == 0.0 {
+            self.fx * s * p.x + self.cx
+        } else {
+            self.fx * s * p.x + self.skew * s * p.y + self.cx
+        };
+        Some(Vector2::new(u, self.fy * s * p.y + self.cy))
     }
 
     /// The projection and its Jacobian ∂(u, v)/∂(X, Y, Z).
@@ -284,22 +287,33 @@ impl KannalaBrandt {
             let ds_dr = (dtd * z / rho2 - s) / r;
             let ds_dz = -dtd / rho2;
             let (dsx, dsy) = (ds_dr * x / r, ds_dr * y / r);
-            // Rows: ∂x_d and ∂y_d.
             Matrix2x3::new(
-                s + x * dsx,
-                x * dsy,
-                x * ds_dz,
-                y * dsx,
-                s + y * dsy,
-                y * ds_dz,
+                self.fx * (s + x * dsx),
+                self.fx * x * dsy,
+                self.fx * x * ds_dz,
+                self.fy * y * dsx,
+                self.fy * (s + y * dsy),
+                self.fy * y * ds_dz,
             )
         } else {
             // On the axis the model is a pinhole to first order.
-            Matrix2x3::new(1.0 / z, 0.0, -x / (z * z), 0.0, 1.0 / z, -y / (z * z))
+            Matrix2x3::new(
+                self.fx / z,
+                0.0,
+                -self.fx * x / (z * z),
+                0.0,
+                self.fy / z,
+                -self.fy * y / (z * z),
+            )
         };
-        // u = fx x_d + skew y_d + cx, v = fy y_d + cy.
-        let k = nalgebra::Matrix2::new(self.fx, self.skew, 0.0, self.fy);
-        Some((px, k * jac))
+        // u = fx x_d + skew y_d + cx: the skew adds skew/fy of v's row.
+        let mut jac = jac;
+        if self.skew != 0.0 {
+            let v_row = jac.row(1) * (self.skew / self.fy);
+            let mut u_row = jac.row_mut(0);
+            u_row += v_row;
+        }
+        Some((px, jac))
     }
 
     /// The unit bearing of a pixel, or `None` beyond the valid field. Valid

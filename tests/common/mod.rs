@@ -11,6 +11,31 @@ use tidemark::scene::{Family, GridSpec, VehicleParams, WaterParams};
 pub const SIDE: f64 = 0.1143;
 pub const FACE: f64 = 0.25;
 
+/// A bundled scene's path, by file name, as the command line takes it.
+pub fn scene_path(name: &str) -> String {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes")
+        .join(name)
+        .display()
+        .to_string()
+}
+
+/// A fresh, empty folder under the temporary folder for one test.
+pub fn scratch(test: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("tidemark-{test}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The binary, run to its end.
+pub fn tidemark(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_tidemark"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
 /// A bundled scene, by file name.
 pub fn scene(name: &str) -> tidemark::scene::Scene {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
