@@ -40,8 +40,11 @@ fn figures(input: &Path) -> Result<Vec<(&'static str, Vec<Figure>)>, Error> {
         reason: e.to_string(),
     })?;
     if value.get("levels").is_some() {
-        let (scene, levels) = read_sweep(input, &text)?;
-        return Ok(vec![("success", vec![sweep_figure(&scene, &levels)])]);
+        let sweep = read_sweep(input, &text)?;
+        return Ok(vec![(
+            "success",
+            vec![sweep_figure(&sweep.scene, &sweep.levels)],
+        )]);
     }
     if value.get("series").is_some() {
         let m = read_report(input, &text)?;

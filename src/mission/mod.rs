@@ -22,7 +22,7 @@ pub use noise::ControlNoise;
 pub use observe::{Every, FrameWriter, Observer, Progress};
 pub use pipeline::{Command, Event, Mission, Pose, Tick};
 pub use record::{Recorded, Recorder, TOPICS, body_frame};
-pub use report::{ErrorStats, GateStats, HoverStats, Report, Series, Timing, describe};
+pub use report::{ErrorStats, GateStats, HoverStats, Report, Series, Timing, describe, quantile};
 pub use sweep::{
     Case, CaseRecording, CaseResult, LevelResult, Shard, SweepConfig, SweepResult, run_cases,
     summarize, sweep, wilson_interval,

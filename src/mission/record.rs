@@ -270,6 +270,7 @@ impl Recorder {
             ended: false,
         };
         r.send(Item::Metadata("tidemark".into(), about));
+        r.hand_over(true);
         Ok(r)
     }
 
@@ -344,29 +345,9 @@ impl Recorder {
         let mut entities = Vec::new();
         for (k, (grid, columns)) in twin.foundations().iter().enumerate() {
             let mut e = entity(t, "world", &format!("foundation_{k}"), false);
-            let p = grid.pitch;
-            let (lo, hi) = columns
-                .iter()
-                .fold(([i32::MAX; 2], [i32::MIN; 2]), |(lo, hi), c| {
-                    (
-                        [lo[0].min(c[0]), lo[1].min(c[1])],
-                        [hi[0].max(c[0]), hi[1].max(c[1])],
-                    )
-                });
-            let thick = crate::physics::FOUNDATION_THICKNESS;
-            e.cubes.push(cube(
-                &Vector3::new(
-                    0.5 * (lo[0] + hi[0]) as f64 * p,
-                    0.5 * (lo[1] + hi[1]) as f64 * p,
-                    -0.5 * thick,
-                ),
-                &Vector3::new(
-                    (hi[0] - lo[0] + 1) as f64 * p,
-                    (hi[1] - lo[1] + 1) as f64 * p,
-                    thick,
-                ),
-                color(0.45, 0.45, 0.5, 1.0),
-            ));
+            let (centre, half) = crate::physics::foundation_box(grid, columns);
+            e.cubes
+                .push(cube(&centre, &(2.0 * half), color(0.45, 0.45, 0.5, 1.0)));
             entities.push(e);
         }
         let mut v = entity(t, "vehicle", "vehicle", true);

@@ -9,6 +9,13 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 /// Statistics of the estimate's error against the truth, m.
+/// The `q` quantile of `v` (not empty): the value at rank round(q (n − 1))
+/// of the sorted values.
+pub fn quantile(mut v: Vec<f64>, q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct ErrorStats {
     pub samples: usize,
@@ -24,10 +31,6 @@ impl ErrorStats {
         if errors.is_empty() {
             return ErrorStats::default();
         }
-        let quantile = |mut v: Vec<f64>, q: f64| {
-            v.sort_by(f64::total_cmp);
-            v[((v.len() - 1) as f64 * q).round() as usize]
-        };
         let full: Vec<f64> = errors.iter().map(|e| e.norm()).collect();
         let flat: Vec<f64> = errors.iter().map(|e| e.xy().norm()).collect();
         let n = errors.len() as f64;

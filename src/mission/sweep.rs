@@ -44,7 +44,7 @@ impl CaseRecording {
 }
 
 /// One noise level's missions.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct LevelResult {
     pub noise: ControlNoise,
     pub missions: usize,
@@ -65,7 +65,7 @@ pub struct LevelResult {
     pub failures: Vec<(u64, String)>,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct SweepResult {
     pub scene: String,
     pub localization: SourceKind,

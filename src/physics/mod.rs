@@ -12,6 +12,6 @@ pub use blocks::BlockGeometry;
 pub use occlusion::{Occluder, Occluders};
 pub use twin::{
     BlockId, BodyKind, FOUNDATION_THICKNESS, GRIPPER_LETS_GO, PlacementError, SEATED, Twin,
-    TwinBody,
+    TwinBody, foundation_box,
 };
 pub use vehicle::{GRAVITY, Hydrodynamics, Thrusters, Wrench};

@@ -605,29 +605,13 @@ impl Twin {
     }
 
     /// A fixed foundation plate (top face at z = 0) spanning the given
-    /// columns, with a connector pin at each.
+    /// columns (`foundation_box`), with a connector pin at each.
     pub fn add_foundation(&mut self, grid: &GridSpec, columns: &[[i32; 2]]) {
         self.foundations.push((grid.clone(), columns.to_vec()));
         let geometry = BlockGeometry::for_grid(grid);
         let body = self.world.bodies.insert(RigidBodyBuilder::fixed().build());
-        let (mut lo, mut hi) = ([i32::MAX; 2], [i32::MIN; 2]);
-        for c in columns {
-            for a in 0..2 {
-                lo[a] = lo[a].min(c[a]);
-                hi[a] = hi[a].max(c[a]);
-            }
-        }
+        let (centre, half) = foundation_box(grid, columns);
         let p = grid.pitch;
-        let centre = Vector3::new(
-            0.5 * (lo[0] + hi[0]) as f64 * p,
-            0.5 * (lo[1] + hi[1]) as f64 * p,
-            -0.5 * FOUNDATION_THICKNESS,
-        );
-        let half = Vector3::new(
-            0.5 * (hi[0] - lo[0] + 1) as f64 * p,
-            0.5 * (hi[1] - lo[1] + 1) as f64 * p,
-            0.5 * FOUNDATION_THICKNESS,
-        );
         let plate = ColliderBuilder::cuboid(half.x as f32, half.y as f32, half.z as f32)
             .translation(to_glam(&centre))
             .friction(0.5)
@@ -945,4 +929,29 @@ impl Twin {
         self.world.step();
         self.time += self.dt;
     }
+}
+
+/// The foundation plate over `columns`: its centre and half extents (m),
+/// the box round the columns' cells, `FOUNDATION_THICKNESS` deep under
+/// z = 0.
+pub fn foundation_box(grid: &GridSpec, columns: &[[i32; 2]]) -> (Vector3<f64>, Vector3<f64>) {
+    let (mut lo, mut hi) = ([i32::MAX; 2], [i32::MIN; 2]);
+    for c in columns {
+        for a in 0..2 {
+            lo[a] = lo[a].min(c[a]);
+            hi[a] = hi[a].max(c[a]);
+        }
+    }
+    let p = grid.pitch;
+    let centre = Vector3::new(
+        0.5 * (lo[0] + hi[0]) as f64 * p,
+        0.5 * (lo[1] + hi[1]) as f64 * p,
+        -0.5 * FOUNDATION_THICKNESS,
+    );
+    let half = Vector3::new(
+        0.5 * (hi[0] - lo[0] + 1) as f64 * p,
+        0.5 * (hi[1] - lo[1] + 1) as f64 * p,
+        0.5 * FOUNDATION_THICKNESS,
+    );
+    (centre, half)
 }

@@ -5,7 +5,7 @@
 
 use super::{Figure, Line};
 use crate::error::Error;
-use crate::mission::Series;
+use crate::mission::{Series, quantile};
 use foxglove::Decode;
 use foxglove::messages as fx;
 use serde::Deserialize;
@@ -162,17 +162,6 @@ fn action_spans(s: &Series) -> Vec<(f64, f64, String)> {
     spans
 }
 
-/// The 95th percentile of the errors (the report's rule: the value at
-/// rank round(0.95 (n − 1)) of the sorted samples).
-fn p95(v: &[f64]) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    let mut v = v.to_vec();
-    v.sort_by(f64::total_cmp);
-    Some(v[((v.len() - 1) as f64 * 0.95).round() as usize])
-}
-
 /// The mission's figures, each with the file stem it is written under.
 pub fn mission_figures(m: &MissionSeries) -> Vec<(&'static str, Figure)> {
     let s = &m.series;
@@ -193,8 +182,11 @@ pub fn mission_figures(m: &MissionSeries) -> Vec<(&'static str, Figure)> {
         }],
         ..Default::default()
     };
-    if let Some(p) = p95(&errors) {
-        error.levels.push(("95th percentile".into(), p));
+    if !errors.is_empty() {
+        // The report's rule for its own 95th percentile.
+        error
+            .levels
+            .push(("95th percentile".into(), quantile(errors, 0.95)));
     }
     let certainty = Figure {
         title: title("certainty C* of the fused estimate"),

@@ -11,7 +11,7 @@ mod sweep;
 
 pub use mission::{MissionSeries, mission_figures, read_recording, read_report};
 pub use noise::eigenvector_figures;
-pub use sweep::{SweepLevel, read_sweep, sweep_figure, table_one_figure};
+pub use sweep::{read_sweep, sweep_figure, table_one_figure};
 
 use plotters::coord::Shift;
 use plotters::prelude::*;

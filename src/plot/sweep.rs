@@ -3,42 +3,20 @@
 
 use super::{Figure, Line, Points};
 use crate::error::Error;
-use serde::Deserialize;
+use crate::mission::{LevelResult, SweepResult};
 use std::path::Path;
 
-/// One level of a sweep, as `sweep --out FILE.json` writes it.
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-pub struct SweepLevel {
-    pub noise: SweepNoise,
-    pub missions: usize,
-    pub successes: usize,
-    pub success_rate: f64,
-    pub interval: [f64; 2],
-}
-
-#[derive(Clone, Debug, PartialEq, Deserialize)]
-pub struct SweepNoise {
-    pub name: String,
-}
-
-#[derive(Deserialize)]
-struct SweepFile {
-    scene: String,
-    levels: Vec<SweepLevel>,
-}
-
-/// A sweep's scene and levels from its JSON file.
-pub fn read_sweep(path: &Path, text: &str) -> Result<(String, Vec<SweepLevel>), Error> {
-    let f: SweepFile = serde_json::from_str(text).map_err(|e| Error::Syntax {
+/// A sweep's table from its JSON file (`sweep --out FILE.json`).
+pub fn read_sweep(path: &Path, text: &str) -> Result<SweepResult, Error> {
+    serde_json::from_str(text).map_err(|e| Error::Syntax {
         file: path.to_path_buf(),
         line: e.line(),
         reason: format!("not a sweep's JSON: {e}"),
-    })?;
-    Ok((f.scene, f.levels))
+    })
 }
 
 /// Success rate against the level, each with its 95% Wilson interval.
-pub fn sweep_figure(scene: &str, levels: &[SweepLevel]) -> Figure {
+pub fn sweep_figure(scene: &str, levels: &[LevelResult]) -> Figure {
     Figure {
         title: format!("{scene}: success rate against control noise"),
         x_label: "control noise".into(),
