@@ -1,12 +1,13 @@
 //! `tidemark render`: fisheye frames of a scene with ground-truth sidecars.
 
-use super::{Remap, bar, parse_size, render_flags, say};
+use super::{Remap, as_flag, bar, parse_size, render_flags, say};
 use anyhow::{Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use tidemark::error::Error;
 use tidemark::io::write_atomic;
+use tidemark::render::{Footage, FootageOptions, Gpu, frame_stem};
 use tidemark::scene::Scene;
 
 #[derive(Args)]
@@ -88,42 +89,32 @@ pub fn run(args: &RenderArgs) -> Result<ExitCode> {
         (None, Some(d)) => return Err(Error::value("--duration", d, "must be positive").into()),
         (None, None) => 14,
     };
-    if frames == 0 {
-        return Err(Error::value("--frames", 0, "must be at least 1").into());
-    }
-    let (width, height) = match &args.size {
-        Some(s) => parse_size(s)?,
-        None => (scene.camera.width, scene.camera.height),
+    let options = FootageOptions {
+        frames,
+        fps: args.fps,
+        size: args.size.as_deref().map(parse_size).transpose()?,
+        seed: args.seed,
+        rgb: args.rgb,
+        noise: !args.no_noise,
+        caustics: args.caustics,
+        samples: args.samples,
+        placed: args.placed,
+        remap: args.remap.into(),
+        face_size: args.face_size,
     };
-    if !matches!(args.samples, 1 | 4) {
-        return Err(Error::value("--samples", args.samples, "must be 1 or 4").into());
-    }
-    if let Some(c) = args.caustics
-        && !(c.is_finite() && c >= 0.0)
-    {
-        return Err(Error::value("--caustics", c, "must be zero or positive").into());
-    }
+    options.check().map_err(as_flag)?;
     // The output folder must exist and take files before anything renders;
     // if this run made it and then fails, it goes again.
     let created = !args.out.exists();
     std::fs::create_dir_all(&args.out).map_err(|e| Error::io(&args.out, e))?;
-    let result = render_frames(args, &scene, frames, width, height);
+    let result = render_frames(args, &scene, &options);
     if result.is_err() && created {
         let _ = std::fs::remove_dir(&args.out);
     }
     result
 }
 
-fn render_frames(
-    args: &RenderArgs,
-    scene: &Scene,
-    frames: u64,
-    width: u32,
-    height: u32,
-) -> Result<ExitCode> {
-    use tidemark::render::{
-        Gpu, RenderSettings, Renderer, SensorNoise, Survey, frame_stem, frame_truth,
-    };
+fn render_frames(args: &RenderArgs, scene: &Scene, options: &FootageOptions) -> Result<ExitCode> {
     let probe = args
         .out
         .join(format!(".tidemark-probe-{}", std::process::id()));
@@ -131,59 +122,28 @@ fn render_frames(
         .map_err(|e| Error::io(&args.out, format!("cannot write here: {e}")))?;
     let _ = std::fs::remove_file(&probe);
 
-    let gpu = Gpu::new()?;
-    let mut settings = RenderSettings::for_scene(scene);
-    settings.width = width;
-    settings.height = height;
-    settings.mono = !args.rgb;
-    settings.seed = args.seed.unwrap_or(scene.seed);
-    settings.supersample = args.samples;
-    settings.remap = args.remap.into();
-    settings.face_size = args.face_size;
-    if args.no_noise {
-        settings.noise = SensorNoise::none();
-    }
-    if let Some(c) = args.caustics {
-        settings.water.caustics = c;
-    }
-    let mut survey = Survey::new(scene, args.placed);
-    let capacity = survey.twin.bodies().len();
-    let mut renderer = Renderer::new(
-        gpu,
-        &scene.camera,
-        settings,
-        &survey.twin,
-        survey.markers.clone(),
-        capacity,
-    )
-    .map_err(render_flags)?;
+    let mut footage = Footage::new(scene, options, Gpu::new()?).map_err(render_flags)?;
+    let renderer = footage.renderer();
+    let camera = renderer.camera();
     eprintln!(
-        "rendering {frames} frame(s) of {width}x{height} on {} ({} cube faces of {} px)",
+        "rendering {} frame(s) of {}x{} on {} ({} cube faces of {} px)",
+        options.frames,
+        camera.width,
+        camera.height,
         renderer.gpu().describe(),
         renderer.faces_drawn(),
         renderer.face_size()
     );
     let bar = bar(
-        frames,
+        options.frames,
         "rendering [{bar:40}] {pos}/{len} frames, {eta} left",
     );
     let mut written = Written(Vec::new());
     let result = (|| -> Result<()> {
-        for n in 0..frames {
-            let t = n as f64 / args.fps;
-            let (p, q) = survey.advance_to(t);
-            let frame = renderer.render(&survey.twin, &p, &q, n, t)?;
-            let truth = frame_truth(
-                &survey.twin,
-                renderer.markers(),
-                renderer.camera(),
-                &p,
-                &q,
-                n,
-                t,
-            );
+        for shot in footage.by_ref() {
+            let (frame, truth) = shot?;
             let json = serde_json::to_string_pretty(&truth).context("sidecar")?;
-            let stem = frame_stem(n);
+            let stem = frame_stem(truth.frame);
             written.write(args.out.join(format!("{stem}.png")), &frame.png())?;
             written.write(args.out.join(format!("{stem}.json")), json.as_bytes())?;
             bar.inc(1);
@@ -196,7 +156,8 @@ fn render_frames(
         return Err(e);
     }
     say!(
-        "wrote {frames} frame(s) and sidecars to {}",
+        "wrote {} frame(s) and sidecars to {}",
+        options.frames,
         args.out.display()
     );
     if args.mp4 {

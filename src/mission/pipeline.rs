@@ -42,15 +42,19 @@ const PRIOR_FRESH: f64 = 0.5;
 const PRIOR_FLOOR: f64 = 0.005;
 const PRIOR_SPEED: f64 = 0.05;
 
-/// A rigid pose in the world frame (z up).
+/// A rigid pose in the world frame (z up), and the velocity of its
+/// origin (m/s, world frame).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Pose {
     pub position: Vector3<f64>,
     pub attitude: UnitQuaternion<f64>,
+    pub velocity: Vector3<f64>,
 }
 
-/// Something that happened in a tick.
-#[derive(Clone, Debug, PartialEq)]
+/// Something that happened in a tick. As JSON (the Python module's
+/// dictionaries), tagged by `event`: `{"event": "fix_lost"}`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[serde(tag = "event", rename_all = "snake_case")]
 pub enum Event {
     /// The executor started action `index`.
     ActionStarted {
@@ -126,6 +130,11 @@ pub struct Tick {
     pub belief: Pose,
     /// The last fused estimate (its covariance and C*), if any yet.
     pub estimate: Option<Estimate>,
+    /// What the depth sensor (the vehicle centre's height z, world frame,
+    /// m) and the attitude sensor read at the last control step, faults
+    /// put in included.
+    pub depth: f64,
+    pub attitude: UnitQuaternion<f64>,
     /// Markers in view and used in the last fix.
     pub markers_in_view: usize,
     /// The camera frame exposed in this tick, and the frame whose fix
@@ -168,6 +177,9 @@ struct Sensors {
     thrust_rng: SimRng,
     watch: SensorWatch,
     thrusters: ThrusterMonitor,
+    /// The last control step's readings.
+    depth_reading: f64,
+    attitude_reading: UnitQuaternion<f64>,
 }
 
 impl Sensors {
@@ -183,6 +195,8 @@ impl Sensors {
             thrust_rng: stream(seed, 0x7468_7275),
             watch: SensorWatch::default(),
             thrusters: ThrusterMonitor::new(thrusters),
+            depth_reading: 0.0,
+            attitude_reading: UnitQuaternion::identity(),
         }
     }
 }
@@ -690,6 +704,8 @@ impl Mission {
         s.nav.predict(now);
         let depth = self.injector.depth(s.depth.read(p.z), now);
         let attitude = self.injector.attitude(s.attitude.read(&q), now);
+        s.depth_reading = depth;
+        s.attitude_reading = attitude;
         let depth_frozen = s.watch.depth(depth, s.depth.sigma > 0.0);
         let attitude_frozen = s.watch.attitude(&attitude, s.attitude.sigma > 0.0);
         if !depth_frozen {
@@ -982,12 +998,19 @@ impl Mission {
             time: self.twin.time,
             action: self.running_action(),
             phase: self.executor.phase(),
-            truth: Pose { position, attitude },
+            truth: Pose {
+                position,
+                attitude,
+                velocity: self.twin.velocities().0,
+            },
             belief: Pose {
                 position: nav.position,
                 attitude: nav.attitude,
+                velocity: nav.velocity,
             },
             estimate: self.estimate.clone(),
+            depth: self.sensors.depth_reading,
+            attitude: self.sensors.attitude_reading,
             markers_in_view: self.in_view,
             exposed: log.exposed,
             fixed: log.fixed,

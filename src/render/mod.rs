@@ -5,6 +5,7 @@
 
 mod cube;
 mod field;
+mod footage;
 mod frame;
 mod gpu;
 mod kit;
@@ -19,6 +20,7 @@ mod truth;
 
 pub use cube::{DEFAULT_FACE_TEXELS, scaled_camera};
 pub use field::{CORNER_TOLERANCE, FieldConfig, measure_field};
+pub use footage::{Footage, FootageOptions};
 pub use frame::{Frame, MarkerSet, RenderSettings};
 pub use gpu::{Gpu, RenderError};
 pub use look::{PRINT_BLACK, PRINT_WHITE, SensorNoise, WaterLook, luminance};
