@@ -271,6 +271,27 @@ fn metadata_lenient(bytes: &[u8]) -> BTreeMap<String, BTreeMap<String, String>> 
         .collect()
 }
 
+/// A build without the `live` feature says so for `--live`, before the
+/// mission starts (tests/live.rs tests the view itself, with the feature).
+#[cfg(not(feature = "live"))]
+#[test]
+fn live_in_a_build_without_the_feature_is_refused_with_how_to_get_it() {
+    let o = tidemark(&[
+        "run",
+        &scene_path("wall.ron"),
+        "--localization",
+        "projected",
+        "--live",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("--live = 127.0.0.1:8765") && err.contains("--features live"),
+        "{err}"
+    );
+    assert!(o.stdout.is_empty());
+}
+
 #[test]
 fn an_unwritable_recording_path_is_refused_before_the_mission_starts() {
     let dir = scratch("record-bad");

@@ -48,10 +48,25 @@ pub struct RunArgs {
     /// the recording, flagged as interrupted.
     #[arg(long)]
     record: Option<PathBuf>,
-    /// With --record: record every N-th camera image (1: all; 0: none).
+    /// With --record or --live: every N-th camera image (1: all; 0: none).
     /// A rendered frame is about 0.6 MB as PNG, 8–9 MB a simulated second.
-    #[arg(long, default_value_t = 1, requires = "record")]
+    #[arg(long, default_value_t = 1)]
     record_images: u32,
+    /// Serve the recording's channels live over the Foxglove WebSocket
+    /// protocol while the mission runs, on ADDR (default 127.0.0.1:8765;
+    /// port 0: any free port), paced to --speed. Clients only watch. Needs
+    /// a build with `--features live`.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    live: Option<String>,
+    /// With --live: simulated seconds a wall-clock second (1: real time;
+    /// 0: as fast as it runs).
+    #[arg(
+        long,
+        default_value_t = 1.0,
+        requires = "live",
+        allow_negative_numbers = true
+    )]
+    speed: f64,
     /// Size of rendered frames WxH; default: the camera's.
     #[arg(long)]
     size: Option<String>,
@@ -129,6 +144,10 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     if let Some(out) = &args.record {
         check_output(out, "--record")?;
     }
+    let live = args.live.as_deref().map(live_address).transpose()?;
+    if !(args.speed.is_finite() && args.speed >= 0.0) {
+        return Err(Error::value("--speed", args.speed, "must be zero or positive").into());
+    }
     let plan = if scene.hover.is_some() {
         None
     } else {
@@ -147,15 +166,23 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
         Some(dir) => Some(FrameWriter::new(&mission, dir).map_err(mission_flags)?),
         None => None,
     };
-    let mut recorder = match &args.record {
-        Some(path) => {
-            let r =
-                Recorder::create(path, &mission, args.record_images).map_err(flag("--record"))?;
-            catch_interrupts();
-            Some(r)
+    let mut recorder = match (&args.record, live) {
+        (None, None) => None,
+        (Some(path), None) => {
+            Some(Recorder::create(path, &mission, args.record_images).map_err(flag("--record"))?)
         }
-        None => None,
+        (file, Some(address)) => Some(live_recorder(
+            address,
+            file.as_deref(),
+            &mission,
+            args.record_images,
+        )?),
     };
+    if recorder.is_some() {
+        catch_interrupts();
+    }
+    let pace = args.live.is_some() && args.speed > 0.0;
+    let wall = std::time::Instant::now();
     // Progress on a terminal: actions done of the plan (a hover: seconds
     // held of its length), with the ETA.
     let (total, unit) = match scene.hover {
@@ -191,6 +218,12 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     }
     while !mission.finished() && !INTERRUPTED.load(Ordering::SeqCst) {
         mission.step_with(&mut observers)?;
+        if pace {
+            let due = std::time::Duration::from_secs_f64(mission.time() / args.speed);
+            if let Some(ahead) = due.checked_sub(wall.elapsed()) {
+                std::thread::sleep(ahead);
+            }
+        }
     }
     drop(observers);
     progress.finish_and_clear();
@@ -202,7 +235,9 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
             mission.actions_finished(),
             mission.actions().len()
         );
-        if let Some(r) = &recorded {
+        if let Some(r) = &recorded
+            && args.record.is_some()
+        {
             eprintln!(
                 "recording closed, flagged as interrupted: {} ({} messages)",
                 r.path.display(),
@@ -217,18 +252,78 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     }
     print_report(&report);
     if let Some(r) = &recorded {
-        say!(
-            "  recorded {} messages ({} images, {:.1} MB) to {}",
-            r.messages,
-            r.images,
-            r.bytes as f64 / 1e6,
-            r.path.display()
-        );
+        if args.record.is_some() {
+            say!(
+                "  recorded {} messages ({} images, {:.1} MB) to {}",
+                r.messages,
+                r.images,
+                r.bytes as f64 / 1e6,
+                r.path.display()
+            );
+        } else {
+            say!(
+                "  served {} messages live ({} images); {} dropped for a writer behind",
+                r.messages,
+                r.images,
+                r.dropped
+            );
+        }
     }
     if args.require_success && !report.success {
         return Ok(ExitCode::from(1));
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `--live`'s address (refused before the mission starts in a build
+/// without the live view).
+fn live_address(text: &str) -> Result<std::net::SocketAddr, Error> {
+    if !cfg!(feature = "live") {
+        return Err(no_live_view(text));
+    }
+    text.parse().map_err(|_| {
+        Error::value(
+            "--live",
+            text,
+            "must be an address IP:PORT (e.g. 127.0.0.1:8765)",
+        )
+    })
+}
+
+/// The recorder of a live view on `addr` (and `file`, if given).
+#[cfg(feature = "live")]
+fn live_recorder(
+    addr: std::net::SocketAddr,
+    file: Option<&std::path::Path>,
+    mission: &Mission,
+    images: u32,
+) -> Result<Recorder> {
+    let r = Recorder::live(addr, file, mission, images).map_err(flag("--live"))?;
+    if let Some(port) = r.live_port() {
+        eprintln!(
+            "live view on ws://{}:{port}: in Foxglove, Open connection → Foxglove WebSocket",
+            addr.ip()
+        );
+    }
+    Ok(r)
+}
+
+#[cfg(not(feature = "live"))]
+fn live_recorder(
+    address: std::net::SocketAddr,
+    _file: Option<&std::path::Path>,
+    _mission: &Mission,
+    _images: u32,
+) -> Result<Recorder> {
+    Err(no_live_view(address).into())
+}
+
+fn no_live_view(address: impl ToString) -> Error {
+    Error::value(
+        "--live",
+        address,
+        "this build has no live view: build it with `cargo build --release --features live`",
+    )
 }
 
 /// Set by SIGINT or SIGTERM while a recording runs: the mission stops at

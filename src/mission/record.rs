@@ -63,6 +63,12 @@ const MOVED: f64 = 2e-4;
 /// waits when the writer falls this far behind, so nothing is lost).
 const QUEUE: usize = 64;
 
+/// Messages a live view's server holds for a client that falls behind
+/// before it drops the oldest (a few seconds of the mission's channels
+/// without images).
+#[cfg(feature = "live")]
+const LIVE_BACKLOG: usize = 4096;
+
 /// Items gathered before they go to the writer in one batch (a handover
 /// costs a wake-up of its thread; a tick makes three to five items).
 const BATCH: usize = 64;
@@ -102,6 +108,9 @@ pub struct Recorded {
     pub messages: u64,
     pub images: u64,
     pub bytes: u64,
+    /// Items the loop dropped instead of waiting for a writer that fell
+    /// behind (only with a live view and no file: a file keeps everything).
+    pub dropped: u64,
 }
 
 fn nanos(t: f64) -> u64 {
@@ -198,8 +207,15 @@ fn ghost_id(c: &Cell) -> String {
 /// writes the end record and closes it (dropping it unfinished closes it
 /// as interrupted).
 pub struct Recorder {
+    /// The file, or for a live view alone its address (what errors name).
     path: PathBuf,
     queue: Option<SyncSender<Vec<Item>>>,
+    /// Without a file nothing must be kept: a batch the writer has no room
+    /// for is dropped (and counted) instead of waited for.
+    lossy: bool,
+    dropped: u64,
+    #[cfg(feature = "live")]
+    server: Option<foxglove::WebSocketServerHandle>,
     /// Items not yet handed over.
     batch: Vec<Item>,
     writer: Option<JoinHandle<Result<Recorded, String>>>,
@@ -224,13 +240,75 @@ impl Recorder {
     /// source (1: all of them; 0: none; a projected or oracle source
     /// renders none, and none are recorded).
     pub fn create(path: &Path, mission: &Mission, image_every: u32) -> Result<Recorder, Error> {
-        let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
+        Recorder::open(Some(path), None, mission, image_every)
+    }
+
+    /// A live view: the same channels served over the Foxglove WebSocket
+    /// protocol on `address` (port 0: any free one, `live_port` says which)
+    /// while the mission runs, and written to `file` too where one is
+    /// given. The server takes no input from its clients (no publishing,
+    /// parameters or services), and a client that falls behind loses
+    /// messages (the server drops its oldest) instead of holding up the
+    /// loop.
+    #[cfg(feature = "live")]
+    pub fn live(
+        address: std::net::SocketAddr,
+        file: Option<&Path>,
+        mission: &Mission,
+        image_every: u32,
+    ) -> Result<Recorder, Error> {
+        Recorder::open(file, Some(address), mission, image_every)
+    }
+
+    /// The port a live view listens on.
+    #[cfg(feature = "live")]
+    pub fn live_port(&self) -> Option<u16> {
+        self.server.as_ref().map(|s| s.port())
+    }
+
+    fn open(
+        path: Option<&Path>,
+        address: Option<std::net::SocketAddr>,
+        mission: &Mission,
+        image_every: u32,
+    ) -> Result<Recorder, Error> {
+        let name = match (path, address) {
+            (Some(p), _) => p.to_path_buf(),
+            (None, Some(a)) => PathBuf::from(format!("live view {a}")),
+            (None, None) => PathBuf::from("recording"),
+        };
+        let file = path
+            .map(|p| std::fs::File::create(p).map_err(|e| Error::io(p, e)))
+            .transpose()?;
+        let ctx = foxglove::Context::new();
+        #[cfg(feature = "live")]
+        let server = address
+            .map(|a| {
+                foxglove::WebSocketServer::new()
+                    .name("tidemark")
+                    .bind(a.ip().to_string(), a.port())
+                    .capabilities([])
+                    .message_backlog_size(LIVE_BACKLOG)
+                    .context(&ctx)
+                    .start_blocking()
+                    .map_err(|e| Error::value("live", a, format!("cannot serve: {e}")))
+            })
+            .transpose()?;
+        #[cfg(not(feature = "live"))]
+        if let Some(a) = address {
+            return Err(Error::value(
+                "live",
+                a,
+                "this build has no live view (cargo build --features live)",
+            ));
+        }
+        let lossy = file.is_none();
         let (queue, items) = sync_channel(QUEUE);
-        let target = path.to_path_buf();
+        let target = name.clone();
         let writer = std::thread::Builder::new()
             .name("recorder".into())
-            .spawn(move || write(target, file, items))
-            .map_err(|e| Error::io(path, e))?;
+            .spawn(move || write(target, ctx, file, items))
+            .map_err(|e| Error::io(&name, e))?;
         let config = mission.config();
         let images = image_every > 0 && config.localization == SourceKind::Rendered;
         let about: BTreeMap<String, String> = [
@@ -256,8 +334,12 @@ impl Recorder {
             })
             .collect();
         let mut r = Recorder {
-            path: path.to_path_buf(),
+            path: name,
             queue: Some(queue),
+            lossy,
+            dropped: 0,
+            #[cfg(feature = "live")]
+            server,
             batch: Vec::with_capacity(BATCH),
             writer: Some(writer),
             images,
@@ -289,9 +371,22 @@ impl Recorder {
             return;
         }
         let batch = std::mem::replace(&mut self.batch, Vec::with_capacity(BATCH));
-        if let Some(q) = &self.queue
-            && q.send(batch).is_err()
-        {
+        let Some(q) = &self.queue else {
+            return;
+        };
+        let sent = if self.lossy && !now {
+            match q.try_send(batch) {
+                Err(std::sync::mpsc::TrySendError::Full(lost)) => {
+                    self.dropped += lost.len() as u64;
+                    Ok(())
+                }
+                Err(std::sync::mpsc::TrySendError::Disconnected(_)) => Err(()),
+                Ok(()) => Ok(()),
+            }
+        } else {
+            q.send(batch).map_err(|_| ())
+        };
+        if sent.is_err() {
             // The writer stopped: its error comes out of `finish`.
             self.queue = None;
         }
@@ -333,9 +428,17 @@ impl Recorder {
                 std::io::Error::other("the recording was closed already"),
             ));
         };
+        #[cfg(feature = "live")]
+        if let Some(server) = self.server.take() {
+            // Not waited for: a client that stopped reading would hold a
+            // graceful shutdown up for ever; its tasks are aborted.
+            drop(server.stop());
+        }
+        let dropped = self.dropped;
         writer
             .join()
             .unwrap_or_else(|_| Err("the recorder's thread panicked".into()))
+            .map(|r| Recorded { dropped, ..r })
             .map_err(|e| Error::io(&self.path, std::io::Error::other(e)))
     }
 
@@ -822,18 +925,21 @@ fn annotate(t: u64, mission: &Mission, truth: &FrameTruth) -> fx::ImageAnnotatio
 /// queue closes, then closes the file.
 fn write(
     path: PathBuf,
-    file: std::fs::File,
+    ctx: std::sync::Arc<foxglove::Context>,
+    file: Option<std::fs::File>,
     batches: Receiver<Vec<Item>>,
 ) -> Result<Recorded, String> {
     let fail = |e: foxglove::FoxgloveError| format!("{}: {e}", path.display());
-    let ctx = foxglove::Context::new();
     let options = foxglove::McapWriteOptions::new()
         .compression(None)
         .profile("tidemark");
-    let writer = ctx
-        .mcap_writer_with_options(options)
-        .create(BufWriter::new(file))
-        .map_err(fail)?;
+    let writer = file
+        .map(|f| {
+            ctx.mcap_writer_with_options(options)
+                .create(BufWriter::new(f))
+                .map_err(fail)
+        })
+        .transpose()?;
     let image = ctx
         .channel_builder(TOPICS[0])
         .build::<fx::CompressedImage>();
@@ -893,11 +999,15 @@ fn write(
             Item::Log(t, m) => log.log_with_time(&m, t),
             Item::Metadata(name, map) => {
                 out.messages -= 1;
-                writer.write_metadata(&name, map).map_err(fail)?;
+                if let Some(w) = &writer {
+                    w.write_metadata(&name, map).map_err(fail)?;
+                }
             }
         }
     }
-    writer.close().map_err(fail)?;
-    out.bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+    if let Some(w) = writer {
+        w.close().map_err(fail)?;
+        out.bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+    }
     Ok(out)
 }
