@@ -361,3 +361,81 @@ fn a_sweep_records_each_case_to_its_own_file() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_recorded_render_holds_each_frame_its_truth_and_the_camera() {
+    let dir = scratch("record-render");
+    let (file, out) = (dir.join("footage.mcap"), dir.join("frames"));
+    let o = tidemark(&[
+        "render",
+        &scene_path("wall.ron"),
+        "--out",
+        s(&out),
+        "--frames",
+        "3",
+        "--size",
+        "360x270",
+        "--record",
+        s(&file),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let bytes = std::fs::read(&file).unwrap();
+    let messages: Vec<mcap::Message> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .collect();
+    let on = |topic: &'static str| messages.iter().filter(move |m| m.channel.topic == topic);
+    let calibration: Vec<_> = on("/camera/calibration")
+        .map(|m| fx::CameraCalibration::decode(&m.data[..]).unwrap())
+        .collect();
+    assert_eq!(calibration.len(), 1);
+    assert_eq!((calibration[0].width, calibration[0].height), (360, 270));
+    assert_eq!(calibration[0].distortion_model, "kannala_brandt");
+    let images: Vec<_> = on("/camera/image").collect();
+    let tfs: Vec<_> = on("/tf").collect();
+    let annotations: Vec<_> = on("/detections").collect();
+    assert_eq!((images.len(), tfs.len(), annotations.len()), (3, 3, 3));
+    for (n, ((image, tf), notes)) in images.iter().zip(&tfs).zip(&annotations).enumerate() {
+        let stem = out.join(format!("frame_{n:06}"));
+        let sidecar: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(stem.with_extension("json")).unwrap())
+                .unwrap();
+        let t = nanos(sidecar["time"].as_f64().unwrap());
+        assert_eq!((image.log_time, tf.log_time), (t, t));
+        // The image is the PNG the render wrote.
+        let png = fx::CompressedImage::decode(&image.data[..]).unwrap();
+        assert!(png.data[..] == std::fs::read(stem.with_extension("png")).unwrap()[..]);
+        // The camera's pose is the sidecar's.
+        let camera = &fx::FrameTransforms::decode(&tf.data[..])
+            .unwrap()
+            .transforms[0];
+        assert_eq!(
+            (
+                camera.parent_frame_id.as_str(),
+                camera.child_frame_id.as_str()
+            ),
+            ("world", "camera")
+        );
+        let at = camera.translation.as_ref().unwrap();
+        let want = &sidecar["world_from_camera"]["translation"];
+        for (got, want) in [at.x, at.y, at.z].iter().zip(want.as_array().unwrap()) {
+            assert!((got - want.as_f64().unwrap()).abs() < 1e-12);
+        }
+        // A quad for each marker the truth lists, half a pixel over (the
+        // pixel's corner at 0 in Foxglove, its centre in ours).
+        let quads = fx::ImageAnnotations::decode(&notes.data[..])
+            .unwrap()
+            .points;
+        let markers = sidecar["markers"].as_array().unwrap();
+        assert_eq!(quads.len(), markers.len());
+        for (q, m) in quads.iter().zip(markers) {
+            let c = m["corners_px"][0].as_array().unwrap();
+            assert!((q.points[0].x - c[0].as_f64().unwrap() - 0.5).abs() < 1e-9);
+        }
+    }
+    let meta = metadata(&bytes);
+    assert_eq!(meta["tidemark"]["kind"], "render");
+    assert_eq!(meta["tidemark.end"]["interrupted"], "false");
+    assert_eq!(meta["tidemark.end"]["frames"], "3");
+    let _ = std::fs::remove_dir_all(&dir);
+}

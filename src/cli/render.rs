@@ -1,12 +1,13 @@
 //! `tidemark render`: fisheye frames of a scene with ground-truth sidecars.
 
-use super::{Remap, as_flag, bar, parse_size, render_flags, say};
+use super::{Remap, as_flag, bar, check_output, flag, parse_size, render_flags, say};
 use anyhow::{Context, Result};
 use clap::Args;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use tidemark::error::Error;
 use tidemark::io::write_atomic;
+use tidemark::mission::Recorder;
 use tidemark::render::{Footage, FootageOptions, Gpu, frame_stem};
 use tidemark::scene::Scene;
 
@@ -59,6 +60,11 @@ pub struct RenderArgs {
     /// Also encode the frames to DIR/video.mp4 (needs ffmpeg).
     #[arg(long)]
     mp4: bool,
+    /// Also record the frames to this MCAP file for Foxglove: each image
+    /// (PNG) with the truth's marker corners on it, the camera's pose and
+    /// its calibration.
+    #[arg(long)]
+    record: Option<PathBuf>,
 }
 
 /// Files written by this run, removed again if it fails.
@@ -103,6 +109,9 @@ pub fn run(args: &RenderArgs) -> Result<ExitCode> {
         face_size: args.face_size,
     };
     options.check().map_err(as_flag)?;
+    if let Some(path) = &args.record {
+        check_output(path, "--record")?;
+    }
     // The output folder must exist and take files before anything renders;
     // if this run made it and then fails, it goes again.
     let created = !args.out.exists();
@@ -138,10 +147,19 @@ fn render_frames(args: &RenderArgs, scene: &Scene, options: &FootageOptions) -> 
         options.frames,
         "rendering [{bar:40}] {pos}/{len} frames, {eta} left",
     );
+    let mut recorder = args
+        .record
+        .as_deref()
+        .map(|path| Recorder::create_footage(path, scene, options.frames))
+        .transpose()
+        .map_err(flag("--record"))?;
     let mut written = Written(Vec::new());
     let result = (|| -> Result<()> {
         for shot in footage.by_ref() {
             let (frame, truth) = shot?;
+            if let Some(r) = &mut recorder {
+                r.footage_frame(&frame, &truth);
+            }
             let json = serde_json::to_string_pretty(&truth).context("sidecar")?;
             let stem = frame_stem(truth.frame);
             written.write(args.out.join(format!("{stem}.png")), &frame.png())?;
@@ -151,15 +169,41 @@ fn render_frames(args: &RenderArgs, scene: &Scene, options: &FootageOptions) -> 
         Ok(())
     })();
     bar.finish_and_clear();
-    if let Err(e) = result {
-        written.discard();
-        return Err(e);
-    }
+    let recorded = match (result, recorder) {
+        (Ok(()), Some(r)) => r
+            .finish_footage(options.frames)
+            .map(Some)
+            .map_err(Into::into),
+        (Ok(()), None) => Ok(None),
+        (Err(e), r) => {
+            drop(r);
+            Err(e)
+        }
+    };
+    let recorded = match recorded {
+        Ok(r) => r,
+        Err(e) => {
+            written.discard();
+            if let Some(path) = &args.record {
+                let _ = std::fs::remove_file(path);
+            }
+            return Err(e);
+        }
+    };
     say!(
         "wrote {} frame(s) and sidecars to {}",
         options.frames,
         args.out.display()
     );
+    if let Some(r) = recorded {
+        say!(
+            "recorded {} messages ({} images, {:.1} MB) to {}",
+            r.messages,
+            r.images,
+            r.bytes as f64 / 1e6,
+            r.path.display()
+        );
+    }
     if args.mp4 {
         encode_mp4(&args.out, args.fps);
     }

@@ -32,7 +32,7 @@ use crate::localization::SourceKind;
 use crate::physics::BodyKind;
 use crate::planning::Action;
 use crate::render::{Frame, FrameTruth, frame_truth};
-use crate::scene::Cell;
+use crate::scene::{Cell, Scene};
 use foxglove::messages as fx;
 use nalgebra::{Matrix3, SymmetricEigen, UnitQuaternion, Vector3};
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
@@ -202,6 +202,50 @@ fn ghost_id(c: &Cell) -> String {
     format!("slot_{}_{}_{}", c[0], c[1], c[2])
 }
 
+/// What a recording starts with: its metadata, the slots still to fill, and
+/// which images it keeps.
+struct Start {
+    about: BTreeMap<String, String>,
+    ghosts: BTreeSet<Cell>,
+    images: bool,
+    image_every: u32,
+}
+
+impl Start {
+    fn of(mission: &Mission, image_every: u32) -> Start {
+        let config = mission.config();
+        let images = image_every > 0 && config.localization == SourceKind::Rendered;
+        let about = [
+            ("scene", mission.scene().name.clone()),
+            ("localization", config.localization.name().to_string()),
+            ("control_noise", config.noise.name.clone()),
+            ("seed", config.seed.to_string()),
+            ("certainty", mission.scene().certainty.to_string()),
+            ("actions", mission.actions().len().to_string()),
+            ("images", images.to_string()),
+            ("image_every", image_every.to_string()),
+            ("tidemark", env!("CARGO_PKG_VERSION").to_string()),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+        let ghosts = mission
+            .actions()
+            .iter()
+            .filter_map(|a| match a {
+                Action::PlaceBlock { slot } => Some(*slot),
+                Action::MoveMarker { .. } => None,
+            })
+            .collect();
+        Start {
+            about,
+            ghosts,
+            images,
+            image_every,
+        }
+    }
+}
+
 /// Writes a mission to an MCAP file: an `Observer`. `Recorder::create`
 /// opens the file (an error names it) before the mission runs; `finish`
 /// writes the end record and closes it (dropping it unfinished closes it
@@ -240,7 +284,69 @@ impl Recorder {
     /// source (1: all of them; 0: none; a projected or oracle source
     /// renders none, and none are recorded).
     pub fn create(path: &Path, mission: &Mission, image_every: u32) -> Result<Recorder, Error> {
-        Recorder::open(Some(path), None, mission, image_every)
+        Recorder::open(Some(path), None, Start::of(mission, image_every))
+    }
+
+    /// A recording of a scene's rendered footage (`tidemark render
+    /// --record`): each frame given to `footage_frame` with its truth's
+    /// corners, the camera's pose and its calibration.
+    pub fn create_footage(path: &Path, scene: &Scene, frames: u64) -> Result<Recorder, Error> {
+        let about = [
+            ("scene", scene.name.clone()),
+            ("kind", "render".to_string()),
+            ("frames", frames.to_string()),
+            ("tidemark", env!("CARGO_PKG_VERSION").to_string()),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+        Recorder::open(
+            Some(path),
+            None,
+            Start {
+                about,
+                ghosts: BTreeSet::new(),
+                images: true,
+                image_every: 1,
+            },
+        )
+    }
+
+    /// One frame of footage and its truth: the image, the truth's corners
+    /// on it, the world→camera transform, and (first) the calibration.
+    pub fn footage_frame(&mut self, frame: &Frame, truth: &FrameTruth) {
+        let t = nanos(truth.time);
+        if !self.started {
+            self.send(Item::Calibration(t, calibration(t, &truth.camera)));
+            self.started = true;
+        }
+        let pose = &truth.world_from_camera;
+        let camera = transform(t, "world", "camera", &pose.position(), &pose.rotation());
+        self.send(Item::Tf(
+            t,
+            fx::FrameTransforms {
+                transforms: vec![camera],
+            },
+        ));
+        self.send(Item::Image {
+            time: t,
+            frame: frame.clone(),
+            annotations: annotate(t, &[], truth),
+        });
+        self.hand_over(true);
+    }
+
+    /// Closes a footage recording: every frame given, none left out.
+    pub fn finish_footage(mut self, frames: u64) -> Result<Recorded, Error> {
+        self.ended = true;
+        let end = [
+            ("interrupted".to_string(), "false".to_string()),
+            ("frames".to_string(), frames.to_string()),
+        ]
+        .into_iter()
+        .collect();
+        self.send(Item::Metadata("tidemark.end".into(), end));
+        self.close()
     }
 
     /// A live view: the same channels served over the Foxglove WebSocket
@@ -257,7 +363,7 @@ impl Recorder {
         mission: &Mission,
         image_every: u32,
     ) -> Result<Recorder, Error> {
-        Recorder::open(file, Some(address), mission, image_every)
+        Recorder::open(file, Some(address), Start::of(mission, image_every))
     }
 
     /// The port a live view listens on.
@@ -269,8 +375,7 @@ impl Recorder {
     fn open(
         path: Option<&Path>,
         address: Option<std::net::SocketAddr>,
-        mission: &Mission,
-        image_every: u32,
+        start: Start,
     ) -> Result<Recorder, Error> {
         let name = match (path, address) {
             (Some(p), _) => p.to_path_buf(),
@@ -309,30 +414,12 @@ impl Recorder {
             .name("recorder".into())
             .spawn(move || write(target, ctx, file, items))
             .map_err(|e| Error::io(&name, e))?;
-        let config = mission.config();
-        let images = image_every > 0 && config.localization == SourceKind::Rendered;
-        let about: BTreeMap<String, String> = [
-            ("scene", mission.scene().name.clone()),
-            ("localization", config.localization.name().to_string()),
-            ("control_noise", config.noise.name.clone()),
-            ("seed", config.seed.to_string()),
-            ("certainty", mission.scene().certainty.to_string()),
-            ("actions", mission.actions().len().to_string()),
-            ("images", images.to_string()),
-            ("image_every", image_every.to_string()),
-            ("tidemark", env!("CARGO_PKG_VERSION").to_string()),
-        ]
-        .into_iter()
-        .map(|(k, v)| (k.to_string(), v))
-        .collect();
-        let ghosts = mission
-            .actions()
-            .iter()
-            .filter_map(|a| match a {
-                Action::PlaceBlock { slot } => Some(*slot),
-                Action::MoveMarker { .. } => None,
-            })
-            .collect();
+        let Start {
+            about,
+            ghosts,
+            images,
+            image_every,
+        } = start;
         let mut r = Recorder {
             path: name,
             queue: Some(queue),
@@ -811,7 +898,7 @@ impl Observer for Recorder {
         let Some((_, t, truth)) = self.exposures.pop_front() else {
             return Ok(());
         };
-        let annotations = annotate(t, mission, &truth);
+        let annotations = annotate(t, mission.detections(), &truth);
         self.send(Item::Image {
             time: t,
             frame: image.clone(),
@@ -823,23 +910,7 @@ impl Observer for Recorder {
     fn tick(&mut self, mission: &Mission, tick: &Tick) -> Result<(), MissionError> {
         let t = nanos(tick.time);
         if !self.started {
-            let c = mission.camera();
-            self.send(Item::Calibration(
-                t,
-                fx::CameraCalibration {
-                    timestamp: stamp(t),
-                    frame_id: "camera".into(),
-                    width: c.width,
-                    height: c.height,
-                    distortion_model: "kannala_brandt".into(),
-                    d: c.k.to_vec(),
-                    k: vec![c.fx, c.skew, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
-                    r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-                    p: vec![
-                        c.fx, c.skew, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
-                    ],
-                },
-            ));
+            self.send(Item::Calibration(t, calibration(t, mission.camera())));
             self.scene(mission, t);
         }
         self.new_bodies(mission, t);
@@ -872,11 +943,33 @@ impl Observer for Recorder {
     }
 }
 
+/// The camera's calibration message: Kannala–Brandt, K with its skew, D =
+/// k1..k4.
+fn calibration(t: u64, c: &crate::camera::KannalaBrandt) -> fx::CameraCalibration {
+    fx::CameraCalibration {
+        timestamp: stamp(t),
+        frame_id: "camera".into(),
+        width: c.width,
+        height: c.height,
+        distortion_model: "kannala_brandt".into(),
+        d: c.k.to_vec(),
+        k: vec![c.fx, c.skew, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0],
+        r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        p: vec![
+            c.fx, c.skew, c.cx, 0.0, 0.0, c.fy, c.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
+        ],
+    }
+}
+
 /// The image's annotations: the detector's quadrilaterals and ids, and
 /// the sidecar truth's corners. Foxglove's image coordinates put the
 /// top-left pixel's top-left corner at (0, 0); ours put its centre there,
 /// so every point moves by half a pixel.
-fn annotate(t: u64, mission: &Mission, truth: &FrameTruth) -> fx::ImageAnnotations {
+fn annotate(
+    t: u64,
+    detections: &[crate::fiducial::Detection],
+    truth: &FrameTruth,
+) -> fx::ImageAnnotations {
     let point = |x: f64, y: f64| fx::Point2 {
         x: x + 0.5,
         y: y + 0.5,
@@ -901,7 +994,7 @@ fn annotate(t: u64, mission: &Mission, truth: &FrameTruth) -> fx::ImageAnnotatio
             1.0,
         ));
     }
-    for d in mission.detections() {
+    for d in detections {
         a.points.push(quad(
             d.corners.iter().map(|c| point(c.x, c.y)).collect(),
             color(0.1, 1.0, 0.2, 1.0),
