@@ -11,7 +11,7 @@ mod structure;
 
 pub use faults::{FAULT_SYNTAX, Fault, FaultKind, SensorName, When};
 pub use params::{
-    BLOCK_DENSITY, Daylight, Seabed, ThrusterSpec, VehicleParams, WaterParams,
+    BLOCK_DENSITY, Daylight, MarineSnow, Seabed, ThrusterSpec, VehicleParams, WaterParams,
     bluerov2_heavy_layout, reachable_inverse, thrust_matrix,
 };
 pub use structure::{Cell, Structure, StructureSpec, read_authors_json};
@@ -216,6 +216,13 @@ pub struct SceneFile {
     /// constant light from above).
     #[serde(default)]
     pub daylight: Option<Daylight>,
+    /// Marine snow in the water (default `None`: clear water).
+    #[serde(default)]
+    pub snow: Option<MarineSnow>,
+    /// The camera's exposure time, s: the vehicle's motion over it blurs
+    /// the frame (default 0: an instant, no blur).
+    #[serde(default)]
+    pub exposure_time: f64,
     /// Physics step rate, Hz (default 200).
     #[serde(default = "default_rate")]
     pub physics_rate: f64,
@@ -273,6 +280,8 @@ pub struct Scene {
     pub water: WaterParams,
     pub seabed: Seabed,
     pub daylight: Option<Daylight>,
+    pub snow: Option<MarineSnow>,
+    pub exposure_time: f64,
     pub physics_rate: f64,
     /// Seconds of station keeping, for a hover mission.
     pub hover: Option<f64>,
@@ -308,6 +317,17 @@ impl Scene {
         file.water.validate(path)?;
         if let Some(d) = &file.daylight {
             d.validate(path)?;
+        }
+        if let Some(s) = &file.snow {
+            s.validate(path)?;
+        }
+        // A machine-vision camera's exposure under a lamp is a few
+        // milliseconds; a tenth of a second is a long exposure already.
+        if !(file.exposure_time.is_finite() && (0.0..=0.1).contains(&file.exposure_time)) {
+            return Err(err(
+                "exposure_time",
+                format!("{}: must be 0 to 0.1 s", file.exposure_time),
+            ));
         }
         check_ballast(&file, path)?;
         let dir = path.parent().unwrap_or(Path::new("."));
@@ -412,6 +432,8 @@ impl Scene {
             water: file.water,
             seabed: file.seabed,
             daylight: file.daylight.clone(),
+            snow: file.snow.clone(),
+            exposure_time: file.exposure_time,
             physics_rate: file.physics_rate,
             hover: file.hover,
             faults: file.faults.clone(),

@@ -167,6 +167,89 @@ impl Daylight {
     }
 }
 
+/// Marine snow: particles suspended in the water (aggregates of organic
+/// matter, silt, bubbles), each a small matte sphere lit by the vehicle's
+/// lamp (and the light from above) and seen against the scene, where the
+/// camera's line of sight to it is clear (a scene's `snow`; default `None`:
+/// clear water, as a clean pool). Marine snow is by definition the
+/// aggregates over 0.5 mm; coastal and shelf waters hold about 1 to 100 of
+/// them a litre, sinking at tens to a few hundred metres a day (Alldredge &
+/// Silver, Progress in Oceanography 20, 1988).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MarineSnow {
+    /// Particles a cubic metre (default 1000: one a litre).
+    pub density: f64,
+    /// Diameter, m (default 1 mm).
+    pub diameter: f64,
+    /// Reflectance of a particle (default 0.5).
+    pub albedo: f64,
+    /// Sinking speed, m/s (default 1 mm/s, about 86 m a day).
+    pub sinking: f64,
+    /// The farthest particle drawn, m from the camera (default 2.5: past
+    /// it the lamp's light on a particle is under a grey level).
+    pub reach: f64,
+}
+
+impl Default for MarineSnow {
+    fn default() -> Self {
+        MarineSnow {
+            density: 1000.0,
+            diameter: 0.001,
+            albedo: 0.5,
+            sinking: 0.001,
+            reach: 2.5,
+        }
+    }
+}
+
+impl MarineSnow {
+    /// Checks the values a scene gave; `file` names it in errors.
+    pub fn validate(&self, file: &std::path::Path) -> Result<(), crate::error::Error> {
+        let err = |field: &str, v: f64, why: &str| {
+            crate::error::Error::field(file, format!("snow.{field}"), format!("{v}: {why}"))
+        };
+        if !(self.density.is_finite() && (0.0..=1e5).contains(&self.density)) {
+            return Err(err(
+                "density",
+                self.density,
+                "must be 0 to 100000 a cubic metre",
+            ));
+        }
+        if !(self.diameter.is_finite() && self.diameter > 0.0 && self.diameter <= 0.05) {
+            return Err(err(
+                "diameter",
+                self.diameter,
+                "must be above 0 and at most 0.05 m",
+            ));
+        }
+        if !(self.albedo.is_finite() && (0.0..=1.0).contains(&self.albedo)) {
+            return Err(err("albedo", self.albedo, "must be 0 to 1"));
+        }
+        if !(self.sinking.is_finite() && self.sinking.abs() <= 1.0) {
+            return Err(err(
+                "sinking",
+                self.sinking,
+                "must be at most 1 m/s either way",
+            ));
+        }
+        if !(self.reach.is_finite() && self.reach > 0.0 && self.reach <= 10.0) {
+            return Err(err("reach", self.reach, "must be above 0 and at most 10 m"));
+        }
+        // The sphere of the reach holds (4/3)π·density·reach³ particles, each
+        // projected every frame: over a million is refused rather than
+        // crawled through.
+        if 4.0 / 3.0 * std::f64::consts::PI * self.density * self.reach.powi(3) > 1e6 {
+            return Err(err(
+                "density",
+                self.density,
+                "with this reach puts over a million particles around the camera",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The water the twin runs in.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
