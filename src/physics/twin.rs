@@ -757,6 +757,49 @@ impl Twin {
             .is_some()
     }
 
+    /// How far from `from` along each unit direction of `dirs` the first
+    /// collider other than the vehicle's own hull lies, up to `max` m
+    /// (`None`: nothing nearer): the depth the camera sees along each ray.
+    /// The broad phase is the last step's.
+    pub fn ray_distances(
+        &self,
+        from: &Vector3<f64>,
+        dirs: &[Vector3<f64>],
+        max: f64,
+    ) -> Vec<Option<f64>> {
+        use rayon::prelude::*;
+        let origin = to_glam(from);
+        let vehicle = self.vehicle;
+        // In chunks across the cores, a query pipeline each (cheap: it
+        // borrows the broad phase).
+        dirs.par_chunks(512)
+            .flat_map_iter(|chunk| {
+                let skip = move |_: ColliderHandle, c: &Collider| c.parent() != Some(vehicle);
+                let query = self
+                    .world
+                    .query_pipeline_with_filter(QueryFilter::default().predicate(&skip));
+                chunk
+                    .iter()
+                    .map(|d| {
+                        query
+                            .cast_ray(&Ray::new(origin, to_glam(d)), max as f32, true)
+                            .map(|(_, toi)| toi as f64)
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    }
+
+    /// Sets the vehicle's velocity: `linear` in the world frame (m/s),
+    /// `angular` in the body frame (rad/s), as `velocities` gives them (for
+    /// scripted frames of a moving camera).
+    pub fn set_vehicle_velocity(&mut self, linear: &Vector3<f64>, angular: &Vector3<f64>) {
+        let (_, q) = self.pose();
+        let b = &mut self.world.bodies[self.vehicle];
+        b.set_linvel(to_glam(linear), true);
+        b.set_angvel(to_glam(&(q * angular)), true);
+    }
+
     /// Where a body is: its frame's origin (underside centre) and
     /// `world_from_body` orientation.
     pub fn body_pose(&self, id: BlockId) -> (Vector3<f64>, UnitQuaternion<f64>) {

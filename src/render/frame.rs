@@ -36,6 +36,11 @@ pub struct RenderSettings {
     pub water: WaterLook,
     /// The seabed's texture (the scene's `seabed`).
     pub seabed: crate::scene::Seabed,
+    /// Marine snow in the water (the scene's `snow`; `None`: clear water).
+    pub snow: Option<crate::scene::MarineSnow>,
+    /// The exposure time, s, over which the vehicle's motion blurs the
+    /// frame (the scene's `exposure_time`; 0: an instant).
+    pub exposure_time: f64,
     pub noise: SensorNoise,
     /// Seed of the sensor noise.
     pub seed: u64,
@@ -62,6 +67,8 @@ impl RenderSettings {
             remap: RemapAt::Auto,
             water: WaterLook::default(),
             seabed: crate::scene::Seabed::Flat,
+            snow: None,
+            exposure_time: 0.0,
             noise: SensorNoise::default(),
             seed: 0,
             altitude: 1.0,
@@ -71,13 +78,21 @@ impl RenderSettings {
 }
 
 impl RenderSettings {
+    /// Whether frames get more than the faces' draw: marine snow or an
+    /// exposure time to blur over.
+    pub fn adds_to_exposure(&self) -> bool {
+        self.snow.is_some() || self.exposure_time > 0.0
+    }
+
     /// The settings a scene's camera is rendered with: its camera's size,
-    /// the exposure for its working altitude, its seabed and daylight;
-    /// seed 0.
+    /// the exposure for its working altitude, its seabed, daylight, marine
+    /// snow and exposure time; seed 0.
     pub fn for_scene(scene: &crate::scene::Scene) -> Self {
         let mut s = RenderSettings::for_camera(&scene.camera);
         s.altitude = scene.altitude;
         s.seabed = scene.seabed;
+        s.snow = scene.snow.clone();
+        s.exposure_time = scene.exposure_time;
         if let Some(d) = &scene.daylight {
             s.water.ambient = d.surface_radiance;
             s.water.ambient_attenuation = d.diffuse_attenuation;

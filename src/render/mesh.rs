@@ -191,14 +191,22 @@ pub fn floor(centre: &Point3<f64>, side: f64, z: f64) -> Mesh {
 /// axis.
 pub fn vehicle_frame(size: [f64; 3]) -> Mesh {
     let mut m = Mesh::default();
-    let [l, w, h] = size;
-    let (t, below) = (0.02, 0.015);
-    for side in [-1.0, 1.0] {
-        let y = side * (0.5 * w - 0.5 * t);
-        m.add_box(
-            &Vector3::new(-0.5 * l, y - 0.5 * t, -0.5 * h - below),
-            &Vector3::new(0.5 * l, y + 0.5 * t, -0.5 * h + 0.06),
-        );
+    for (lo, hi) in vehicle_skids(size) {
+        m.add_box(&lo, &hi);
     }
     m
+}
+
+/// The skids of `vehicle_frame`, each a box (lowest and highest corner) in
+/// the body frame.
+pub fn vehicle_skids(size: [f64; 3]) -> [(Vector3<f64>, Vector3<f64>); 2] {
+    let [l, w, h] = size;
+    let (t, below) = (0.02, 0.015);
+    [-1.0, 1.0].map(|side| {
+        let y = side * (0.5 * w - 0.5 * t);
+        (
+            Vector3::new(-0.5 * l, y - 0.5 * t, -0.5 * h - below),
+            Vector3::new(0.5 * l, y + 0.5 * t, -0.5 * h + 0.06),
+        )
+    })
 }

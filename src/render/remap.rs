@@ -477,6 +477,41 @@ impl HostRemap {
 /// (half up: the cast truncates a non-negative value; `f32::round` is a
 /// library call on baseline x86-64).
 #[inline(always)]
+/// A linear frame (0..1 of full scale, `channels` a pixel, rows of
+/// `width`) through the sensor, as the remap's last step: the same noise
+/// for the same key, then 8 bits.
+pub(crate) fn expose(
+    signal: &[f32],
+    width: usize,
+    channels: usize,
+    noise: Option<HostNoise>,
+) -> Vec<u8> {
+    use rayon::prelude::*;
+    let row = width * channels;
+    let mut out = vec![0u8; signal.len()];
+    let columns: Option<Vec<u32>> = noise.map(|n| {
+        (0..width as u32)
+            .flat_map(|x| (0..channels).map(move |c| pcg(x ^ n.keys[c])))
+            .collect()
+    });
+    out.par_chunks_mut(row)
+        .zip(signal.par_chunks(row))
+        .enumerate()
+        .for_each(|(y, (o, s))| match (&noise, &columns) {
+            (Some(n), Some(columns)) => {
+                for ((o, &s), &h) in o.iter_mut().zip(s).zip(columns) {
+                    *o = unorm8(sensor(s, h, y as u32, n));
+                }
+            }
+            _ => {
+                for (o, &s) in o.iter_mut().zip(s) {
+                    *o = unorm8(s);
+                }
+            }
+        });
+    out
+}
+
 fn unorm8(v: f32) -> u8 {
     (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
 }

@@ -16,8 +16,9 @@ use super::kit::{
     pose_matrix, push_f32, texture, upload,
 };
 use super::mesh::{self, Mesh, VERTEX_BYTES};
+use super::optics::Exposure;
 use super::print::marker_mips;
-use super::remap::{HostNoise, HostRemap, RemapAt};
+use super::remap::{HostNoise, HostRemap, RemapAt, expose};
 use super::tables::{RemapTables, lookup_tables, pixel_samples, remap_tiles};
 use crate::camera::KannalaBrandt;
 use crate::fiducial::Dictionary;
@@ -129,6 +130,9 @@ struct InFlight {
     slot: usize,
     frame: u64,
     submission: wgpu::SubmissionIndex,
+    /// What its exposure adds (snow, blur), worked out from the twin as
+    /// it was at `submit`.
+    exposure: Option<Exposure>,
 }
 
 const FACE_STRIDE: u64 = 256;
@@ -323,6 +327,15 @@ impl Renderer {
         }
         self.write_instances(twin)?;
         self.write_uniforms(camera_position, world_from_camera, frame, time);
+        let exposure = Exposure::prepare(
+            &self.camera,
+            &self.settings,
+            self.exposure,
+            twin,
+            camera_position,
+            world_from_camera,
+            time,
+        );
         let device = &self.gpu.device;
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("frame"),
@@ -345,6 +358,7 @@ impl Renderer {
                 slot,
                 frame,
                 submission,
+                exposure,
             });
             return Ok(());
         }
@@ -354,6 +368,7 @@ impl Renderer {
             slot: 0,
             frame,
             submission,
+            exposure,
         });
         Ok(())
     }
@@ -545,26 +560,38 @@ impl Renderer {
         rx.recv()
             .map_err(|e| RenderError::Readback(e.to_string()))?
             .map_err(|e| RenderError::Readback(e.to_string()))?;
+        let n = &self.settings.noise;
+        let noise = (!n.is_none()).then(|| HostNoise {
+            read: n.read_noise as f32,
+            full_well: n.full_well as f32,
+            keys: noise_keys(self.settings.seed, flight.frame),
+        });
+        // With snow or blur the picture is finished noiseless, and the
+        // sensor's noise comes last.
+        let finish = |pixels: Vec<u8>| match &flight.exposure {
+            Some(e) => expose(&e.apply(&pixels), w as usize, channels as usize, noise),
+            None => pixels,
+        };
         if let Some(host) = &self.host {
-            let n = &self.settings.noise;
-            let noise = (!n.is_none()).then(|| HostNoise {
-                read: n.read_noise as f32,
-                full_well: n.full_well as f32,
-                keys: noise_keys(self.settings.seed, flight.frame),
-            });
             let mut pixels = Vec::new();
             {
                 let data = slice
                     .get_mapped_range()
                     .map_err(|e| RenderError::Readback(e.to_string()))?;
-                host.remap.run(&data, channels as usize, noise, &mut pixels);
+                let direct = if flight.exposure.is_some() {
+                    None
+                } else {
+                    noise
+                };
+                host.remap
+                    .run(&data, channels as usize, direct, &mut pixels);
             }
             host.faces[flight.slot].unmap();
             return Ok(Frame {
                 width: w,
                 height: h,
                 channels,
-                pixels,
+                pixels: finish(pixels),
             });
         }
         let mut pixels = Vec::with_capacity((w * h * channels) as usize);
@@ -589,7 +616,7 @@ impl Renderer {
             width: w,
             height: h,
             channels,
-            pixels,
+            pixels: finish(pixels),
         })
     }
 
@@ -722,7 +749,10 @@ impl Renderer {
         for v in noise_keys(self.settings.seed, frame) {
             lens.extend_from_slice(&v.to_le_bytes());
         }
-        lens.extend_from_slice(&u32::from(!n.is_none()).to_le_bytes());
+        // With snow or blur the shader's frame is noiseless: the host adds
+        // the sensor's noise after them.
+        let noisy = !n.is_none() && !self.settings.adds_to_exposure();
+        lens.extend_from_slice(&u32::from(noisy).to_le_bytes());
         q.write_buffer(&self.lens_uniform, 0, &lens);
     }
 }

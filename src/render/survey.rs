@@ -87,7 +87,8 @@ impl Survey {
     }
 
     /// Steps the physics to time `t` and puts the vehicle where the flight
-    /// has it then; returns the camera's pose (`world_from_camera`).
+    /// has it then, moving as it moves then; returns the camera's pose
+    /// (`world_from_camera`).
     pub fn advance_to(&mut self, t: f64) -> (Vector3<f64>, UnitQuaternion<f64>) {
         let (p, q) = self.vehicle_at(t);
         self.twin.place_vehicle(&p, &q);
@@ -101,6 +102,20 @@ impl Survey {
             self.twin.step();
         }
         self.twin.place_vehicle(&p, &q);
+        // Moving as the flight moves it, for the exposure's blur.
+        let (v, w) = self.vehicle_velocity_at(t);
+        self.twin.set_vehicle_velocity(&v, &w);
         self.twin.camera_pose()
+    }
+
+    /// The flight's velocity at time `t`: linear in the world frame (m/s),
+    /// angular in the vehicle's (rad/s; the heading's turn).
+    pub fn vehicle_velocity_at(&self, t: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let rate = std::f64::consts::TAU / self.period;
+        let a = rate * t;
+        (
+            Vector3::new(-a.sin(), a.cos(), 0.0) * (self.radius * rate),
+            Vector3::new(0.0, 0.0, 0.5 * rate),
+        )
     }
 }
