@@ -5,8 +5,10 @@
 //! frames after 3 of warm-up. `-- --frames N` changes the count, `--config
 //! K` runs only the K-th configuration. The first is the default, its remap
 //! where `RemapAt::Auto` puts it for the device (the host's cores on a CPU
-//! device, the shader on a GPU); the next ones remap in the shader, and the
-//! last two compare the shader's remap and the host's.
+//! device, the shader on a GPU); the next ones remap in the shader, the
+//! next two compare the shader's remap and the host's, and the last two add
+//! the motion blur of the survey's flight over a 5 ms exposure, then marine
+//! snow too (`render::optics`).
 
 use std::time::Instant;
 use tidemark::render::{Gpu, RemapAt, RenderSettings, Renderer, SensorNoise, Survey};
@@ -27,8 +29,10 @@ fn main() {
     let scene = Scene::load(std::path::Path::new("scenes/wall.ron")).expect("scenes/wall.ron");
     let mut survey = Survey::new(&scene, 8);
     survey.advance_to(0.0);
-    // (name, mono, face MSAA, remap samples, noise, where the remap runs)
-    let configs: [(&str, bool, u32, u32, bool, RemapAt); 8] = [
+    // (name, mono, face MSAA, remap samples, noise, where the remap runs,
+    // exposure time s, marine snow)
+    type Config = (&'static str, bool, u32, u32, bool, RemapAt, f64, bool);
+    let configs: [Config; 10] = [
         (
             "mono, MSAA 1, 2x2 remap, noise (default)",
             true,
@@ -36,6 +40,8 @@ fn main() {
             4,
             true,
             RemapAt::Auto,
+            0.0,
+            false,
         ),
         (
             "mono, MSAA 4, 2x2 remap, noise",
@@ -44,6 +50,8 @@ fn main() {
             4,
             true,
             RemapAt::Device,
+            0.0,
+            false,
         ),
         (
             "mono, MSAA 4, 1 remap, noise",
@@ -52,6 +60,8 @@ fn main() {
             1,
             true,
             RemapAt::Device,
+            0.0,
+            false,
         ),
         (
             "mono, MSAA 1, 1 remap, noise",
@@ -60,6 +70,8 @@ fn main() {
             1,
             true,
             RemapAt::Device,
+            0.0,
+            false,
         ),
         (
             "RGB, MSAA 4, 2x2 remap, noise",
@@ -68,6 +80,8 @@ fn main() {
             4,
             true,
             RemapAt::Device,
+            0.0,
+            false,
         ),
         (
             "mono, MSAA 1, 2x2 remap, no noise",
@@ -76,6 +90,8 @@ fn main() {
             4,
             false,
             RemapAt::Device,
+            0.0,
+            false,
         ),
         (
             "default, remap in the shader",
@@ -84,6 +100,8 @@ fn main() {
             4,
             true,
             RemapAt::Device,
+            0.0,
+            false,
         ),
         (
             "default, remap on the host",
@@ -92,6 +110,28 @@ fn main() {
             4,
             true,
             RemapAt::Host,
+            0.0,
+            false,
+        ),
+        (
+            "default, 5 ms of motion blur",
+            true,
+            1,
+            4,
+            true,
+            RemapAt::Auto,
+            0.005,
+            false,
+        ),
+        (
+            "default, 5 ms of blur, snow 1000/m³",
+            true,
+            1,
+            4,
+            true,
+            RemapAt::Auto,
+            0.005,
+            true,
         ),
     ];
     // `-- --config K` runs only the K-th configuration (0-based).
@@ -101,7 +141,9 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok());
     let mut device = String::new();
-    for (k, (name, mono, msaa, supersample, noise, remap)) in configs.into_iter().enumerate() {
+    for (k, (name, mono, msaa, supersample, noise, remap, exposure_time, snow)) in
+        configs.into_iter().enumerate()
+    {
         if only.is_some_and(|o| o != k) {
             continue;
         }
@@ -119,6 +161,8 @@ fn main() {
         if !noise {
             s.noise = SensorNoise::none();
         }
+        s.exposure_time = exposure_time;
+        s.snow = snow.then(tidemark::scene::MarineSnow::default);
         let markers = survey.markers.clone();
         let mut r =
             Renderer::new(gpu, &scene.camera, s, &survey.twin, markers, 64).expect("renderer");
