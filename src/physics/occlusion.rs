@@ -27,6 +27,11 @@ pub struct Occluders {
     block_fill: f64,
     plate_side: f64,
     plate_height: f64,
+    /// The pin on a block with nothing on it: a square column `pin_half` m
+    /// each side of the block's axis and `pin_height` m tall on its top (a
+    /// box round the pin's cone at its base; zero: no pins).
+    pin_half: f64,
+    pin_height: f64,
     min: [i32; 3],
     dims: [i32; 3],
     cells: Vec<Occluder>,
@@ -41,7 +46,10 @@ fn vec(v: &Vector3<f64>) -> Vector {
 
 impl Occluders {
     /// An empty grid covering columns `min..=max` (i, j) and `layers` layers
-    /// (plus one above them for plates on the top layer).
+    /// (plus one above them for plates on the top layer). A plate is
+    /// `plate_side` m across and stands `plate_height` m on the floor of its
+    /// cell (its face; taller than the layer, it stands into the cell
+    /// above, as a plate's face does over the blocks of its own layer).
     pub fn new(
         pitch: f64,
         layer: f64,
@@ -58,12 +66,28 @@ impl Occluders {
             // Blocks leave a small gap to their neighbours.
             block_fill: 0.98,
             plate_side: plate_side.min(pitch),
-            plate_height: plate_height.min(layer),
+            plate_height,
+            pin_half: 0.0,
+            pin_height: 0.0,
             min: [min[0], min[1], 0],
             dims,
             cells: vec![Occluder::Empty; (dims[0] * dims[1] * dims[2]) as usize],
             per_layer: vec![0; dims[2] as usize],
         }
+    }
+
+    /// The same grid with a pin on every block whose cell above is empty
+    /// (a block or plate seated on a block takes its pin in its socket).
+    pub fn with_pins(mut self, pin_half: f64, pin_height: f64) -> Self {
+        self.pin_half = pin_half;
+        self.pin_height = pin_height;
+        self
+    }
+
+    /// How far anything stands above the top of its cell's layer: a pin,
+    /// or a plate taller than the layer.
+    fn overhang(&self) -> f64 {
+        self.pin_height.max(self.plate_height - self.layer).max(0.0)
     }
 
     fn index(&self, c: [i32; 3]) -> Option<usize> {
@@ -137,7 +161,7 @@ impl Occluders {
         let (i0, i1) = (cell(lo.x, self.pitch, 0.5), cell(hi.x, self.pitch, 0.5));
         let (j0, j1) = (cell(lo.y, self.pitch, 0.5), cell(hi.y, self.pitch, 0.5));
         // A pin reaches up out of the layer below the box's bottom.
-        let k0 = cell(lo.z - pin_height, self.layer, 0.0);
+        let k0 = cell(lo.z - pin_height.max(self.overhang()), self.layer, 0.0);
         let k1 = cell(hi.z, self.layer, 0.0);
         let target = Aabb::new(vec(lo), vec(hi));
         for k in k0..=k1 {
@@ -165,8 +189,27 @@ impl Occluders {
         false
     }
 
+    /// The pin standing on the block in cell `c`, if it has one and nothing
+    /// sits on it.
+    fn pin(&self, c: [i32; 3]) -> Option<Aabb> {
+        if self.pin_height <= 0.0
+            || self.get(c) != Occluder::Block
+            || self.get([c[0], c[1], c[2] + 1]) != Occluder::Empty
+        {
+            return None;
+        }
+        let (x, y) = (c[0] as f64 * self.pitch, c[1] as f64 * self.pitch);
+        let top = (c[2] + 1) as f64 * self.layer;
+        let h = self.pin_half;
+        Some(Aabb::new(
+            vec(&Vector3::new(x - h, y - h, top)),
+            vec(&Vector3::new(x + h, y + h, top + self.pin_height)),
+        ))
+    }
+
     /// Whether the open segment from `from` to `to` passes through a block
-    /// or plate, ignoring the cell `ignore` (the target's own plate). The
+    /// or plate (or a pin, with `with_pins`), ignoring the cell `ignore`
+    /// (the target's own plate). The
     /// last `end_clearance` metres before `to` are not tested, so a point
     /// on a surface does not hide itself.
     pub fn blocked(
@@ -204,11 +247,12 @@ impl Occluders {
         let hi = [
             (self.min[0] + self.dims[0]) as f64 * self.pitch - 0.5 * self.pitch,
             (self.min[1] + self.dims[1]) as f64 * self.pitch - 0.5 * self.pitch,
-            // Nothing stands above the top of the highest occupied layer.
+            // Nothing stands above the top of the highest occupied layer
+            // but its pins and plates.
             self.per_layer
                 .iter()
                 .rposition(|&n| n > 0)
-                .map_or(0.0, |k| (k + 1) as f64 * self.layer),
+                .map_or(0.0, |k| (k + 1) as f64 * self.layer + self.overhang()),
         ];
         let (mut t0, mut t1) = (0.0f64, max_t);
         for a in 0..3 {
@@ -248,15 +292,29 @@ impl Occluders {
                 t_delta[a] = scale[a] / -dir[a];
             }
         }
+        let hits = |b: Option<Aabb>| b.is_some_and(|b| b.intersects_local_ray(&ray, max_t as f32));
         let mut t = t0;
         while t <= t1 {
             if Some(cell) != ignore {
                 let what = self.get(cell);
-                if self
-                    .aabb(cell, what)
-                    .is_some_and(|aabb| aabb.intersects_local_ray(&ray, max_t as f32))
-                {
+                if hits(self.aabb(cell, what)) {
                     return Some((cell, what));
+                }
+            }
+            // What stands up into this cell from the one below: its pin, or
+            // a plate taller than the layer.
+            let below = [cell[0], cell[1], cell[2] - 1];
+            if Some(below) != ignore {
+                let what = self.get(below);
+                let reaches = match what {
+                    Occluder::Plate => {
+                        self.plate_height > self.layer && hits(self.aabb(below, what))
+                    }
+                    Occluder::Block => hits(self.pin(below)),
+                    Occluder::Empty => false,
+                };
+                if reaches {
+                    return Some((below, what));
                 }
             }
             // Next cell along the ray.
@@ -299,6 +357,62 @@ mod tests {
         assert!(!o.blocked(&above, &Vector3::new(0.0, 0.0, 0.0), Some([0, 0, 0]), 1e-6));
         // A point on top of the block is not hidden by the block itself.
         assert!(!o.blocked(&above, &Vector3::new(0.1, 0.1, 1.0), None, 1e-4));
+    }
+
+    #[test]
+    fn a_neighbours_pin_and_a_plate_taller_than_its_layer_hide_what_is_behind_them() {
+        // Hardware proportions: 0.205 m pitch, 0.23 m layers, a plate's
+        // face 0.25 m up, pins 0.045 m tall and 0.09 m across at the base.
+        let (p, l) = (0.205, 0.23);
+        let plain = Occluders::new(p, l, [-5, -5], [5, 5], 2, 0.13, 0.25);
+        let mut o = plain.clone().with_pins(0.045, 0.045);
+        let mut plain = plain;
+        for g in [&mut o, &mut plain] {
+            g.set([0, 0, 0], Occluder::Plate);
+            g.set([1, 0, 0], Occluder::Block);
+        }
+        // A face corner on the plate at (0, 0), seen low across the block
+        // at (1, 0): the ray passes 0.02–0.045 m over the block's top,
+        // through its pin.
+        let corner = Vector3::new(0.0, 0.0, 0.25);
+        let camera = Vector3::new(1.0, 0.0, 0.25 + 0.03 * 1.0 / p);
+        assert_eq!(
+            o.first_hit(&camera, &corner, Some([0, 0, 0]), 1e-4),
+            Some(([1, 0, 0], Occluder::Block))
+        );
+        // Without pins the block's box alone lets it through.
+        assert!(!plain.blocked(&camera, &corner, Some([0, 0, 0]), 1e-4));
+        // A block under a block or a plate holds its pin in their socket;
+        // the block on top has its own.
+        assert!(o.pin([1, 0, 0]).is_some());
+        o.set([1, 0, 1], Occluder::Block);
+        assert!(o.pin([1, 0, 0]).is_none());
+        let z = 2.0 * l + 0.02;
+        let (a, b) = (Vector3::new(2.0 * p, 0.0, z), Vector3::new(0.0, 0.0, z));
+        assert_eq!(
+            o.first_hit(&a, &b, None, 1e-4),
+            Some(([1, 0, 1], Occluder::Block))
+        );
+        o.set([1, 0, 2], Occluder::Plate);
+        assert!(o.pin([1, 0, 1]).is_none());
+        o.set([1, 0, 2], Occluder::Empty);
+        // A plate's 0.02 m above its layer hides a ray that passes 0.01 m
+        // over the layer's top, in the cell above it.
+        let plate = [3, 0, 0];
+        o.set(plate, Occluder::Plate);
+        let (a, b) = (
+            Vector3::new(2.0 * p, 0.0, l + 0.01),
+            Vector3::new(4.0 * p, 0.0, l + 0.01),
+        );
+        assert_eq!(
+            o.first_hit(&a, &b, None, 1e-4),
+            Some((plate, Occluder::Plate))
+        );
+        // Not when it is the target's own plate.
+        assert!(!o.blocked(&a, &b, Some(plate), 1e-4));
+        // Nor 0.03 m over the layer: above the plate's face.
+        let lift = Vector3::new(0.0, 0.0, 0.02);
+        assert!(!o.blocked(&(a + lift), &(b + lift), None, 1e-4));
     }
 
     #[test]

@@ -150,16 +150,19 @@ impl<'a> World<'a> {
     /// The empty foundation with the markers at their starts.
     pub fn new(scene: &'a Scene) -> Self {
         let layers = scene.layer_count() + 1;
-        let side = scene.marker_size * 1.15;
+        // The twin's own shapes: the plate as wide as its body and as tall
+        // as its face, the pins on the blocks' tops.
+        let g = BlockGeometry::for_grid(&scene.grid);
         let mut occluders = Occluders::new(
             scene.grid.pitch,
             scene.grid.layer,
             scene.foundation_min,
             scene.foundation_max,
             layers,
-            side,
-            scene.plate_height,
-        );
+            2.0 * g.plate_half_side(scene.marker_size),
+            g.plate_top(scene.plate_height),
+        )
+        .with_pins(g.pin_base, g.pin_height);
         for m in &scene.markers {
             occluders.set(m.start, Occluder::Plate);
         }
