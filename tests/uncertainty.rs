@@ -442,3 +442,27 @@ fn a_larger_marker_seen_from_farther_has_proportionally_larger_noise() {
         .eigenvalues[0];
     assert!((b / a / (k * k) - 1.0).abs() < 1e-6, "{}", b / a / (k * k));
 }
+
+#[test]
+fn the_calibrated_field_reaches_as_far_in_every_direction() {
+    // The paper's calibration box is x, y ∈ [−1.5, 1.5] m (§VI.C): a
+    // marker counts inside it out to 1.5 m off the axis whichever way it
+    // lies, not 2.1 m on the diagonals, so turning the vehicle about its
+    // axis never changes what the field holds.
+    let model = NoiseModel::default_model();
+    for depth in [0.3, 0.6, 1.5] {
+        for k in 0..72 {
+            let a = k as f64 * 5f64.to_radians();
+            let at = |d: f64| Vector3::new(d * a.cos(), d * a.sin(), depth);
+            assert!(model.in_field(&at(1.49)), "{k} {depth}");
+            assert!(!model.in_field(&at(1.51)), "{k} {depth}");
+            // A marker that is in the field is predicted a covariance.
+            assert!(model.predict(&at(1.49)).is_some());
+            assert!(model.predict(&at(1.51)).is_none());
+        }
+    }
+    // Depth keeps the bundled model's calibrated limits (0.15 to 2.0 m).
+    assert!(!model.in_field(&Vector3::new(0.0, 0.0, 0.14)));
+    assert!(!model.in_field(&Vector3::new(0.0, 0.0, 2.1)));
+    assert!(model.in_field(&Vector3::new(0.0, 0.0, 1.9)));
+}

@@ -323,9 +323,18 @@ impl NoiseModel {
         Ok(model)
     }
 
-    /// Whether a relative position lies inside the calibrated field.
+    /// Whether a relative position lies inside the calibrated field: its
+    /// depth within the calibrated depths and its distance off the optical
+    /// axis within the largest circle the calibrated box of x and y holds
+    /// (1.5 m for the paper's box, §VI.C). The same edge in every direction:
+    /// the box itself would count a marker 1.5 m away along x or y but
+    /// 2.1 m away on a diagonal, so the field's reach would turn with the
+    /// vehicle's heading.
     pub fn in_field(&self, r: &Vector3<f64>) -> bool {
-        self.predictor.log_spline.contains(r)
+        let s = &self.predictor.log_spline;
+        let (cx, cy) = (0.5 * (s.lo[0] + s.hi[0]), 0.5 * (s.lo[1] + s.hi[1]));
+        let reach = 0.5 * (s.hi[0] - s.lo[0]).min(s.hi[1] - s.lo[1]);
+        s.contains(r) && (r.x - cx).powi(2) + (r.y - cy).powi(2) <= reach * reach
     }
 
     /// Σ(r) by Algorithm 2, or `None` outside the calibrated field (where the
