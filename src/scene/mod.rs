@@ -110,7 +110,7 @@ pub enum Walk {
     /// A search over the markers' configurations for the fewest, surest
     /// hops, a marker leaving a finished cluster's slot hopping straight
     /// on (`planning::search`); the gait where the search finds no walk.
-    /// `table1_200`, `pyramid_1800` and `dave_74` are planned so.
+    /// `table1_200`, `pyramid_1800` and `dave_slab` are planned so.
     Planned,
 }
 
