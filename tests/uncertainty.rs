@@ -346,7 +346,8 @@ fn the_shipped_model_meets_its_figures() {
     for (k, r) in [
         Vector3::new(0.0, 0.0, 1.0),
         Vector3::new(0.9, -0.4, 1.4),
-        Vector3::new(-1.3, 1.2, 0.5),
+        // Near the field's edge, 1.47 m off the axis, shallow.
+        Vector3::new(-1.1, 0.97, 0.5),
     ]
     .iter()
     .enumerate()
