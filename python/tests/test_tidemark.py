@@ -211,7 +211,7 @@ def test_step_reports_the_sensors_and_the_state(scenes):
     assert 0.0 < estimate["certainty"] <= 1.0
     assert np.linalg.norm(estimate["position"] - truth) < 0.05
     assert state["markers_in_view"] == 2 and sorted(estimate["markers"]) == [0, 1]
-    assert state["phase"] in {"idle", "hold"}
+    assert state["phase"] == "station"
     assert isinstance(state["events"], list)
 
 

@@ -106,7 +106,10 @@ pub enum Phase {
     Ascend,
     Release,
     Verify,
+    /// Holding without a fix (the authors' rule), or a sensor faulted.
     Hold,
+    /// Keeping station over a goal with nothing to do (a hover mission).
+    Station,
     Idle,
 }
 
@@ -337,9 +340,10 @@ impl Executor {
             .collect()
     }
 
-    /// Holds still at `position` (a hover mission, or between actions).
+    /// Keeps station at `position` (a hover mission).
     pub fn hold_at(&mut self, position: Vector3<f64>) {
         self.goal.position = position;
+        self.phase = Phase::Station;
     }
 
     /// Starts action `index` at time `now`; a marker is taken from where

@@ -53,7 +53,7 @@ pub const TOPICS: [&str; 7] = [
 ];
 
 /// The JSON schema of `/mission`'s messages.
-const TICK_SCHEMA: &str = r#"{"type":"object","title":"tidemark.Tick","properties":{"time":{"type":"number","description":"simulated time, s"},"action":{"type":["integer","null"]},"phase":{"type":"string","enum":["transit","settle","plunge","grasp","trim","ascend","release","verify","hold","idle"]},"certainty":{"type":"number","description":"C* of the last fused estimate"},"markers_in_view":{"type":"integer"},"markers_used":{"type":"integer"},"error":{"type":["number","null"],"description":"last fix's |estimate - truth|, m"},"belief_error":{"type":"number","description":"|belief - truth| now, m"}}}"#;
+const TICK_SCHEMA: &str = r#"{"type":"object","title":"tidemark.Tick","properties":{"time":{"type":"number","description":"simulated time, s"},"action":{"type":["integer","null"]},"phase":{"type":"string","enum":["transit","settle","plunge","grasp","trim","ascend","release","verify","hold","station","idle"]},"certainty":{"type":"number","description":"C* of the last fused estimate"},"markers_in_view":{"type":"integer"},"markers_used":{"type":"integer"},"error":{"type":["number","null"],"description":"last fix's |estimate - truth|, m"},"belief_error":{"type":"number","description":"|belief - truth| now, m"}}}"#;
 
 /// A body that moved less than this since its last transform is not sent
 /// again (m, rad).
