@@ -569,3 +569,72 @@ fn a_marker_face_behind_a_neighbours_pin_is_not_in_view() {
     let angle = first.hypot(0.15).atan2(0.6).to_degrees();
     assert!((45.0..67.0).contains(&angle), "{angle}°");
 }
+
+#[test]
+fn the_authors_unload_plans_are_read_as_marker_moves_and_checked() {
+    // Our own file in the format of the authors' `param/plan_*.json`: each
+    // entry moves what stands in `from` to `to`. The markers start at
+    // (1, 0) and (1, 1); written out by hand, the same walk is these four
+    // MOVEMARKERs.
+    let scene = Scene::load(&root().join("tests/data/hopping.ron")).unwrap();
+    let path = root().join("tests/data/hopping_unload_plan.json");
+    let plan = Plan::load(&path, &scene).unwrap();
+    let mm = |marker, from: [i32; 2], to: [i32; 2]| Action::MoveMarker {
+        marker,
+        from: [from[0], from[1], 0],
+        to: [to[0], to[1], 0],
+    };
+    assert_eq!(
+        plan.actions,
+        vec![
+            mm(0, [1, 0], [4, 0]),
+            mm(1, [1, 1], [1, 0]),
+            mm(1, [1, 0], [3, 0]),
+            mm(0, [4, 0], [6, 0]),
+        ]
+    );
+    // The checker says what such a walk costs with two markers: one in
+    // view while the other is carried, so no step has two.
+    let report = check(&scene, &plan);
+    assert_eq!(report.two_in_view, 0.0);
+    assert_eq!(report.steps.len(), 8, "a pickup and a drop a move");
+    assert!(
+        report.steps.iter().all(|s| s.visible.len() == 1),
+        "{report:?}"
+    );
+    assert!(
+        report.steps.iter().all(|s| s.infeasible.is_none()),
+        "{report:?}"
+    );
+    // It places no block: the slots are left empty, and said so.
+    assert_eq!(report.missing_slots.len(), 2);
+    // A step that moves a block (here a cell with nothing in it), one onto
+    // a marker, an angle that is not a number: refused, naming the entry.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let refused = |edit: &str| {
+        Plan::from_json(edit, &path, &scene)
+            .expect_err(edit)
+            .to_string()
+    };
+    let e = refused(&text.replacen(
+        r#""from": {"x": 4, "y": 0"#,
+        r#""from": {"x": 5, "y": 0"#,
+        1,
+    ));
+    assert!(
+        e.contains("hopping_unload_plan.json")
+            && e.contains("unload_plan[3].from")
+            && e.contains("(5, 0, 0) holds none of the markers"),
+        "{e}"
+    );
+    let e = refused(&text.replacen(r#""to": {"x": 4, "y": 0"#, r#""to": {"x": 1, "y": 1"#, 1));
+    assert!(
+        e.contains("unload_plan[0].to") && e.contains("marker 1 stands there"),
+        "{e}"
+    );
+    let e = refused(&text.replacen(r#""from_angle": 0,"#, r#""from_angle": "east","#, 1));
+    assert!(
+        e.contains("hopping_unload_plan.json") && e.contains("line 2"),
+        "{e}"
+    );
+}

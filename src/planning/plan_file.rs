@@ -49,12 +49,21 @@ impl Plan {
         Plan::from_json(&text, path, scene)
     }
 
+    /// A plan from JSON text: tidemark's own, or the authors' `unload_plan`
+    /// (see `UnloadPlan`), told apart by that key.
     pub fn from_json(text: &str, path: &Path, scene: &Scene) -> Result<Plan, Error> {
-        let plan: Plan = serde_json::from_str(text).map_err(|e| Error::Syntax {
+        let syntax = |e: serde_json::Error| Error::Syntax {
             file: path.to_path_buf(),
             line: e.line(),
             reason: format!("column {}: {e}", e.column()),
-        })?;
+        };
+        let value: serde_json::Value = serde_json::from_str(text).map_err(syntax)?;
+        let plan: Plan = if value.get("unload_plan").is_some() {
+            let theirs: UnloadPlan = serde_json::from_str(text).map_err(syntax)?;
+            theirs.to_plan(path, scene)?
+        } else {
+            serde_json::from_str(text).map_err(syntax)?
+        };
         let slots: std::collections::HashSet<Cell> = scene.slots.iter().copied().collect();
         for (n, a) in plan.actions.iter().enumerate() {
             match a {
@@ -86,5 +95,104 @@ impl Plan {
             }
         }
         Ok(plan)
+    }
+}
+
+/// A plan in the format of the authors' stack (Droplet_AUV_stack's
+/// `param/plan_*.json`): `{"unload_plan": [{"from": {"x", "y", "z"}, "to":
+/// {...}, "from_angle", "to_angle"}, ...]}`, each entry moving whatever
+/// stands in cell `from` (grid indices, as their structure files give
+/// them) to `to`, the vehicle's yaw at each end in radians. A step whose
+/// `from` holds a marker becomes a MOVEMARKER; one that moves a block
+/// (off a pallet, or a structure's block that starts placed) is refused,
+/// since tidemark's blocks are handed over at the slot. The yaws are read
+/// and checked but not used: the twin's vehicle works at one heading, and
+/// neither a square plate's seat nor the fisheye's fix depends on it.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UnloadPlan {
+    pub unload_plan: Vec<UnloadStep>,
+}
+
+/// One entry of an `unload_plan`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UnloadStep {
+    pub from: UnloadCell,
+    pub to: UnloadCell,
+    pub from_angle: f64,
+    pub to_angle: f64,
+}
+
+/// A cell as the authors' files write it.
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UnloadCell {
+    pub x: i32,
+    pub y: i32,
+    pub z: i32,
+}
+
+impl UnloadCell {
+    fn cell(self) -> Cell {
+        [self.x, self.y, self.z]
+    }
+}
+
+fn show(c: &Cell) -> String {
+    format!("({}, {}, {})", c[0], c[1], c[2])
+}
+
+impl UnloadPlan {
+    /// The same steps as tidemark's actions, following the scene's markers
+    /// from their starts.
+    pub fn to_plan(&self, path: &Path, scene: &Scene) -> Result<Plan, Error> {
+        let mut at: Vec<Cell> = scene.markers.iter().map(|m| m.start).collect();
+        let mut actions = Vec::with_capacity(self.unload_plan.len());
+        for (n, step) in self.unload_plan.iter().enumerate() {
+            for (name, yaw) in [("from_angle", step.from_angle), ("to_angle", step.to_angle)] {
+                if !yaw.is_finite() {
+                    return Err(Error::field(
+                        path,
+                        format!("unload_plan[{n}].{name}"),
+                        format!("{yaw}: must be a finite angle in radians"),
+                    ));
+                }
+            }
+            let (from, to) = (step.from.cell(), step.to.cell());
+            let Some(marker) = at.iter().position(|c| *c == from) else {
+                let markers: Vec<String> = at.iter().map(show).collect();
+                return Err(Error::field(
+                    path,
+                    format!("unload_plan[{n}].from"),
+                    format!(
+                        "{} holds none of the markers of scene {} (they stand at {} by then): \
+                         moving a block that starts in the world is not supported, \
+                         blocks are handed over at their slots",
+                        show(&from),
+                        scene.file.display(),
+                        markers.join(", ")
+                    ),
+                ));
+            };
+            if let Some(other) = at.iter().position(|c| *c == to) {
+                return Err(Error::field(
+                    path,
+                    format!("unload_plan[{n}].to"),
+                    format!("{}: marker {other} stands there", show(&to)),
+                ));
+            }
+            at[marker] = to;
+            actions.push(Action::MoveMarker { marker, from, to });
+        }
+        Ok(Plan {
+            summary: Summary {
+                scene: scene.name.clone(),
+                steps: actions.len(),
+                marker_moves: actions.len(),
+                ..Summary::default()
+            },
+            actions,
+        })
     }
 }
