@@ -608,6 +608,15 @@ fn the_authors_unload_plans_are_read_as_marker_moves_and_checked() {
     );
     // It places no block: the slots are left empty, and said so.
     assert_eq!(report.missing_slots.len(), 2);
+    // Their older files give no angles.
+    let bare = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace(r#", "from_angle": 0, "to_angle": 0.0"#, "");
+    assert!(!bare.contains(r#""x": 4, "y": 0, "z": 0}, "from_angle""#));
+    assert_eq!(
+        Plan::from_json(&bare, &path, &scene).unwrap().actions,
+        plan.actions
+    );
     // A step that moves a block (here a cell with nothing in it), one onto
     // a marker, an angle that is not a number: refused, naming the entry.
     let text = std::fs::read_to_string(&path).unwrap();

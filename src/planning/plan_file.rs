@@ -100,7 +100,8 @@ impl Plan {
 
 /// A plan in the format of the authors' stack (Droplet_AUV_stack's
 /// `param/plan_*.json`): `{"unload_plan": [{"from": {"x", "y", "z"}, "to":
-/// {...}, "from_angle", "to_angle"}, ...]}`, each entry moving whatever
+/// {...}, "from_angle", "to_angle"}, ...]}` (the angles missing in their
+/// older files), each entry moving whatever
 /// stands in cell `from` (grid indices, as their structure files give
 /// them) to `to`, the vehicle's yaw at each end in radians. A step whose
 /// `from` holds a marker becomes a MOVEMARKER; one that moves a block
@@ -120,8 +121,11 @@ pub struct UnloadPlan {
 pub struct UnloadStep {
     pub from: UnloadCell,
     pub to: UnloadCell,
-    pub from_angle: f64,
-    pub to_angle: f64,
+    /// The vehicle's yaw at each end, rad (their older files leave it out).
+    #[serde(default)]
+    pub from_angle: Option<f64>,
+    #[serde(default)]
+    pub to_angle: Option<f64>,
 }
 
 /// A cell as the authors' files write it.
@@ -151,7 +155,9 @@ impl UnloadPlan {
         let mut actions = Vec::with_capacity(self.unload_plan.len());
         for (n, step) in self.unload_plan.iter().enumerate() {
             for (name, yaw) in [("from_angle", step.from_angle), ("to_angle", step.to_angle)] {
-                if !yaw.is_finite() {
+                if let Some(yaw) = yaw
+                    && !yaw.is_finite()
+                {
                     return Err(Error::field(
                         path,
                         format!("unload_plan[{n}].{name}"),
