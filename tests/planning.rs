@@ -402,8 +402,8 @@ fn the_planned_walk_builds_table_one_in_fewer_steps_than_the_paper_and_the_gait(
     // short walk: fewer steps than the gait everywhere and than the paper
     // at r = 1.0 and 1.5, and where the clusters are small enough for the
     // gait to be sure, surer than the gait too. (At r = 2.0 its budgets
-    // bind: 259 steps, against the paper's 240; four times the budget
-    // finds 237.)
+    // bind: 259 steps, against the paper's 240; twice the budget finds
+    // 237.)
     let path = root().join("scenes/table1_200.ron");
     let planned = sweep(&Scene::load(&path).unwrap(), &[1.0, 1.5, 2.0]);
     let gait = sweep(&with_gait(&path), &[1.0, 1.5, 2.0]);
