@@ -206,11 +206,16 @@ fn a_grasp_that_keeps_missing_fails_the_mission_after_the_bounded_retries() {
     );
     assert_eq!(r.gate.rejected, r.gate.readings);
     assert!(r.actions.is_empty());
+    // Markers were in view all along, and none was used.
+    assert!(r.two_in_view > 0.9, "{}", r.two_in_view);
+    assert_eq!(r.two_used, 0.0);
     // Without the gate the vehicle believes it is over the plate when it
     // is not, each time it comes down again.
     config.responses.gate = false;
     let r = run(&s, None, &config, &mut |_| {}).unwrap();
     assert!(!r.success);
+    // Without the gate every marker in view is used.
+    assert_eq!(r.two_used, r.two_in_view);
     let why = r.failure.unwrap();
     assert!(why.starts_with("action 0 "), "{why}");
     assert!(

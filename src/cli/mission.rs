@@ -398,9 +398,10 @@ fn print_report(r: &Report) {
         );
     }
     say!(
-        "  camera ticks {}: two or more markers in view {:.1}%, no fix {:.1}%",
+        "  camera ticks {}: two or more markers in view {:.1}% (used {:.1}%), no fix {:.1}%",
         r.camera_ticks,
         100.0 * r.two_in_view,
+        100.0 * r.two_used,
         100.0 * r.no_fix
     );
     let e = &r.localization_error;

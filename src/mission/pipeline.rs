@@ -159,6 +159,7 @@ struct Exposure {
 struct Tally {
     ticks: u64,
     two: u64,
+    two_used: u64,
     none: u64,
     errors: Vec<Vector3<f64>>,
     hover_single: Vec<(usize, Vector3<f64>)>,
@@ -555,6 +556,9 @@ impl Mission {
         tally.ticks += 1;
         if seen >= 2 {
             tally.two += 1;
+        }
+        if readings.len() >= 2 {
+            tally.two_used += 1;
         }
         let fused = self.localizer.fuse(exposed.time, &readings);
         self.sensors
@@ -1072,6 +1076,7 @@ impl Mission {
                 .fold(0.0, f64::max),
             camera_ticks: t.ticks,
             two_in_view: share(t.two),
+            two_used: share(t.two_used),
             no_fix: share(t.none),
             localization_error: ErrorStats::of(&t.errors),
             simulated_time: sim,

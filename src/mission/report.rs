@@ -194,8 +194,12 @@ pub struct Report {
     /// against its slot, m (0 without one).
     pub max_placement_error: f64,
     pub camera_ticks: u64,
-    /// Share of camera ticks with two markers or more in view and used.
+    /// Share of camera ticks with two markers or more in view (found by the
+    /// source: detected in the rendered frame, or projected).
     pub two_in_view: f64,
+    /// Share of camera ticks whose fix fused two markers or more: in view
+    /// and passed by the consistency gate.
+    pub two_used: f64,
     /// Share of camera ticks with no fix at all.
     pub no_fix: f64,
     pub localization_error: ErrorStats,
