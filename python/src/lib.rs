@@ -461,12 +461,7 @@ fn check<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let scene = scene.scene()?;
     let plan = plan.plan(&scene)?;
-    let (check, detector) = py.detach(|| {
-        (
-            tidemark::planning::check(&scene, &plan),
-            tidemark::planning::detector_check(&scene, &plan),
-        )
-    });
+    let (check, detector) = py.detach(|| tidemark::planning::check_with_detector(&scene, &plan));
     let mut summary = check.summary(&scene, None, true);
     summary.detector = detector;
     ser(py, &summary)

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use tidemark::io::write_atomic;
 use tidemark::planning::{
-    Check, DetectorCheck, Plan, RadiusRow, check, detector_check, plan, radius_table,
+    Check, DetectorCheck, Plan, RadiusRow, check_with_detector, plan, radius_table,
 };
 use tidemark::plot::{Format, render, table_one_figure};
 use tidemark::scene::Scene;
@@ -83,11 +83,10 @@ pub fn run_plan(args: &PlanArgs) -> Result<ExitCode> {
     }
     let radius = args.radius.unwrap_or(scene.cluster_radius);
     let p = plan(&scene, radius).map_err(as_flag)?;
-    let c = check(&scene, &p);
+    let (c, detector) = check_with_detector(&scene, &p);
     if let Some(out) = &args.out {
         write_atomic(out, p.to_json().as_bytes())?;
     }
-    let detector = detector_check(&scene, &p);
     if args.json {
         let mut summary = c.summary(&scene, Some(radius), false);
         summary.detector = detector;
@@ -125,8 +124,7 @@ fn print_radius_table(scene: &Scene, radii: &[f64], json: bool) -> Result<Vec<Ra
 pub fn run_check(args: &CheckArgs) -> Result<ExitCode> {
     let scene = load_building_scene(&args.scene)?;
     let p = Plan::load(&args.plan, &scene)?;
-    let c = check(&scene, &p);
-    let detector = detector_check(&scene, &p);
+    let (c, detector) = check_with_detector(&scene, &p);
     if args.json {
         let mut summary = c.summary(&scene, None, true);
         summary.detector = detector;

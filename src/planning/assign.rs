@@ -1,27 +1,26 @@
 //! Markers to destinations with the least total distance.
 
 use nalgebra::Vector2;
+use std::sync::OnceLock;
+
+/// Up to this many markers every assignment is weighed.
+pub(super) const SMALL: usize = 7;
 
 /// Markers to destinations with the least total distance (all permutations
 /// up to 7 markers, greedy beyond).
 pub(super) fn assign(from: &[Vector2<f64>], to: &[Vector2<f64>]) -> Vec<usize> {
     let m = from.len();
-    if m <= 7 {
-        let mut perm: Vec<usize> = (0..m).collect();
-        let mut best = perm.clone();
-        let mut best_cost = f64::INFINITY;
-        permute(&mut perm, 0, &mut |p| {
-            let cost: f64 = p
-                .iter()
-                .enumerate()
-                .map(|(k, &d)| (from[k] - to[d]).norm())
-                .sum();
-            if cost < best_cost - 1e-12 {
-                best_cost = cost;
-                best = p.to_vec();
+    if m <= SMALL {
+        let mut dist = [[0.0f64; SMALL]; SMALL];
+        for k in 0..m {
+            for d in 0..m {
+                dist[k][d] = (from[k] - to[d]).norm();
             }
-        });
-        best
+        }
+        least_order(&dist, m)[..m]
+            .iter()
+            .map(|&d| d as usize)
+            .collect()
     } else {
         let mut used = vec![false; m];
         (0..m)
@@ -41,7 +40,46 @@ pub(super) fn assign(from: &[Vector2<f64>], to: &[Vector2<f64>]) -> Vec<usize> {
     }
 }
 
-fn permute(p: &mut Vec<usize>, k: usize, f: &mut dyn FnMut(&[usize])) {
+/// The assignment of least total distance, `dist[k][d]` from marker k to
+/// destination d (m ≤ `SMALL`): every permutation in `permute`'s order, the
+/// first of the least total.
+pub(super) fn least_order(dist: &[[f64; SMALL]; SMALL], m: usize) -> &'static [u8; SMALL] {
+    let mut best = &orders(m)[0];
+    let mut best_cost = f64::INFINITY;
+    for p in orders(m) {
+        let cost: f64 = p[..m]
+            .iter()
+            .enumerate()
+            .map(|(k, &d)| dist[k][d as usize])
+            .sum();
+        if cost < best_cost - 1e-12 {
+            best_cost = cost;
+            best = p;
+        }
+    }
+    best
+}
+
+/// Every permutation of `0..m` (m ≤ 7), in the order `permute` visits
+/// them, listed once.
+fn orders(m: usize) -> &'static [[u8; SMALL]] {
+    static ORDERS: [OnceLock<Vec<[u8; SMALL]>>; SMALL + 1] = [const { OnceLock::new() }; SMALL + 1];
+    ORDERS[m].get_or_init(|| {
+        let mut out = Vec::new();
+        let mut p = [0u8; SMALL];
+        for (k, v) in p.iter_mut().enumerate() {
+            *v = k as u8;
+        }
+        permute(&mut p[..m], 0, &mut |q| {
+            let mut o = [0u8; SMALL];
+            o[..m].copy_from_slice(q);
+            out.push(o);
+        });
+        out
+    })
+}
+
+fn permute<F: FnMut(&[u8])>(p: &mut [u8], k: usize, f: &mut F) {
     if k == p.len() {
         f(p);
         return;

@@ -143,7 +143,9 @@ pub fn detector_check(scene: &Scene, plan: &Plan) -> Option<DetectorCheck> {
     detected.detection = Some(crate::uncertainty::DetectionField::default_for(
         scene.family,
     ));
-    let c = check(&detected, plan);
+    // The steps alone: what the field changes is which markers count in
+    // view; the crossings are the main check's.
+    let c = replay(&detected, plan, false);
     let short: Vec<&StepCheck> = c
         .steps
         .iter()
@@ -165,6 +167,11 @@ pub fn detector_check(scene: &Scene, plan: &Plan) -> Option<DetectorCheck> {
             })
         }),
     })
+}
+
+/// `check` and `detector_check` of one plan, side by side.
+pub fn check_with_detector(scene: &Scene, plan: &Plan) -> (Check, Option<DetectorCheck>) {
+    rayon::join(|| check(scene, plan), || detector_check(scene, plan))
 }
 
 /// One row of the paper's Table I: the plan at cluster radius `radius`.
@@ -285,10 +292,17 @@ fn step(
 /// Replays `plan` on `scene`. Markers and slots the scene lacks must have
 /// been refused when the plan was read ([`Plan::from_json`]).
 pub fn check(scene: &Scene, plan: &Plan) -> Check {
+    replay(scene, plan, true)
+}
+
+/// `check`, with the crossings flown (`crossings`) or left out (counted as
+/// neither).
+fn replay(scene: &Scene, plan: &Plan, crossings: bool) -> Check {
     let mut replay = Replay {
         scene,
         world: World::new(scene),
         steps: Vec::new(),
+        fly: crossings,
         crossings: 0,
         blind_crossings: Vec::new(),
     };
@@ -342,6 +356,8 @@ struct Replay<'a> {
     scene: &'a Scene,
     world: World<'a>,
     steps: Vec<StepCheck>,
+    /// Whether the crossings are checked.
+    fly: bool,
     crossings: usize,
     blind_crossings: Vec<usize>,
 }
@@ -427,9 +443,9 @@ impl Replay<'_> {
         self.world.lift(mk);
         let world = &self.world;
         let camera = world.camera_for_marker(to);
-        let crossed = world
-            .crossing(&world.camera_for_marker(from), &camera, world.plate_hang())
-            .is_some();
+        let crossed = self
+            .fly
+            .then(|| world.can_cross(&world.camera_for_marker(from), &camera, world.plate_hang()));
         let view = seen(world, &camera, Some(mk), Some(world.plate_hang()));
         let problem = if !self.scene.on_foundation(to[0], to[1]) {
             Some("off the foundation".to_string())
@@ -446,10 +462,10 @@ impl Replay<'_> {
         } else {
             None
         };
-        if crossed {
-            self.crossings += 1;
-        } else {
-            self.blind_crossings.push(n);
+        match crossed {
+            Some(true) => self.crossings += 1,
+            Some(false) => self.blind_crossings.push(n),
+            None => {}
         }
         let ok = problem.is_none();
         let need = self.move_need();

@@ -10,6 +10,7 @@
 
 use crate::rng::{stream, uniform};
 use nalgebra::Vector2;
+use rayon::prelude::*;
 
 /// The size of a cluster: the largest distance from its centroid to one of
 /// its points.
@@ -61,10 +62,25 @@ fn nearest_centres(points: &[Vector2<f64>], centres: &[Vector2<f64>]) -> Vec<usi
             ((p.y - lo.y) / cell) as usize,
         )
     };
-    let mut buckets: Vec<Vec<usize>> = vec![Vec::new(); per_side * per_side];
-    for (i, c) in centres.iter().enumerate() {
+    // The centres bucket by bucket, in one array (`start[b]..start[b + 1]`).
+    let side = per_side as i64;
+    let bucket_of = |c: &Vector2<f64>| {
         let (bx, by) = key(c);
-        buckets[by.min(per_side - 1) * per_side + bx.min(per_side - 1)].push(i);
+        by.min(per_side - 1) * per_side + bx.min(per_side - 1)
+    };
+    let mut start = vec![0usize; per_side * per_side + 1];
+    for c in centres {
+        start[bucket_of(c) + 1] += 1;
+    }
+    for b in 0..per_side * per_side {
+        start[b + 1] += start[b];
+    }
+    let mut fill = start.clone();
+    let mut order = vec![0usize; centres.len()];
+    for (i, c) in centres.iter().enumerate() {
+        let b = bucket_of(c);
+        order[fill[b]] = i;
+        fill[b] += 1;
     }
     points
         .iter()
@@ -72,29 +88,45 @@ fn nearest_centres(points: &[Vector2<f64>], centres: &[Vector2<f64>]) -> Vec<usi
             let (bx, by) = key(p);
             let (bx, by) = (bx.min(per_side - 1) as i64, by.min(per_side - 1) as i64);
             let mut best = (f64::INFINITY, usize::MAX);
-            for ring in 0..=per_side as i64 {
-                // Every point of ring `ring` lies at least (ring − 1) cells away.
-                if best.1 != usize::MAX && ((ring - 1).max(0) as f64 * cell).powi(2) > best.0 {
+            let visit = |x: i64, y: i64, best: &mut (f64, usize)| {
+                if x < 0 || y < 0 || x >= side || y >= side {
+                    return;
+                }
+                let b = (y * side + x) as usize;
+                for &i in &order[start[b]..start[b + 1]] {
+                    let d = (p - centres[i]).norm_squared();
+                    if d < best.0 || (d == best.0 && i < best.1) {
+                        *best = (d, i);
+                    }
+                }
+            };
+            // How far the point lies inside its own bucket: every centre of
+            // ring `ring` ≥ 1 lies at least (ring − 1) cells and this much
+            // away.
+            let inside = {
+                let fx = ((p.x - lo.x) / cell - bx as f64).clamp(0.0, 1.0);
+                let fy = ((p.y - lo.y) / cell - by as f64).clamp(0.0, 1.0);
+                fx.min(1.0 - fx).min(fy).min(1.0 - fy) * cell
+            };
+            for ring in 0..=side {
+                if best.1 != usize::MAX
+                    && ring > 0
+                    && ((ring - 1) as f64 * cell + inside).powi(2) > best.0
+                {
                     break;
                 }
-                for y in by - ring..=by + ring {
-                    for x in bx - ring..=bx + ring {
-                        let on_ring = (y - by).abs() == ring || (x - bx).abs() == ring;
-                        if !on_ring
-                            || x < 0
-                            || y < 0
-                            || x >= per_side as i64
-                            || y >= per_side as i64
-                        {
-                            continue;
-                        }
-                        for &i in &buckets[y as usize * per_side + x as usize] {
-                            let d = (p - centres[i]).norm_squared();
-                            if d < best.0 || (d == best.0 && i < best.1) {
-                                best = (d, i);
-                            }
-                        }
-                    }
+                if ring == 0 {
+                    visit(bx, by, &mut best);
+                    continue;
+                }
+                // The ring's top and bottom rows, then its two sides.
+                for x in bx - ring..=bx + ring {
+                    visit(x, by - ring, &mut best);
+                    visit(x, by + ring, &mut best);
+                }
+                for y in by - ring + 1..by + ring {
+                    visit(bx - ring, y, &mut best);
+                    visit(bx + ring, y, &mut best);
                 }
             }
             best.1
@@ -105,7 +137,7 @@ fn nearest_centres(points: &[Vector2<f64>], centres: &[Vector2<f64>]) -> Vec<usi
 fn max_spread(points: &[Vector2<f64>], clusters: &[Vec<usize>]) -> f64 {
     clusters
         .iter()
-        .map(|c| spread(&c.iter().map(|&i| points[i]).collect::<Vec<_>>()))
+        .map(|c| spread_with(points, c, None))
         .fold(0.0, f64::max)
 }
 
@@ -123,14 +155,29 @@ pub fn kmeans(points: &[Vector2<f64>], k: usize, seed: u64) -> Vec<Vec<usize>> {
         .iter()
         .map(|p| (p - centres[0]).norm_squared())
         .collect();
-    while centres.len() < k {
-        let next = (0..n)
-            .max_by(|&a, &b| d2[a].total_cmp(&d2[b]).then(b.cmp(&a)))
-            .unwrap_or(0);
-        centres.push(points[next]);
-        for (i, p) in points.iter().enumerate() {
-            d2[i] = d2[i].min((p - points[next]).norm_squared());
+    // The farthest point from the centres so far (the first of equals),
+    // found in the pass that brings the distances up to date.
+    let farthest = |d2: &[f64]| {
+        let mut best = 0;
+        for i in 1..d2.len() {
+            if d2[i].total_cmp(&d2[best]) == std::cmp::Ordering::Greater {
+                best = i;
+            }
         }
+        best
+    };
+    let mut next = farthest(&d2);
+    while centres.len() < k {
+        centres.push(points[next]);
+        let at = points[next];
+        let mut best = 0;
+        for (i, p) in points.iter().enumerate() {
+            d2[i] = d2[i].min((p - at).norm_squared());
+            if d2[i].total_cmp(&d2[best]) == std::cmp::Ordering::Greater {
+                best = i;
+            }
+        }
+        next = best;
     }
     lloyd(points, centres)
 }
@@ -438,9 +485,11 @@ pub fn cluster_until_radius(
     let r = r * (1.0 + 1e-12);
     const RESTARTS: u64 = 4;
     // k-means, then the spread brought within r by moving boundary slots
-    // (which may open a cluster or two).
+    // (which may open a cluster or two). The restarts run side by side,
+    // collected in their order.
     let fitting = |k: usize| -> Vec<Vec<Vec<usize>>> {
         let mut found: Vec<Vec<Vec<usize>>> = (0..RESTARTS)
+            .into_par_iter()
             .filter_map(|s| {
                 shrink(
                     points,
@@ -455,9 +504,11 @@ pub fn cluster_until_radius(
     // k-means from lattice starts: on a grid layer they usually give the
     // fewest clusters; the farthest-point search below must beat them.
     let lattice: Option<Vec<Vec<usize>>> = lattice_starts(points, r)
-        .into_iter()
+        .into_par_iter()
         .filter_map(|centres| shrink(points, lloyd(points, centres), r))
         .filter_map(|c| repair(points, c, r, m))
+        .collect::<Vec<_>>()
+        .into_iter()
         .min_by_key(|c| c.len());
     let bound = lattice.as_ref().map_or(usize::MAX, |c| c.len());
     // Region growing gives a feasible partition quickly; its size bounds

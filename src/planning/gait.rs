@@ -52,7 +52,7 @@ impl Planner<'_> {
         let ok = if straight {
             self.world.straight_crossing(&a, &b, hang).is_some()
         } else {
-            self.world.crossing(&a, &b, hang).is_some()
+            self.world.can_cross(&a, &b, hang)
         };
         self.world.drop_marker(k, from);
         ok

@@ -24,14 +24,30 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
         cross: false,
     };
     check_start(scene)?;
+    let layers = scene.layer_count() as i32;
     let mut clusters = 0;
     let mut finished = None;
-    for layer in 0..scene.layer_count() as i32 {
-        clusters += planner.plan_layer(layer, &mut finished)?;
-    }
-    if let Some(f) = finished {
-        planner.lift_markers(&f)?;
-    }
+    // A layer's clusters depend on its slots alone: they are worked out on
+    // a thread of their own, layer after layer, while the markers walk the
+    // layers below. A failed layer stops it after the layer in hand.
+    std::thread::scope(|s| -> Result<(), Error> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        s.spawn(move || {
+            for layer in 0..layers {
+                if tx.send(layer_clusters(scene, radius, layer)).is_err() {
+                    break;
+                }
+            }
+        });
+        for layer in 0..layers {
+            let split = rx.recv().expect("the clustering thread sends every layer");
+            clusters += planner.plan_layer(layer, split, &mut finished)?;
+        }
+        if let Some(f) = finished {
+            planner.lift_markers(&f)?;
+        }
+        Ok(())
+    })?;
     let actions = planner.actions;
     let blocks = actions
         .iter()
@@ -51,6 +67,32 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
     })
 }
 
+/// The slots of layer `layer` and their positions.
+fn layer_slots(scene: &Scene, layer: i32) -> (Vec<Cell>, Vec<Vector2<f64>>) {
+    let cells: Vec<Cell> = scene
+        .slots
+        .iter()
+        .filter(|s| s[2] == layer)
+        .copied()
+        .collect();
+    let pts = cells.iter().map(|c| xy(scene, c)).collect();
+    (cells, pts)
+}
+
+/// Layer `layer` split into clusters of radius ≤ `radius` (CLUSTERUNTILRADIUS)
+/// of at least m + 1 slots: Algorithm 3 ends a cluster by lifting each
+/// marker onto a placed block of it, so one block must be there besides the
+/// m marker destinations. `None` where it cannot be.
+fn layer_clusters(scene: &Scene, radius: f64, layer: i32) -> Option<Vec<Vec<usize>>> {
+    let (_, pts) = layer_slots(scene, layer);
+    cluster_until_radius(
+        &pts,
+        radius,
+        scene.markers.len() + 1,
+        scene.seed.wrapping_add(layer as u64),
+    )
+}
+
 /// A cluster whose free slots are filled, its markers still standing in
 /// the rest: they leave on the walk to the next cluster, or are lifted onto
 /// its blocks.
@@ -67,21 +109,17 @@ impl Planner<'_> {
     /// walked to and filled; how many clusters it took. The markers leave
     /// each finished cluster on the walk to the next, this layer's or the
     /// next layer's (`finished` carries the last one over).
-    fn plan_layer(&mut self, layer: i32, finished: &mut Option<Finished>) -> Result<usize, Error> {
+    fn plan_layer(
+        &mut self,
+        layer: i32,
+        split: Option<Vec<Vec<usize>>>,
+        finished: &mut Option<Finished>,
+    ) -> Result<usize, Error> {
         let scene = self.scene;
         let (m, radius) = (scene.markers.len(), self.radius);
-        let cells: Vec<Cell> = scene
-            .slots
-            .iter()
-            .filter(|s| s[2] == layer)
-            .copied()
-            .collect();
-        let pts: Vec<Vector2<f64>> = cells.iter().map(|c| xy(scene, c)).collect();
+        let (cells, pts) = layer_slots(scene, layer);
         let comp = components(&cells);
-        // At least m + 1 slots a cluster: Algorithm 3 ends a cluster by
-        // lifting each marker onto a placed block of it, so one block must be
-        // there besides the m marker destinations.
-        let clusters = cluster_until_radius(&pts, radius, m + 1, scene.seed.wrapping_add(layer as u64))
+        let clusters = split
             .ok_or_else(|| plan_error(scene, "cluster_radius", format!("{radius}: layer {} cannot be split into clusters of radius ≤ {radius} m with at least {} slots each", layer + 1, m + 1)))?;
         let centres = cluster::centers(&pts, &clusters);
         let here: Vec<Vector2<f64>> = self

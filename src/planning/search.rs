@@ -36,7 +36,7 @@
 //! carries no risk, so a high weight widens the search: that is what the
 //! budgets bound.
 
-use super::assign::assign;
+use super::assign::{SMALL, assign, least_order};
 use super::{Planner, xy};
 use crate::scene::Cell;
 use nalgebra::Vector2;
@@ -161,13 +161,45 @@ impl Planner<'_> {
     /// destination, once more for each too far from its assigned one for
     /// one hop), and the distance still to go for ties.
     fn to_go(&self, cells: &[Cell], destinations: &[Cell], longest: f64) -> f64 {
-        let pos: Vec<Vector2<f64>> = cells.iter().map(|c| xy(self.scene, c)).collect();
-        let targets: Vec<Vector2<f64>> = destinations.iter().map(|c| xy(self.scene, c)).collect();
-        let goal = assign(&pos, &targets);
+        let m = cells.len();
+        if m > SMALL {
+            let pos: Vec<Vector2<f64>> = cells.iter().map(|c| xy(self.scene, c)).collect();
+            let targets: Vec<Vector2<f64>> =
+                destinations.iter().map(|c| xy(self.scene, c)).collect();
+            let goal = assign(&pos, &targets);
+            return self.to_go_by(cells, destinations, longest, |k| {
+                (pos[k] - targets[goal[k]]).norm()
+            });
+        }
+        // Without allocating: the distances once, the assignment over them.
+        let mut targets = [Vector2::zeros(); SMALL];
+        for (t, c) in targets.iter_mut().zip(destinations) {
+            *t = xy(self.scene, c);
+        }
+        let mut dist = [[0.0f64; SMALL]; SMALL];
+        for (k, c) in cells.iter().enumerate() {
+            let p = xy(self.scene, c);
+            for d in 0..m {
+                dist[k][d] = (p - targets[d]).norm();
+            }
+        }
+        let goal = least_order(&dist, m);
+        self.to_go_by(cells, destinations, longest, |k| dist[k][goal[k] as usize])
+    }
+
+    /// `to_go` with marker k's distance to its assigned destination
+    /// `assigned(k)`.
+    fn to_go_by(
+        &self,
+        cells: &[Cell],
+        destinations: &[Cell],
+        longest: f64,
+        assigned: impl Fn(usize) -> f64,
+    ) -> f64 {
         let mut hops = 0.0;
         let mut dist = 0.0;
         for (k, c) in cells.iter().enumerate() {
-            let d = (pos[k] - targets[goal[k]]).norm();
+            let d = assigned(k);
             dist += d;
             if !destinations.contains(c) {
                 hops += if d > longest { 2.0 } else { 1.0 };
@@ -209,7 +241,14 @@ impl Planner<'_> {
                     (self.to_go(&next, destinations, longest), c)
                 })
                 .collect();
-            spots.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            // The `tries` nearest, in order (the order is total: cells
+            // differ), without sorting the rest.
+            let order = |a: &(f64, Cell), b: &(f64, Cell)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+            if spots.len() > tries {
+                spots.select_nth_unstable_by(tries, order);
+                spots.truncate(tries);
+            }
+            spots.sort_by(order);
             let risk = -pickup.certainty.ln();
             out.extend(spots.into_iter().take(tries).map(|(_, c)| (k, c, risk)));
         }

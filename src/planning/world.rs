@@ -117,6 +117,136 @@ fn along(a: &Vector3<f64>, b: &Vector3<f64>, step: f64) -> Vec<Vector3<f64>> {
         .collect()
 }
 
+/// The routes a loaded transit may take between two working poses (see
+/// [`World::crossing`]), each tried on its own.
+struct Transit<'w, 'a> {
+    world: &'w World<'a>,
+    from: Vector3<f64>,
+    goal: Vector3<f64>,
+    hang: f64,
+    margin: f64,
+    step: f64,
+    need: usize,
+    /// Heights above the higher end, in steps: 0 ..= `rises`.
+    rises: usize,
+    /// Side offsets, nearest first.
+    offsets: Vec<Vector2<f64>>,
+}
+
+impl<'w, 'a> Transit<'w, 'a> {
+    fn new(
+        world: &'w World<'a>,
+        from: &Vector3<f64>,
+        goal: &Vector3<f64>,
+        hang: f64,
+        margin: f64,
+    ) -> Self {
+        let step = 0.25 * world.scene.grid.pitch;
+        let reach = 6i32;
+        let mut offsets: Vec<Vector2<f64>> = (-reach..=reach)
+            .flat_map(|j| (-reach..=reach).map(move |i| Vector2::new(i as f64, j as f64) * step))
+            .filter(|d| d.norm() <= reach as f64 * step + 1e-9)
+            .collect();
+        offsets.sort_by(|a, b| {
+            a.norm()
+                .total_cmp(&b.norm())
+                .then(a.x.total_cmp(&b.x))
+                .then(a.y.total_cmp(&b.y))
+        });
+        Transit {
+            world,
+            from: *from,
+            goal: *goal,
+            hang,
+            margin,
+            step,
+            need: 2.min(world.markers.len().saturating_sub(1)),
+            rises: (World::transit_rise(world.scene) / step).round() as usize,
+            offsets,
+        }
+    }
+
+    /// Whether the load at `camera` is clear and two markers are in view
+    /// past it.
+    fn fine(&self, camera: &Vector3<f64>) -> bool {
+        let w = self.world;
+        w.load_clear(camera, self.hang, 0.01)
+            && (0..w.markers.len())
+                .filter(|&m| w.look_past(camera, m, Some(self.hang), self.margin).is_ok())
+                .take(self.need)
+                .count()
+                >= self.need
+    }
+
+    fn all_fine(&self, points: &[Vector3<f64>]) -> bool {
+        points.iter().all(|p| self.fine(p))
+    }
+
+    fn cruise(&self, rise: usize) -> f64 {
+        self.from.z.max(self.goal.z) + rise as f64 * self.step
+    }
+
+    /// Straight up, across and down at height `rise`.
+    fn straight(&self, rise: usize) -> Option<Crossing> {
+        let cruise = self.cruise(rise);
+        let start = Vector3::new(self.from.x, self.from.y, cruise);
+        let top = Vector3::new(self.goal.x, self.goal.y, cruise);
+        let down = along(&top, &self.goal, self.step);
+        (self.all_fine(&down[..down.len() - 1])
+            && self.all_fine(&along(&self.from, &start, self.step)[1..])
+            && self.all_fine(&along(&start, &top, self.step)))
+        .then_some(Crossing {
+            cruise,
+            shift: Vector2::zeros(),
+            land: Vector2::zeros(),
+        })
+    }
+
+    /// At height `rise`, shifted beside the start and landing beside the
+    /// goal: the nearest eight landings and shifts that pass, and of their
+    /// pairs the nearest whose cross passes.
+    fn sidestep(&self, rise: usize) -> Option<Crossing> {
+        let step = self.step;
+        let cruise = self.cruise(rise);
+        let start = Vector3::new(self.from.x, self.from.y, cruise);
+        let top = Vector3::new(self.goal.x, self.goal.y, cruise);
+        let at = |p: &Vector3<f64>, d: &Vector2<f64>| p + Vector3::new(d.x, d.y, 0.0);
+        let lands: Vec<Vector2<f64>> = self
+            .offsets
+            .iter()
+            .filter(|d| {
+                let path = along(&at(&top, d), &self.goal, step);
+                self.all_fine(&path[..path.len() - 1])
+            })
+            .take(8)
+            .copied()
+            .collect();
+        if lands.is_empty() {
+            return None;
+        }
+        let shifts: Vec<Vector2<f64>> = self
+            .offsets
+            .iter()
+            .filter(|d| self.all_fine(&along(&self.from, &at(&start, d), step)[1..]))
+            .take(8)
+            .copied()
+            .collect();
+        let mut pairs: Vec<(Vector2<f64>, Vector2<f64>)> = shifts
+            .iter()
+            .flat_map(|s| lands.iter().map(move |l| (*s, *l)))
+            .collect();
+        pairs.sort_by(|a, b| (a.0.norm() + a.1.norm()).total_cmp(&(b.0.norm() + b.1.norm())));
+        pairs
+            .into_iter()
+            .find(|(s, l)| self.all_fine(&along(&at(&start, s), &at(&top, l), step)))
+            .map(|(shift, land)| Crossing {
+                cruise,
+                shift,
+                land,
+            })
+    }
+}
+
 /// What the camera makes of the markers from one pose.
 #[derive(Clone, Debug, PartialEq)]
 pub struct View {
@@ -448,6 +578,26 @@ impl<'a> World<'a> {
         self.crossing_with(from, goal, hang, wide, true)
     }
 
+    /// Whether a loaded transit from `from` to `goal` can be flown with
+    /// two markers in view past the plate: the same answer as
+    /// `crossing(..).is_some()`, found sooner where only the answer counts
+    /// (the planner and the checker): every height's straight route is
+    /// tried before any height's side-stepping ones, which cost far more.
+    pub fn can_cross(&self, from: &Vector3<f64>, goal: &Vector3<f64>, hang: f64) -> bool {
+        let least = 0.125 * self.scene.grid.pitch;
+        let wide = Self::STRAY.max(least);
+        let margins: &[f64] = if wide > least {
+            &[wide, least]
+        } else {
+            &[wide]
+        };
+        margins.iter().any(|&margin| {
+            let t = Transit::new(self, from, goal, hang, margin);
+            (0..=t.rises).any(|rise| t.straight(rise).is_some())
+                || (0..=t.rises).any(|rise| t.sidestep(rise).is_some())
+        })
+    }
+
     /// `crossing` with the load taken `margin` m wider each side.
     fn crossing_with(
         &self,
@@ -457,85 +607,11 @@ impl<'a> World<'a> {
         margin: f64,
         straight: bool,
     ) -> Option<Crossing> {
-        let step = 0.25 * self.scene.grid.pitch;
-        let need = 2.min(self.markers.len().saturating_sub(1));
-        let fine = |camera: &Vector3<f64>| {
-            self.load_clear(camera, hang, 0.01)
-                && (0..self.markers.len())
-                    .filter(|&m| self.look_past(camera, m, Some(hang), margin).is_ok())
-                    .take(need)
-                    .count()
-                    >= need
-        };
-        let all_fine = |points: &[Vector3<f64>]| points.iter().all(fine);
-        let reach = 6i32;
-        let mut offsets: Vec<Vector2<f64>> = (-reach..=reach)
-            .flat_map(|j| (-reach..=reach).map(move |i| Vector2::new(i as f64, j as f64) * step))
-            .filter(|d| d.norm() <= reach as f64 * step + 1e-9)
-            .collect();
-        offsets.sort_by(|a, b| {
-            a.norm()
-                .total_cmp(&b.norm())
-                .then(a.x.total_cmp(&b.x))
-                .then(a.y.total_cmp(&b.y))
-        });
-        let at = |p: &Vector3<f64>, d: &Vector2<f64>| p + Vector3::new(d.x, d.y, 0.0);
-        let base = from.z.max(goal.z);
-        let rises = (Self::transit_rise(self.scene) / step).round() as usize;
-        for rise in 0..=rises {
-            let cruise = base + rise as f64 * step;
-            let start = Vector3::new(from.x, from.y, cruise);
-            let top = Vector3::new(goal.x, goal.y, cruise);
-            // Straight, the first pair the search below would try, first.
-            let down = along(&top, goal, step);
-            if all_fine(&down[..down.len() - 1])
-                && all_fine(&along(from, &start, step)[1..])
-                && all_fine(&along(&start, &top, step))
-            {
-                return Some(Crossing {
-                    cruise,
-                    shift: Vector2::zeros(),
-                    land: Vector2::zeros(),
-                });
-            }
-            if straight {
-                continue;
-            }
-            let lands: Vec<Vector2<f64>> = offsets
-                .iter()
-                .filter(|d| {
-                    let path = along(&at(&top, d), goal, step);
-                    all_fine(&path[..path.len() - 1])
-                })
-                .take(8)
-                .copied()
-                .collect();
-            if lands.is_empty() {
-                continue;
-            }
-            let shifts: Vec<Vector2<f64>> = offsets
-                .iter()
-                .filter(|d| all_fine(&along(from, &at(&start, d), step)[1..]))
-                .take(8)
-                .copied()
-                .collect();
-            let mut pairs: Vec<(Vector2<f64>, Vector2<f64>)> = shifts
-                .iter()
-                .flat_map(|s| lands.iter().map(move |l| (*s, *l)))
-                .collect();
-            pairs.sort_by(|a, b| (a.0.norm() + a.1.norm()).total_cmp(&(b.0.norm() + b.1.norm())));
-            if let Some((shift, land)) = pairs
-                .into_iter()
-                .find(|(s, l)| all_fine(&along(&at(&start, s), &at(&top, l), step)))
-            {
-                return Some(Crossing {
-                    cruise,
-                    shift,
-                    land,
-                });
-            }
-        }
-        None
+        let t = Transit::new(self, from, goal, hang, margin);
+        (0..=t.rises).find_map(|rise| {
+            t.straight(rise)
+                .or_else(|| (!straight).then(|| t.sidestep(rise)).flatten())
+        })
     }
 
     pub fn noise(&self) -> ScaledNoise<'_> {
