@@ -2,7 +2,7 @@
 //! shipped Table I structure (200 blocks), the 1800-block pyramid and a
 //! 20 656-block pyramid at the same scale, each with the planned walk
 //! (`walk: Planned`, as the scenes set) and with the paper's gait: median
-//! wall time of `TIDEMARK_BENCH_RUNS` runs (default 5; 1 for the largest).
+//! wall time of `TIDEMARK_BENCH_RUNS` runs (default 5; at most 3 for the largest).
 
 use std::path::Path;
 use std::time::Instant;
@@ -46,7 +46,7 @@ fn main() {
         )
         .replace("\"pyramid_1800\"", "\"pyramid_20656\"");
     let big = Scene::parse(&text, &root.join("scenes/pyramid_20656.ron")).unwrap();
-    for (scene, n) in [(&table1, runs), (&pyramid, runs), (&big, 1)] {
+    for (scene, n) in [(&table1, runs), (&pyramid, runs), (&big, runs.min(3))] {
         // Each with the planned walk the scene asks for, and with the
         // paper's gait.
         let gait = {

@@ -11,6 +11,8 @@
 use crate::rng::{stream, uniform};
 use nalgebra::Vector2;
 use rayon::prelude::*;
+use std::cell::RefCell;
+use std::collections::HashMap;
 
 /// The size of a cluster: the largest distance from its centroid to one of
 /// its points.
@@ -134,13 +136,6 @@ fn nearest_centres(points: &[Vector2<f64>], centres: &[Vector2<f64>]) -> Vec<usi
         .collect()
 }
 
-fn max_spread(points: &[Vector2<f64>], clusters: &[Vec<usize>]) -> f64 {
-    clusters
-        .iter()
-        .map(|c| spread_with(points, c, None))
-        .fold(0.0, f64::max)
-}
-
 /// Lloyd's k-means from a farthest-point start (Gonzalez's k-centre
 /// greedy, first centre drawn with the seed), which spreads the centres
 /// evenly; of the partitions Lloyd passes through, the one with the smallest
@@ -186,28 +181,34 @@ pub fn kmeans(points: &[Vector2<f64>], k: usize, seed: u64) -> Vec<Vec<usize>> {
 /// through (the first is the centres' own Voronoi cells), the one with the
 /// smallest largest spread.
 fn lloyd(points: &[Vector2<f64>], mut centres: Vec<Vector2<f64>>) -> Vec<Vec<usize>> {
-    let group = |assign: &[usize], k: usize| -> Vec<Vec<usize>> {
-        let mut members = vec![Vec::new(); k];
+    let k = centres.len();
+    // An assignment's centroids (`None` for an empty cluster) and its
+    // largest spread, in one pass each: the sums in the members' order, as
+    // `centroid` and `spread_with` take them.
+    let stats = |assign: &[usize]| -> (Vec<Option<Vector2<f64>>>, f64) {
+        let mut sums = vec![(Vector2::zeros(), 0usize); k];
         for (i, &c) in assign.iter().enumerate() {
-            members[c].push(i);
+            sums[c].0 += points[i];
+            sums[c].1 += 1;
         }
-        members.retain(|m| !m.is_empty());
-        members
+        let means: Vec<Option<Vector2<f64>>> = sums
+            .iter()
+            .map(|&(s, n)| (n > 0).then(|| s / n as f64))
+            .collect();
+        let widest = assign
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| (points[i] - means[c].expect("a member's cluster")).norm())
+            .fold(0.0, f64::max);
+        (means, widest)
     };
     let mut assign = nearest_centres(points, &centres);
-    let mut best = group(&assign, centres.len());
-    let mut best_spread = max_spread(points, &best);
+    let (mut means, mut widest) = stats(&assign);
+    let (mut best, mut best_spread) = (assign.clone(), widest);
     for _ in 0..50 {
-        let members = {
-            let mut m = vec![Vec::new(); centres.len()];
-            for (i, &c) in assign.iter().enumerate() {
-                m[c].push(i);
-            }
-            m
-        };
-        for (c, m) in members.iter().enumerate() {
-            if !m.is_empty() {
-                centres[c] = centroid(points, m);
+        for (c, m) in means.iter().enumerate() {
+            if let Some(m) = m {
+                centres[c] = *m;
             }
         }
         let next = nearest_centres(points, &centres);
@@ -215,14 +216,18 @@ fn lloyd(points: &[Vector2<f64>], mut centres: Vec<Vector2<f64>>) -> Vec<Vec<usi
             break;
         }
         assign = next;
-        let clusters = group(&assign, centres.len());
-        let s = max_spread(points, &clusters);
-        if s < best_spread {
-            best_spread = s;
-            best = clusters;
+        (means, widest) = stats(&assign);
+        if widest < best_spread {
+            best_spread = widest;
+            best = assign.clone();
         }
     }
-    best
+    let mut members = vec![Vec::new(); k];
+    for (i, &c) in best.iter().enumerate() {
+        members[c].push(i);
+    }
+    members.retain(|m| !m.is_empty());
+    members
 }
 
 /// The spacing of a layer laid on a grid: the smallest positive difference
@@ -487,7 +492,12 @@ pub fn cluster_until_radius(
     // k-means, then the spread brought within r by moving boundary slots
     // (which may open a cluster or two). The restarts run side by side,
     // collected in their order.
+    // Each k's fittings are kept: the search below asks for some twice.
+    let tried: RefCell<HashMap<usize, Vec<Vec<Vec<usize>>>>> = RefCell::default();
     let fitting = |k: usize| -> Vec<Vec<Vec<usize>>> {
+        if let Some(found) = tried.borrow().get(&k) {
+            return found.clone();
+        }
         let mut found: Vec<Vec<Vec<usize>>> = (0..RESTARTS)
             .into_par_iter()
             .filter_map(|s| {
@@ -499,6 +509,7 @@ pub fn cluster_until_radius(
             })
             .collect();
         found.sort_by_key(|c| c.len());
+        tried.borrow_mut().insert(k, found.clone());
         found
     };
     // k-means from lattice starts: on a grid layer they usually give the
