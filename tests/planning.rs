@@ -647,3 +647,46 @@ fn the_authors_unload_plans_are_read_as_marker_moves_and_checked() {
         "{e}"
     );
 }
+
+#[test]
+fn whether_a_plate_can_be_flown_across_is_what_the_full_crossing_search_finds() {
+    // `World::can_cross` (the planner's and the checker's question) tries
+    // every height's straight route before any side step; it must give
+    // exactly the answer of `World::crossing`, which the vehicle flies.
+    // Replayed over the wall's plan, at every marker move the plan's own
+    // hop and hops to every third cell of the foundation, from tight to
+    // hopeless.
+    let scene = wall();
+    let p = plan(&scene, scene.cluster_radius).expect("the wall plans");
+    let mut world = tidemark::planning::World::new(&scene);
+    let (mut yes, mut no) = (0, 0);
+    for action in &p.actions {
+        match action {
+            Action::PlaceBlock { slot } => world.place(*slot),
+            Action::MoveMarker { marker, from, to } => {
+                world.lift(*marker);
+                let start = world.camera_for_marker(from);
+                let mut goals = vec![*to];
+                for i in (scene.foundation_min[0]..=scene.foundation_max[0]).step_by(3) {
+                    for j in (scene.foundation_min[1]..=scene.foundation_max[1]).step_by(3) {
+                        goals.push([i, j, world.height(i, j)]);
+                    }
+                }
+                for goal in goals {
+                    let camera = world.camera_for_marker(&goal);
+                    let hang = world.plate_hang();
+                    let full = world.crossing(&start, &camera, hang).is_some();
+                    assert_eq!(
+                        world.can_cross(&start, &camera, hang),
+                        full,
+                        "marker {marker} from {from:?} to {goal:?}"
+                    );
+                    if full { yes += 1 } else { no += 1 }
+                }
+                world.drop_marker(*marker, *to);
+            }
+        }
+    }
+    // Both answers were asked for, many times.
+    assert!(yes > 100 && no > 100, "{yes} crossings, {no} without");
+}

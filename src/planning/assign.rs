@@ -90,3 +90,66 @@ fn permute<F: FnMut(&[u8])>(p: &mut [u8], k: usize, f: &mut F) {
         p.swap(k, i);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::assign;
+    use nalgebra::Vector2;
+
+    /// Every permutation by Heap's algorithm (another order than
+    /// `permute`'s): the least total distance.
+    fn least_total(from: &[Vector2<f64>], to: &[Vector2<f64>]) -> f64 {
+        fn heap(k: usize, p: &mut Vec<usize>, visit: &mut dyn FnMut(&[usize])) {
+            if k <= 1 {
+                visit(p);
+                return;
+            }
+            for i in 0..k {
+                heap(k - 1, p, visit);
+                let j = if k % 2 == 0 { i } else { 0 };
+                p.swap(j, k - 1);
+            }
+        }
+        let mut p: Vec<usize> = (0..from.len()).collect();
+        let mut best = f64::INFINITY;
+        heap(from.len(), &mut p, &mut |q| {
+            let c: f64 = q
+                .iter()
+                .enumerate()
+                .map(|(k, &d)| (from[k] - to[d]).norm())
+                .sum();
+            best = best.min(c);
+        });
+        best
+    }
+
+    #[test]
+    fn the_assignment_has_the_least_total_distance_of_all() {
+        let mut x = 0.37f64;
+        let mut next = || {
+            // A logistic map: a deterministic spread of points in [0, 1).
+            x = 3.99 * x * (1.0 - x);
+            x
+        };
+        for m in 1..=7 {
+            for _ in 0..20 {
+                let from: Vec<Vector2<f64>> =
+                    (0..m).map(|_| Vector2::new(next(), next())).collect();
+                let to: Vec<Vector2<f64>> = (0..m).map(|_| Vector2::new(next(), next())).collect();
+                let a = assign(&from, &to);
+                let mut seen = a.clone();
+                seen.sort();
+                assert_eq!(seen, (0..m).collect::<Vec<_>>(), "a permutation");
+                let total: f64 = a
+                    .iter()
+                    .enumerate()
+                    .map(|(k, &d)| (from[k] - to[d]).norm())
+                    .sum();
+                assert!(
+                    (total - least_total(&from, &to)).abs() < 1e-9,
+                    "m = {m}: {total}"
+                );
+            }
+        }
+    }
+}

@@ -651,3 +651,49 @@ pub fn farthest_members(points: &[Vector2<f64>], members: &[usize], m: usize) ->
     }
     chosen
 }
+
+#[cfg(test)]
+mod tests {
+    use super::nearest_centres;
+    use nalgebra::Vector2;
+
+    #[test]
+    fn the_bucketed_nearest_centre_is_the_nearest_of_all_ties_to_the_lower() {
+        // A layer's grid of points and 150 centres (the bucket search's
+        // range), some on grid points so that ties happen; against every
+        // centre tried.
+        let points: Vec<Vector2<f64>> = (0..48)
+            .flat_map(|i| (0..36).map(move |j| Vector2::new(i as f64 * 0.25, j as f64 * 0.25)))
+            .collect();
+        let mut x = 0.61f64;
+        let mut centres: Vec<Vector2<f64>> = (0..150)
+            .map(|_| {
+                x = 3.97 * x * (1.0 - x);
+                let y = x;
+                x = 3.97 * x * (1.0 - x);
+                Vector2::new(y * 12.0, x * 9.0)
+            })
+            .collect();
+        // Two centres exactly the same distance from a grid point (binary
+        // fractions), the second listed first.
+        let e = 1.0 / 1024.0;
+        centres[10] = Vector2::new(3.0 + e, 2.0);
+        centres[5] = Vector2::new(3.0 - e, 2.0);
+        let got = nearest_centres(&points, &centres);
+        for (p, &g) in points.iter().zip(&got) {
+            let want = (0..centres.len())
+                .min_by(|&a, &b| {
+                    (p - centres[a])
+                        .norm_squared()
+                        .total_cmp(&(p - centres[b]).norm_squared())
+                })
+                .unwrap();
+            assert_eq!(g, want, "{p:?}");
+        }
+        let tie = points
+            .iter()
+            .position(|p| *p == Vector2::new(3.0, 2.0))
+            .unwrap();
+        assert_eq!(got[tie], 5);
+    }
+}
