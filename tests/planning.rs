@@ -355,14 +355,14 @@ fn table_one_trades_steps_for_radius_until_the_markers_cannot_reach() {
     }
     let steps: Vec<usize> = rows[..3].iter().map(|r| r.1.unwrap()).collect();
     assert!(
-        steps[1] < steps[0],
-        "steps must fall from r = 1.0 to 1.5: {rows:?}"
+        steps.windows(2).all(|w| w[1] < w[0]),
+        "steps must fall with r: {rows:?}"
     );
     assert!(
         rows[..3].windows(2).all(|w| w[1].0 < w[0].0),
         "P(success) must fall with r: {rows:?}"
     );
-    // Measured: 0.995, 0.946, 0.843 (the paper: 0.99, 0.96, 0.82).
+    // Measured: 0.995, 0.946, 0.818 (the paper: 0.99, 0.96, 0.82).
     assert!(rows[0].0 > 0.96 && rows[2].0 < 0.9, "{rows:?}");
     let (p, steps, problem) = &rows[3];
     assert_eq!((*p, *steps), (0.0, None), "{rows:?}");
@@ -399,15 +399,16 @@ fn the_planned_walk_builds_table_one_in_fewer_steps_than_the_paper_and_the_gait(
     // lifted onto a block of the finished cluster, then hopped greedily)
     // takes 413, 300 and 280 here. The planned walk lets a marker leave
     // its slot straight for the next cluster and searches for the surest
-    // short walk: fewer steps than the gait everywhere and than the paper
-    // at r = 1.0 and 1.5, and where the clusters are small enough for the
-    // gait to be sure, surer than the gait too. (At r = 2.0 its budgets
-    // bind: 259 steps, against the paper's 240; twice the budget finds
-    // 237.)
+    // short walk: fewer steps than the gait and than the paper everywhere
+    // (289, 242, 237), and where the clusters are small enough for the
+    // gait to be sure, surer than the gait too. (At r = 2.0 the search
+    // needs the budget its 100-slot layers give it, twice a small
+    // layer's: with a small layer's it gave up on some walks and took 259
+    // steps.)
     let path = root().join("scenes/table1_200.ron");
     let planned = sweep(&Scene::load(&path).unwrap(), &[1.0, 1.5, 2.0]);
     let gait = sweep(&with_gait(&path), &[1.0, 1.5, 2.0]);
-    for ((p, g), paper) in planned.iter().zip(&gait).zip([345, 259, usize::MAX]) {
+    for ((p, g), paper) in planned.iter().zip(&gait).zip([345, 259, 240]) {
         assert!(p.2.is_none() && g.2.is_none(), "{planned:?} {gait:?}");
         let (steps, gait_steps) = (p.1.unwrap(), g.1.unwrap());
         assert!(steps <= paper && steps < gait_steps, "{planned:?} {gait:?}");

@@ -22,6 +22,7 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
         actions: Vec::new(),
         radius,
         cross: false,
+        layer_slots: 0,
     };
     check_start(scene)?;
     let layers = scene.layer_count() as i32;
@@ -118,6 +119,7 @@ impl Planner<'_> {
         let scene = self.scene;
         let (m, radius) = (scene.markers.len(), self.radius);
         let (cells, pts) = layer_slots(scene, layer);
+        self.layer_slots = cells.len();
         let comp = components(&cells);
         let clusters = split
             .ok_or_else(|| plan_error(scene, "cluster_radius", format!("{radius}: layer {} cannot be split into clusters of radius ≤ {radius} m with at least {} slots each", layer + 1, m + 1)))?;

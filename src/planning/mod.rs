@@ -82,6 +82,9 @@ struct Planner<'a> {
     radius: f64,
     /// Whether hops must have a crossing with two markers in view.
     cross: bool,
+    /// Slots of the layer being planned (the planned walk's budgets grow
+    /// with it).
+    layer_slots: usize,
 }
 
 /// Whether a cell is a slot of the structure that has no block yet.
@@ -98,6 +101,7 @@ pub fn check_start(scene: &Scene) -> Result<(), Error> {
         actions: Vec::new(),
         radius: scene.cluster_radius,
         cross: false,
+        layer_slots: 0,
     };
     for (k, marker) in scene.markers.iter().enumerate() {
         let start = marker.start;

@@ -70,9 +70,13 @@ pub(super) struct Try {
 }
 
 /// Configurations expanded, and hops checked, before the search gives up
-/// (the caller then falls back on the gait).
+/// (the caller then falls back on the gait): these for a layer of up to
+/// `BUDGET_SLOTS` slots, as many again for each `BUDGET_SLOTS` more (a
+/// wider layer has longer walks between its clusters: Table I's 100-slot
+/// layers at r = 2.0 need twice the budget for their walk of 237 steps).
 const EXPANSIONS: usize = 500;
 const CHECKS: usize = 2000;
+const BUDGET_SLOTS: usize = 64;
 
 /// What a hop costs extra, in steps, whose plate must side-step to be
 /// flown across in view: the longer flight, and the costlier check left to
@@ -339,6 +343,7 @@ impl Planner<'_> {
         });
         let is_goal = |cells: &[Cell]| cells.iter().all(|c| destinations.contains(c));
         let (mut expanded, mut checks) = (0, 0);
+        let budget = 1 + self.layer_slots.saturating_sub(1) / BUDGET_SLOTS;
         let mut found = None;
         while let Some(Open { node, .. }) = open.pop() {
             let (cost, parent) = (nodes[node].cost, nodes[node].parent);
@@ -350,7 +355,7 @@ impl Planner<'_> {
             }
             if nodes[node].stage != Stage::Checked {
                 checks += 1;
-                if checks > CHECKS {
+                if checks > CHECKS * budget {
                     break;
                 }
                 let (Some(p), Some((k, c))) = (parent, nodes[node].hop) else {
@@ -403,7 +408,7 @@ impl Planner<'_> {
                 break;
             }
             expanded += 1;
-            if expanded > EXPANSIONS {
+            if expanded > EXPANSIONS * budget {
                 break;
             }
             self.enter(leaving, &cells);
@@ -468,6 +473,7 @@ mod tests {
             actions: Vec::new(),
             radius: 1.0,
             cross: false,
+            layer_slots: 0,
         };
         // The markers stand in three slots of a finished cluster at the
         // slab's west end, its other slots filled.

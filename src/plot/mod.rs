@@ -236,7 +236,7 @@ where
                 String::new()
             }
         }
-        None => format!("{v}"),
+        None => tick(*v),
     };
     if let Some(n) = &f.x_names {
         mesh.x_labels(n.len() * 2 + 1);
@@ -322,4 +322,28 @@ where
             .draw()?;
     }
     Ok(())
+}
+
+/// A tick's value as a label: six decimals at most, trailing zeros cut,
+/// so that a tick the axis reaches by adding steps (1.7999999999999998)
+/// reads as the number it stands for (1.8).
+fn tick(v: f64) -> String {
+    let s = format!("{v:.6}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.into() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick;
+
+    #[test]
+    fn ticks_read_as_the_numbers_they_stand_for() {
+        assert_eq!(tick(1.7999999999999998), "1.8");
+        assert_eq!(tick(0.1 + 0.2), "0.3");
+        assert_eq!(tick(3600.0), "3600");
+        assert_eq!(tick(-0.25), "-0.25");
+        assert_eq!(tick(-1e-9), "0");
+        assert_eq!(tick(0.0), "0");
+    }
 }
