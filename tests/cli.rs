@@ -762,3 +762,36 @@ fn noise_field_measures_a_field_a_scene_can_name_and_refuses_bad_flags() {
     assert_refused(&o, &["none.ron"]);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_pallet_plan_is_checked_and_its_blocks_moves_not_run_in_the_twin() {
+    let scene = "tests/data/pallet.ron";
+    let plan = "tests/data/pallet_unload_plan.json";
+    let o = tidemark(&["check", scene, plan]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}{}", stderr(&o));
+    assert!(
+        out.contains("5 steps (0 blocks, 1 marker moves, 4 blocks moved)"),
+        "{out}"
+    );
+    assert!(out.contains("supply           4 block(s)"), "{out}");
+    // The twin does not simulate blocks standing in the world yet, nor does
+    // the planner plan supply trips: both say so, naming the field, and
+    // write nothing.
+    let dir = scratch("pallet");
+    let report = dir.join("report.json");
+    let o = tidemark(&[
+        "run",
+        scene,
+        "--plan",
+        plan,
+        "--localization",
+        "projected",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert_refused(&o, &["pallet.ron", "field `supply`", "does not simulate"]);
+    assert!(!report.exists());
+    let o = tidemark(&["plan", scene]);
+    assert_refused(&o, &["pallet.ron", "field `supply`", "supply trips"]);
+}

@@ -618,8 +618,9 @@ fn the_authors_unload_plans_are_read_as_marker_moves_and_checked() {
         Plan::from_json(&bare, &path, &scene).unwrap().actions,
         plan.actions
     );
-    // A step that moves a block (here a cell with nothing in it), one onto
-    // a marker, an angle that is not a number: refused, naming the entry.
+    // A step that moves what is not there (a cell with no marker and, in
+    // a scene without a supply, no block), one onto a marker, an angle
+    // that is not a number: refused, naming the entry.
     let text = std::fs::read_to_string(&path).unwrap();
     let refused = |edit: &str| {
         Plan::from_json(edit, &path, &scene)
@@ -634,7 +635,7 @@ fn the_authors_unload_plans_are_read_as_marker_moves_and_checked() {
     assert!(
         e.contains("hopping_unload_plan.json")
             && e.contains("unload_plan[3].from")
-            && e.contains("(5, 0, 0) holds none of the markers"),
+            && e.contains("(5, 0, 0) holds neither a marker"),
         "{e}"
     );
     let e = refused(&text.replacen(r#""to": {"x": 4, "y": 0"#, r#""to": {"x": 1, "y": 1"#, 1));
@@ -686,8 +687,139 @@ fn whether_a_plate_can_be_flown_across_is_what_the_full_crossing_search_finds() 
                 }
                 world.drop_marker(*marker, *to);
             }
+            Action::MoveBlock { .. } => unreachable!("the planner moves no block"),
         }
     }
     // Both answers were asked for, many times.
     assert!(yes > 100 && no > 100, "{yes} crossings, {no} without");
+}
+
+#[test]
+fn a_pallet_is_unloaded_by_block_moves_and_the_checker_follows_its_blocks() {
+    // Our own fixtures in the authors' formats: the scene's supply is a
+    // structure file whose `normal` blocks are a pallet (2 × 1, two high)
+    // and whose `localization` entries are the two markers; the plan moves
+    // the pallet's blocks, top first, onto a stack five cells east, and
+    // one marker a cell on between.
+    let scene = Scene::load(&root().join("tests/data/pallet.ron")).unwrap();
+    assert_eq!(
+        scene.supply,
+        vec![[2, 2, 0], [3, 2, 0], [2, 2, 1], [3, 2, 1]],
+        "the pallet, sorted as slots are"
+    );
+    let starts: Vec<[i32; 3]> = scene.markers.iter().map(|m| m.start).collect();
+    assert_eq!(starts, vec![[4, 1, 0], [4, 3, 0]]);
+    assert_eq!(scene.grid.pitch, 0.205, "the file's cell side");
+    let path = root().join("tests/data/pallet_unload_plan.json");
+    let unload = Plan::load(&path, &scene).unwrap();
+    let mb = |from: [i32; 3], to: [i32; 3]| Action::MoveBlock { from, to };
+    assert_eq!(
+        unload.actions,
+        vec![
+            mb([2, 2, 1], [7, 2, 0]),
+            mb([3, 2, 1], [8, 2, 0]),
+            Action::MoveMarker {
+                marker: 0,
+                from: [4, 1, 0],
+                to: [5, 1, 0]
+            },
+            mb([2, 2, 0], [7, 2, 1]),
+            mb([3, 2, 0], [8, 2, 1]),
+        ]
+    );
+    assert_eq!(
+        (unload.summary.block_moves, unload.summary.marker_moves),
+        (4, 1)
+    );
+    let report = check(&scene, &unload);
+    assert_eq!(
+        (report.blocks, report.marker_moves, report.block_moves),
+        (0, 1, 4)
+    );
+    use tidemark::planning::StepKind::*;
+    let kinds: Vec<_> = report.steps.iter().map(|s| s.kind).collect();
+    assert_eq!(
+        kinds,
+        vec![
+            TakeBlock, SetBlock, TakeBlock, SetBlock, Pickup, Drop, TakeBlock, SetBlock, TakeBlock,
+            SetBlock
+        ]
+    );
+    // Every block step has both markers in view; the marker's own move has
+    // the other; the stack is whole at the end.
+    for s in &report.steps {
+        let want = if matches!(s.kind, Pickup | Drop) {
+            1
+        } else {
+            2
+        };
+        assert_eq!(s.visible.len(), want, "{s:?}");
+        assert!(s.infeasible.is_none() && s.probability > 0.0, "{s:?}");
+    }
+    assert!(
+        report.feasible() && report.missing_slots.is_empty(),
+        "{report:?}"
+    );
+    let p: f64 = report.steps.iter().map(|s| s.probability).product();
+    assert!((report.p_success - p).abs() < 1e-15);
+    // Moved with two markers, P(success) is low, and the checker says so.
+    assert!(report.p_success < 0.1, "{}", report.p_success);
+
+    // Out of order: the pallet's bottom block taken from under its top,
+    // a block set where one stands, one set on nothing. Our own format.
+    let ours = |actions: &str| {
+        let text = format!(r#"{{"actions": [{actions}]}}"#);
+        let plan = Plan::from_json(&text, Path::new("ours.json"), &scene).unwrap();
+        check(&scene, &plan)
+    };
+    let r = ours(r#"{"kind": "move_block", "from": [2, 2, 0], "to": [7, 2, 0]}"#);
+    assert_eq!(
+        r.steps[0].infeasible.as_deref(),
+        Some("a block stands on it")
+    );
+    let r = ours(r#"{"kind": "move_block", "from": [2, 2, 1], "to": [3, 2, 1]}"#);
+    assert_eq!(r.steps[1].infeasible.as_deref(), Some("a block is there"));
+    let r = ours(r#"{"kind": "move_block", "from": [2, 2, 1], "to": [7, 2, 1]}"#);
+    assert_eq!(
+        r.steps[1].infeasible.as_deref(),
+        Some("unsupported: no block below")
+    );
+    let r = ours(r#"{"kind": "move_block", "from": [5, 5, 0], "to": [7, 2, 0]}"#);
+    assert_eq!(
+        r.steps[0].infeasible.as_deref(),
+        Some("no block stands there")
+    );
+    assert!(!r.feasible());
+
+    // The planner does not plan supply trips: it says so, naming `supply`.
+    let e = plan(&scene, 0.5)
+        .expect_err("a supply is not planned")
+        .to_string();
+    assert!(e.contains("pallet.ron") && e.contains("`supply`"), "{e}");
+}
+
+#[test]
+fn a_supply_that_cannot_stand_is_refused_naming_the_field() {
+    let path = root().join("tests/data/pallet.ron");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let base = text.replace(
+        r#"supply: Json("pallet_supply.json"),"#,
+        r#"supply: Slots([(2, 2, 0), (2, 2, 1)]),
+    markers: (start: [(4, 1, 0), (4, 3, 0)]),"#,
+    );
+    assert_ne!(base, text);
+    assert!(Scene::parse(&base, &path).is_ok());
+    for (supply, why) in [
+        ("(2, 2, 0), (2, 2, 0)", "two blocks at (2, 2, 0)"),
+        ("(2, 2, 1)", "(2, 2, 1) has no block below it to stand on"),
+        ("(40, 2, 0)", "(40, 2, 0) is off the foundation"),
+        ("(4, 1, 0)", "(4, 1, 0) is where a marker starts"),
+    ] {
+        let edit = base.replace("(2, 2, 0), (2, 2, 1)", supply);
+        let e = Scene::parse(&edit, &path).expect_err(supply).to_string();
+        assert!(
+            e.contains("pallet.ron") && e.contains("field `supply`") && e.contains(why),
+            "{supply}: {e}"
+        );
+    }
 }

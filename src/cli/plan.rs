@@ -151,18 +151,29 @@ fn print_check(scene: &Scene, radius: Option<f64>, c: &Check, detector: Option<&
     let r = radius
         .map(|r| format!("radius {r} m: "))
         .unwrap_or_default();
+    let moved = if c.block_moves > 0 {
+        format!(", {} blocks moved", c.block_moves)
+    } else {
+        String::new()
+    };
     say!(
-        "plan             {r}{} steps ({} blocks, {} marker moves)",
+        "plan             {r}{} steps ({} blocks, {} marker moves{moved})",
         c.actions,
         c.blocks,
         c.marker_moves
     );
+    if !scene.supply.is_empty() {
+        say!(
+            "supply           {} block(s) standing in the world at the start",
+            scene.supply.len()
+        );
+    }
     say!(
         "predicted        P(success) {:.4}; two markers in view at {:.1}% of steps",
         c.p_success,
         100.0 * c.two_in_view
     );
-    if c.marker_moves > 0 {
+    if c.marker_moves > 0 && c.block_moves == 0 {
         let first = c
             .blind_crossings
             .first()
@@ -172,6 +183,17 @@ fn print_check(scene: &Scene, radius: Option<f64>, c: &Check, detector: Option<&
             "crossings        {} of {} marker moves fly with two markers in view past the plate{first}",
             c.crossings,
             c.marker_moves
+        );
+    } else if c.block_moves > 0 {
+        let first = c
+            .blind_crossings
+            .first()
+            .map(|a| format!(" (first blind: action {a})"))
+            .unwrap_or_default();
+        say!(
+            "crossings        {} of {} moves of markers and blocks fly with two markers in view past the load{first}",
+            c.crossings,
+            c.marker_moves + c.block_moves
         );
     }
     if let Some(d) = detector {

@@ -472,6 +472,12 @@ impl Executor {
                 });
                 self.release(&mut steps, jaws_at(twin, seat), over, None, *slot, feel);
             }
+            // `Mission::new` refuses such plans; a caller of its own is
+            // told so by the action's outcome.
+            Action::MoveBlock { .. } => steps.push_back(Step::Refuse(
+                "the twin does not carry out MOVEBLOCK yet (blocks are handed over at their slots)"
+                    .into(),
+            )),
         }
         self.steps = steps;
         self.started = now;

@@ -260,10 +260,35 @@ impl Mission {
         if let Some(t) = config.time_limit {
             require_positive("time limit", t)?;
         }
+        if !scene.supply.is_empty() {
+            return Err(Error::field(
+                &scene.file,
+                "supply",
+                format!(
+                    "{} block(s) stand in the world at the start, which the twin does not \
+                     simulate yet: `tidemark check` predicts a plan that moves them",
+                    scene.supply.len()
+                ),
+            )
+            .into());
+        }
         let actions: Vec<Action> = match (config.driver, scene.hover, plan) {
             (Driver::Manual, _, _) | (_, Some(_), _) => Vec::new(),
             (_, None, Some(p)) => {
                 crate::planning::check_start(scene)?;
+                if let Some(n) = p
+                    .actions
+                    .iter()
+                    .position(|a| matches!(a, Action::MoveBlock { .. }))
+                {
+                    return Err(Error::value(
+                        "plan",
+                        format!("action {n}"),
+                        "moves a block that stands in the world (MOVEBLOCK), which the twin does \
+                         not carry out yet: `tidemark check` predicts such a plan",
+                    )
+                    .into());
+                }
                 p.actions.clone()
             }
             (_, None, None) => crate::planning::plan(scene, scene.cluster_radius)?.actions,
@@ -1099,7 +1124,7 @@ impl Mission {
                         let c = self.scene.slot_center(slot);
                         Some([c.x, c.y, c.z])
                     }
-                    Action::MoveMarker { .. } => None,
+                    Action::MoveMarker { .. } | Action::MoveBlock { .. } => None,
                 })
                 .collect(),
             block_side: 2.0 * crate::physics::BlockGeometry::for_grid(&self.scene.grid).half_side,

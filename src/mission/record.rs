@@ -234,7 +234,7 @@ impl Start {
             .iter()
             .filter_map(|a| match a {
                 Action::PlaceBlock { slot } => Some(*slot),
-                Action::MoveMarker { .. } => None,
+                Action::MoveMarker { .. } | Action::MoveBlock { .. } => None,
             })
             .collect();
         Start {

@@ -234,6 +234,7 @@ pub fn describe(a: &Action) -> String {
         Action::MoveMarker { marker, from, to } => {
             format!("move marker {marker} from {from:?} to {to:?}")
         }
+        Action::MoveBlock { from, to } => format!("move block from {from:?} to {to:?}"),
     }
 }
 

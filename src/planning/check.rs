@@ -15,9 +15,13 @@ pub enum StepKind {
     PlaceBlock,
     Pickup,
     Drop,
+    /// A MOVEBLOCK's block taken by its top where it stands.
+    TakeBlock,
+    /// A MOVEBLOCK's block set down.
+    SetBlock,
 }
 
-/// One checked step (a move gives two: pickup and drop).
+/// One checked step (a move gives two: pickup and drop, or take and set).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct StepCheck {
     /// Index of the action in the plan.
@@ -44,15 +48,17 @@ pub struct Check {
     pub actions: usize,
     pub blocks: usize,
     pub marker_moves: usize,
+    /// MOVEBLOCKs: blocks taken from where they stand and set down.
+    pub block_moves: usize,
     /// Product of the steps' probabilities.
     pub p_success: f64,
     /// The step with the lowest probability.
     pub worst: Option<usize>,
     /// Share of steps with at least two markers in view.
     pub two_in_view: f64,
-    /// Marker moves whose carried plate can be flown from pickup to drop
-    /// with two markers in view past it all the way ([`World::crossing`]),
-    /// and the actions of those that cannot.
+    /// Moves (of markers and of blocks) whose carried plate or block can
+    /// be flown from pickup to drop with two markers in view past it all
+    /// the way ([`World::crossing`]), and the actions of those that cannot.
     pub crossings: usize,
     pub blind_crossings: Vec<usize>,
     /// Slots the plan leaves empty.
@@ -80,6 +86,7 @@ impl Check {
             steps: self.actions,
             blocks: self.blocks,
             marker_moves: self.marker_moves,
+            block_moves: self.block_moves,
             p_success: self.p_success,
             two_in_view: self.two_in_view,
             crossings: self.crossings,
@@ -101,6 +108,8 @@ pub struct CheckSummary<'a> {
     pub steps: usize,
     pub blocks: usize,
     pub marker_moves: usize,
+    #[serde(skip_serializing_if = "is_zero")]
+    pub block_moves: usize,
     pub p_success: f64,
     pub two_in_view: f64,
     /// Marker moves flown with two markers in view past the plate, and the
@@ -310,6 +319,7 @@ fn replay(scene: &Scene, plan: &Plan, crossings: bool) -> Check {
         match action {
             Action::PlaceBlock { slot } => replay.place(n, slot),
             Action::MoveMarker { marker, from, to } => replay.move_marker(n, *marker, from, to),
+            Action::MoveBlock { from, to } => replay.move_block(n, from, to),
         }
     }
     let Replay {
@@ -327,15 +337,12 @@ fn replay(scene: &Scene, plan: &Plan, crossings: bool) -> Check {
         .min_by(|a, b| a.1.probability.total_cmp(&b.1.probability))
         .map(|(i, _)| i);
     let two = steps.iter().filter(|s| s.visible.len() >= 2).count();
-    let blocks = plan
-        .actions
-        .iter()
-        .filter(|a| matches!(a, Action::PlaceBlock { .. }))
-        .count();
+    let count = |f: fn(&Action) -> bool| plan.actions.iter().filter(|a| f(a)).count();
     Check {
         actions: plan.actions.len(),
-        blocks,
-        marker_moves: plan.actions.len() - blocks,
+        blocks: count(|a| matches!(a, Action::PlaceBlock { .. })),
+        marker_moves: count(|a| matches!(a, Action::MoveMarker { .. })),
+        block_moves: count(|a| matches!(a, Action::MoveBlock { .. })),
         two_in_view: if steps.is_empty() {
             1.0
         } else {
@@ -473,6 +480,83 @@ impl Replay<'_> {
             .push(step(n, StepKind::Drop, *to, camera, view, problem, need));
         self.world.drop_marker(mk, if ok { *to } else { *from });
     }
+}
+
+impl Replay<'_> {
+    /// Action `n`, MOVEBLOCK from `from` to `to`: the block taken by its top
+    /// (two markers in view, as for a placement), the crossing with it in
+    /// the jaws, and its setting down.
+    fn move_block(&mut self, n: usize, from: &Cell, to: &Cell) {
+        let world = &self.world;
+        let camera = world.camera_for_slot(from);
+        let view = seen(world, &camera, None, None);
+        let above = [from[0], from[1], from[2] + 1];
+        let problem = if !world.placed.contains(from) {
+            Some("no block stands there".to_string())
+        } else if world.placed.contains(&above) {
+            Some("a block stands on it".into())
+        } else {
+            world
+                .marker_at(&above)
+                .map(|mk| format!("marker {mk} stands on it"))
+        };
+        let ok_take = problem.is_none();
+        let need = self.place_need();
+        self.steps.push(step(
+            n,
+            StepKind::TakeBlock,
+            *from,
+            camera,
+            view,
+            problem,
+            need,
+        ));
+        if !ok_take {
+            return;
+        }
+        self.world.unplace(*from);
+        let world = &self.world;
+        let camera = world.camera_for_slot(to);
+        let hang = world.block_hang();
+        let crossed = self
+            .fly
+            .then(|| world.can_cross(&world.camera_for_slot(from), &camera, hang));
+        let view = seen(world, &camera, None, Some(hang));
+        let problem = if to[2] < 0 {
+            Some("below the foundation (layer < 0)".to_string())
+        } else if !self.scene.on_foundation(to[0], to[1]) {
+            Some("off the foundation".into())
+        } else if world.placed.contains(to) {
+            Some("a block is there".into())
+        } else if let Some(mk) = world.marker_at(to) {
+            Some(format!("marker {mk} is there"))
+        } else if to[2] > 0 && !world.placed.contains(&[to[0], to[1], to[2] - 1]) {
+            Some("unsupported: no block below".into())
+        } else {
+            None
+        };
+        match crossed {
+            Some(true) => self.crossings += 1,
+            Some(false) => self.blind_crossings.push(n),
+            None => {}
+        }
+        let ok = problem.is_none();
+        let need = self.place_need();
+        self.steps.push(step(
+            n,
+            StepKind::SetBlock,
+            *to,
+            camera,
+            view,
+            problem,
+            need,
+        ));
+        self.world.place(if ok { *to } else { *from });
+    }
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// What is wrong at the end beyond the steps: every infeasible step, the

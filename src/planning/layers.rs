@@ -16,6 +16,17 @@ use std::collections::HashSet;
 /// Plans the scene's structure with cluster radius `radius` (Algorithm 3).
 pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
     require_positive("radius", radius)?;
+    if !scene.supply.is_empty() {
+        return Err(plan_error(
+            scene,
+            "supply",
+            format!(
+                "{} block(s) stand in the world at the start: the planner does not plan supply \
+                 trips yet (check a plan file that moves them: `tidemark check`)",
+                scene.supply.len()
+            ),
+        ));
+    }
     let mut planner = Planner {
         scene,
         world: World::new(scene),
@@ -61,6 +72,7 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
             steps: actions.len(),
             blocks,
             marker_moves: actions.len() - blocks,
+            block_moves: 0,
             layers: scene.layer_count(),
             clusters,
         },

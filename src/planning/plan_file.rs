@@ -1,4 +1,4 @@
-//! The plan and its JSON file: MOVEMARKER and PLACEBLOCK actions, the
+//! The plan and its JSON file: MOVEMARKER, PLACEBLOCK and MOVEBLOCK actions, the
 //! summary, and the checks that a file's actions name the scene's markers
 //! and slots.
 
@@ -12,8 +12,21 @@ use std::path::Path;
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Action {
-    PlaceBlock { slot: Cell },
-    MoveMarker { marker: usize, from: Cell, to: Cell },
+    PlaceBlock {
+        slot: Cell,
+    },
+    MoveMarker {
+        marker: usize,
+        from: Cell,
+        to: Cell,
+    },
+    /// A block that stands in the world (the scene's supply, or one a
+    /// MOVEBLOCK or PLACEBLOCK set down before) taken by its top from
+    /// `from`, carried and set down at `to`.
+    MoveBlock {
+        from: Cell,
+        to: Cell,
+    },
 }
 
 /// Counts that describe a plan.
@@ -24,8 +37,15 @@ pub struct Summary {
     pub steps: usize,
     pub blocks: usize,
     pub marker_moves: usize,
+    /// MOVEBLOCKs (none in a plan the planner made).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub block_moves: usize,
     pub layers: usize,
     pub clusters: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// A plan as stored in its JSON file.
@@ -104,11 +124,12 @@ impl Plan {
 /// older files), each entry moving whatever
 /// stands in cell `from` (grid indices, as their structure files give
 /// them) to `to`, the vehicle's yaw at each end in radians. A step whose
-/// `from` holds a marker becomes a MOVEMARKER; one that moves a block
-/// (off a pallet, or a structure's block that starts placed) is refused,
-/// since tidemark's blocks are handed over at the slot. The yaws are read
-/// and checked but not used: the twin's vehicle works at one heading, and
-/// neither a square plate's seat nor the fisheye's fix depends on it.
+/// `from` holds a marker becomes a MOVEMARKER; one whose `from` holds a
+/// block (the scene's supply, as their structure files give a pallet's
+/// `normal` blocks, or a block an earlier step set down) a MOVEBLOCK. The
+/// yaws are read and checked but not used: the twin's vehicle works at one
+/// heading, and neither a square plate's seat nor the fisheye's fix
+/// depends on it.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct UnloadPlan {
@@ -149,9 +170,10 @@ fn show(c: &Cell) -> String {
 
 impl UnloadPlan {
     /// The same steps as tidemark's actions, following the scene's markers
-    /// from their starts.
+    /// from their starts and its blocks from its supply.
     pub fn to_plan(&self, path: &Path, scene: &Scene) -> Result<Plan, Error> {
         let mut at: Vec<Cell> = scene.markers.iter().map(|m| m.start).collect();
+        let mut blocks: std::collections::HashSet<Cell> = scene.supply.iter().copied().collect();
         let mut actions = Vec::with_capacity(self.unload_plan.len());
         for (n, step) in self.unload_plan.iter().enumerate() {
             for (name, yaw) in [("from_angle", step.from_angle), ("to_angle", step.to_angle)] {
@@ -166,21 +188,6 @@ impl UnloadPlan {
                 }
             }
             let (from, to) = (step.from.cell(), step.to.cell());
-            let Some(marker) = at.iter().position(|c| *c == from) else {
-                let markers: Vec<String> = at.iter().map(show).collect();
-                return Err(Error::field(
-                    path,
-                    format!("unload_plan[{n}].from"),
-                    format!(
-                        "{} holds none of the markers of scene {} (they stand at {} by then): \
-                         moving a block that starts in the world is not supported, \
-                         blocks are handed over at their slots",
-                        show(&from),
-                        scene.file.display(),
-                        markers.join(", ")
-                    ),
-                ));
-            };
             if let Some(other) = at.iter().position(|c| *c == to) {
                 return Err(Error::field(
                     path,
@@ -188,14 +195,43 @@ impl UnloadPlan {
                     format!("{}: marker {other} stands there", show(&to)),
                 ));
             }
-            at[marker] = to;
-            actions.push(Action::MoveMarker { marker, from, to });
+            if let Some(marker) = at.iter().position(|c| *c == from) {
+                at[marker] = to;
+                actions.push(Action::MoveMarker { marker, from, to });
+            } else if blocks.remove(&from) {
+                if !blocks.insert(to) {
+                    return Err(Error::field(
+                        path,
+                        format!("unload_plan[{n}].to"),
+                        format!("{}: a block stands there", show(&to)),
+                    ));
+                }
+                actions.push(Action::MoveBlock { from, to });
+            } else {
+                let markers: Vec<String> = at.iter().map(show).collect();
+                return Err(Error::field(
+                    path,
+                    format!("unload_plan[{n}].from"),
+                    format!(
+                        "{} holds neither a marker of scene {} (they stand at {} by then) \
+                         nor a block (the scene's `supply`, or one an earlier step set down)",
+                        show(&from),
+                        scene.file.display(),
+                        markers.join(", ")
+                    ),
+                ));
+            }
         }
+        let block_moves = actions
+            .iter()
+            .filter(|a| matches!(a, Action::MoveBlock { .. }))
+            .count();
         Ok(Plan {
             summary: Summary {
                 scene: scene.name.clone(),
                 steps: actions.len(),
-                marker_moves: actions.len(),
+                marker_moves: actions.len() - block_moves,
+                block_moves,
                 ..Summary::default()
             },
             actions,

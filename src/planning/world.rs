@@ -160,7 +160,9 @@ impl<'w, 'a> Transit<'w, 'a> {
             hang,
             margin,
             step,
-            need: 2.min(world.markers.len().saturating_sub(1)),
+            // Two of the markers resting (all but a carried one), or as
+            // many as there are.
+            need: 2.min(world.markers.iter().filter(|m| m.is_some()).count()),
             rises: (World::transit_rise(world.scene) / step).round() as usize,
             offsets,
         }
@@ -277,9 +279,18 @@ fn camera_from_world(v: &Vector3<f64>) -> Vector3<f64> {
 }
 
 impl<'a> World<'a> {
-    /// The empty foundation with the markers at their starts.
+    /// The empty foundation with the markers at their starts and the
+    /// supply's blocks standing where they start.
     pub fn new(scene: &'a Scene) -> Self {
-        let layers = scene.layer_count() + 1;
+        // Room for what the structure and the supply stand in, and a layer
+        // above for the plates on their tops.
+        let supply_layers = scene
+            .supply
+            .iter()
+            .map(|c| c[2] as usize + 1)
+            .max()
+            .unwrap_or(0);
+        let layers = scene.layer_count().max(supply_layers) + 1;
         // The twin's own shapes: the plate as wide as its body and as tall
         // as its face, the pins on the blocks' tops.
         let g = BlockGeometry::for_grid(&scene.grid);
@@ -296,14 +307,18 @@ impl<'a> World<'a> {
         for m in &scene.markers {
             occluders.set(m.start, Occluder::Plate);
         }
-        World {
+        let mut world = World {
             scene,
             placed: CellSet::default(),
             markers: scene.markers.iter().map(|m| Some(m.start)).collect(),
             occluders,
             heights: Default::default(),
             slots: scene.slots.iter().copied().collect(),
+        };
+        for c in &scene.supply {
+            world.place(*c);
         }
+        world
     }
 
     /// Number of blocks in a column.

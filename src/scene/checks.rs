@@ -206,6 +206,46 @@ pub(super) fn marker_defs(
         .collect())
 }
 
+/// The supply's blocks: each on the foundation (`on`), at k ≥ 0, once,
+/// standing on the foundation or on another of them, and not where a
+/// marker starts.
+pub(super) fn check_supply(
+    supply: &[Cell],
+    markers: &[MarkerDef],
+    on: &dyn Fn(i32, i32) -> bool,
+    path: &Path,
+) -> Result<(), Error> {
+    let mut seen = HashSet::new();
+    for s in supply {
+        if !seen.insert(*s) {
+            return Err(err(
+                path,
+                "supply",
+                format!("two blocks at ({}, {}, {})", s[0], s[1], s[2]),
+            ));
+        }
+    }
+    for s in supply {
+        let why = if s[2] < 0 {
+            "lies below the foundation (layer < 0)"
+        } else if !on(s[0], s[1]) {
+            "is off the foundation"
+        } else if s[2] > 0 && !seen.contains(&[s[0], s[1], s[2] - 1]) {
+            "has no block below it to stand on"
+        } else if markers.iter().any(|m| m.start == *s) {
+            "is where a marker starts"
+        } else {
+            continue;
+        };
+        return Err(err(
+            path,
+            "supply",
+            format!("the block at ({}, {}, {}) {why}", s[0], s[1], s[2]),
+        ));
+    }
+    Ok(())
+}
+
 /// Every layer must hold all the markers at once.
 pub(super) fn check_layers(slots: &[Cell], markers: usize, path: &Path) -> Result<(), Error> {
     let top = slots.iter().map(|s| s[2]).max().unwrap_or(0);

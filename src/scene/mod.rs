@@ -20,7 +20,8 @@ use crate::camera::{KannalaBrandt, default_camera, load_camera};
 use crate::error::Error;
 use crate::uncertainty::{DetectionField, NoiseModel};
 use checks::{
-    check_ballast, check_layers, check_numbers, check_slots, foundation_plates, marker_defs,
+    check_ballast, check_layers, check_numbers, check_slots, check_supply, foundation_plates,
+    marker_defs,
 };
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -176,6 +177,14 @@ pub struct SceneFile {
     #[serde(default = "default_seed")]
     pub seed: u64,
     pub structure: StructureSpec,
+    /// Blocks that stand in the world at the start (a pallet or a depot,
+    /// or a structure to take apart), described as a structure is; the
+    /// authors' structure JSON gives its `normal` blocks. Default: none,
+    /// every block is handed over at its slot. A scene with a supply is
+    /// checked and run from plan files (`check`, `run --plan`) that move
+    /// its blocks; the planner does not plan supply trips yet.
+    #[serde(default)]
+    pub supply: Option<StructureSpec>,
     #[serde(default)]
     pub grid: GridSpec,
     #[serde(default)]
@@ -255,6 +264,9 @@ pub struct Scene {
     pub grid: GridSpec,
     /// The structure's slots, sorted by layer, then j, then i.
     pub slots: Vec<Cell>,
+    /// Blocks standing in the world at the start (`SceneFile::supply`),
+    /// sorted as the slots are.
+    pub supply: Vec<Cell>,
     /// The foundation's plates, inclusive corners [i0, j0, i1, j1].
     pub foundation: Vec<[i32; 4]>,
     /// The bounding box of the plates, inclusive corners (i, j).
@@ -365,8 +377,26 @@ impl Scene {
             ));
         }
         let structure = file.structure.resolve(path)?;
+        let supplied = match &file.supply {
+            Some(spec) => Some(
+                spec.resolve(path)
+                    .map_err(|e| e.renamed("structure", "supply"))?,
+            ),
+            None => None,
+        };
         let mut grid = file.grid.clone();
-        if let Some(p) = structure.pitch {
+        // The authors' files give their grid's pitch; the structure's and
+        // the supply's must agree.
+        let supply_pitch = supplied.as_ref().and_then(|s| s.pitch);
+        if let (Some(a), Some(b)) = (structure.pitch, supply_pitch)
+            && a != b
+        {
+            return Err(err(
+                "supply",
+                format!("its file's cell side, {b} m, is not the structure's {a} m"),
+            ));
+        }
+        if let Some(p) = structure.pitch.or(supply_pitch) {
             grid.pitch = p;
         }
         let mut slots = structure.slots;
@@ -392,8 +422,21 @@ impl Scene {
             foundation.iter().map(|p| p[2]).max().unwrap_or(0),
             foundation.iter().map(|p| p[3]).max().unwrap_or(0),
         ];
-        let markers = marker_defs(&file.markers, &structure.marker_starts, &on, path)?;
-        check_layers(&slots, markers.len(), path)?;
+        // The markers' starts: the file's, else the structure file's, else
+        // the supply file's.
+        let starts = match &supplied {
+            Some(s) if structure.marker_starts.is_empty() => &s.marker_starts,
+            _ => &structure.marker_starts,
+        };
+        let markers = marker_defs(&file.markers, starts, &on, path)?;
+        let mut supply = supplied.map(|s| s.slots).unwrap_or_default();
+        check_supply(&supply, &markers, &on, path)?;
+        supply.sort_by_key(|s| (s[2], s[1], s[0]));
+        // The planner's rule (Algorithm 3 lifts every marker onto each
+        // layer); a scene with a supply is not planned here.
+        if file.supply.is_none() {
+            check_layers(&slots, markers.len(), path)?;
+        }
         let thrusters = file.vehicle.thruster_layout().0.len();
         for (k, f) in file.faults.iter().enumerate() {
             f.check(markers.len(), thrusters)
@@ -412,6 +455,7 @@ impl Scene {
             seed: file.seed,
             grid,
             slots,
+            supply,
             foundation,
             foundation_min,
             foundation_max,

@@ -11,6 +11,9 @@ use nalgebra::Vector3;
 
 #[derive(Clone, Debug, PartialEq)]
 pub(super) enum Step {
+    /// The action cannot be carried out in the twin: it fails at once,
+    /// for this reason.
+    Refuse(String),
     /// Fly to a goal (climbing first to the cruise height if higher, then
     /// across, then down), done when the belief is within the controller's
     /// tolerance. Legs: 0 climb (and shift aside), 1 cross, 2 descend.
@@ -230,6 +233,7 @@ impl Executor {
                 Status::Running
             }
             Step::Verify { marker, slot } => self.verify(c, twin, map, marker, slot),
+            Step::Refuse(why) => self.finish(c.now, Some(why)),
         }
     }
 
