@@ -791,6 +791,42 @@ fn a_pallet_is_unloaded_by_block_moves_and_the_checker_follows_its_blocks() {
     );
     assert!(!r.feasible());
 
+    // Their files give a marker the layer the vehicle works at, not where
+    // its plate rests (their plan_out.json walks markers at z = 2 over
+    // empty columns): a marker is found by its column and set down on the
+    // top of its `to` column; a move within its column is a pickup and a
+    // drop where it stands; a block is found by its cell.
+    let theirs = r#"{"unload_plan": [
+        {"from": {"x": 4, "y": 1, "z": 2}, "to": {"x": 2, "y": 2, "z": 2}},
+        {"from": {"x": 4, "y": 3, "z": 2}, "to": {"x": 4, "y": 3, "z": 1}}
+    ]}"#;
+    let walked = Plan::from_json(theirs, &path, &scene).unwrap();
+    assert_eq!(
+        walked.actions,
+        vec![
+            Action::MoveMarker {
+                marker: 0,
+                from: [4, 1, 0],
+                to: [2, 2, 2]
+            },
+            Action::MoveMarker {
+                marker: 1,
+                from: [4, 3, 0],
+                to: [4, 3, 0]
+            },
+        ],
+        "onto the pallet's top (two blocks high), and in place"
+    );
+    let e = Plan::from_json(
+        &theirs.replace(r#""x": 4, "y": 1, "z": 2"#, r#""x": 2, "y": 2, "z": 0"#),
+        &path,
+        &scene,
+    )
+    .unwrap()
+    .actions[0]
+        .clone();
+    assert_eq!(e, mb([2, 2, 0], [2, 2, 2]), "a block's own cell");
+
     // The planner does not plan supply trips: it says so, naming `supply`.
     let e = plan(&scene, 0.5)
         .expect_err("a supply is not planned")

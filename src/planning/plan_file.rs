@@ -124,9 +124,15 @@ impl Plan {
 /// older files), each entry moving whatever
 /// stands in cell `from` (grid indices, as their structure files give
 /// them) to `to`, the vehicle's yaw at each end in radians. A step whose
-/// `from` holds a marker becomes a MOVEMARKER; one whose `from` holds a
-/// block (the scene's supply, as their structure files give a pallet's
-/// `normal` blocks, or a block an earlier step set down) a MOVEBLOCK. The
+/// `from` column holds a marker becomes a MOVEMARKER; one whose `from`
+/// holds a block (the scene's supply, as their structure files give a
+/// pallet's `normal` blocks, or a block an earlier step set down) a
+/// MOVEBLOCK. A marker's `z` in their files is the layer the vehicle works
+/// at while it uses the marker, not where the plate rests: their
+/// `plan_out.json` walks the markers from (3, 1, 2) to (3, 6, 2) and later
+/// from (3, 1, 1) as the pallet comes down a layer, over columns that hold
+/// no block. So a marker is found by its column, and set down on the top
+/// of its `to` column (the blocks there as the plan has left them). The
 /// yaws are read and checked but not used: the twin's vehicle works at one
 /// heading, and neither a square plate's seat nor the fisheye's fix
 /// depends on it.
@@ -188,14 +194,25 @@ impl UnloadPlan {
                 }
             }
             let (from, to) = (step.from.cell(), step.to.cell());
-            if let Some(other) = at.iter().position(|c| *c == to) {
+            let column = |c: &Cell, d: &Cell| c[0] == d[0] && c[1] == d[1];
+            let moving = at.iter().position(|c| column(c, &from));
+            // (A marker moved within its own column is taken up and set
+            // down where it stands: in their files, a change of layer.)
+            if let Some(other) = (0..at.len()).find(|&m| Some(m) != moving && column(&at[m], &to)) {
                 return Err(Error::field(
                     path,
                     format!("unload_plan[{n}].to"),
                     format!("{}: marker {other} stands there", show(&to)),
                 ));
             }
-            if let Some(marker) = at.iter().position(|c| *c == from) {
+            if let Some(marker) = moving {
+                let top = blocks
+                    .iter()
+                    .filter(|b| column(b, &to))
+                    .map(|b| b[2] + 1)
+                    .max()
+                    .unwrap_or(0);
+                let (from, to) = (at[marker], [to[0], to[1], top]);
                 at[marker] = to;
                 actions.push(Action::MoveMarker { marker, from, to });
             } else if blocks.remove(&from) {
