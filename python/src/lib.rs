@@ -271,6 +271,17 @@ impl PyScene {
             .collect()
     }
 
+    /// Blocks standing in the world at the start (the scene's `supply`),
+    /// ordered as the slots are.
+    #[getter]
+    fn supply(&self) -> Vec<(i32, i32, i32)> {
+        self.scene
+            .supply
+            .iter()
+            .map(|s| (s[0], s[1], s[2]))
+            .collect()
+    }
+
     #[getter]
     fn family(&self) -> &'static str {
         self.scene.family.name()

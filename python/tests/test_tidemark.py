@@ -76,6 +76,21 @@ def test_a_scene_reads_as_its_file_says(scenes):
     i, j, _ = scene.markers[0]["start"]
     face = scene.marker_face(0)
     assert face[:2] == pytest.approx([i * pitch, j * pitch])
+    assert scene.supply == []
+
+
+def test_a_pallet_plan_is_checked_as_the_cli_checks_it(cli, scenes):
+    # Our own fixtures in the authors' formats: a pallet's blocks moved.
+    data = scenes.parent / "tests" / "data"
+    scene = tidemark.Scene.load(data / "pallet.ron")
+    assert scene.supply == [(2, 2, 0), (3, 2, 0), (2, 2, 1), (3, 2, 1)]
+    verdict = tidemark.check(scene, data / "pallet_unload_plan.json")
+    assert (verdict["block_moves"], verdict["marker_moves"]) == (4, 1)
+    out = cli("check", data / "pallet.ron", data / "pallet_unload_plan.json", "--json")
+    assert json.loads(out.stdout)["p_success"] == verdict["p_success"]
+    # The planner does not plan supply trips, and says so by field.
+    with pytest.raises(tidemark.TidemarkError, match="field `supply`"):
+        tidemark.plan(scene)
 
 
 # --- frames ---------------------------------------------------------------

@@ -40,6 +40,9 @@ class Scene:
     def slots(self) -> list[Tuple[int, int, int]]:
         """The structure's slots, by layer, then j, then i."""
     @property
+    def supply(self) -> list[Tuple[int, int, int]]:
+        """Blocks standing in the world at the start, ordered as the slots."""
+    @property
     def family(self) -> str: ...
     @property
     def marker_size(self) -> float: ...
