@@ -173,25 +173,19 @@ fn print_check(scene: &Scene, radius: Option<f64>, c: &Check, detector: Option<&
         c.p_success,
         100.0 * c.two_in_view
     );
-    if c.marker_moves > 0 && c.block_moves == 0 {
+    if c.marker_moves + c.block_moves > 0 {
         let first = c
             .blind_crossings
             .first()
             .map(|a| format!(" (first blind: action {a})"))
             .unwrap_or_default();
+        let (moves, load) = if c.block_moves == 0 {
+            ("marker moves", "the plate")
+        } else {
+            ("moves of markers and blocks", "the load")
+        };
         say!(
-            "crossings        {} of {} marker moves fly with two markers in view past the plate{first}",
-            c.crossings,
-            c.marker_moves
-        );
-    } else if c.block_moves > 0 {
-        let first = c
-            .blind_crossings
-            .first()
-            .map(|a| format!(" (first blind: action {a})"))
-            .unwrap_or_default();
-        say!(
-            "crossings        {} of {} moves of markers and blocks fly with two markers in view past the load{first}",
+            "crossings        {} of {} {moves} fly with two markers in view past {load}{first}",
             c.crossings,
             c.marker_moves + c.block_moves
         );

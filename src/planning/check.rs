@@ -454,12 +454,8 @@ impl Replay<'_> {
             .fly
             .then(|| world.can_cross(&world.camera_for_marker(from), &camera, world.plate_hang()));
         let view = seen(world, &camera, Some(mk), Some(world.plate_hang()));
-        let problem = if !self.scene.on_foundation(to[0], to[1]) {
-            Some("off the foundation".to_string())
-        } else if world.placed.contains(to) {
-            Some("a block is there".into())
-        } else if let Some(other) = world.marker_at(to) {
-            Some(format!("marker {other} is there"))
+        let problem = if let Some(why) = occupied(self.scene, world, to) {
+            Some(why)
         } else if world.height(to[0], to[1]) != to[2] {
             Some(format!(
                 "a marker rests on the top of its column (layer {}), not at layer {}",
@@ -469,11 +465,7 @@ impl Replay<'_> {
         } else {
             None
         };
-        match crossed {
-            Some(true) => self.crossings += 1,
-            Some(false) => self.blind_crossings.push(n),
-            None => {}
-        }
+        self.count_crossing(n, crossed);
         let ok = problem.is_none();
         let need = self.move_need();
         self.steps
@@ -524,22 +516,14 @@ impl Replay<'_> {
         let view = seen(world, &camera, None, Some(hang));
         let problem = if to[2] < 0 {
             Some("below the foundation (layer < 0)".to_string())
-        } else if !self.scene.on_foundation(to[0], to[1]) {
-            Some("off the foundation".into())
-        } else if world.placed.contains(to) {
-            Some("a block is there".into())
-        } else if let Some(mk) = world.marker_at(to) {
-            Some(format!("marker {mk} is there"))
+        } else if let Some(why) = occupied(self.scene, world, to) {
+            Some(why)
         } else if to[2] > 0 && !world.placed.contains(&[to[0], to[1], to[2] - 1]) {
             Some("unsupported: no block below".into())
         } else {
             None
         };
-        match crossed {
-            Some(true) => self.crossings += 1,
-            Some(false) => self.blind_crossings.push(n),
-            None => {}
-        }
+        self.count_crossing(n, crossed);
         let ok = problem.is_none();
         let need = self.place_need();
         self.steps.push(step(
@@ -552,6 +536,31 @@ impl Replay<'_> {
             need,
         ));
         self.world.place(if ok { *to } else { *from });
+    }
+}
+
+impl Replay<'_> {
+    /// Action `n`'s crossing counted: flown in view, blind, or not checked.
+    fn count_crossing(&mut self, n: usize, crossed: Option<bool>) {
+        match crossed {
+            Some(true) => self.crossings += 1,
+            Some(false) => self.blind_crossings.push(n),
+            None => {}
+        }
+    }
+}
+
+/// Why nothing can be set down in cell `to`, if so: off the foundation, or
+/// a block or a marker there.
+fn occupied(scene: &Scene, world: &World<'_>, to: &Cell) -> Option<String> {
+    if !scene.on_foundation(to[0], to[1]) {
+        Some("off the foundation".to_string())
+    } else if world.placed.contains(to) {
+        Some("a block is there".into())
+    } else {
+        world
+            .marker_at(to)
+            .map(|other| format!("marker {other} is there"))
     }
 }
 
