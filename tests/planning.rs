@@ -859,3 +859,37 @@ fn a_supply_that_cannot_stand_is_refused_naming_the_field() {
         );
     }
 }
+
+#[test]
+fn a_layer_too_small_for_the_markers_is_the_planners_refusal_not_the_scenes() {
+    // A column of two blocks: each layer holds one slot, fewer than the
+    // three markers Algorithm 3 lifts onto every layer. The scene loads;
+    // the planner refuses it, naming the structure; a plan written by hand
+    // is checked all the same.
+    let path = Path::new("column.ron");
+    let scene = Scene::parse(
+        "(structure: Slots([(0, 0, 0), (0, 0, 1)]), \
+         markers: (start: [(-1, 0, 0), (1, -1, 0), (0, 1, 0)]))",
+        path,
+    )
+    .expect("a column of blocks is a scene");
+    let e = plan(&scene, 1.0)
+        .expect_err("too small to plan")
+        .to_string();
+    assert!(
+        e.contains("column.ron")
+            && e.contains("field `structure`")
+            && e.contains("layer 1 has 1 slot(s), fewer than the 3 markers"),
+        "{e}"
+    );
+    let by_hand = Plan {
+        actions: vec![
+            Action::PlaceBlock { slot: [0, 0, 0] },
+            Action::PlaceBlock { slot: [0, 0, 1] },
+        ],
+        summary: Default::default(),
+    };
+    let c = check(&scene, &by_hand);
+    assert_eq!(c.steps.len(), 2);
+    assert!(c.missing_slots.is_empty(), "{c:?}");
+}

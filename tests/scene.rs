@@ -149,9 +149,13 @@ fn bad_scenes_name_file_field_and_reason() {
         &format!("(structure: Slots([(0, 0, 0), (1, 0, 0), (2, 0, 0), (5, 5, 1)]), {MARKERS})"),
         &["`structure`", "(5, 5, 1)", "no block below"],
     );
-    assert_err(
-        &format!("(structure: Wall(length: 2, height: 1), {MARKERS})"),
-        &["`structure`", "layer 1 has 2 slot(s)", "3 markers"],
+    // A layer smaller than the markers is the planner's refusal, not the
+    // scene's (`planning::a_layer_too_small_for_the_markers_…`).
+    assert!(
+        parse(&format!(
+            "(structure: Wall(length: 2, height: 1), {MARKERS})"
+        ))
+        .is_ok()
     );
     assert_err(
         &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, colour: \"red\")"),

@@ -27,6 +27,23 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
             ),
         ));
     }
+    // Algorithm 3 lifts every marker onto each layer in turn: each must
+    // hold them all. (A plan file for another structure is checked and
+    // run all the same.)
+    let markers = scene.markers.len();
+    for k in 0..scene.layer_count() as i32 {
+        let n = scene.slots.iter().filter(|s| s[2] == k).count();
+        if n < markers {
+            return Err(plan_error(
+                scene,
+                "structure",
+                format!(
+                    "layer {} has {n} slot(s), fewer than the {markers} markers",
+                    k + 1
+                ),
+            ));
+        }
+    }
     let mut planner = Planner {
         scene,
         world: World::new(scene),

@@ -245,22 +245,3 @@ pub(super) fn check_supply(
     }
     Ok(())
 }
-
-/// Every layer must hold all the markers at once.
-pub(super) fn check_layers(slots: &[Cell], markers: usize, path: &Path) -> Result<(), Error> {
-    let top = slots.iter().map(|s| s[2]).max().unwrap_or(0);
-    for k in 0..=top {
-        let n = slots.iter().filter(|s| s[2] == k).count();
-        if n < markers {
-            return Err(err(
-                path,
-                "structure",
-                format!(
-                    "layer {} has {n} slot(s), fewer than the {markers} markers",
-                    k + 1
-                ),
-            ));
-        }
-    }
-    Ok(())
-}

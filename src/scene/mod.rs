@@ -20,8 +20,7 @@ use crate::camera::{KannalaBrandt, default_camera, load_camera};
 use crate::error::Error;
 use crate::uncertainty::{DetectionField, NoiseModel};
 use checks::{
-    check_ballast, check_layers, check_numbers, check_slots, check_supply, foundation_plates,
-    marker_defs,
+    check_ballast, check_numbers, check_slots, check_supply, foundation_plates, marker_defs,
 };
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -432,11 +431,7 @@ impl Scene {
         let mut supply = supplied.map(|s| s.slots).unwrap_or_default();
         check_supply(&supply, &markers, &on, path)?;
         supply.sort_by_key(|s| (s[2], s[1], s[0]));
-        // The planner's rule (Algorithm 3 lifts every marker onto each
-        // layer); a scene with a supply is not planned here.
-        if file.supply.is_none() {
-            check_layers(&slots, markers.len(), path)?;
-        }
+
         let thrusters = file.vehicle.thruster_layout().0.len();
         for (k, f) in file.faults.iter().enumerate() {
             f.check(markers.len(), thrusters)
