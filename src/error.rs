@@ -53,23 +53,6 @@ impl Error {
         }
     }
 
-    /// The same error with a field named `from` (or one inside it) named
-    /// `to` instead: a description read for another field than its usual.
-    pub fn renamed(self, from: &str, to: &str) -> Self {
-        match self {
-            Error::Field {
-                file,
-                field,
-                reason,
-            } if field == from || field.starts_with(&format!("{from}.")) => Error::Field {
-                file,
-                field: format!("{to}{}", &field[from.len()..]),
-                reason,
-            },
-            other => other,
-        }
-    }
-
     pub fn io(file: impl Into<PathBuf>, err: impl std::fmt::Display) -> Self {
         Error::Io {
             file: file.into(),

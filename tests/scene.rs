@@ -14,7 +14,10 @@ fn parse(text: &str) -> Result<Scene, String> {
 }
 
 fn count(spec: StructureSpec) -> usize {
-    spec.resolve(Path::new("s.ron")).unwrap().slots.len()
+    spec.resolve(Path::new("s.ron"), "structure")
+        .unwrap()
+        .slots
+        .len()
 }
 
 #[test]

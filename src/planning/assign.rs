@@ -11,13 +11,7 @@ pub(super) const SMALL: usize = 7;
 pub(super) fn assign(from: &[Vector2<f64>], to: &[Vector2<f64>]) -> Vec<usize> {
     let m = from.len();
     if m <= SMALL {
-        let mut dist = [[0.0f64; SMALL]; SMALL];
-        for k in 0..m {
-            for d in 0..m {
-                dist[k][d] = (from[k] - to[d]).norm();
-            }
-        }
-        least_order(&dist, m)[..m]
+        least_order(&distances(from, to), m)[..m]
             .iter()
             .map(|&d| d as usize)
             .collect()
@@ -38,6 +32,18 @@ pub(super) fn assign(from: &[Vector2<f64>], to: &[Vector2<f64>]) -> Vec<usize> {
             })
             .collect()
     }
+}
+
+/// `dist[k][d]`, marker k's distance to destination d (m ≤ `SMALL` of
+/// each).
+pub(super) fn distances(from: &[Vector2<f64>], to: &[Vector2<f64>]) -> [[f64; SMALL]; SMALL] {
+    let mut dist = [[0.0f64; SMALL]; SMALL];
+    for (row, f) in dist.iter_mut().zip(from) {
+        for (d, t) in row.iter_mut().zip(to) {
+            *d = (f - t).norm();
+        }
+    }
+    dist
 }
 
 /// The assignment of least total distance, `dist[k][d]` from marker k to

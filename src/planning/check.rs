@@ -108,12 +108,12 @@ pub struct CheckSummary<'a> {
     pub steps: usize,
     pub blocks: usize,
     pub marker_moves: usize,
-    #[serde(skip_serializing_if = "is_zero")]
+    #[serde(skip_serializing_if = "super::is_zero")]
     pub block_moves: usize,
     pub p_success: f64,
     pub two_in_view: f64,
-    /// Marker moves flown with two markers in view past the plate, and the
-    /// actions of the others.
+    /// Moves (of markers and blocks) flown with two markers in view past
+    /// the load, and the actions of the others.
     pub crossings: usize,
     pub blind_crossings: &'a [usize],
     pub worst_step: Option<&'a StepCheck>,
@@ -472,9 +472,7 @@ impl Replay<'_> {
             .push(step(n, StepKind::Drop, *to, camera, view, problem, need));
         self.world.drop_marker(mk, if ok { *to } else { *from });
     }
-}
 
-impl Replay<'_> {
     /// Action `n`, MOVEBLOCK from `from` to `to`: the block taken by its top
     /// (two markers in view, as for a placement), the crossing with it in
     /// the jaws, and its setting down.
@@ -537,9 +535,7 @@ impl Replay<'_> {
         ));
         self.world.place(if ok { *to } else { *from });
     }
-}
 
-impl Replay<'_> {
     /// Action `n`'s crossing counted: flown in view, blind, or not checked.
     fn count_crossing(&mut self, n: usize, crossed: Option<bool>) {
         match crossed {
@@ -562,10 +558,6 @@ fn occupied(scene: &Scene, world: &World<'_>, to: &Cell) -> Option<String> {
             .marker_at(to)
             .map(|other| format!("marker {other} is there"))
     }
-}
-
-fn is_zero(n: &usize) -> bool {
-    *n == 0
 }
 
 /// What is wrong at the end beyond the steps: every infeasible step, the

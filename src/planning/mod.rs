@@ -87,6 +87,12 @@ struct Planner<'a> {
     layer_slots: usize,
 }
 
+/// A count left out of a plan's or a check's JSON when zero (block moves:
+/// none in the planner's plans, whose files stay as they were).
+fn is_zero(n: &usize) -> bool {
+    *n == 0
+}
+
 /// Whether a cell is a slot of the structure that has no block yet.
 fn unfilled(world: &World<'_>, c: &Cell) -> bool {
     world.is_slot(c) && !world.placed.contains(c)

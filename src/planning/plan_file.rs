@@ -38,14 +38,10 @@ pub struct Summary {
     pub blocks: usize,
     pub marker_moves: usize,
     /// MOVEBLOCKs (none in a plan the planner made).
-    #[serde(default, skip_serializing_if = "is_zero")]
+    #[serde(default, skip_serializing_if = "super::is_zero")]
     pub block_moves: usize,
     pub layers: usize,
     pub clusters: usize,
-}
-
-fn is_zero(n: &usize) -> bool {
-    *n == 0
 }
 
 /// A plan as stored in its JSON file.

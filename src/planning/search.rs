@@ -36,7 +36,7 @@
 //! carries no risk, so a high weight widens the search: that is what the
 //! budgets bound.
 
-use super::assign::{SMALL, assign, least_order};
+use super::assign::{SMALL, assign, distances, least_order};
 use super::{Planner, xy};
 use crate::scene::Cell;
 use nalgebra::Vector2;
@@ -176,17 +176,14 @@ impl Planner<'_> {
             });
         }
         // Without allocating: the distances once, the assignment over them.
-        let mut targets = [Vector2::zeros(); SMALL];
+        let (mut pos, mut targets) = ([Vector2::zeros(); SMALL], [Vector2::zeros(); SMALL]);
+        for (p, c) in pos.iter_mut().zip(cells) {
+            *p = xy(self.scene, c);
+        }
         for (t, c) in targets.iter_mut().zip(destinations) {
             *t = xy(self.scene, c);
         }
-        let mut dist = [[0.0f64; SMALL]; SMALL];
-        for (k, c) in cells.iter().enumerate() {
-            let p = xy(self.scene, c);
-            for d in 0..m {
-                dist[k][d] = (p - targets[d]).norm();
-            }
-        }
+        let dist = distances(&pos[..m], &targets[..m]);
         let goal = least_order(&dist, m);
         self.to_go_by(cells, destinations, longest, |k| dist[k][goal[k] as usize])
     }
@@ -254,7 +251,7 @@ impl Planner<'_> {
             }
             spots.sort_by(order);
             let risk = -pickup.certainty.ln();
-            out.extend(spots.into_iter().take(tries).map(|(_, c)| (k, c, risk)));
+            out.extend(spots.into_iter().map(|(_, c)| (k, c, risk)));
         }
         out
     }

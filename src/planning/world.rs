@@ -569,14 +569,17 @@ impl<'a> World<'a> {
         goal: &Vector3<f64>,
         hang: f64,
     ) -> Option<Crossing> {
+        self.margins()
+            .find_map(|margin| self.crossing_with(from, goal, hang, margin, false))
+    }
+
+    /// How much wider than the load a crossing takes it, in the order
+    /// tried: `World::STRAY` (at least an eighth of the pitch), then an
+    /// eighth of the pitch where that is less.
+    fn margins(&self) -> impl Iterator<Item = f64> {
         let least = 0.125 * self.scene.grid.pitch;
         let wide = Self::STRAY.max(least);
-        self.crossing_with(from, goal, hang, wide, false)
-            .or_else(|| {
-                (wide > least)
-                    .then(|| self.crossing_with(from, goal, hang, least, false))
-                    .flatten()
-            })
+        std::iter::once(wide).chain((wide > least).then_some(least))
     }
 
     /// As `crossing`, straight up, across and down only (no side shifts),
@@ -589,7 +592,7 @@ impl<'a> World<'a> {
         goal: &Vector3<f64>,
         hang: f64,
     ) -> Option<Crossing> {
-        let wide = Self::STRAY.max(0.125 * self.scene.grid.pitch);
+        let wide = self.margins().next().expect("a margin");
         self.crossing_with(from, goal, hang, wide, true)
     }
 
@@ -599,14 +602,7 @@ impl<'a> World<'a> {
     /// (the planner and the checker): every height's straight route is
     /// tried before any height's side-stepping ones, which cost far more.
     pub fn can_cross(&self, from: &Vector3<f64>, goal: &Vector3<f64>, hang: f64) -> bool {
-        let least = 0.125 * self.scene.grid.pitch;
-        let wide = Self::STRAY.max(least);
-        let margins: &[f64] = if wide > least {
-            &[wide, least]
-        } else {
-            &[wide]
-        };
-        margins.iter().any(|&margin| {
+        self.margins().any(|margin| {
             let t = Transit::new(self, from, goal, hang, margin);
             (0..=t.rises).any(|rise| t.straight(rise).is_some())
                 || (0..=t.rises).any(|rise| t.sidestep(rise).is_some())

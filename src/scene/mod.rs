@@ -180,8 +180,8 @@ pub struct SceneFile {
     /// or a structure to take apart), described as a structure is; the
     /// authors' structure JSON gives its `normal` blocks. Default: none,
     /// every block is handed over at its slot. A scene with a supply is
-    /// checked and run from plan files (`check`, `run --plan`) that move
-    /// its blocks; the planner does not plan supply trips yet.
+    /// checked from plan files that move its blocks (`check`); the planner
+    /// does not plan supply trips yet, nor does the twin simulate them.
     #[serde(default)]
     pub supply: Option<StructureSpec>,
     #[serde(default)]
@@ -375,12 +375,9 @@ impl Scene {
                 format!("{acceptance}: must be a positive number"),
             ));
         }
-        let structure = file.structure.resolve(path)?;
+        let structure = file.structure.resolve(path, "structure")?;
         let supplied = match &file.supply {
-            Some(spec) => Some(
-                spec.resolve(path)
-                    .map_err(|e| e.renamed("structure", "supply"))?,
-            ),
+            Some(spec) => Some(spec.resolve(path, "supply")?),
             None => None,
         };
         let mut grid = file.grid.clone();

@@ -53,10 +53,10 @@ pub struct Structure {
 const MAX_SLOTS: usize = 1_000_000;
 
 impl StructureSpec {
-    /// Expands the description; `scene` names the scene file in errors and
-    /// anchors relative paths.
-    pub fn resolve(&self, scene: &Path) -> Result<Structure, Error> {
-        let field = "structure";
+    /// Expands the description of the scene file's `field` (`structure`,
+    /// or `supply`); `scene` names the file in errors and anchors relative
+    /// paths.
+    pub fn resolve(&self, scene: &Path, field: &str) -> Result<Structure, Error> {
         let size_err =
             |what: &str| Error::field(scene, field, format!("{what} must be at least 1"));
         let check = |v: u32, what: &str| {
