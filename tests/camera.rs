@@ -4,10 +4,11 @@
 
 use nalgebra::{Vector2, Vector3};
 use std::path::Path;
-use tidemark::camera::{KannalaBrandt, default_camera, load_camera, parse_camera};
+use tidemark::camera::{KannalaBrandt, default_camera, land_camera, load_camera, parse_camera};
 
+/// The land calibration: no skew, so the formula below is the plain one.
 fn cam() -> KannalaBrandt {
-    default_camera()
+    land_camera()
 }
 
 /// A direction at angle `theta` off the axis and azimuth `phi`.
@@ -20,7 +21,7 @@ fn dir(theta: f64, phi: f64) -> Vector3<f64> {
 }
 
 #[test]
-fn default_camera_matches_the_design_defaults() {
+fn the_land_camera_matches_the_design_defaults() {
     let c = cam();
     assert_eq!((c.fx, c.fy, c.cx, c.cy), (394.21, 393.43, 722.66, 536.60));
     assert_eq!(c.k, [-0.000133, 0.007506, -0.000986, -0.000111]);
@@ -262,6 +263,12 @@ fn a_spinnaker_driver_file_reads_with_its_skew() {
         (443.461445, 442.918447, 729.970964, 536.589714)
     );
     assert_eq!(c.skew, -0.768603);
+    // Held to the lens's field in air (the file's own key), not the
+    // polynomial's 114.8°.
+    assert!((c.max_theta.to_degrees() - 105.0).abs() < 1e-9);
+    // Under water, the scenes' default camera.
+    assert_eq!(c, default_camera());
+    assert_ne!(c, land_camera());
     assert_eq!(
         c.k,
         [

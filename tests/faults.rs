@@ -293,12 +293,15 @@ fn a_block_knocked_off_its_pin_is_felt_for_found_beside_it_and_put_down_again() 
     );
 }
 
-/// Knocked 42 mm towards marker 0's plate, the block leans on it, its
-/// handle where the probes do not reach: the action fails, saying so.
+/// Knocked 45 mm along the row (−x, away from the plates beside the
+/// slot), the block comes to rest where neither the jaws where it was let
+/// go nor the probes around its slot find it: the action fails, saying
+/// so. (Knocked 42 mm diagonally, as this test had it under the land
+/// calibration's plan, the probes now find it and the block is seated.)
 #[test]
 fn a_knocked_block_the_probes_do_not_find_fails_its_action_saying_so() {
     let s = scene("two_hop.ron");
-    let r = mission(&s, &["knock,action=3,dx=-0.03,dy=0.03"], all_on());
+    let r = mission(&s, &["knock,action=3,dx=-0.045"], all_on());
     assert!(!r.success);
     assert!(
         r.failure.as_deref().unwrap().ends_with(

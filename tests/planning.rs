@@ -343,9 +343,9 @@ fn table_one_trades_steps_for_radius_until_the_markers_cannot_reach() {
     // The paper's Table I: fewer steps and a lower P(success) as r grows,
     // and at r = 2.5 no plan that keeps two markers in view. Here r = 2.5
     // is lost to reach: clusters that wide lie beyond what one marker's
-    // calibrated field (1.5 m off the axis at the calibration's scale,
-    // 2.45 m at this scene's) lets a marker hop across with both ends
-    // covered. (With the calibration box's 2.1 m diagonals counted as in
+    // coverage (C* ≥ 0.92 out to 2.70 m from below the camera at this
+    // scene's scale, inside the calibrated field's 1.5 m off the axis at
+    // the calibration's) lets a marker hop across with both ends covered. (With the calibration box's 2.1 m diagonals counted as in
     // view, it was lost to occlusion, as the paper's.)
     let path = root().join("scenes/table1_200.ron");
     let scene = Scene::load(&path).unwrap();
@@ -362,7 +362,7 @@ fn table_one_trades_steps_for_radius_until_the_markers_cannot_reach() {
         rows[..3].windows(2).all(|w| w[1].0 < w[0].0),
         "P(success) must fall with r: {rows:?}"
     );
-    // Measured: 0.995, 0.946, 0.818 (the paper: 0.99, 0.96, 0.82).
+    // Measured: 0.996, 0.956, 0.840 (the paper: 0.99, 0.96, 0.82).
     assert!(rows[0].0 > 0.96 && rows[2].0 < 0.9, "{rows:?}");
     let (p, steps, problem) = &rows[3];
     assert_eq!((*p, *steps), (0.0, None), "{rows:?}");
@@ -397,7 +397,7 @@ fn the_planned_walk_builds_table_one_in_fewer_steps_than_the_paper_and_the_gait(
     // Table I's structure: the paper's steps at r = 1.0, 1.5 and 2.0 are
     // 345, 259 and 240. The gait (Algorithm 3 as written: each marker
     // lifted onto a block of the finished cluster, then hopped greedily)
-    // takes 413, 300 and 280 here. The planned walk lets a marker leave
+    // takes 407, 289 and 277 here. The planned walk lets a marker leave
     // its slot straight for the next cluster and searches for the surest
     // short walk: fewer steps than the gait and than the paper everywhere
     // (289, 242, 237), and where the clusters are small enough for the

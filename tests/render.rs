@@ -149,8 +149,11 @@ fn corners_across_the_field(settings: RenderSettings) {
         (55.0, 120.0, Vector3::z(), 1.1),
         (65.0, 0.0, Vector3::new(-0.2, 0.0, 1.0), 0.2),
         (72.0, 180.0, Vector3::z(), 0.0),
-        (80.0, 0.0, Vector3::z(), 0.4),
-        (80.0, 180.0, Vector3::new(0.1, 0.3, 1.0), 0.0),
+        // 80° off the axis, towards the image's corners: along its long
+        // side the default camera's 80° lies 650 px out of 720, and the
+        // marker's far edge and quiet zone beyond the image's edge.
+        (80.0, 35.0, Vector3::z(), 0.4),
+        (80.0, 215.0, Vector3::new(0.1, 0.3, 1.0), 0.0),
     ];
     let mut cameras: Vec<(String, Vector3<f64>, UnitQuaternion<f64>)> = poses
         .iter()

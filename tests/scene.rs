@@ -81,7 +81,9 @@ fn a_short_scene_takes_the_design_defaults() {
     assert_eq!(s.vehicle.mass, 13.5);
     assert_eq!(s.water.density, 1000.0);
     assert_eq!(s.seabed, tidemark::scene::Seabed::Flat);
-    assert_eq!(s.camera.fx, 394.21);
+    // Under water: the tank calibration, and the noise model made for it.
+    assert_eq!((s.camera.fx, s.camera.skew), (443.461445, -0.768603));
+    assert_eq!(s.noise.camera, s.camera);
     assert_eq!(
         s.markers.iter().map(|m| m.id).collect::<Vec<_>>(),
         vec![0, 1, 2]
@@ -205,6 +207,39 @@ fn bad_scenes_name_file_field_and_reason() {
         &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, camera: \"nope.yaml\")"),
         &["nope.yaml"],
     );
+    // A noise model (or a detection field) calibrated for another camera
+    // than the scene's: the land calibration under the bundled model is
+    // refused, with the model it needs accepted.
+    let land = "camera: \"../../assets/cameras/blackfly_senko.yaml\"";
+    assert_err(
+        &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, {land})"),
+        &[
+            "`noise_model`",
+            "assets/noise_model.json (bundled) was calibrated for another camera",
+            "fx 443.46",
+            "fx 394.21",
+        ],
+    );
+    let s = parse(&format!(
+        "(structure: Wall(length: 4, height: 1), {MARKERS}, {land}, noise_model: \"../../assets/noise_model_land.json\")"
+    ))
+    .unwrap();
+    assert_eq!((s.camera.fx, s.noise.camera.fx), (394.21, 394.21));
+    assert_err(
+        &format!(
+            "(structure: Wall(length: 4, height: 1), markers: (start: [(-1, 0, 0), (0, -1, 0), (-1, -1, 0)], view: Detected), {land}, noise_model: \"../../assets/noise_model_land.json\")"
+        ),
+        &[
+            "`markers.view`",
+            "assets/detection_field_aruco_original.json (bundled) was measured with another camera",
+        ],
+    );
+    // The bundled fields are the default camera's.
+    let s = parse(
+        "(structure: Wall(length: 4, height: 1), markers: (start: [(-1, 0, 0), (0, -1, 0), (-1, -1, 0)], view: Detected))",
+    )
+    .unwrap();
+    assert_eq!(s.detection.map(|f| f.camera), Some(s.camera));
     assert_err(
         &format!("(structure: Wall(length: 4, height: 1), {MARKERS}, vehicle: (mass: -13.5))"),
         &["`vehicle.mass`", "-13.5"],

@@ -20,3 +20,9 @@ distortion_coeffs:
 # [fx s cx 0 fy cy 0 0 1]
 intrinsic_coeffs:
 - [443.461445, -0.768603, 729.970964, 0.0, 442.918447, 536.589714, 0.0, 0.0, 1.0]
+# tidemark extension (as in blackfly_senko.yaml): the valid field, degrees
+# off the optical axis. The fitted polynomial stays monotonic out to 114.8°,
+# beyond what the tank calibration saw; a flat port narrows a lens's field
+# in water (rays bend toward its normal) and a concentric dome keeps it, so
+# the field is held to the 105° the lens sees in air.
+max_field_angle_deg: 105.0

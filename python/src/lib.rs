@@ -858,7 +858,7 @@ fn render_frames(
 }
 
 /// A camera given as a `Scene` (its camera), a calibration file, or None
-/// (the bundled Blackfly S with the Senko fisheye).
+/// (the bundled Blackfly S with the Senko fisheye, calibrated under water).
 #[derive(FromPyObject)]
 enum CameraArg<'py> {
     Scene(PyRef<'py, PyScene>),

@@ -13,15 +13,35 @@ use super::yaml::{self, Yaml};
 use crate::error::Error;
 use std::path::Path;
 
-/// The default camera (Blackfly S + Senko fisheye), as shipped in
+/// The authors' camera under water (Blackfly S + Senko fisheye, their 2024
+/// tank calibration), as shipped in
+/// `assets/cameras/blackfly_senko_tank_spinnaker.yaml`: the default of
+/// every scene, since every scene is under water.
+pub const DEFAULT_CAMERA_YAML: &str =
+    include_str!("../../assets/cameras/blackfly_senko_tank_spinnaker.yaml");
+
+/// The same camera calibrated in air, as shipped in
 /// `assets/cameras/blackfly_senko.yaml`.
-pub const DEFAULT_CAMERA_YAML: &str = include_str!("../../assets/cameras/blackfly_senko.yaml");
+pub const LAND_CAMERA_YAML: &str = include_str!("../../assets/cameras/blackfly_senko.yaml");
 
 /// The default camera: the authors' FLIR Blackfly S with the Senko
-/// fisheye, in their calibration.
+/// fisheye in its housing, calibrated under water. A calibration made
+/// through the housing's port in water holds the port's refraction (the
+/// tank's focal length is 12.5% longer than the land one's); the twin
+/// renders and localizes in water, so it uses this one.
 pub fn default_camera() -> KannalaBrandt {
     parse_camera(
         DEFAULT_CAMERA_YAML,
+        Path::new("assets/cameras/blackfly_senko_tank_spinnaker.yaml"),
+    )
+    .expect("the bundled camera file is valid (tested)")
+}
+
+/// The same camera calibrated in air (DESIGN.md's defaults): right for
+/// frames taken out of the water, wrong under it.
+pub fn land_camera() -> KannalaBrandt {
+    parse_camera(
+        LAND_CAMERA_YAML,
         Path::new("assets/cameras/blackfly_senko.yaml"),
     )
     .expect("the bundled camera file is valid (tested)")

@@ -6,5 +6,7 @@ mod calib;
 mod kb;
 mod yaml;
 
-pub use calib::{DEFAULT_CAMERA_YAML, default_camera, load_camera, parse_camera};
+pub use calib::{
+    DEFAULT_CAMERA_YAML, LAND_CAMERA_YAML, default_camera, land_camera, load_camera, parse_camera,
+};
 pub use kb::KannalaBrandt;

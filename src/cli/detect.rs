@@ -16,8 +16,10 @@ pub struct DetectArgs {
     /// Mono or colour images (PNG).
     #[arg(required = true)]
     images: Vec<PathBuf>,
-    /// Camera calibration (OpenCV, ROS or Kalibr YAML); default: the bundled
-    /// Blackfly S with the Senko fisheye.
+    /// Camera calibration (OpenCV, ROS, Kalibr or Spinnaker driver YAML);
+    /// default: the bundled Blackfly S with the Senko fisheye, calibrated
+    /// under water (assets/cameras/blackfly_senko.yaml is its land
+    /// calibration).
     #[arg(long)]
     camera: Option<PathBuf>,
     /// Marker family.

@@ -50,8 +50,9 @@ pub struct FieldArgs {
 
 #[derive(Args)]
 pub struct CalibrateArgs {
-    /// Calibration file (OpenCV, ROS camera_info or Kalibr YAML); default:
-    /// the bundled Blackfly S + Senko fisheye.
+    /// Calibration file (OpenCV, ROS camera_info, Kalibr or Spinnaker driver
+    /// YAML); default: the bundled Blackfly S + Senko fisheye, calibrated
+    /// under water.
     #[arg(long)]
     camera: Option<PathBuf>,
     /// Marker side in metres, between the outer corners of the black border.

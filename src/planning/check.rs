@@ -143,15 +143,18 @@ pub struct DetectorCheck {
 }
 
 /// `scene`'s plan checked against the bundled detection field of its
-/// family; `None` where the scene already counts markers by a field.
+/// family; `None` where the scene already counts markers by a field, or
+/// where its camera is not the one the bundled field was measured with.
 pub fn detector_check(scene: &Scene, plan: &Plan) -> Option<DetectorCheck> {
     if scene.detection.is_some() {
         return None;
     }
+    let field = crate::uncertainty::DetectionField::default_for(scene.family);
+    if field.camera != scene.camera {
+        return None;
+    }
     let mut detected = scene.clone();
-    detected.detection = Some(crate::uncertainty::DetectionField::default_for(
-        scene.family,
-    ));
+    detected.detection = Some(field);
     // The steps alone: what the field changes is which markers count in
     // view; the crossings are the main check's.
     let c = replay(&detected, plan, false);

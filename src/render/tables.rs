@@ -282,7 +282,19 @@ mod tests {
 
     #[test]
     fn the_remap_tables_decode_to_each_pixels_bearing_and_field() {
-        let cam = scaled_camera(&crate::camera::default_camera(), 360, 270);
+        // The water camera (skewed), whose field leaves the image's
+        // corners alone outside it, and the land one, whose field's edge
+        // cuts whole tiles out of them.
+        for (cam, edge, outside_tiles) in [
+            (crate::camera::default_camera(), 20, false),
+            (crate::camera::land_camera(), 100, true),
+        ] {
+            remap_tables_decode(&scaled_camera(&cam, 360, 270), edge, outside_tiles);
+        }
+    }
+
+    fn remap_tables_decode(cam: &KannalaBrandt, edge: usize, outside_tiles: bool) {
+        let cam = cam.clone();
         let size = 2 * cam.fx.ceil() as u32;
         let tables = lookup_tables(&cam, size, 1.25);
         let tan = face_tan(size);
@@ -323,7 +335,7 @@ mod tests {
                 }
             }
         }
-        assert!(inside > 5000 && outside > 100, "{inside} {outside}");
+        assert!(inside > 5000 && outside > edge, "{inside} {outside}");
         // Every pixel is drawn once, by the pipeline of its tile's dearest
         // class.
         let tiles = remap_tiles(&tables.class, 360, 270);
@@ -343,6 +355,9 @@ mod tests {
             }
         }
         assert!(cover.iter().all(|&c| c == 1));
-        assert!(!tiles[RemapClass::Outside as usize].is_empty());
+        assert_eq!(
+            !tiles[RemapClass::Outside as usize].is_empty(),
+            outside_tiles
+        );
     }
 }

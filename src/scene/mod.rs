@@ -191,7 +191,9 @@ pub struct SceneFile {
     #[serde(default)]
     pub markers: MarkerSpec,
     /// Calibration file, relative to the scene file; default: the bundled
-    /// Blackfly S + Senko fisheye.
+    /// Blackfly S + Senko fisheye calibrated under water (the authors' tank
+    /// calibration). The noise model (and a detection field) must be
+    /// calibrated for it.
     #[serde(default)]
     pub camera: Option<String>,
     /// Noise model file, relative to the scene file; default: the bundled
@@ -350,6 +352,28 @@ impl Scene {
             Some(rel) => NoiseModel::load(&dir.join(rel))?,
             None => NoiseModel::default_model(),
         };
+        // The noise model's covariances and a detection field's reach are
+        // the camera's: one calibrated for another camera would plan with
+        // another lens's certainty.
+        let named = |field: &Option<String>, bundled: &str| match field {
+            Some(rel) => rel.clone(),
+            None => format!("{bundled} (bundled)"),
+        };
+        if noise.camera != camera {
+            return Err(err(
+                "noise_model",
+                format!(
+                    "{} was calibrated for another camera ({}) than the scene's ({}, {}); calibrate one for it (`tidemark noise calibrate --camera FILE --near 0.15 --out FILE`) and name it here",
+                    named(&file.noise_model, "assets/noise_model.json"),
+                    describe_camera(&noise.camera),
+                    describe_camera(&camera),
+                    named(
+                        &file.camera,
+                        "assets/cameras/blackfly_senko_tank_spinnaker.yaml"
+                    ),
+                ),
+            ));
+        }
         let detection = match &file.markers.view {
             MarkerView::Field(rel) => {
                 let f = DetectionField::load(&dir.join(rel))?;
@@ -368,6 +392,25 @@ impl Scene {
             MarkerView::Detected => Some(DetectionField::default_for(file.markers.family)),
             MarkerView::NoiseModel => None,
         };
+        if let Some(f) = &detection
+            && f.camera != camera
+        {
+            return Err(err(
+                "markers.view",
+                format!(
+                    "{} was measured with another camera ({}) than the scene's ({}); measure one for it (`tidemark noise field`) and name it with Field(\"file.json\")",
+                    match &file.markers.view {
+                        MarkerView::Field(rel) => rel.clone(),
+                        _ => format!(
+                            "assets/detection_field_{}.json (bundled)",
+                            file.markers.family.name().replace('-', "_")
+                        ),
+                    },
+                    describe_camera(&f.camera),
+                    describe_camera(&camera),
+                ),
+            ));
+        }
         let acceptance = file.acceptance.unwrap_or(noise.alpha);
         if !(acceptance.is_finite() && acceptance > 0.0) {
             return Err(err(
@@ -506,4 +549,12 @@ impl Scene {
     pub fn layer_count(&self) -> usize {
         self.slots.last().map(|s| s[2] as usize + 1).unwrap_or(0)
     }
+}
+
+/// A camera in a few words, for errors: its image and focal lengths.
+fn describe_camera(c: &KannalaBrandt) -> String {
+    format!(
+        "{}×{}, fx {:.2}, fy {:.2}, k1 {:.6}",
+        c.width, c.height, c.fx, c.fy, c.k[0]
+    )
 }
