@@ -764,7 +764,7 @@ fn noise_field_measures_a_field_a_scene_can_name_and_refuses_bad_flags() {
 }
 
 #[test]
-fn a_pallet_plan_is_checked_and_its_blocks_moves_not_run_in_the_twin() {
+fn a_pallet_plan_is_checked_and_block_moves_run_in_the_twin() {
     let scene = "tests/data/pallet.ron";
     let plan = "tests/data/pallet_unload_plan.json";
     let o = tidemark(&["check", scene, plan]);
@@ -775,23 +775,34 @@ fn a_pallet_plan_is_checked_and_its_blocks_moves_not_run_in_the_twin() {
         "{out}"
     );
     assert!(out.contains("supply           4 block(s)"), "{out}");
-    // The twin does not simulate blocks standing in the world yet, nor does
-    // the planner plan supply trips: both say so, naming the field, and
-    // write nothing.
-    let dir = scratch("pallet");
+    // The twin carries block moves out: a column taken down and stacked
+    // again, from the authors' plan format.
+    let dir = scratch("restack");
     let report = dir.join("report.json");
     let o = tidemark(&[
         "run",
-        scene,
+        "tests/data/restack.ron",
         "--plan",
-        plan,
+        "tests/data/restack_unload_plan.json",
         "--localization",
         "projected",
         "--report",
         report.to_str().unwrap(),
     ]);
-    assert_refused(&o, &["pallet.ron", "field `supply`", "does not simulate"]);
-    assert!(!report.exists());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}{}", stderr(&o));
+    assert!(
+        out.contains("blocks seated 2/2 (2 moved from where they stood)"),
+        "{out}"
+    );
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(
+        (r["success"].as_bool(), r["block_moves"].as_u64()),
+        (Some(true), Some(2))
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    // The planner does not plan supply trips: it says so, naming the field.
     let o = tidemark(&["plan", scene]);
     assert_refused(&o, &["pallet.ron", "field `supply`", "supply trips"]);
 }

@@ -391,3 +391,67 @@ fn two_hop_with_the_rendered_source_succeeds() {
         r.localization_error
     );
 }
+
+/// Blocks that stand in the world at the start, moved (MOVEBLOCK, in the
+/// authors' plan format): a column of two taken down, its top block first,
+/// and stacked again three cells east. By the twin's own bodies at the
+/// end: two blocks, each seated in its new cell within α, none left where
+/// the column stood.
+#[test]
+fn a_column_of_blocks_is_taken_down_and_stacked_again_elsewhere() {
+    use tidemark::mission::Mission;
+    use tidemark::physics::BodyKind;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let s = tidemark::scene::Scene::load(&path.join("restack.ron")).unwrap();
+    let p = Plan::load(&path.join("restack_unload_plan.json"), &s).unwrap();
+    assert!(
+        p.actions
+            .iter()
+            .all(|a| matches!(a, Action::MoveBlock { .. }))
+    );
+    let config = MissionConfig::new(SourceKind::Projected, level("realistic"), 1);
+    let mut m = Mission::new(&s, Some(&p), &config).unwrap();
+    let r = m.run().unwrap();
+    assert!(r.success, "{:?}", r.failure);
+    assert_eq!(
+        (r.blocks_planned, r.block_moves, r.blocks_seated),
+        (2, 2, 2)
+    );
+    let blocks: Vec<_> = m
+        .twin()
+        .bodies()
+        .iter()
+        .filter(|b| matches!(b.kind, BodyKind::Block))
+        .map(|b| m.twin().body_pose(b.id))
+        .collect();
+    assert_eq!(blocks.len(), 2, "no block was handed over");
+    // The seat of a block in a cell: its underside centre.
+    let seat = |c: [i32; 3]| {
+        nalgebra::Vector3::new(
+            c[0] as f64 * s.grid.pitch,
+            c[1] as f64 * s.grid.pitch,
+            c[2] as f64 * s.grid.layer,
+        )
+    };
+    let near = |c: [i32; 3], tol: f64| {
+        blocks
+            .iter()
+            .filter(|(p, _)| (p - seat(c)).norm() < tol)
+            .count()
+    };
+    for cell in [[4, 0, 0], [4, 0, 1]] {
+        let (p, q) = blocks
+            .iter()
+            .find(|(p, _)| (p - seat(cell)).norm() < s.acceptance)
+            .unwrap_or_else(|| panic!("no block seated in {cell:?}: {blocks:?}"));
+        // On its seat and level (within 5 mm and 0.5°).
+        let up = q * nalgebra::Vector3::z();
+        assert!(
+            (p.z - seat(cell).z).abs() < 0.005 && up.z > 0.5f64.to_radians().cos(),
+            "{cell:?}: {p:?} {up:?}"
+        );
+    }
+    for cell in [[0, 0, 0], [0, 0, 1]] {
+        assert_eq!(near(cell, 0.1), 0, "a block is left in {cell:?}");
+    }
+}

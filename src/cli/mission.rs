@@ -376,8 +376,13 @@ fn print_report(r: &Report) {
     if let Some(f) = &r.failure {
         say!("  why: {f}");
     }
+    let moved = if r.block_moves > 0 {
+        format!(" ({} moved from where they stood)", r.block_moves)
+    } else {
+        String::new()
+    };
     say!(
-        "  actions {}/{} done; blocks seated {}/{}; marker moves {}",
+        "  actions {}/{} done; blocks seated {}/{}{moved}; marker moves {}",
         r.actions_done,
         r.actions_planned,
         r.blocks_seated,

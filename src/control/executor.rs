@@ -222,8 +222,9 @@ pub struct Executor {
     markers_sum: u64,
     /// Whether the running primitive has had its first period.
     step_begun: bool,
-    /// The slots the vehicle has seated blocks in, its record of the build.
-    built: Vec<Cell>,
+    /// The vehicle's record of the build, in order: the cells it has
+    /// seated blocks in (`true`) and taken blocks up from (`false`).
+    changes: Vec<(Cell, bool)>,
     /// The running action's ways back: the steps that take it from a
     /// missed grasp (or hand-over) to a fresh one, and from a load that
     /// did not seat to a fresh press.
@@ -301,7 +302,7 @@ impl Executor {
             hold_origin: None,
             markers_sum: 0,
             step_begun: false,
-            built: Vec::new(),
+            changes: Vec::new(),
             regrasp: Vec::new(),
             reseat: Vec::new(),
             refeel: Vec::new(),
@@ -472,12 +473,71 @@ impl Executor {
                 });
                 self.release(&mut steps, jaws_at(twin, seat), over, None, *slot, feel);
             }
-            // `Mission::new` refuses such plans; a caller of its own is
-            // told so by the action's outcome.
-            Action::MoveBlock { .. } => steps.push_back(Step::Refuse(
-                "the twin does not carry out MOVEBLOCK yet (blocks are handed over at their slots)"
-                    .into(),
-            )),
+            Action::MoveBlock { from, to } => {
+                // Taken by the pin on its top, as the jaws take a handed
+                // block, carried over the `to` column and let go there as
+                // a handed block is.
+                let top = |c: &Cell| scene.slot_center(c) + Vector3::new(0.0, 0.0, 0.5 * layer);
+                let grip = |c: &Cell| jaws_at(twin, c[2] as f64 * layer + g.height + g.pin_height);
+                let over = hover(twin, &top(from), alt);
+                arrive(&mut steps, None, over);
+                steps.push_back(Step::Plunge {
+                    z: grip(from),
+                    bottom: None,
+                });
+                steps.push_back(Step::Gripper {
+                    close: true,
+                    until: None,
+                });
+                // A grasp that closed on nothing: open, up, settle, down,
+                // close again.
+                self.regrasp = vec![
+                    Step::Gripper {
+                        close: false,
+                        until: None,
+                    },
+                    Step::Plunge {
+                        z: over.z,
+                        bottom: None,
+                    },
+                    Step::settle(over),
+                    Step::Plunge {
+                        z: grip(from),
+                        bottom: None,
+                    },
+                    Step::Gripper {
+                        close: true,
+                        until: None,
+                    },
+                    Step::Resumed,
+                ];
+                steps.push_back(Step::Took(*from));
+                let lift = [
+                    Step::Trim { until: None },
+                    Step::Plunge {
+                        z: over.z,
+                        bottom: None,
+                    },
+                ];
+                // A block that will not come off the pin under it: open,
+                // trim back, the grasp again from a fresh settle, then up.
+                self.unstick = [
+                    &self.regrasp[..1],
+                    &lift[..1],
+                    &self.regrasp[1..],
+                    &lift[..],
+                ]
+                .concat();
+                steps.extend(lift);
+                let dest = hover(twin, &top(to), alt);
+                arrive(&mut steps, Some(over), dest);
+                let feel = self.config.feel.then(|| {
+                    let (out, up) = g.knocked_handle();
+                    (out, up, g.height + g.pin_height + 0.02)
+                });
+                let seat = to[2] as f64 * layer + g.height + g.pin_height;
+                self.release(&mut steps, jaws_at(twin, seat), dest, None, *to, feel);
+            }
         }
         self.steps = steps;
         self.started = now;
@@ -850,8 +910,12 @@ impl Executor {
                 world.drop_marker(k, *c);
             }
         }
-        for slot in &self.built {
-            world.place(*slot);
+        for &(cell, placed) in &self.changes {
+            if placed {
+                world.place(cell);
+            } else {
+                world.unplace(cell);
+            }
         }
         world
     }

@@ -260,35 +260,10 @@ impl Mission {
         if let Some(t) = config.time_limit {
             require_positive("time limit", t)?;
         }
-        if !scene.supply.is_empty() {
-            return Err(Error::field(
-                &scene.file,
-                "supply",
-                format!(
-                    "{} block(s) stand in the world at the start, which the twin does not \
-                     simulate yet: `tidemark check` predicts a plan that moves them",
-                    scene.supply.len()
-                ),
-            )
-            .into());
-        }
         let actions: Vec<Action> = match (config.driver, scene.hover, plan) {
             (Driver::Manual, _, _) | (_, Some(_), _) => Vec::new(),
             (_, None, Some(p)) => {
                 crate::planning::check_start(scene)?;
-                if let Some(n) = p
-                    .actions
-                    .iter()
-                    .position(|a| matches!(a, Action::MoveBlock { .. }))
-                {
-                    return Err(Error::value(
-                        "plan",
-                        format!("action {n}"),
-                        "moves a block that stands in the world (MOVEBLOCK), which the twin does \
-                         not carry out yet: `tidemark check` predicts such a plan",
-                    )
-                    .into());
-                }
                 p.actions.clone()
             }
             (_, None, None) => crate::planning::plan(scene, scene.cluster_radius)?.actions,
@@ -994,8 +969,15 @@ impl Mission {
                 }
             }
         }
-        if let (Action::PlaceBlock { slot }, Some(id)) = (&outcome.action, outcome.body) {
-            self.tally.blocks.push((id, *slot));
+        match (&outcome.action, outcome.body) {
+            (Action::PlaceBlock { slot }, Some(id)) => self.tally.blocks.push((id, *slot)),
+            // A block moved is judged where it was set down, not where it
+            // stood.
+            (Action::MoveBlock { to, .. }, Some(id)) => {
+                self.tally.blocks.retain(|(b, _)| *b != id);
+                self.tally.blocks.push((id, *to));
+            }
+            _ => {}
         }
         if !ok {
             self.failure = Some(format!(
@@ -1081,9 +1063,12 @@ impl Mission {
             failure: self.failure.clone(),
             actions_planned: self.actions.len(),
             actions_done: t.outcomes.iter().filter(|o| o.success).count(),
-            blocks_planned: count(|a| matches!(a, Action::PlaceBlock { .. })),
+            blocks_planned: count(|a| {
+                matches!(a, Action::PlaceBlock { .. } | Action::MoveBlock { .. })
+            }),
             blocks_seated: seated,
             marker_moves: count(|a| matches!(a, Action::MoveMarker { .. })),
+            block_moves: count(|a| matches!(a, Action::MoveBlock { .. })),
             retries: t.outcomes.iter().map(|o| o.retries.len()).sum(),
             retry_time: t
                 .outcomes

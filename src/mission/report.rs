@@ -182,10 +182,16 @@ pub struct Report {
     pub failure: Option<String>,
     pub actions_planned: usize,
     pub actions_done: usize,
+    /// Blocks the plan seats: placed (handed over at their slots) or
+    /// moved from where they stand (MOVEBLOCK).
     pub blocks_planned: usize,
-    /// Blocks sitting in their slots, within 5 mm and level, at the end.
+    /// Blocks sitting in their slots (a moved one in the slot it was set
+    /// down in), within 5 mm and level, at the end.
     pub blocks_seated: usize,
     pub marker_moves: usize,
+    /// Of `blocks_planned`, the blocks moved from where they stood.
+    #[serde(skip_serializing_if = "crate::planning::is_zero")]
+    pub block_moves: usize,
     /// Retries taken over all actions (a missed grasp, a load that did not
     /// seat), and the seconds they cost.
     pub retries: usize,

@@ -31,6 +31,11 @@ pub(crate) fn over_markers(scene: &Scene, twin: &Twin, count: usize) -> Vector3<
 pub(crate) fn build_twin(scene: &Scene, noise: &ControlNoise, seed: u64) -> Twin {
     let mut twin = Twin::from_scene(scene, Vector3::zeros());
     twin.seed(seed);
+    // The supply's blocks seated where they start, the lower first.
+    for c in &scene.supply {
+        let base = scene.slot_center(c) - Vector3::new(0.0, 0.0, 0.5 * scene.grid.layer);
+        twin.spawn_block(&scene.grid, base);
+    }
     for (i, m) in scene.markers.iter().enumerate() {
         let base = scene.marker_face(&m.start) - Vector3::new(0.0, 0.0, scene.plate_height);
         twin.spawn_marker(&scene.grid, base, scene.plate_height, i);

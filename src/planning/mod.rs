@@ -89,7 +89,7 @@ struct Planner<'a> {
 
 /// A count left out of a plan's or a check's JSON when zero (block moves:
 /// none in the planner's plans, whose files stay as they were).
-fn is_zero(n: &usize) -> bool {
+pub(crate) fn is_zero(n: &usize) -> bool {
     *n == 0
 }
 

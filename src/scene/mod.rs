@@ -180,8 +180,9 @@ pub struct SceneFile {
     /// or a structure to take apart), described as a structure is; the
     /// authors' structure JSON gives its `normal` blocks. Default: none,
     /// every block is handed over at its slot. A scene with a supply is
-    /// checked from plan files that move its blocks (`check`); the planner
-    /// does not plan supply trips yet, nor does the twin simulate them.
+    /// checked and run from plan files that move its blocks (`check`,
+    /// `run --plan`: the twin seats them where they start); the planner
+    /// does not plan supply trips yet.
     #[serde(default)]
     pub supply: Option<StructureSpec>,
     #[serde(default)]

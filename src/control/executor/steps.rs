@@ -11,9 +11,6 @@ use nalgebra::Vector3;
 
 #[derive(Clone, Debug, PartialEq)]
 pub(super) enum Step {
-    /// The action cannot be carried out in the twin: it fails at once,
-    /// for this reason.
-    Refuse(String),
     /// Fly to a goal (climbing first to the cruise height if higher, then
     /// across, then down), done when the belief is within the controller's
     /// tolerance. Legs: 0 climb (and shift aside), 1 cross, 2 descend.
@@ -47,6 +44,9 @@ pub(super) enum Step {
     Trim { until: Option<f64> },
     /// Marker `m` taken off the map.
     Mask(usize),
+    /// The block in cell `c` taken up: the believed world has it no more
+    /// (a MOVEBLOCK's pickup).
+    Took(Cell),
     /// Marker `m` back in the map at cell `c` with the face and the
     /// uncertainty the map had for it (a grasp of it missed).
     Unmask(usize, Cell, Vector3<f64>, Option<nalgebra::Matrix3<f64>>),
@@ -213,6 +213,11 @@ impl Executor {
                 self.next_step(c.now);
                 Status::Running
             }
+            Step::Took(cell) => {
+                self.changes.push((cell, false));
+                self.next_step(c.now);
+                Status::Running
+            }
             Step::Unmask(m, cell, face, uncertainty) => {
                 map.restore(m, cell, face, uncertainty);
                 self.next_step(c.now);
@@ -233,7 +238,6 @@ impl Executor {
                 Status::Running
             }
             Step::Verify { marker, slot } => self.verify(c, twin, map, marker, slot),
-            Step::Refuse(why) => self.finish(c.now, Some(why)),
         }
     }
 
@@ -797,7 +801,7 @@ impl Executor {
         if let Some(m) = marker {
             map.set(c.scene, m, slot);
         } else if e.seated {
-            self.built.push(slot);
+            self.changes.push((slot, true));
         }
         self.next_step(c.now);
         if !e.seated {
