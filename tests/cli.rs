@@ -806,3 +806,32 @@ fn a_pallet_plan_is_checked_and_block_moves_run_in_the_twin() {
     let o = tidemark(&["plan", scene]);
     assert_refused(&o, &["pallet.ron", "field `supply`", "supply trips"]);
 }
+
+#[test]
+fn check_says_when_a_scene_allows_one_marker_in_view() {
+    let dir = scratch("one-in-view");
+    let text = std::fs::read_to_string("tests/data/hopping.ron").unwrap();
+    let scene = dir.join("hopping.ron");
+    std::fs::write(
+        &scene,
+        text.replace(
+            "markers: (start: [(1, 0, 0), (1, 1, 0)]),",
+            "markers: (start: [(1, 0, 0), (1, 1, 0)], in_view: 1),",
+        ),
+    )
+    .unwrap();
+    let plan = "tests/data/hopping_place_plan.json";
+    let o = tidemark(&["check", scene.to_str().unwrap(), plan]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}{}", stderr(&o));
+    assert!(
+        out.contains("rule             one marker in view is enough (markers.in_view: 1)"),
+        "{out}"
+    );
+    // By the paper's rule the same plan is refused, with exit status 1.
+    let o = tidemark(&["check", "tests/data/hopping.ron", plan]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    assert!(!out.contains("rule "), "{out}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

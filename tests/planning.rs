@@ -893,3 +893,48 @@ fn a_layer_too_small_for_the_markers_is_the_planners_refusal_not_the_scenes() {
     assert_eq!(c.steps.len(), 2);
     assert!(c.missing_slots.is_empty(), "{c:?}");
 }
+
+/// Two markers, as the authors' plans run: with one carried, one is in
+/// view; a block laid 1.0 m from the one and 1.6 m from the other (out of
+/// the noise model's field) has one. By the paper's rule (two in view at
+/// every placement) that step is refused, saying which marker is missing
+/// and why; a scene that allows one (`markers.in_view: 1`) passes it, at
+/// the C* of one reading, and the plan's P(success) carries the cost.
+#[test]
+fn a_scene_that_allows_one_marker_in_view_says_so_and_pays_for_it() {
+    let path = root().join("tests/data/hopping.ron");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let two = Scene::parse(&text, &path).unwrap();
+    assert_eq!(two.markers_needed, 2);
+    let one_text = text.replace(
+        "markers: (start: [(1, 0, 0), (1, 1, 0)]),",
+        "markers: (start: [(1, 0, 0), (1, 1, 0)], in_view: 1),",
+    );
+    assert_ne!(one_text, text);
+    let one = Scene::parse(&one_text, &path).unwrap();
+    let plan_path = root().join("tests/data/hopping_place_plan.json");
+    let p = Plan::load(&plan_path, &two).unwrap();
+    let strict = check(&two, &p);
+    assert!(!strict.feasible());
+    assert_eq!(strict.problems.len(), 1, "{:?}", strict.problems);
+    let why = &strict.problems[0];
+    assert!(
+        why.starts_with("action 2 (PlaceBlock at (9, 0, 0)): 1 marker(s) in view; 2 are needed")
+            && why.contains("marker 1 outside the noise model's field"),
+        "{why}"
+    );
+    let lax = check(&one, &p);
+    assert!(lax.feasible(), "{:?}", lax.problems);
+    // Marker 0 carried (its pickup and drop with marker 1 alone in view,
+    // as with two markers they must be); the first block with both in
+    // view, the second with marker 0 alone.
+    let visible: Vec<&[usize]> = lax.steps.iter().map(|s| &s.visible[..]).collect();
+    assert_eq!(visible, [&[1][..], &[1], &[0, 1], &[0]]);
+    let (c_two, c_one) = (lax.steps[2].certainty, lax.steps[3].certainty);
+    assert!(c_one < c_two, "{c_one} {c_two}");
+    // P(success) is the product of the steps' C*, the one-marker step's
+    // included; by the paper's rule the plan has none.
+    let product: f64 = lax.steps.iter().map(|s| s.certainty).product();
+    assert!((lax.p_success - product).abs() < 1e-12 && lax.p_success > 0.0);
+    assert_eq!(strict.p_success, 0.0);
+}

@@ -173,6 +173,11 @@ fn print_check(scene: &Scene, radius: Option<f64>, c: &Check, detector: Option<&
         c.p_success,
         100.0 * c.two_in_view
     );
+    if scene.markers_needed == 1 {
+        say!(
+            "rule             one marker in view is enough (markers.in_view: 1), not the paper's two"
+        );
+    }
     if c.marker_moves + c.block_moves > 0 {
         let first = c
             .blind_crossings

@@ -373,19 +373,19 @@ struct Replay<'a> {
 }
 
 impl Replay<'_> {
-    /// Two markers in view at all times (the paper).
+    /// The scene's `markers.in_view` (two by default: the paper's rule).
     fn place_need(&self) -> Need {
         Need {
-            in_view: 2,
+            in_view: self.scene.markers_needed,
             coverage: None,
         }
     }
 
-    /// While one is carried, as many of the others as there are, up to two,
-    /// and the scene's certainty.
+    /// While one is carried, as many of the others as there are, up to
+    /// the scene's `markers.in_view`, and the scene's certainty.
     fn move_need(&self) -> Need {
         Need {
-            in_view: 2.min(self.scene.markers.len() - 1),
+            in_view: self.scene.markers_needed.min(self.scene.markers.len() - 1),
             coverage: Some(self.scene.certainty),
         }
     }

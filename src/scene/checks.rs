@@ -27,6 +27,16 @@ pub(super) fn check_numbers(file: &SceneFile, path: &Path) -> Result<(), Error> 
     if let Some(r) = file.markers.range {
         positive("markers.range", r)?;
     }
+    if !(1..=2).contains(&file.markers.in_view) {
+        return Err(err(
+            path,
+            "markers.in_view",
+            format!(
+                "{}: must be 2 (the paper's rule) or 1",
+                file.markers.in_view
+            ),
+        ));
+    }
     positive("cluster_radius", file.cluster_radius)?;
     positive("altitude", file.altitude)?;
     positive("physics_rate", file.physics_rate)?;

@@ -96,6 +96,13 @@ pub struct MarkerSpec {
     /// A cap on top of the field: the farthest the camera uses a marker
     /// from (camera to face centre), m. `None`: no cap.
     pub range: Option<f64>,
+    /// Markers the checker requires in view at each step (one carried
+    /// aside): 2, the paper's rule (§VI.D: two in view at all times, so
+    /// that a misread or a moved marker is outvoted), or 1, as the
+    /// authors' two-marker plans run, each step then standing on one
+    /// reading's C* (lower, which the plan's P(success) shows). The
+    /// planner plans for two either way.
+    pub in_view: usize,
 }
 
 /// How the planner walks the markers from one cluster to the next.
@@ -146,6 +153,7 @@ impl Default for MarkerSpec {
             plate_height: 0.25,
             view: MarkerView::NoiseModel,
             range: None,
+            in_view: 2,
         }
     }
 }
@@ -280,6 +288,8 @@ pub struct Scene {
     pub plate_height: f64,
     /// See `MarkerSpec::range`.
     pub marker_range: Option<f64>,
+    /// See `MarkerSpec::in_view`.
+    pub markers_needed: usize,
     /// Where the detector finds the markers (`MarkerSpec::view`); `None`:
     /// the noise model's field alone decides.
     pub detection: Option<DetectionField>,
@@ -499,6 +509,7 @@ impl Scene {
             family: file.markers.family,
             marker_size: file.markers.size,
             marker_range: file.markers.range,
+            markers_needed: file.markers.in_view,
             detection,
             plate_height: file.markers.plate_height,
             camera,
