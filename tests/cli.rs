@@ -802,9 +802,14 @@ fn a_pallet_plan_is_checked_and_block_moves_run_in_the_twin() {
         (Some(true), Some(2))
     );
     let _ = std::fs::remove_dir_all(&dir);
-    // The planner does not plan supply trips: it says so, naming the field.
-    let o = tidemark(&["plan", scene]);
-    assert_refused(&o, &["pallet.ron", "field `supply`", "supply trips"]);
+    // The planner plans supply trips where the scene has a supply.
+    let o = tidemark(&["plan", "tests/data/depot.ron"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{out}{}", stderr(&o));
+    assert!(
+        out.contains("(0 blocks, 8 marker moves, 8 blocks moved)"),
+        "{out}"
+    );
 }
 
 #[test]

@@ -455,3 +455,47 @@ fn a_column_of_blocks_is_taken_down_and_stacked_again_elsewhere() {
         assert_eq!(near(cell, 0.1), 0, "a block is left in {cell:?}");
     }
 }
+
+/// The planner's supply trips carried out: the wall of `tests/data/
+/// depot.ron` built from its depot (no block handed over), every block
+/// seated in its slot by the twin's truth, none left in the depot.
+#[test]
+fn a_wall_is_built_from_a_depot() {
+    use tidemark::physics::BodyKind;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/depot.ron");
+    let s = tidemark::scene::Scene::load(&path).unwrap();
+    let config = MissionConfig::new(SourceKind::Projected, level("realistic"), 1);
+    let mut m = tidemark::mission::Mission::new(&s, None, &config).unwrap();
+    let r = m.run().unwrap();
+    assert!(r.success, "{:?}", r.failure);
+    assert_eq!((r.block_moves, r.blocks_seated), (8, 8));
+    let blocks: Vec<nalgebra::Vector3<f64>> = m
+        .twin()
+        .bodies()
+        .iter()
+        .filter(|b| matches!(b.kind, BodyKind::Block))
+        .map(|b| m.twin().body_pose(b.id).0)
+        .collect();
+    assert_eq!(blocks.len(), 8, "no block was handed over");
+    let base = |c: &[i32; 3]| {
+        nalgebra::Vector3::new(
+            c[0] as f64 * s.grid.pitch,
+            c[1] as f64 * s.grid.pitch,
+            c[2] as f64 * s.grid.layer,
+        )
+    };
+    for slot in &s.slots {
+        assert!(
+            blocks
+                .iter()
+                .any(|p| (p - base(slot)).norm() < s.acceptance),
+            "nothing seated in {slot:?}: {blocks:?}"
+        );
+    }
+    for c in &s.supply {
+        assert!(
+            blocks.iter().all(|p| (p - base(c)).norm() > 0.1),
+            "{c:?} still holds a block"
+        );
+    }
+}

@@ -938,3 +938,62 @@ fn a_scene_that_allows_one_marker_in_view_says_so_and_pays_for_it() {
     assert!((lax.p_success - product).abs() < 1e-12 && lax.p_success > 0.0);
     assert_eq!(strict.p_success, 0.0);
 }
+
+/// Where the scene has a supply, the planner plans supply trips: each
+/// placement a block taken from the top of a depot column with the markers
+/// in view, the plan checked as any other; a depot too small, or one out of
+/// the markers' coverage, is refused by the field `supply`.
+#[test]
+fn a_wall_is_planned_from_a_depot_by_supply_trips() {
+    let path = root().join("tests/data/depot.ron");
+    let scene = Scene::load(&path).unwrap();
+    let p = plan(&scene, scene.cluster_radius).unwrap();
+    assert_eq!((p.summary.blocks, p.summary.block_moves), (0, 8));
+    let mut taken = Vec::new();
+    let mut set = Vec::new();
+    for a in &p.actions {
+        match a {
+            Action::MoveBlock { from, to } => {
+                taken.push(*from);
+                set.push(*to);
+            }
+            Action::MoveMarker { .. } => {}
+            Action::PlaceBlock { .. } => panic!("a block handed over: {a:?}"),
+        }
+    }
+    // Every depot block taken once, every slot filled once.
+    taken.sort();
+    let mut depot = scene.supply.clone();
+    depot.sort();
+    assert_eq!(taken, depot);
+    set.sort();
+    let mut slots = scene.slots.clone();
+    slots.sort();
+    assert_eq!(set, slots);
+    let c = check(&scene, &p);
+    assert!(c.feasible(), "{:?}", c.problems);
+    assert_eq!(c.two_in_view, 1.0);
+    // Fewer blocks in the depot than slots; a depot beyond the markers'
+    // reach (its blocks 2 m off the wall).
+    let text = std::fs::read_to_string(&path).unwrap();
+    let small = text.replace("(3, 2, 0), (4, 2, 0), (5, 2, 0), (6, 2, 0)", "(3, 2, 0)");
+    let e = plan(&Scene::parse(&small, &path).unwrap(), 1.0)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("field `supply`") && e.contains("5 block(s), fewer than the 8"),
+        "{e}"
+    );
+    let far = text
+        .replace("Slots([(3, -2, 0), (4, -2, 0), (5, -2, 0), (6, -2, 0), (3, 2, 0), (4, 2, 0), (5, 2, 0), (6, 2, 0)])",
+            "Slots([(3, -10, 0), (4, -10, 0), (5, -10, 0), (6, -10, 0), (3, 10, 0), (4, 10, 0), (5, 10, 0), (6, 10, 0)])")
+        .replace("cluster_radius: 1.0,", "cluster_radius: 1.0,\n    foundation: (min: Some((-3, -10)), max: Some((10, 10))),");
+    let e = plan(&Scene::parse(&far, &path).unwrap(), 1.0)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("field `supply`")
+            && e.contains("no block of the supply can be taken for the placement at"),
+        "{e}"
+    );
+}

@@ -16,17 +16,6 @@ use std::collections::HashSet;
 /// Plans the scene's structure with cluster radius `radius` (Algorithm 3).
 pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
     require_positive("radius", radius)?;
-    if !scene.supply.is_empty() {
-        return Err(plan_error(
-            scene,
-            "supply",
-            format!(
-                "{} block(s) stand in the world at the start: the planner does not plan supply \
-                 trips yet (check a plan file that moves them: `tidemark check`)",
-                scene.supply.len()
-            ),
-        ));
-    }
     // Algorithm 3 lifts every marker onto each layer in turn: each must
     // hold them all. (A plan file for another structure is checked and
     // run all the same.)
@@ -77,24 +66,109 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
         }
         Ok(())
     })?;
-    let actions = planner.actions;
-    let blocks = actions
-        .iter()
-        .filter(|a| matches!(a, Action::PlaceBlock { .. }))
-        .count();
+    let actions = if scene.supply.is_empty() {
+        planner.actions
+    } else {
+        supply_trips(scene, planner.actions)?
+    };
+    let count = |f: fn(&Action) -> bool| actions.iter().filter(|a| f(a)).count();
     Ok(Plan {
         summary: Summary {
             scene: scene.name.clone(),
             cluster_radius: radius,
             steps: actions.len(),
-            blocks,
-            marker_moves: actions.len() - blocks,
-            block_moves: 0,
+            blocks: count(|a| matches!(a, Action::PlaceBlock { .. })),
+            marker_moves: count(|a| matches!(a, Action::MoveMarker { .. })),
+            block_moves: count(|a| matches!(a, Action::MoveBlock { .. })),
             layers: scene.layer_count(),
             clusters,
         },
         actions,
     })
+}
+
+/// Where the scene has a supply, each placement of the plan made a supply
+/// trip: the block is taken from the top of a supply column (free, with
+/// the scene's markers in view there and C* at least its certainty, as
+/// the markers stand at that point of the plan) and set down in the slot,
+/// a column whose loaded crossing keeps two markers in view preferred,
+/// then the nearest. The markers are not walked to the supply: a
+/// placement with no supply block within their coverage is the planner's
+/// refusal, naming the slot.
+fn supply_trips(scene: &Scene, actions: Vec<Action>) -> Result<Vec<Action>, Error> {
+    let needed = actions
+        .iter()
+        .filter(|a| matches!(a, Action::PlaceBlock { .. }))
+        .count();
+    if scene.supply.len() < needed {
+        return Err(plan_error(
+            scene,
+            "supply",
+            format!(
+                "{} block(s), fewer than the {needed} the structure needs",
+                scene.supply.len()
+            ),
+        ));
+    }
+    let mut world = World::new(scene);
+    let mut left: Vec<Cell> = scene.supply.clone();
+    let hang = world.block_hang();
+    let mut out = Vec::with_capacity(actions.len());
+    for a in actions {
+        match a {
+            Action::MoveMarker { marker, to, .. } => {
+                world.lift(marker);
+                world.drop_marker(marker, to);
+                out.push(a);
+            }
+            Action::PlaceBlock { slot } => {
+                let goal = world.camera_for_slot(&slot);
+                let mut best: Option<(bool, f64, Cell)> = None;
+                for c in &left {
+                    let above = [c[0], c[1], c[2] + 1];
+                    if world.height(c[0], c[1]) != c[2] + 1 || world.marker_at(&above).is_some() {
+                        continue;
+                    }
+                    let camera = world.camera_for_slot(c);
+                    let view = world.view(&camera, None);
+                    if view.visible.len() < scene.markers_needed || view.certainty < scene.certainty
+                    {
+                        continue;
+                    }
+                    world.unplace(*c);
+                    let crossed = world.can_cross(&camera, &goal, hang);
+                    world.place(*c);
+                    let d = (xy(scene, c) - xy(scene, &slot)).norm();
+                    let better = match best {
+                        None => true,
+                        Some((bc, bd, _)) => (crossed, -d) > (bc, -bd),
+                    };
+                    if better {
+                        best = Some((crossed, d, *c));
+                    }
+                }
+                let Some((_, _, from)) = best else {
+                    return Err(plan_error(
+                        scene,
+                        "supply",
+                        format!(
+                            "no block of the supply can be taken for the placement at {slot:?}: \
+                             none left stands free on its column with {} marker(s) in view and \
+                             C* ≥ {} where the markers then are (the planner does not walk them \
+                             to the supply)",
+                            scene.markers_needed, scene.certainty
+                        ),
+                    ));
+                };
+                world.unplace(from);
+                world.place(slot);
+                left.retain(|c| *c != from);
+                out.push(Action::MoveBlock { from, to: slot });
+            }
+            Action::MoveBlock { .. } => out.push(a),
+        }
+    }
+    Ok(out)
 }
 
 /// The slots of layer `layer` and their positions.

@@ -187,10 +187,9 @@ pub struct SceneFile {
     /// Blocks that stand in the world at the start (a pallet or a depot,
     /// or a structure to take apart), described as a structure is; the
     /// authors' structure JSON gives its `normal` blocks. Default: none,
-    /// every block is handed over at its slot. A scene with a supply is
-    /// checked and run from plan files that move its blocks (`check`,
-    /// `run --plan`: the twin seats them where they start); the planner
-    /// does not plan supply trips yet.
+    /// every block is handed over at its slot. The twin seats a supply's
+    /// blocks where they start; the planner takes each placement's block
+    /// from it (supply trips), and plan files may move its blocks.
     #[serde(default)]
     pub supply: Option<StructureSpec>,
     #[serde(default)]
