@@ -373,60 +373,17 @@ impl Executor {
                     .unwrap_or_else(|| scene.marker_face(from));
                 let uncertainty = map.uncertainty.get(*marker).copied().flatten();
                 let over = hover(twin, &face, alt);
-                arrive(&mut steps, None, over);
-                steps.push_back(Step::Plunge {
-                    z: jaws_at(twin, face.z),
-                    bottom: None,
-                });
-                // The marker stops localizing once the jaws start to take it:
-                // from then on it moves with them.
-                steps.push_back(Step::Mask(*marker));
-                steps.push_back(Step::Gripper {
-                    close: true,
-                    until: None,
-                });
-                // A grasp that closed on nothing: open, the marker back in
-                // the map where it was, up, settle, down, close again.
-                self.regrasp = vec![
-                    Step::Gripper {
-                        close: false,
-                        until: None,
-                    },
-                    Step::Unmask(*marker, *from, face, uncertainty),
-                    Step::Plunge {
-                        z: over.z,
-                        bottom: None,
-                    },
-                    Step::settle(over),
-                    Step::Plunge {
-                        z: jaws_at(twin, face.z),
-                        bottom: None,
-                    },
-                    Step::Mask(*marker),
-                    Step::Gripper {
-                        close: true,
-                        until: None,
-                    },
-                    Step::Resumed,
-                ];
-                let lift = [
-                    Step::Trim { until: None },
-                    Step::Plunge {
-                        z: over.z,
-                        bottom: None,
-                    },
-                ];
-                // A plate that will not come off its pin (taken off
-                // centre, its socket binds): open, trim back, and the
-                // grasp again from a fresh settle, then up.
-                self.unstick = [
-                    &self.regrasp[..1],
-                    &lift[..1],
-                    &self.regrasp[1..],
-                    &lift[..],
-                ]
-                .concat();
-                steps.extend(lift);
+                // The marker stops localizing once the jaws start to take
+                // it: from then on it moves with them. A grasp that closed
+                // on nothing puts it back in the map where it was.
+                self.take(
+                    &mut steps,
+                    over,
+                    jaws_at(twin, face.z),
+                    [Step::Mask(*marker)],
+                    [Step::Unmask(*marker, *from, face, uncertainty)],
+                    [],
+                );
                 let dest = hover(twin, &scene.marker_face(to), alt);
                 arrive(&mut steps, Some(over), dest);
                 let seat = to[2] as f64 * layer + g.plate_top(scene.plate_height);
@@ -467,75 +424,22 @@ impl Executor {
                 });
                 steps.push_back(Step::settle(over));
                 let seat = slot[2] as f64 * layer + g.height + g.pin_height;
-                let feel = self.config.feel.then(|| {
-                    let (out, up) = g.knocked_handle();
-                    (out, up, g.height + g.pin_height + 0.02)
-                });
+                let feel = self.feel_for(&g);
                 self.release(&mut steps, jaws_at(twin, seat), over, None, *slot, feel);
             }
             Action::MoveBlock { from, to } => {
                 // Taken by the pin on its top, as the jaws take a handed
                 // block, carried over the `to` column and let go there as
-                // a handed block is.
+                // a handed block is; the believed world has it no more
+                // once the jaws hold it.
                 let top = |c: &Cell| scene.slot_center(c) + Vector3::new(0.0, 0.0, 0.5 * layer);
-                let grip = |c: &Cell| jaws_at(twin, c[2] as f64 * layer + g.height + g.pin_height);
                 let over = hover(twin, &top(from), alt);
-                arrive(&mut steps, None, over);
-                steps.push_back(Step::Plunge {
-                    z: grip(from),
-                    bottom: None,
-                });
-                steps.push_back(Step::Gripper {
-                    close: true,
-                    until: None,
-                });
-                // A grasp that closed on nothing: open, up, settle, down,
-                // close again.
-                self.regrasp = vec![
-                    Step::Gripper {
-                        close: false,
-                        until: None,
-                    },
-                    Step::Plunge {
-                        z: over.z,
-                        bottom: None,
-                    },
-                    Step::settle(over),
-                    Step::Plunge {
-                        z: grip(from),
-                        bottom: None,
-                    },
-                    Step::Gripper {
-                        close: true,
-                        until: None,
-                    },
-                    Step::Resumed,
-                ];
-                steps.push_back(Step::Took(*from));
-                let lift = [
-                    Step::Trim { until: None },
-                    Step::Plunge {
-                        z: over.z,
-                        bottom: None,
-                    },
-                ];
-                // A block that will not come off the pin under it: open,
-                // trim back, the grasp again from a fresh settle, then up.
-                self.unstick = [
-                    &self.regrasp[..1],
-                    &lift[..1],
-                    &self.regrasp[1..],
-                    &lift[..],
-                ]
-                .concat();
-                steps.extend(lift);
+                let grip = jaws_at(twin, from[2] as f64 * layer + g.height + g.pin_height);
+                self.take(&mut steps, over, grip, [], [], [Step::Took(*from)]);
                 let dest = hover(twin, &top(to), alt);
                 arrive(&mut steps, Some(over), dest);
-                let feel = self.config.feel.then(|| {
-                    let (out, up) = g.knocked_handle();
-                    (out, up, g.height + g.pin_height + 0.02)
-                });
                 let seat = to[2] as f64 * layer + g.height + g.pin_height;
+                let feel = self.feel_for(&g);
                 self.release(&mut steps, jaws_at(twin, seat), dest, None, *to, feel);
             }
         }
@@ -563,6 +467,80 @@ impl Executor {
             retries: Vec::new(),
             body: None,
         });
+    }
+
+    /// The start of a move: to `over` and down until the jaws are at
+    /// `grip`, then `before` (the marker masked), the jaws closed, and
+    /// `after` (the block struck from the believed world); then the
+    /// ballast trimmed for the load and up. The ways back: a grasp that
+    /// closed on nothing opens, undoes `before` (`undo`), goes up, settles
+    /// and comes down again; a load that will not come off its pin (taken
+    /// off centre, its socket binds) is let go, the ballast trimmed back,
+    /// and taken again from a fresh settle, then up.
+    fn take<const B: usize, const U: usize, const A: usize>(
+        &mut self,
+        steps: &mut VecDeque<Step>,
+        over: Vector3<f64>,
+        grip: f64,
+        before: [Step; B],
+        undo: [Step; U],
+        after: [Step; A],
+    ) {
+        let close = Step::Gripper {
+            close: true,
+            until: None,
+        };
+        let down = Step::Plunge {
+            z: grip,
+            bottom: None,
+        };
+        arrive(steps, None, over);
+        steps.push_back(down.clone());
+        steps.extend(before.iter().cloned());
+        steps.push_back(close.clone());
+        self.regrasp = [
+            &[Step::Gripper {
+                close: false,
+                until: None,
+            }][..],
+            &undo[..],
+            &[
+                Step::Plunge {
+                    z: over.z,
+                    bottom: None,
+                },
+                Step::settle(over),
+                down,
+            ],
+            &before[..],
+            &[close, Step::Resumed],
+        ]
+        .concat();
+        steps.extend(after);
+        let lift = [
+            Step::Trim { until: None },
+            Step::Plunge {
+                z: over.z,
+                bottom: None,
+            },
+        ];
+        self.unstick = [
+            &self.regrasp[..1],
+            &lift[..1],
+            &self.regrasp[1..],
+            &lift[..],
+        ]
+        .concat();
+        steps.extend(lift);
+    }
+
+    /// Where a block let go is felt for (`BlockGeometry::knocked_handle`),
+    /// if the vehicle feels for it.
+    fn feel_for(&self, g: &BlockGeometry) -> Option<(f64, f64, f64)> {
+        self.config.feel.then(|| {
+            let (out, up) = g.knocked_handle();
+            (out, up, g.height + g.pin_height + 0.02)
+        })
     }
 
     /// The end of every action: down from `over` until the load's jaws
