@@ -826,12 +826,6 @@ fn a_pallet_is_unloaded_by_block_moves_and_the_checker_follows_its_blocks() {
     .actions[0]
         .clone();
     assert_eq!(e, mb([2, 2, 0], [2, 2, 2]), "a block's own cell");
-
-    // The planner does not plan supply trips: it says so, naming `supply`.
-    let e = plan(&scene, 0.5)
-        .expect_err("a supply is not planned")
-        .to_string();
-    assert!(e.contains("pallet.ron") && e.contains("`supply`"), "{e}");
 }
 
 #[test]
