@@ -88,9 +88,14 @@ def test_a_pallet_plan_is_checked_as_the_cli_checks_it(cli, scenes):
     assert (verdict["block_moves"], verdict["marker_moves"]) == (4, 1)
     out = cli("check", data / "pallet.ron", data / "pallet_unload_plan.json", "--json")
     assert json.loads(out.stdout)["p_success"] == verdict["p_success"]
-    # The planner does not plan supply trips, and says so by field.
-    with pytest.raises(tidemark.TidemarkError, match="field `supply`"):
-        tidemark.plan(scene)
+    # Where the scene has a supply the planner plans supply trips: each
+    # placement a block moved from the depot, as the CLI plans it.
+    depot = tidemark.Scene.load(data / "depot.ron")
+    plan = tidemark.plan(depot)
+    kinds = [a["kind"] for a in plan.actions]
+    assert kinds.count("move_block") == 8 and "place_block" not in kinds
+    out = cli("plan", data / "depot.ron", "--json")
+    assert json.loads(out.stdout)["block_moves"] == 8
 
 
 # --- frames ---------------------------------------------------------------

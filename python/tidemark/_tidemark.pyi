@@ -77,14 +77,15 @@ class Scene:
 SceneLike = Union[Scene, StrPath]
 
 class Plan:
-    """MOVEMARKER and PLACEBLOCK actions with the planner's summary."""
+    """MOVEMARKER, PLACEBLOCK and MOVEBLOCK actions with the planner's
+    summary."""
 
     @staticmethod
     def load(path: StrPath, scene: SceneLike) -> "Plan": ...
     @property
     def actions(self) -> list[dict[str, Any]]:
-        """Each tagged by `kind`: `place_block` (slot) or `move_marker`
-        (marker, from, to)."""
+        """Each tagged by `kind`: `place_block` (slot), `move_marker`
+        (marker, from, to) or `move_block` (from, to)."""
     @property
     def summary(self) -> dict[str, Any]: ...
     def to_json(self) -> str:
