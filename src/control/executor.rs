@@ -40,10 +40,14 @@ pub struct ExecutorConfig {
     pub settle_time: f64,
     /// Vertical speed of a plunge or an ascent over a target, m/s.
     pub plunge_speed: f64,
-    /// A block or plate is pressed onto its seat before it is let go: the
-    /// plunge aims this far below the seated height (m), so the vehicle
-    /// pushes the load down the cones, which centre it, while the gripper
-    /// opens (the authors' "plunge while the gripper works").
+    /// How far below the seated height the release plunge aims (m): a
+    /// positive press pushes the load down the cones while the gripper
+    /// opens (the authors' "plunge while the gripper works"); the default,
+    /// −0.01, stops 1 cm over the seat and lets the load drop onto it, so
+    /// that a load on its pin is not jammed in its socket by the
+    /// vehicle's heave. (Held 1.2 s into the opening, a plate can still be
+    /// tipped by that heave: see the five-seed test at twice realistic
+    /// noise.)
     pub press: f64,
     /// No fix for this long (s) outside a plunge: stop and hold.
     pub fix_timeout: f64,
