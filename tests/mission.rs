@@ -366,7 +366,9 @@ fn two_hop_with_the_rendered_source_succeeds() {
     // plan. Lavapipe, the remap on the host's cores as `RemapAt::Auto` puts
     // it there, takes 17–25 minutes on two cores (1002 s alone, 1459 s
     // sharing them with a build, on 2026-12-21; each block set down, let
-    // go and felt for): the longest test of the suite.
+    // go and felt for; under the tank calibration, whose faces have 27%
+    // more texels, 1730 s of CPU time, run beside three other rendered
+    // missions): the longest test of the suite.
     let s = scene("two_hop.ron");
     let _ = common::gpu();
     let config = MissionConfig::new(SourceKind::Rendered, level("realistic"), 1);
@@ -378,11 +380,12 @@ fn two_hop_with_the_rendered_source_succeeds() {
         assert!(e.seated && e.lateral < 0.002, "{o:?}");
     }
     // The detector finds fewer markers than the projected source counts,
-    // on the far side of marker hops (97.0% of ticks with two, where the
-    // projected source has every one): on the drop of action 32 it saw
-    // one of two for 28% of the action's ticks (with faces of 2·f it lost
-    // it for half of them, until the vehicle came down towards the plunge
-    // and saw it again).
+    // on the far side of marker hops (99.0% of ticks with two under the
+    // tank calibration, 6.5 mm mean error, on 2026-12-22; 97.0% under the
+    // land one, where the projected source has every one): there, on the
+    // drop of action 32 it saw one of two for 28% of the action's ticks
+    // (with faces of 2·f it lost it for half of them, until the vehicle
+    // came down towards the plunge and saw it again).
     assert!(r.two_in_view > 0.95, "{}", r.two_in_view);
     assert!(r.no_fix < 0.001, "{}", r.no_fix);
     assert!(
