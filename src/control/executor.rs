@@ -384,9 +384,9 @@ impl Executor {
                     &mut steps,
                     over,
                     jaws_at(twin, face.z),
-                    [Step::Mask(*marker)],
-                    [Step::Unmask(*marker, *from, face, uncertainty)],
-                    [],
+                    &[Step::Mask(*marker)],
+                    &[Step::Unmask(*marker, *from, face, uncertainty)],
+                    &[],
                 );
                 let dest = hover(twin, &scene.marker_face(to), alt);
                 arrive(&mut steps, Some(over), dest);
@@ -439,7 +439,7 @@ impl Executor {
                 let top = |c: &Cell| scene.slot_center(c) + Vector3::new(0.0, 0.0, 0.5 * layer);
                 let over = hover(twin, &top(from), alt);
                 let grip = jaws_at(twin, from[2] as f64 * layer + g.height + g.pin_height);
-                self.take(&mut steps, over, grip, [], [], [Step::Took(*from)]);
+                self.take(&mut steps, over, grip, &[], &[], &[Step::Took(*from)]);
                 let dest = hover(twin, &top(to), alt);
                 arrive(&mut steps, Some(over), dest);
                 let seat = to[2] as f64 * layer + g.height + g.pin_height;
@@ -481,14 +481,14 @@ impl Executor {
     /// and comes down again; a load that will not come off its pin (taken
     /// off centre, its socket binds) is let go, the ballast trimmed back,
     /// and taken again from a fresh settle, then up.
-    fn take<const B: usize, const U: usize, const A: usize>(
+    fn take(
         &mut self,
         steps: &mut VecDeque<Step>,
         over: Vector3<f64>,
         grip: f64,
-        before: [Step; B],
-        undo: [Step; U],
-        after: [Step; A],
+        before: &[Step],
+        undo: &[Step],
+        after: &[Step],
     ) {
         let close = Step::Gripper {
             close: true,
@@ -507,7 +507,7 @@ impl Executor {
                 close: false,
                 until: None,
             }][..],
-            &undo[..],
+            undo,
             &[
                 Step::Plunge {
                     z: over.z,
@@ -516,11 +516,11 @@ impl Executor {
                 Step::settle(over),
                 down,
             ],
-            &before[..],
+            before,
             &[close, Step::Resumed],
         ]
         .concat();
-        steps.extend(after);
+        steps.extend(after.iter().cloned());
         let lift = [
             Step::Trim { until: None },
             Step::Plunge {

@@ -87,8 +87,9 @@ struct Planner<'a> {
     layer_slots: usize,
 }
 
-/// A count left out of a plan's or a check's JSON when zero (block moves:
-/// none in the planner's plans, whose files stay as they were).
+/// A count left out of a plan's, a check's or a mission report's JSON
+/// when zero (block moves: none in most plans, whose files and reports
+/// stay as they were).
 pub(crate) fn is_zero(n: &usize) -> bool {
     *n == 0
 }
