@@ -338,17 +338,30 @@ fn sweep(scene: &Scene, radii: &[f64]) -> Vec<(f64, Option<usize>, Option<String
         .collect()
 }
 
+/// The scene at `path` with each cluster's markers at its farthest slots,
+/// the paper's rule.
+fn with_farthest(path: &std::path::Path) -> (String, Scene) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let farthest = text.replace("destinations: Surest", "destinations: Farthest");
+    assert_ne!(farthest, text);
+    let scene = Scene::parse(&farthest, path).unwrap();
+    (farthest, scene)
+}
+
 #[test]
 fn table_one_trades_steps_for_radius_until_the_markers_cannot_reach() {
-    // The paper's Table I: fewer steps and a lower P(success) as r grows,
-    // and at r = 2.5 no plan that keeps two markers in view. Here r = 2.5
-    // is lost to reach: clusters that wide lie beyond what one marker's
-    // coverage (C* ≥ 0.92 out to 2.70 m from below the camera at this
-    // scene's scale, inside the calibrated field's 1.5 m off the axis at
-    // the calibration's) lets a marker hop across with both ends covered. (With the calibration box's 2.1 m diagonals counted as in
-    // view, it was lost to occlusion, as the paper's.)
+    // The paper's Table I, planned by its rule for the markers'
+    // destinations (the m farthest slots of each cluster): fewer steps and
+    // a lower P(success) as r grows, and at r = 2.5 no plan that keeps two
+    // markers in view. Here r = 2.5 is lost to reach: clusters that wide
+    // lie beyond what one marker's coverage (C* ≥ 0.92 out to 2.70 m from
+    // below the camera at this scene's scale, inside the calibrated
+    // field's 1.5 m off the axis at the calibration's) lets a marker hop
+    // across with both ends covered from their corners. (With the
+    // calibration box's 2.1 m diagonals counted as in view, it was lost
+    // to occlusion, as the paper's.)
     let path = root().join("scenes/table1_200.ron");
-    let scene = Scene::load(&path).unwrap();
+    let (text, scene) = with_farthest(&path);
     let rows = sweep(&scene, &[1.0, 1.5, 2.0, 2.5]);
     for (p, steps, problem) in &rows[..3] {
         assert!(problem.is_none() && steps.is_some() && *p > 0.5, "{rows:?}");
@@ -375,7 +388,6 @@ fn table_one_trades_steps_for_radius_until_the_markers_cannot_reach() {
     // marker in view and turned into position by the markers' lever arms,
     // which grow with the clusters: with Algorithm 2 alone P stays near
     // 0.99 whatever r is.
-    let text = std::fs::read_to_string(&path).unwrap();
     let paper = text.replace("attitude_noise: 0.00629", "attitude_noise: 0.0");
     assert_ne!(paper, text, "the scene names its attitude sensor");
     let paper = Scene::parse(&paper, &path).unwrap();
@@ -394,17 +406,16 @@ fn with_gait(path: &std::path::Path) -> Scene {
 
 #[test]
 fn the_planned_walk_builds_table_one_in_fewer_steps_than_the_paper_and_the_gait() {
-    // Table I's structure: the paper's steps at r = 1.0, 1.5 and 2.0 are
-    // 345, 259 and 240. The gait (Algorithm 3 as written: each marker
-    // lifted onto a block of the finished cluster, then hopped greedily)
-    // takes 407, 289 and 277 here. The planned walk lets a marker leave
-    // its slot straight for the next cluster and searches for the surest
-    // short walk: fewer steps than the gait and than the paper everywhere
-    // (289, 242, 237), and where the clusters are small enough for the
-    // gait to be sure, surer than the gait too. (At r = 2.0 the search
+    // Table I's structure as the scene plans it (the surest destinations):
+    // the paper's steps at r = 1.0, 1.5 and 2.0 are 345, 259 and 240. The
+    // gait (Algorithm 3 as written: each marker lifted onto a block of the
+    // finished cluster, then hopped greedily) takes 405, 277 and 264 here.
+    // The planned walk lets a marker leave its slot straight for the next
+    // cluster and searches for the surest short walk: fewer steps than
+    // the gait and than the paper everywhere (292, 234, 228), and at
+    // r = 1.0 and 1.5 surer than the gait too. (At r = 2.0 the search
     // needs the budget its 100-slot layers give it, twice a small
-    // layer's: with a small layer's it gave up on some walks and took 259
-    // steps.)
+    // layer's.)
     let path = root().join("scenes/table1_200.ron");
     let planned = sweep(&Scene::load(&path).unwrap(), &[1.0, 1.5, 2.0]);
     let gait = sweep(&with_gait(&path), &[1.0, 1.5, 2.0]);
@@ -419,6 +430,41 @@ fn the_planned_walk_builds_table_one_in_fewer_steps_than_the_paper_and_the_gait(
     for r in 0..2 {
         assert!(planned[r].0 > gait[r].0, "{planned:?} {gait:?}");
     }
+}
+
+#[test]
+fn the_surest_destinations_reach_the_papers_certainty_in_fewer_steps_at_every_radius() {
+    // Table I: the paper's 345, 259, 240 steps at P(success) 0.99, 0.96,
+    // 0.82. With each cluster's markers at its farthest slots (the paper's
+    // rule) the scene plans 289, 242, 237 steps at 0.996, 0.956, 0.840:
+    // short of the paper's P at r = 1.5, because a placement at a
+    // cluster's free corner is seen from markers two and three cluster
+    // widths away and the common attitude error grows with that lever
+    // arm. With the destinations where the placements are surest (as the
+    // scene plans) it is 292, 234, 228 steps at 0.998, 0.997, 0.993 (and
+    // r = 2.5 plans too: 245 steps at 0.984, the markers hopping from
+    // the clusters' middles).
+    let path = root().join("scenes/table1_200.ron");
+    let radii = [1.0, 1.5, 2.0];
+    let surest = sweep(&Scene::load(&path).unwrap(), &radii);
+    let farthest = sweep(&with_farthest(&path).1, &radii);
+    for ((s, f), (steps, p)) in
+        surest
+            .iter()
+            .zip(&farthest)
+            .zip([(345, 0.99), (259, 0.96), (240, 0.82)])
+    {
+        assert!(s.2.is_none() && f.2.is_none(), "{surest:?} {farthest:?}");
+        assert!(s.1.unwrap() <= steps && s.0 >= p, "{surest:?}");
+        assert!(s.0 >= f.0, "{surest:?} {farthest:?}");
+    }
+    // The bar at r = 1.5 (no more than 259 steps at P ≥ 0.96
+    // under the scene's attitude sensor), which the farthest slots miss.
+    assert!(farthest[1].0 < 0.96, "{farthest:?}");
+    assert!(
+        surest[1].1.unwrap() <= 259 && surest[1].0 >= 0.96,
+        "{surest:?}"
+    );
 }
 
 #[test]

@@ -83,6 +83,18 @@ impl Planner<'_> {
         self.covered_holding(c, exclude, Some(self.world.plate_hang()), need)
     }
 
+    /// Whether a block can be placed in slot `s`: two markers in view past
+    /// the block in the jaws, C* at least the scene's certainty.
+    pub(super) fn place_covered(&self, s: &Cell) -> bool {
+        let view = self.world.view_holding(
+            &self.world.camera_for_slot(s),
+            None,
+            Some(self.world.block_hang()),
+        );
+        view.visible.len() >= 2.min(self.scene.markers.len())
+            && view.certainty >= self.scene.certainty
+    }
+
     pub(super) fn covered_holding(
         &self,
         c: &Cell,

@@ -9,7 +9,7 @@ use super::tour::find_tour;
 use super::{Action, Plan, Planner, Summary, World, check_start, components, plan_error};
 use super::{unfilled, xy};
 use crate::error::{Error, require_positive};
-use crate::scene::{Cell, Scene, Walk};
+use crate::scene::{Cell, Destinations, Scene, Walk};
 use nalgebra::Vector2;
 use std::collections::HashSet;
 
@@ -236,10 +236,11 @@ impl Planner<'_> {
         let start = here.iter().sum::<Vector2<f64>>() / m as f64;
         for ci in find_tour(&centres, &start) {
             let members = &clusters[ci];
-            let dest: Vec<Cell> = farthest_members(&pts, members, m)
-                .iter()
-                .map(|&i| cells[i])
-                .collect();
+            let mut chosen = farthest_members(&pts, members, m);
+            if scene.destinations == Destinations::Surest {
+                chosen = self.surest_destinations(chosen, members, &cells);
+            }
+            let dest: Vec<Cell> = chosen.iter().map(|&i| cells[i]).collect();
             if let Err(why) = self.arrive(&dest, finished) {
                 let c = cells[members[0]];
                 let component = comp[members[0]];
@@ -390,7 +391,8 @@ impl Planner<'_> {
     /// Where marker `mk`, at its destination `d`, goes up to: the top of a
     /// block of this cluster, then of any block placed so far, then any
     /// spot that is not an empty slot of this layer; of those, the best
-    /// covered that leaves the markers still `waiting` covered.
+    /// covered that leaves the markers still `waiting` covered and the
+    /// block then placed at `d` covered.
     fn lift_spot(
         &mut self,
         layer: i32,
@@ -434,7 +436,11 @@ impl Planner<'_> {
         let valid: Vec<Cell> = spots
             .iter()
             .copied()
-            .filter(|c| self.drop_covered(c, mk) && keeps_waiting(self, c))
+            .filter(|c| {
+                self.drop_covered(c, mk)
+                    && keeps_waiting(self, c)
+                    && self.as_if(mk, *c, |p| p.place_covered(d))
+            })
             .collect();
         let best_tier = valid.first().map(tier);
         let scored = self.score_lifts(&valid, best_tier, &tier, mk, lifted);

@@ -8,6 +8,7 @@ mod assign;
 mod check;
 mod cluster;
 mod coverage;
+mod destinations;
 mod gait;
 mod layers;
 pub mod one_d;

@@ -645,7 +645,6 @@ impl<'a> World<'a> {
         exclude: Option<usize>,
         hang: Option<f64>,
     ) -> View {
-        let noise = self.noise();
         let mut visible = Vec::new();
         let mut covs = Vec::new();
         let mut arms = Vec::new();
@@ -655,25 +654,43 @@ impl<'a> World<'a> {
             }
             if let Some(r) = self.sees_holding(camera, m, hang) {
                 visible.push(m);
-                covs.push(predict_covariance(&r, &noise, noise.lambda_i()));
+                covs.push(self.reading_covariance(&r));
                 arms.push(r);
             }
         }
+        let (fused, certainty) = self.fused_certainty(&covs, &arms);
+        View {
+            visible,
+            certainty,
+            fused,
+        }
+    }
+
+    /// Σ_r of one reading of a marker at `r` (camera frame), by
+    /// Algorithm 2 on the scene's noise model.
+    pub fn reading_covariance(&self, r: &Vector3<f64>) -> Matrix3<f64> {
+        let noise = self.noise();
+        predict_covariance(r, &noise, noise.lambda_i())
+    }
+
+    /// The readings `covs` (their markers at `arms`, camera frame) fused
+    /// with the common attitude error added, and its C* (0 with none).
+    pub fn fused_certainty(
+        &self,
+        covs: &[Matrix3<f64>],
+        arms: &[Vector3<f64>],
+    ) -> (Option<Matrix3<f64>>, f64) {
         // Σ_r and the lever arms both in the camera frame, level as the
         // planner flies it.
         let attitude = self.scene.vehicle.attitude_noise;
-        let fused = fuse_covariances(&covs).ok().and_then(|f| {
-            common_rotation(&f, &covs, &arms, attitude)
+        let fused = fuse_covariances(covs).ok().and_then(|f| {
+            common_rotation(&f, covs, arms, attitude)
                 .ok()
                 .map(|c| f + c)
         });
         let certainty = fused
             .map(|s| certainty_from_lambda(largest_eigenvalue(&s), self.scene.acceptance))
             .unwrap_or(0.0);
-        View {
-            visible,
-            certainty,
-            fused,
-        }
+        (fused, certainty)
     }
 }

@@ -121,6 +121,23 @@ pub enum Walk {
     Planned,
 }
 
+/// Which slots of a cluster the planner brings the markers to (they stand
+/// there while its other slots are filled, and leave from there).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Destinations {
+    /// The paper's rule (§V.A): "the m farthest points from each other in
+    /// the cluster". The default.
+    #[default]
+    Farthest,
+    /// The farthest points, then improved one marker's slot at a time to
+    /// the set whose placements are surest: the fewest of the cluster's
+    /// other slots left without two markers in view at the scene's
+    /// certainty, then the least total risk (−ln C*) of placing them
+    /// (`planning::destinations`). `table1_200` and `pyramid_1800` are
+    /// planned so.
+    Surest,
+}
+
 /// Where a marker counts as in view, for the planner, the checker and the
 /// vehicle's executor (besides the lens, the sensor, occlusion and
 /// `markers.range`).
@@ -220,6 +237,9 @@ pub struct SceneFile {
     /// How the markers walk between clusters (default `Gait`).
     #[serde(default)]
     pub walk: Walk,
+    /// Where in a cluster the markers stand (default `Farthest`).
+    #[serde(default)]
+    pub destinations: Destinations,
     /// Height of the camera above the top of what it works on, m.
     #[serde(default = "default_altitude")]
     pub altitude: f64,
@@ -298,6 +318,7 @@ pub struct Scene {
     pub acceptance: f64,
     pub cluster_radius: f64,
     pub walk: Walk,
+    pub destinations: Destinations,
     pub altitude: f64,
     pub vehicle: VehicleParams,
     pub water: WaterParams,
@@ -517,6 +538,7 @@ impl Scene {
             acceptance,
             cluster_radius: file.cluster_radius,
             walk: file.walk,
+            destinations: file.destinations,
             altitude: file.altitude,
             vehicle: file.vehicle,
             water: file.water,
