@@ -172,6 +172,7 @@ fn a_plan_is_carried_out_as_given() {
                 marker: 0,
                 from: [-1, 0, 0],
                 to: [-1, 1, 0],
+                yaw: None,
             },
         ],
         summary: Default::default(),
@@ -501,4 +502,104 @@ fn a_wall_is_built_from_a_depot() {
             "{c:?} still holds a block"
         );
     }
+}
+
+/// The vehicle's true heading (rad) while it grasps and while it lets go,
+/// action by action.
+#[derive(Default)]
+struct Headings {
+    grasp: Vec<(usize, f64)>,
+    release: Vec<(usize, f64)>,
+}
+
+impl tidemark::mission::Observer for Headings {
+    fn tick(
+        &mut self,
+        _: &tidemark::mission::Mission,
+        t: &tidemark::mission::Tick,
+    ) -> Result<(), tidemark::mission::MissionError> {
+        let yaw = t.truth.attitude.euler_angles().2;
+        match (t.action, t.phase) {
+            (Some(a), tidemark::control::Phase::Grasp) => self.grasp.push((a, yaw)),
+            (Some(a), tidemark::control::Phase::Release) => self.release.push((a, yaw)),
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// The difference of two headings, wrapped into (−π, π].
+fn turn(a: f64, b: f64) -> f64 {
+    let d = (a - b).rem_euclid(std::f64::consts::TAU);
+    if d > std::f64::consts::PI {
+        d - std::f64::consts::TAU
+    } else {
+        d
+    }
+}
+
+/// The authors' plans give the vehicle's yaw at each end of a move
+/// (`from_angle`, `to_angle`: 0 or half a turn in their `plan_hopping.json`,
+/// as in our fixture): the vehicle grasps at the first and lets go at the
+/// second, and the plate it carried turned with it by their difference
+/// (here a quarter turn on one move), which the twin's own body shows.
+#[test]
+fn the_authors_yaws_are_flown_and_the_plate_turns_with_the_vehicle() {
+    use tidemark::mission::Mission;
+    use tidemark::physics::BodyKind;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let s = tidemark::scene::Scene::load(&path.join("hopping.ron")).unwrap();
+    let file = path.join("hopping_unload_plan.json");
+    // Marker 1's first move: taken facing west (π), set down facing north
+    // (π/2), so its plate ends a quarter turn clockwise of how it started.
+    let text = std::fs::read_to_string(&file).unwrap().replacen(
+        r#""to": {"x": 1, "y": 0, "z": 0}, "from_angle": 3.14159, "to_angle": 3.14159"#,
+        r#""to": {"x": 1, "y": 0, "z": 0}, "from_angle": 3.14159, "to_angle": 1.5708"#,
+        1,
+    );
+    assert!(text.contains("1.5708"));
+    let p = Plan::from_json(&text, &file, &s).unwrap();
+    let config = MissionConfig::new(SourceKind::Projected, level("realistic"), 1);
+    let mut m = Mission::new(&s, Some(&p), &config).unwrap();
+    let plate_yaw = |m: &Mission, marker: usize| {
+        let twin = m.twin();
+        let b = twin
+            .bodies()
+            .iter()
+            .find(|b| matches!(b.kind, BodyKind::Plate { marker: Some(k), .. } if k == marker))
+            .expect("the marker's plate");
+        twin.body_pose(b.id).1.euler_angles().2
+    };
+    let start = [plate_yaw(&m, 0), plate_yaw(&m, 1)];
+    let mut seen = Headings::default();
+    let r = m.run_with(&mut [&mut seen]).unwrap();
+    assert!(r.success, "{:?}", r.failure);
+    for (n, action) in p.actions.iter().enumerate() {
+        let [from, to] = action.headings();
+        for (phase, at, want) in [("grasp", &seen.grasp, from), ("release", &seen.release, to)] {
+            let yaws: Vec<f64> = at.iter().filter(|(a, _)| *a == n).map(|y| y.1).collect();
+            assert!(!yaws.is_empty(), "action {n} has no {phase}");
+            // Held within 3° of the plan's heading throughout.
+            let worst = yaws
+                .iter()
+                .map(|y| turn(*y, want).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                worst < 3f64.to_radians(),
+                "action {n} {phase}: {worst} rad off {want}"
+            );
+        }
+    }
+    // Marker 0 went out and back at 0: its plate as it was; marker 1's
+    // turned a quarter turn clockwise (within 3°).
+    let end = [plate_yaw(&m, 0), plate_yaw(&m, 1)];
+    let quarter = -std::f64::consts::FRAC_PI_2;
+    assert!(
+        turn(end[0], start[0]).abs() < 3f64.to_radians(),
+        "{start:?} {end:?}"
+    );
+    assert!(
+        turn(end[1], start[1] + quarter).abs() < 3f64.to_radians(),
+        "{start:?} {end:?}"
+    );
 }

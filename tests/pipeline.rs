@@ -29,6 +29,7 @@ fn one_move() -> Plan {
             marker: 0,
             from: [-1, 0, 0],
             to: [-1, 1, 0],
+            yaw: None,
         }],
         summary: Default::default(),
     }

@@ -207,6 +207,7 @@ fn the_checker_names_what_is_wrong_with_a_plan() {
             marker: 0,
             from: [5, 5, 0],
             to: [6, 5, 0],
+            yaw: None,
         }],
     );
     assert!(
@@ -222,6 +223,7 @@ fn the_checker_names_what_is_wrong_with_a_plan() {
             marker: 0,
             from: start,
             to: [11, 2, 0],
+            yaw: None,
         }],
     );
     assert!(
@@ -522,6 +524,7 @@ fn a_hop_whose_plate_would_hide_a_marker_on_the_way_is_a_blind_crossing() {
                 marker: 2,
                 from: [1, 1, 0],
                 to,
+                yaw: None,
             }],
         )
     };
@@ -617,6 +620,10 @@ fn a_marker_face_behind_a_neighbours_pin_is_not_in_view() {
     assert!((45.0..67.0).contains(&angle), "{angle}°");
 }
 
+/// `pallet_unload_plan.json`'s quarter turn, as its digits give it.
+#[allow(clippy::approx_constant)]
+const QUARTER_IN_THE_FILE: f64 = 1.5708;
+
 #[test]
 fn the_authors_unload_plans_are_read_as_marker_moves_and_checked() {
     // Our own file in the format of the authors' `param/plan_*.json`: each
@@ -626,18 +633,23 @@ fn the_authors_unload_plans_are_read_as_marker_moves_and_checked() {
     let scene = Scene::load(&root().join("tests/data/hopping.ron")).unwrap();
     let path = root().join("tests/data/hopping_unload_plan.json");
     let plan = Plan::load(&path, &scene).unwrap();
-    let mm = |marker, from: [i32; 2], to: [i32; 2]| Action::MoveMarker {
+    // Each with the file's yaws at its two ends (0, or half a turn).
+    let mm = |marker, from: [i32; 2], to: [i32; 2], yaw: f64| Action::MoveMarker {
         marker,
         from: [from[0], from[1], 0],
         to: [to[0], to[1], 0],
+        yaw: Some([yaw, yaw]),
     };
+    // The file's own digits, not π.
+    #[allow(clippy::approx_constant)]
+    let half = 3.14159;
     assert_eq!(
         plan.actions,
         vec![
-            mm(0, [1, 0], [4, 0]),
-            mm(1, [1, 1], [1, 0]),
-            mm(1, [1, 0], [3, 0]),
-            mm(0, [4, 0], [6, 0]),
+            mm(0, [1, 0], [4, 0], 0.0),
+            mm(1, [1, 1], [1, 0], half),
+            mm(1, [1, 0], [3, 0], half),
+            mm(0, [4, 0], [6, 0], 0.0),
         ]
     );
     // The checker says what such a walk costs with two markers: one in
@@ -655,15 +667,16 @@ fn the_authors_unload_plans_are_read_as_marker_moves_and_checked() {
     );
     // It places no block: the slots are left empty, and said so.
     assert_eq!(report.missing_slots.len(), 2);
-    // Their older files give no angles.
+    // Their older files give no angles: an entry without them is flown at
+    // heading 0, as one that gives 0.
     let bare = std::fs::read_to_string(&path)
         .unwrap()
         .replace(r#", "from_angle": 0, "to_angle": 0.0"#, "");
     assert!(!bare.contains(r#""x": 4, "y": 0, "z": 0}, "from_angle""#));
-    assert_eq!(
-        Plan::from_json(&bare, &path, &scene).unwrap().actions,
-        plan.actions
-    );
+    let bare = Plan::from_json(&bare, &path, &scene).unwrap().actions;
+    assert!(matches!(bare[0], Action::MoveMarker { yaw: None, .. }));
+    let headings = |a: &[Action]| a.iter().map(Action::headings).collect::<Vec<_>>();
+    assert_eq!(headings(&bare), headings(&plan.actions));
     // A step that moves what is not there (a cell with no marker and, in
     // a scene without a supply, no block), one onto a marker, an angle
     // that is not a number: refused, naming the entry.
@@ -711,7 +724,9 @@ fn whether_a_plate_can_be_flown_across_is_what_the_full_crossing_search_finds() 
     for action in &p.actions {
         match action {
             Action::PlaceBlock { slot } => world.place(*slot),
-            Action::MoveMarker { marker, from, to } => {
+            Action::MoveMarker {
+                marker, from, to, ..
+            } => {
                 world.lift(*marker);
                 let start = world.camera_for_marker(from);
                 let mut goals = vec![*to];
@@ -758,16 +773,23 @@ fn a_pallet_is_unloaded_by_block_moves_and_the_checker_follows_its_blocks() {
     assert_eq!(scene.grid.pitch, 0.205, "the file's cell side");
     let path = root().join("tests/data/pallet_unload_plan.json");
     let unload = Plan::load(&path, &scene).unwrap();
-    let mb = |from: [i32; 3], to: [i32; 3]| Action::MoveBlock { from, to };
+    let mb = |from: [i32; 3], to: [i32; 3]| Action::MoveBlock {
+        from,
+        to,
+        yaw: None,
+    };
     assert_eq!(
         unload.actions,
         vec![
             mb([2, 2, 1], [7, 2, 0]),
             mb([3, 2, 1], [8, 2, 0]),
+            // The one entry with yaws: taken at 0, set down a quarter
+            // turn on (a square plate seats so).
             Action::MoveMarker {
                 marker: 0,
                 from: [4, 1, 0],
-                to: [5, 1, 0]
+                to: [5, 1, 0],
+                yaw: Some([0.0, QUARTER_IN_THE_FILE])
             },
             mb([2, 2, 0], [7, 2, 1]),
             mb([3, 2, 0], [8, 2, 1]),
@@ -853,12 +875,14 @@ fn a_pallet_is_unloaded_by_block_moves_and_the_checker_follows_its_blocks() {
             Action::MoveMarker {
                 marker: 0,
                 from: [4, 1, 0],
-                to: [2, 2, 2]
+                to: [2, 2, 2],
+                yaw: None
             },
             Action::MoveMarker {
                 marker: 1,
                 from: [4, 3, 0],
-                to: [4, 3, 0]
+                to: [4, 3, 0],
+                yaw: None
             },
         ],
         "onto the pallet's top (two blocks high), and in place"
@@ -993,7 +1017,7 @@ fn a_wall_is_planned_from_a_depot_by_supply_trips() {
     let mut set = Vec::new();
     for a in &p.actions {
         match a {
-            Action::MoveBlock { from, to } => {
+            Action::MoveBlock { from, to, .. } => {
                 taken.push(*from);
                 set.push(*to);
             }
@@ -1035,5 +1059,110 @@ fn a_wall_is_planned_from_a_depot_by_supply_trips() {
         e.contains("field `supply`")
             && e.contains("no block of the supply can be taken for the placement at"),
         "{e}"
+    );
+}
+
+#[test]
+fn the_checker_looks_from_the_heading_a_move_is_flown_at() {
+    // A marker seen with the vehicle turned a quarter turn is what the
+    // camera sees of the marker turned the other way about it at heading
+    // 0: the same camera-frame position, or the same reason it is not
+    // usable. And the heading matters: the sensor is 1440 px wide along
+    // the vehicle's x and 1080 high, so some marker off to the side is
+    // off the sensor at one heading and on it at the other.
+    let scene = Scene::parse(
+        "(structure: Slots([(0, 0, 0), (1, 0, 0)]), \
+         foundation: (min: Some((-12, -12)), max: Some((12, 12))), \
+         markers: (start: [(-1, 0, 0), (1, 1, 0)]), altitude: 0.6)",
+        std::path::Path::new("turned.ron"),
+    )
+    .unwrap();
+    use tidemark::planning::World;
+    let mut turned = World::new(&scene);
+    let mut level = World::new(&scene);
+    for w in [&mut turned, &mut level] {
+        w.lift(0);
+        w.lift(1);
+    }
+    turned.heading = std::f64::consts::FRAC_PI_2;
+    let camera = turned.camera_for_marker(&[0, 0, 0]);
+    let (mut differ, mut usable) = (0, 0);
+    for a in -8..=8 {
+        for b in -8..=8 {
+            if (a, b) == (0, 0) {
+                continue;
+            }
+            turned.drop_marker(0, [a, b, 0]);
+            level.drop_marker(0, [b, -a, 0]);
+            let (t, l) = (turned.look(&camera, 0, None), level.look(&camera, 0, None));
+            match (t, l) {
+                (Ok(rt), Ok(rl)) => {
+                    assert!((rt - rl).norm() < 1e-9, "({a}, {b}): {rt:?} {rl:?}");
+                    usable += 1;
+                }
+                (Err(et), Err(el)) => assert_eq!(
+                    std::mem::discriminant(&et),
+                    std::mem::discriminant(&el),
+                    "({a}, {b})"
+                ),
+                _ => panic!("({a}, {b}): {t:?} at a quarter turn, {l:?} turned back"),
+            }
+            // The same cell at heading 0.
+            level.lift(0);
+            level.drop_marker(0, [a, b, 0]);
+            if level.look(&camera, 0, None).is_ok() != turned.look(&camera, 0, None).is_ok() {
+                differ += 1;
+            }
+            turned.lift(0);
+            level.lift(0);
+        }
+    }
+    assert!(usable > 20, "{usable}");
+    assert!(
+        differ > 0,
+        "no cell that the heading puts on or off the sensor"
+    );
+}
+
+#[test]
+fn a_load_turned_off_the_square_between_its_ends_is_infeasible() {
+    // A square plate seats on its pin at whole quarter turns only: a move
+    // that turns the vehicle, and the plate in its jaws, 42.5° between the
+    // pickup and the set-down is the checker's problem, naming the turn;
+    // a quarter turn is not.
+    let scene = Scene::load(&root().join("tests/data/hopping.ron")).unwrap();
+    let path = root().join("tests/data/hopping_unload_plan.json");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let with_end = |to: &str| {
+        let edited = text.replacen(
+            r#""from_angle": 3.14159, "to_angle": 3.14159"#,
+            &format!(r#""from_angle": 3.14159, "to_angle": {to}"#),
+            1,
+        );
+        assert_ne!(edited, text);
+        check(&scene, &Plan::from_json(&edited, &path, &scene).unwrap())
+    };
+    let off = with_end("2.4");
+    let drop = &off.steps[3];
+    assert_eq!(
+        (drop.action, drop.kind),
+        (1, tidemark::planning::StepKind::Drop)
+    );
+    let why = drop.infeasible.as_deref().unwrap_or("");
+    assert!(
+        why.contains("-42.5°") && why.contains("quarter turns"),
+        "{why}"
+    );
+    assert_eq!(off.p_success, 0.0);
+    let square = with_end("1.5708");
+    assert!(
+        square.steps[3].infeasible.is_none(),
+        "{:?}",
+        square.steps[3]
+    );
+    assert!(
+        square.problems.iter().all(|p| !p.contains("quarter")),
+        "{:?}",
+        square.problems
     );
 }

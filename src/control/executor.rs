@@ -367,8 +367,22 @@ impl Executor {
         let layer = scene.grid.layer;
         let mut steps = VecDeque::new();
         self.unstick.clear();
+        // The heading it comes down on the load at (0 but where the plan
+        // says: the authors' plans give a yaw at each end), and, once it
+        // has lifted the load, the heading it carries it at.
+        self.goal.yaw = action.headings()[0];
+        let turn = |steps: &mut VecDeque<Step>, yaw: &Option<[f64; 2]>| {
+            if let Some(y) = yaw {
+                steps.push_back(Step::Heading(y[1]));
+            }
+        };
         match action {
-            Action::MoveMarker { marker, from, to } => {
+            Action::MoveMarker {
+                marker,
+                from,
+                to,
+                yaw,
+            } => {
                 let face = map
                     .faces
                     .get(*marker)
@@ -388,6 +402,7 @@ impl Executor {
                     &[Step::Unmask(*marker, *from, face, uncertainty)],
                     &[],
                 );
+                turn(&mut steps, yaw);
                 let dest = hover(twin, &scene.marker_face(to), alt);
                 arrive(&mut steps, Some(over), dest);
                 let seat = to[2] as f64 * layer + g.plate_top(scene.plate_height);
@@ -431,7 +446,7 @@ impl Executor {
                 let feel = self.feel_for(&g);
                 self.release(&mut steps, jaws_at(twin, seat), over, None, *slot, feel);
             }
-            Action::MoveBlock { from, to } => {
+            Action::MoveBlock { from, to, yaw } => {
                 // Taken by the pin on its top, as the jaws take a handed
                 // block, carried over the `to` column and let go there as
                 // a handed block is; the believed world has it no more
@@ -440,6 +455,7 @@ impl Executor {
                 let over = hover(twin, &top(from), alt);
                 let grip = jaws_at(twin, from[2] as f64 * layer + g.height + g.pin_height);
                 self.take(&mut steps, over, grip, &[], &[], &[Step::Took(*from)]);
+                turn(&mut steps, yaw);
                 let dest = hover(twin, &top(to), alt);
                 arrive(&mut steps, Some(over), dest);
                 let seat = to[2] as f64 * layer + g.height + g.pin_height;
@@ -945,6 +961,7 @@ mod tests {
             marker: 0,
             from,
             to: [from[0], from[1] + 1, from[2]],
+            yaw: None,
         };
         let mut map = MarkerMap::new(&scene);
         ex.start(0, &action, &scene, &twin, &map, 0.0);

@@ -237,10 +237,28 @@ impl Report {
 pub fn describe(a: &Action) -> String {
     match a {
         Action::PlaceBlock { slot } => format!("place block at {slot:?}"),
-        Action::MoveMarker { marker, from, to } => {
-            format!("move marker {marker} from {from:?} to {to:?}")
+        Action::MoveMarker {
+            marker, from, to, ..
+        } => {
+            format!("move marker {marker} from {from:?} to {to:?}{}", yaws(a))
         }
-        Action::MoveBlock { from, to } => format!("move block from {from:?} to {to:?}"),
+        Action::MoveBlock { from, to, .. } => {
+            format!("move block from {from:?} to {to:?}{}", yaws(a))
+        }
+    }
+}
+
+/// A move's headings, where the plan gives them, in a few words.
+fn yaws(a: &Action) -> String {
+    match a {
+        Action::MoveMarker { yaw: Some(y), .. } | Action::MoveBlock { yaw: Some(y), .. } => {
+            format!(
+                " (yaw {:.0}° to {:.0}°)",
+                y[0].to_degrees(),
+                y[1].to_degrees()
+            )
+        }
+        _ => String::new(),
     }
 }
 

@@ -321,9 +321,12 @@ fn replay(scene: &Scene, plan: &Plan, crossings: bool) -> Check {
     for (n, action) in plan.actions.iter().enumerate() {
         match action {
             Action::PlaceBlock { slot } => replay.place(n, slot),
-            Action::MoveMarker { marker, from, to } => replay.move_marker(n, *marker, from, to),
-            Action::MoveBlock { from, to } => replay.move_block(n, from, to),
+            Action::MoveMarker {
+                marker, from, to, ..
+            } => replay.move_marker(n, *marker, from, to, action.headings()),
+            Action::MoveBlock { from, to, .. } => replay.move_block(n, from, to, action.headings()),
         }
+        replay.world.heading = 0.0;
     }
     let Replay {
         world,
@@ -424,7 +427,8 @@ impl Replay<'_> {
 
     /// Action `n`, MOVEMARKER `mk` from `from` to `to`: its pickup, the
     /// crossing and its drop.
-    fn move_marker(&mut self, n: usize, mk: usize, from: &Cell, to: &Cell) {
+    fn move_marker(&mut self, n: usize, mk: usize, from: &Cell, to: &Cell, yaw: [f64; 2]) {
+        self.world.heading = yaw[0];
         let world = &self.world;
         let at = world.markers.get(mk).copied().flatten();
         let camera = world.camera_for_marker(from);
@@ -451,6 +455,7 @@ impl Replay<'_> {
             return;
         }
         self.world.lift(mk);
+        self.world.heading = yaw[1];
         let world = &self.world;
         let camera = world.camera_for_marker(to);
         let crossed = self
@@ -458,6 +463,8 @@ impl Replay<'_> {
             .then(|| world.can_cross(&world.camera_for_marker(from), &camera, world.plate_hang()));
         let view = seen(world, &camera, Some(mk), Some(world.plate_hang()));
         let problem = if let Some(why) = occupied(self.scene, world, to) {
+            Some(why)
+        } else if let Some(why) = off_square(yaw) {
             Some(why)
         } else if world.height(to[0], to[1]) != to[2] {
             Some(format!(
@@ -479,7 +486,8 @@ impl Replay<'_> {
     /// Action `n`, MOVEBLOCK from `from` to `to`: the block taken by its top
     /// (two markers in view, as for a placement), the crossing with it in
     /// the jaws, and its setting down.
-    fn move_block(&mut self, n: usize, from: &Cell, to: &Cell) {
+    fn move_block(&mut self, n: usize, from: &Cell, to: &Cell, yaw: [f64; 2]) {
+        self.world.heading = yaw[0];
         let world = &self.world;
         let camera = world.camera_for_slot(from);
         let view = seen(world, &camera, None, None);
@@ -508,6 +516,7 @@ impl Replay<'_> {
             return;
         }
         self.world.unplace(*from);
+        self.world.heading = yaw[1];
         let world = &self.world;
         let camera = world.camera_for_slot(to);
         let hang = world.block_hang();
@@ -522,7 +531,7 @@ impl Replay<'_> {
         } else if to[2] > 0 && !world.placed.contains(&[to[0], to[1], to[2] - 1]) {
             Some("unsupported: no block below".into())
         } else {
-            None
+            off_square(yaw)
         };
         self.count_crossing(n, crossed);
         let ok = problem.is_none();
@@ -547,6 +556,29 @@ impl Replay<'_> {
             None => {}
         }
     }
+}
+
+/// How far from a quarter turn a load may be turned between a move's two
+/// ends and still be set down square (rad): 1°.
+const SQUARE_TURN: f64 = std::f64::consts::PI / 180.0;
+
+/// Why a load turned from `yaw[0]` to `yaw[1]` with the vehicle cannot be
+/// set down, if so: a square plate or block seats square on its pin, at a
+/// whole number of quarter turns from how it was taken.
+fn off_square(yaw: [f64; 2]) -> Option<String> {
+    let quarter = std::f64::consts::FRAC_PI_2;
+    let turn = yaw[1] - yaw[0];
+    let off = (turn - (turn / quarter).round() * quarter).abs();
+    (off > SQUARE_TURN).then(|| {
+        format!(
+            "the load turns {:.1}° with the vehicle between the move's ends \
+             (yaw {:.4} to {:.4} rad): a square plate or block seats only a whole \
+             number of quarter turns from how it was taken",
+            turn.to_degrees(),
+            yaw[0],
+            yaw[1]
+        )
+    })
 }
 
 /// Why nothing can be set down in cell `to`, if so: off the foundation, or

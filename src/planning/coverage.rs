@@ -14,6 +14,7 @@ impl Planner<'_> {
             marker: m,
             from,
             to,
+            yaw: None,
         });
     }
 

@@ -163,7 +163,11 @@ fn supply_trips(scene: &Scene, actions: Vec<Action>) -> Result<Vec<Action>, Erro
                 world.unplace(from);
                 world.place(slot);
                 left.retain(|c| *c != from);
-                out.push(Action::MoveBlock { from, to: slot });
+                out.push(Action::MoveBlock {
+                    from,
+                    to: slot,
+                    yaw: None,
+                });
             }
             Action::MoveBlock { .. } => out.push(a),
         }

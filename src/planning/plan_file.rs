@@ -9,7 +9,16 @@ use std::path::Path;
 
 /// One action of a plan. Slots and cells are grid indices (i, j, k) of the
 /// scene's foundation grid; `marker` is the marker's index in the scene.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+///
+/// A move's `yaw` is the vehicle's heading at its two ends, `[at the
+/// pickup, at the set-down]`, in radians about the world's z axis from
+/// +x, counter-clockwise (the authors' `from_angle` and `to_angle`);
+/// left out (`None`), the vehicle works at heading 0, as the planner
+/// plans every move. The vehicle turns to the first before it comes down
+/// on the load and to the second once it has lifted it; the load turns
+/// with it, so the two must differ by a quarter turn or a multiple of one
+/// for a square plate or block to seat (the checker refuses the rest).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Action {
     PlaceBlock {
@@ -19,6 +28,8 @@ pub enum Action {
         marker: usize,
         from: Cell,
         to: Cell,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        yaw: Option<[f64; 2]>,
     },
     /// A block that stands in the world (the scene's supply, or one a
     /// MOVEBLOCK or PLACEBLOCK set down before) taken by its top from
@@ -26,7 +37,20 @@ pub enum Action {
     MoveBlock {
         from: Cell,
         to: Cell,
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        yaw: Option<[f64; 2]>,
     },
+}
+
+impl Action {
+    /// The vehicle's heading at the move's pickup and at its set-down
+    /// (`[0, 0]` where the action gives none, and for a placement).
+    pub fn headings(&self) -> [f64; 2] {
+        match self {
+            Action::MoveMarker { yaw: Some(y), .. } | Action::MoveBlock { yaw: Some(y), .. } => *y,
+            _ => [0.0, 0.0],
+        }
+    }
 }
 
 /// Counts that describe a plan.
@@ -129,9 +153,8 @@ impl Plan {
 /// from (3, 1, 1) as the pallet comes down a layer, over columns that hold
 /// no block. So a marker is found by its column, and set down on the top
 /// of its `to` column (the blocks there as the plan has left them). The
-/// yaws are read and checked but not used: the twin's vehicle works at one
-/// heading, and neither a square plate's seat nor the fisheye's fix
-/// depends on it.
+/// yaws become the action's `yaw`: the vehicle flies them (a missing one
+/// is 0).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct UnloadPlan {
@@ -189,6 +212,9 @@ impl UnloadPlan {
                     ));
                 }
             }
+            // Their older files give no yaw: heading 0, as tidemark's plans.
+            let yaw = (step.from_angle.is_some() || step.to_angle.is_some())
+                .then(|| [step.from_angle.unwrap_or(0.0), step.to_angle.unwrap_or(0.0)]);
             let (from, to) = (step.from.cell(), step.to.cell());
             let column = |c: &Cell, d: &Cell| c[0] == d[0] && c[1] == d[1];
             let moving = at.iter().position(|c| column(c, &from));
@@ -210,7 +236,12 @@ impl UnloadPlan {
                     .unwrap_or(0);
                 let (from, to) = (at[marker], [to[0], to[1], top]);
                 at[marker] = to;
-                actions.push(Action::MoveMarker { marker, from, to });
+                actions.push(Action::MoveMarker {
+                    marker,
+                    from,
+                    to,
+                    yaw,
+                });
             } else if blocks.remove(&from) {
                 if !blocks.insert(to) {
                     return Err(Error::field(
@@ -219,7 +250,7 @@ impl UnloadPlan {
                         format!("{}: a block stands there", show(&to)),
                     ));
                 }
-                actions.push(Action::MoveBlock { from, to });
+                actions.push(Action::MoveBlock { from, to, yaw });
             } else {
                 let markers: Vec<String> = at.iter().map(show).collect();
                 return Err(Error::field(

@@ -270,6 +270,10 @@ pub struct World<'a> {
     occluders: Occluders,
     heights: CellMap<i32>,
     slots: CellSet,
+    /// The vehicle's heading while it looks (rad about world z from +x):
+    /// 0, as the planner plans every step; the checker sets a move's own
+    /// (`Action::headings`) for its ends.
+    pub heading: f64,
 }
 
 /// `camera_from_world` rotation of the downward camera (yaw 0): camera x
@@ -314,6 +318,7 @@ impl<'a> World<'a> {
             occluders,
             heights: Default::default(),
             slots: scene.slots.iter().copied().collect(),
+            heading: 0.0,
         };
         for c in &scene.supply {
             world.place(*c);
@@ -405,16 +410,33 @@ impl<'a> World<'a> {
         BlockGeometry::for_grid(&self.scene.grid).plate_top(self.scene.plate_height)
     }
 
+    /// A world-frame offset in the camera's frame at the vehicle's
+    /// `heading`.
+    fn to_camera(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        if self.heading == 0.0 {
+            return camera_from_world(v);
+        }
+        // The body turned by ψ: the offset turned by −ψ about z, then the
+        // downward camera's flip.
+        let (s, c) = self.heading.sin_cos();
+        camera_from_world(&Vector3::new(c * v.x + s * v.y, c * v.y - s * v.x, v.z))
+    }
+
     /// The box a body hanging `hang` m deep from the jaws fills, with the
     /// camera at `camera`: the block's footprint, or the narrower plate's
-    /// for a plate's hang.
+    /// for a plate's hang, turned with the vehicle's `heading` (the box
+    /// about the turned square).
     pub fn load_box(&self, camera: &Vector3<f64>, hang: f64) -> (Vector3<f64>, Vector3<f64>) {
         let g = BlockGeometry::for_grid(&self.scene.grid);
-        let half = if (hang - self.plate_hang()).abs() < 1e-12 {
+        let mut half = if (hang - self.plate_hang()).abs() < 1e-12 {
             g.plate_half_side(self.scene.marker_size)
         } else {
             g.half_side
         };
+        if self.heading != 0.0 {
+            let (s, c) = self.heading.sin_cos();
+            half *= c.abs() + s.abs();
+        }
         let top = camera.z - self.scene.vehicle.gripper_reach;
         (
             Vector3::new(camera.x - half, camera.y - half, top - hang),
@@ -503,7 +525,7 @@ impl<'a> World<'a> {
         let scene = self.scene;
         let face = scene.marker_face(&cell);
         let noise = self.noise();
-        let r = camera_from_world(&(face - camera));
+        let r = self.to_camera(&(face - camera));
         if !noise.in_field(&r) {
             return Err(Unseen::OutsideNoiseField);
         }
@@ -522,7 +544,7 @@ impl<'a> World<'a> {
             let corner = face + Vector3::new(dx, dy, 0.0);
             let px = scene
                 .camera
-                .project(&camera_from_world(&(corner - camera)))
+                .project(&self.to_camera(&(corner - camera)))
                 .ok_or(Unseen::OutsideLens)?;
             if !scene.camera.contains(&px) {
                 return Err(Unseen::OffSensor);

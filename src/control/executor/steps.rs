@@ -47,6 +47,8 @@ pub(super) enum Step {
     /// The block in cell `c` taken up: the believed world has it no more
     /// (a MOVEBLOCK's pickup).
     Took(Cell),
+    /// Turn to this heading (rad): the goal's yaw from now on.
+    Heading(f64),
     /// Marker `m` back in the map at cell `c` with the face and the
     /// uncertainty the map had for it (a grasp of it missed).
     Unmask(usize, Cell, Vector3<f64>, Option<nalgebra::Matrix3<f64>>),
@@ -218,6 +220,11 @@ impl Executor {
                 self.next_step(c.now);
                 Status::Running
             }
+            Step::Heading(yaw) => {
+                self.goal.yaw = yaw;
+                self.next_step(c.now);
+                Status::Running
+            }
             Step::Unmask(m, cell, face, uncertainty) => {
                 map.restore(m, cell, face, uncertainty);
                 self.next_step(c.now);
@@ -326,7 +333,7 @@ impl Executor {
             c.nav,
             &Goal {
                 position: target,
-                yaw: 0.0,
+                yaw: self.goal.yaw,
             },
         ) && level
             && (self.goal.position - target).norm() < 1e-9
