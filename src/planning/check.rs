@@ -270,9 +270,10 @@ fn step(
             .map(|(m, why)| format!("marker {m} {why}"))
             .collect();
         infeasible = Some(format!(
-            "{} marker(s) in view; {} are needed ({})",
+            "{} marker(s) in view; {} {} needed ({})",
             view.visible.len(),
             need.in_view,
+            if need.in_view == 1 { "is" } else { "are" },
             why.join("; ")
         ));
     }
