@@ -133,8 +133,8 @@ pub enum Destinations {
     /// the set whose placements are surest: the fewest of the cluster's
     /// other slots left without two markers in view at the scene's
     /// certainty, then the least total risk (−ln C*) of placing them
-    /// (`planning::destinations`). `table1_200` and `pyramid_1800` are
-    /// planned so.
+    /// (`planning::destinations`). `table1_200` is planned so
+    /// (`pyramid_1800`'s clusters plan the same either way).
     Surest,
 }
 
