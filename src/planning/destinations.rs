@@ -2,7 +2,7 @@
 //! other slots are filled.
 //!
 //! The paper takes "the m farthest points from each other in the cluster"
-//! (§V.A, `cluster::farthest_members`). That spreads the markers over the
+//! (§V.B, `cluster::farthest_members`). That spreads the markers over the
 //! cluster's corners, so a placement at the far corner is seen from two or
 //! three cluster widths away, and the common attitude error, σ times the
 //! lever arm, grows with that distance. Here the farthest set is the start

@@ -125,7 +125,7 @@ pub enum Walk {
 /// there while its other slots are filled, and leave from there).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Destinations {
-    /// The paper's rule (§V.A): "the m farthest points from each other in
+    /// The paper's rule (§V.B): "the m farthest points from each other in
     /// the cluster". The default.
     #[default]
     Farthest,
