@@ -195,6 +195,30 @@ fn fusing_two_markers_cuts_the_hover_spread_in_x_and_y_as_on_the_hardware() {
 }
 
 #[test]
+fn rendered_readings_fuse_along_their_lines_of_sight_when_the_ahrs_is_steady() {
+    // The same hover through rendered frames and the detector, 30 s, with
+    // the AHRS's white jitter taken out (its 0.2° offset stays): the
+    // detector's corners on the frames are all that scatters a reading,
+    // and two markers' crossing lines of sight cut the spread in x and y
+    // as the projected source's do (60 s, seeds 1–3: 4.1–4.8× in x,
+    // 2.5–2.8× in y; 30 s, seed 1: 4.0× and 2.7×). With the jitter in (the `realistic` preset) it is
+    // common to both markers and the gain is lost (1.05× and 1.17×).
+    let mut s = scene("hover_fusion.ron");
+    s.hover = Some(30.0);
+    let _ = common::gpu();
+    let config = MissionConfig::new(SourceKind::Rendered, level("realistic,attitude=0"), 1);
+    let r = run(&s, None, &config, &mut |_| {}).unwrap();
+    assert!(r.success, "{:?}", r.failure);
+    let h = r.hover.unwrap();
+    assert!(h.fused_samples > 400, "{h:?}");
+    let (one, two) = (h.one_marker_std, h.fused_std);
+    assert!(one[0] > 2.0 * two[0] && one[1] > 2.0 * two[1], "{h:?}");
+    // And the readings are the rendered detector's, not the projected
+    // source's 0.5 px: a few times steadier.
+    assert!(one[0] < 5e-4 && one[1] < 5e-4, "{h:?}");
+}
+
+#[test]
 fn a_plan_is_carried_out_as_given() {
     // A hand-written two-step plan: a block into a slot, a marker moved.
     let s = scene("wall.ron");

@@ -418,25 +418,30 @@ fn print_report(r: &Report) {
         1e3 * e.horizontal_mean
     );
     if let Some(h) = &r.hover {
-        let cm = |s: [f64; 3]| {
+        // Millimetres to the micrometre: the spreads are tenths of one.
+        let mm = |s: [f64; 3]| {
             format!(
-                "x {:.2} cm, y {:.2} cm, z {:.2} cm",
-                100.0 * s[0],
-                100.0 * s[1],
-                100.0 * s[2]
+                "x {:.3} mm, y {:.3} mm, z {:.3} mm",
+                1e3 * s[0],
+                1e3 * s[1],
+                1e3 * s[2]
             )
         };
         say!("  hover {:.0} s, position std about the truth:", h.seconds);
         say!(
             "    one marker: {} ({} readings)",
-            cm(h.one_marker_std),
+            mm(h.one_marker_std),
             h.one_marker_samples
         );
         say!(
             "    fused two:  {} ({} estimates)",
-            cm(h.fused_std),
+            mm(h.fused_std),
             h.fused_samples
         );
+        let gain = |k: usize| h.one_marker_std[k] / h.fused_std[k];
+        if h.one_marker_samples > 0 && h.fused_samples > 0 && (0..2).all(|k| h.fused_std[k] > 0.0) {
+            say!("    one over fused: x {:.2}x, y {:.2}x", gain(0), gain(1));
+        }
     }
     say!(
         "  simulated {:.1} s in {:.1} s wall: {:.1}x real time",

@@ -99,8 +99,17 @@ pub struct SensorNoise {
 
 impl Default for SensorNoise {
     /// 1 DN of read noise and 10 000 e⁻ at full scale (2.55 DN of shot
-    /// noise there): a plausible machine-vision CMOS at 8 bits, not a
-    /// datasheet's figures.
+    /// noise there): the Blackfly S's sensor at 0 dB gain, its read noise
+    /// rounded up. The Sony IMX273 (BFS-U3-16S2M) measured to EMVA 1288:
+    /// SNRmax 40.2 dB, so 10^4.02 ≈ 10 470 e⁻ at saturation, and dynamic
+    /// range 71.4 dB, so 2.8 e⁻ of dark noise (Balluff mvBlueFOX3-2016
+    /// technical documentation, the same sensor); at 8 bits that is 0.07
+    /// DN, 0.3 DN with the quantization's 1/√12. 0 dB is what the lamp
+    /// asks for: a 1500 lm lamp with a cos² beam gives about 2000 lx at
+    /// 0.6 m, a white print (0.85) there is about 540 cd/m², and through an
+    /// f/2 lens a 3.45 µm pixel at 70% quantum efficiency collects about
+    /// 3 × 10⁶ e⁻/s, so the well fills in about 3 ms (12 ms at f/4) with
+    /// no gain at all.
     fn default() -> Self {
         SensorNoise {
             read_noise: 1.0,

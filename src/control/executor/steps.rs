@@ -292,7 +292,10 @@ impl Executor {
                             (Some(s), None) => s,
                             _ => c.nav.position,
                         };
-                        let world = self.believed_world(c.scene, map);
+                        // The load turned with the vehicle to the heading
+                        // it is carried at (the move's set-down yaw).
+                        let mut world = self.believed_world(c.scene, map);
+                        world.heading = self.goal.yaw;
                         let hang = if plate {
                             world.plate_hang()
                         } else {
