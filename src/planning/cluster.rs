@@ -32,108 +32,197 @@ fn centroid(points: &[Vector2<f64>], members: &[usize]) -> Vector2<f64> {
 /// index), searching a bucket grid of the centres ring by ring outwards so
 /// that large layers do not cost points × centres.
 fn nearest_centres(points: &[Vector2<f64>], centres: &[Vector2<f64>]) -> Vec<usize> {
-    if centres.len() <= 64 {
-        return points
-            .iter()
-            .map(|p| {
-                (0..centres.len())
-                    .min_by(|&a, &b| {
-                        (p - centres[a])
-                            .norm_squared()
-                            .total_cmp(&(p - centres[b]).norm_squared())
-                    })
-                    .unwrap_or(0)
-            })
-            .collect();
-    }
-    let (mut lo, mut hi) = (
-        Vector2::repeat(f64::INFINITY),
-        Vector2::repeat(f64::NEG_INFINITY),
-    );
-    for c in centres.iter().chain(points) {
-        lo = lo.inf(c);
-        hi = hi.sup(c);
-    }
-    let extent = (hi - lo).max().max(1e-9);
-    // About one centre a bucket.
-    let per_side = (centres.len() as f64).sqrt().ceil().max(1.0) as usize;
-    let cell = extent / per_side as f64 * 1.0001;
-    let key = |p: &Vector2<f64>| {
-        (
-            ((p.x - lo.x) / cell) as usize,
-            ((p.y - lo.y) / cell) as usize,
-        )
-    };
-    // The centres bucket by bucket, in one array (`start[b]..start[b + 1]`).
-    let side = per_side as i64;
-    let bucket_of = |c: &Vector2<f64>| {
-        let (bx, by) = key(c);
-        by.min(per_side - 1) * per_side + bx.min(per_side - 1)
-    };
-    let mut start = vec![0usize; per_side * per_side + 1];
-    for c in centres {
-        start[bucket_of(c) + 1] += 1;
-    }
-    for b in 0..per_side * per_side {
-        start[b + 1] += start[b];
-    }
-    let mut fill = start.clone();
-    let mut order = vec![0usize; centres.len()];
-    for (i, c) in centres.iter().enumerate() {
-        let b = bucket_of(c);
-        order[fill[b]] = i;
-        fill[b] += 1;
-    }
+    let search = Nearest::new(points, centres);
+    points.iter().map(|p| search.of(p)).collect()
+}
+
+/// As `nearest_centres`, knowing each point's nearest centre before the
+/// centres moved (`previous`): a point nearer its old centre's new position
+/// than half the distance from there to every other centre keeps it, since
+/// every other centre is then farther (the triangle inequality: Hamerly's
+/// test, Proc. SIAM Data Mining 2010), with a margin of 1e-9 so rounding
+/// cannot decide it; the others are searched as `nearest_centres` searches
+/// them. The same answer, found faster once Lloyd's centres settle.
+fn reassign(points: &[Vector2<f64>], centres: &[Vector2<f64>], previous: &[usize]) -> Vec<usize> {
+    let search = Nearest::new(points, centres);
+    let apart = nearest_other(centres);
     points
         .iter()
-        .map(|p| {
-            let (bx, by) = key(p);
-            let (bx, by) = (bx.min(per_side - 1) as i64, by.min(per_side - 1) as i64);
-            let mut best = (f64::INFINITY, usize::MAX);
-            let visit = |x: i64, y: i64, best: &mut (f64, usize)| {
-                if x < 0 || y < 0 || x >= side || y >= side {
-                    return;
-                }
-                let b = (y * side + x) as usize;
-                for &i in &order[start[b]..start[b + 1]] {
-                    let d = (p - centres[i]).norm_squared();
-                    if d < best.0 || (d == best.0 && i < best.1) {
-                        *best = (d, i);
-                    }
-                }
-            };
-            // How far the point lies inside its own bucket: every centre of
-            // ring `ring` ≥ 1 lies at least (ring − 1) cells and this much
-            // away.
-            let inside = {
-                let fx = ((p.x - lo.x) / cell - bx as f64).clamp(0.0, 1.0);
-                let fy = ((p.y - lo.y) / cell - by as f64).clamp(0.0, 1.0);
-                fx.min(1.0 - fx).min(fy).min(1.0 - fy) * cell
-            };
-            for ring in 0..=side {
-                if best.1 != usize::MAX
-                    && ring > 0
-                    && ((ring - 1) as f64 * cell + inside).powi(2) > best.0
-                {
-                    break;
-                }
-                if ring == 0 {
-                    visit(bx, by, &mut best);
-                    continue;
-                }
-                // The ring's top and bottom rows, then its two sides.
-                for x in bx - ring..=bx + ring {
-                    visit(x, by - ring, &mut best);
-                    visit(x, by + ring, &mut best);
-                }
-                for y in by - ring + 1..by + ring {
-                    visit(bx - ring, y, &mut best);
-                    visit(bx + ring, y, &mut best);
-                }
+        .zip(previous)
+        .map(|(p, &c)| {
+            if 4.0 * (p - centres[c]).norm_squared() * (1.0 + 1e-9) < apart[c] {
+                c
+            } else {
+                search.of(p)
             }
-            best.1
         })
         .collect()
+}
+
+/// For every centre, the squared distance to the nearest other one
+/// (infinite for a lone centre): a sweep along x that stops where the x
+/// gap alone exceeds the best so far.
+fn nearest_other(centres: &[Vector2<f64>]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..centres.len()).collect();
+    order.sort_by(|&a, &b| centres[a].x.total_cmp(&centres[b].x));
+    let mut best = vec![f64::INFINITY; centres.len()];
+    for (t, &i) in order.iter().enumerate() {
+        let c = centres[i];
+        for &j in &order[t + 1..] {
+            let dx = centres[j].x - c.x;
+            if dx * dx >= best[i] {
+                break;
+            }
+            best[i] = best[i].min((centres[j] - c).norm_squared());
+        }
+        for &j in order[..t].iter().rev() {
+            let dx = c.x - centres[j].x;
+            if dx * dx >= best[i] {
+                break;
+            }
+            best[i] = best[i].min((centres[j] - c).norm_squared());
+        }
+    }
+    best
+}
+
+/// The nearest-centre search of `nearest_centres`: all centres tried where
+/// there are few, else a bucket grid over the points' and centres' box.
+struct Nearest<'a> {
+    centres: &'a [Vector2<f64>],
+    /// `None`: few centres, every one tried.
+    grid: Option<Buckets>,
+}
+
+/// The bucket (column, row) of `p` on a grid of `cell` from `lo`.
+fn bucket_key(lo: &Vector2<f64>, cell: f64, p: &Vector2<f64>) -> (usize, usize) {
+    (
+        ((p.x - lo.x) / cell) as usize,
+        ((p.y - lo.y) / cell) as usize,
+    )
+}
+
+/// Centres bucketed on a square grid, about one a bucket.
+struct Buckets {
+    lo: Vector2<f64>,
+    cell: f64,
+    per_side: usize,
+    /// The centres bucket by bucket, in one array (`start[b]..start[b + 1]`).
+    start: Vec<usize>,
+    order: Vec<usize>,
+}
+
+impl<'a> Nearest<'a> {
+    fn new(points: &[Vector2<f64>], centres: &'a [Vector2<f64>]) -> Nearest<'a> {
+        if centres.len() <= 64 {
+            return Nearest {
+                centres,
+                grid: None,
+            };
+        }
+        let (mut lo, mut hi) = (
+            Vector2::repeat(f64::INFINITY),
+            Vector2::repeat(f64::NEG_INFINITY),
+        );
+        for c in centres.iter().chain(points) {
+            lo = lo.inf(c);
+            hi = hi.sup(c);
+        }
+        let extent = (hi - lo).max().max(1e-9);
+        // About one centre a bucket.
+        let per_side = (centres.len() as f64).sqrt().ceil().max(1.0) as usize;
+        let cell = extent / per_side as f64 * 1.0001;
+        let bucket_of = |c: &Vector2<f64>| {
+            let (bx, by) = bucket_key(&lo, cell, c);
+            by.min(per_side - 1) * per_side + bx.min(per_side - 1)
+        };
+        let mut start = vec![0usize; per_side * per_side + 1];
+        for c in centres {
+            start[bucket_of(c) + 1] += 1;
+        }
+        for b in 0..per_side * per_side {
+            start[b + 1] += start[b];
+        }
+        let mut fill = start.clone();
+        let mut order = vec![0usize; centres.len()];
+        for (i, c) in centres.iter().enumerate() {
+            let b = bucket_of(c);
+            order[fill[b]] = i;
+            fill[b] += 1;
+        }
+        Nearest {
+            centres,
+            grid: Some(Buckets {
+                lo,
+                cell,
+                per_side,
+                start,
+                order,
+            }),
+        }
+    }
+
+    /// The index of the centre nearest `p`, ties to the lower index.
+    fn of(&self, p: &Vector2<f64>) -> usize {
+        let centres = self.centres;
+        let Some(g) = &self.grid else {
+            return (0..centres.len())
+                .min_by(|&a, &b| {
+                    (p - centres[a])
+                        .norm_squared()
+                        .total_cmp(&(p - centres[b]).norm_squared())
+                })
+                .unwrap_or(0);
+        };
+        let (lo, cell, per_side) = (g.lo, g.cell, g.per_side);
+        let (start, order) = (&g.start, &g.order);
+        let side = per_side as i64;
+        let (bx, by) = bucket_key(&lo, cell, p);
+        let (bx, by) = (bx.min(per_side - 1) as i64, by.min(per_side - 1) as i64);
+        let mut best = (f64::INFINITY, usize::MAX);
+        let visit = |x: i64, y: i64, best: &mut (f64, usize)| {
+            if x < 0 || y < 0 || x >= side || y >= side {
+                return;
+            }
+            let b = (y * side + x) as usize;
+            for &i in &order[start[b]..start[b + 1]] {
+                let d = (p - centres[i]).norm_squared();
+                if d < best.0 || (d == best.0 && i < best.1) {
+                    *best = (d, i);
+                }
+            }
+        };
+        // How far the point lies inside its own bucket: every centre of
+        // ring `ring` ≥ 1 lies at least (ring − 1) cells and this much
+        // away.
+        let inside = {
+            let fx = ((p.x - lo.x) / cell - bx as f64).clamp(0.0, 1.0);
+            let fy = ((p.y - lo.y) / cell - by as f64).clamp(0.0, 1.0);
+            fx.min(1.0 - fx).min(fy).min(1.0 - fy) * cell
+        };
+        for ring in 0..=side {
+            if best.1 != usize::MAX
+                && ring > 0
+                && ((ring - 1) as f64 * cell + inside).powi(2) > best.0
+            {
+                break;
+            }
+            if ring == 0 {
+                visit(bx, by, &mut best);
+                continue;
+            }
+            // The ring's top and bottom rows, then its two sides.
+            for x in bx - ring..=bx + ring {
+                visit(x, by - ring, &mut best);
+                visit(x, by + ring, &mut best);
+            }
+            for y in by - ring + 1..by + ring {
+                visit(bx - ring, y, &mut best);
+                visit(bx + ring, y, &mut best);
+            }
+        }
+        best.1
+    }
 }
 
 /// Lloyd's k-means from a farthest-point start (Gonzalez's k-centre
@@ -211,7 +300,7 @@ fn lloyd(points: &[Vector2<f64>], mut centres: Vec<Vector2<f64>>) -> Vec<Vec<usi
                 centres[c] = *m;
             }
         }
-        let next = nearest_centres(points, &centres);
+        let next = reassign(points, &centres, &assign);
         if next == assign {
             break;
         }
@@ -654,8 +743,83 @@ pub fn farthest_members(points: &[Vector2<f64>], members: &[usize], m: usize) ->
 
 #[cfg(test)]
 mod tests {
-    use super::nearest_centres;
+    use super::{nearest_centres, reassign};
     use nalgebra::Vector2;
+
+    #[test]
+    fn reassigning_after_the_centres_move_is_the_nearest_centre_search() {
+        // Lloyd's steps on a grid layer, few centres (every one tried) and
+        // many (the bucket search), some stacked on each other and on grid
+        // points so that ties and zero gaps happen: the reassignment that
+        // skips points deep in their cell gives the full search's answer
+        // at every step, and skips most points once the centres settle.
+        let points: Vec<Vector2<f64>> = (0..60)
+            .flat_map(|i| (0..40).map(move |j| Vector2::new(i as f64 * 0.5, j as f64 * 0.5)))
+            .collect();
+        for k in [7usize, 64, 65, 150] {
+            let mut x = 0.37f64;
+            let mut centres: Vec<Vector2<f64>> = (0..k)
+                .map(|_| {
+                    x = 3.97 * x * (1.0 - x);
+                    let y = x;
+                    x = 3.97 * x * (1.0 - x);
+                    Vector2::new((y * 60.0).floor() * 0.5, (x * 40.0).floor() * 0.5)
+                })
+                .collect();
+            centres[1] = centres[0];
+            let mut assign = nearest_centres(&points, &centres);
+            let mut kept = 0;
+            for step in 0..12 {
+                let mut sums = vec![(Vector2::zeros(), 0usize); k];
+                for (i, &c) in assign.iter().enumerate() {
+                    sums[c].0 += points[i];
+                    sums[c].1 += 1;
+                }
+                for (c, &(sum, n)) in sums.iter().enumerate() {
+                    if n > 0 {
+                        centres[c] = sum / n as f64;
+                    }
+                }
+                let fast = reassign(&points, &centres, &assign);
+                let full = nearest_centres(&points, &centres);
+                assert_eq!(fast, full, "k {k}, step {step}");
+                if step == 11 {
+                    kept = (0..points.len())
+                        .filter(|&i| {
+                            4.0 * (points[i] - centres[assign[i]]).norm_squared() * (1.0 + 1e-9)
+                                < super::nearest_other(&centres)[assign[i]]
+                        })
+                        .count();
+                }
+                assign = full;
+            }
+            assert!(kept > points.len() / 3, "k {k}: {kept} kept");
+        }
+    }
+
+    #[test]
+    fn the_nearest_other_centre_is_the_nearest_of_all() {
+        let mut x = 0.52f64;
+        let mut centres: Vec<Vector2<f64>> = (0..90)
+            .map(|_| {
+                x = 3.97 * x * (1.0 - x);
+                let y = x;
+                x = 3.97 * x * (1.0 - x);
+                Vector2::new(y * 10.0, x * 3.0)
+            })
+            .collect();
+        centres[4] = centres[9];
+        let got = super::nearest_other(&centres);
+        for (i, c) in centres.iter().enumerate() {
+            let want = (0..centres.len())
+                .filter(|&j| j != i)
+                .map(|j| (centres[j] - c).norm_squared())
+                .fold(f64::INFINITY, f64::min);
+            assert_eq!(got[i], want, "{i}");
+        }
+        assert_eq!(got[4], 0.0);
+        assert_eq!(super::nearest_other(&centres[..1]), vec![f64::INFINITY]);
+    }
 
     #[test]
     fn the_bucketed_nearest_centre_is_the_nearest_of_all_ties_to_the_lower() {
