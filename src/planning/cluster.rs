@@ -743,8 +743,21 @@ pub fn farthest_members(points: &[Vector2<f64>], members: &[usize], m: usize) ->
 
 #[cfg(test)]
 mod tests {
-    use super::{nearest_centres, reassign};
+    use super::{nearest_centres, nearest_other, reassign};
     use nalgebra::Vector2;
+
+    /// `n` points of the logistic map at r = 3.97 from `x`, two draws a
+    /// point, spread over `w` × `h`: scattered, and the same every run.
+    fn chaotic(n: usize, mut x: f64, w: f64, h: f64) -> Vec<Vector2<f64>> {
+        (0..n)
+            .map(|_| {
+                x = 3.97 * x * (1.0 - x);
+                let y = x;
+                x = 3.97 * x * (1.0 - x);
+                Vector2::new(y * w, x * h)
+            })
+            .collect()
+    }
 
     #[test]
     fn reassigning_after_the_centres_move_is_the_nearest_centre_search() {
@@ -757,14 +770,9 @@ mod tests {
             .flat_map(|i| (0..40).map(move |j| Vector2::new(i as f64 * 0.5, j as f64 * 0.5)))
             .collect();
         for k in [7usize, 64, 65, 150] {
-            let mut x = 0.37f64;
-            let mut centres: Vec<Vector2<f64>> = (0..k)
-                .map(|_| {
-                    x = 3.97 * x * (1.0 - x);
-                    let y = x;
-                    x = 3.97 * x * (1.0 - x);
-                    Vector2::new((y * 60.0).floor() * 0.5, (x * 40.0).floor() * 0.5)
-                })
+            let mut centres: Vec<Vector2<f64>> = chaotic(k, 0.37, 60.0, 40.0)
+                .iter()
+                .map(|c| c.map(|v| v.floor() * 0.5))
                 .collect();
             centres[1] = centres[0];
             let mut assign = nearest_centres(&points, &centres);
@@ -784,10 +792,11 @@ mod tests {
                 let full = nearest_centres(&points, &centres);
                 assert_eq!(fast, full, "k {k}, step {step}");
                 if step == 11 {
+                    let apart = nearest_other(&centres);
                     kept = (0..points.len())
                         .filter(|&i| {
                             4.0 * (points[i] - centres[assign[i]]).norm_squared() * (1.0 + 1e-9)
-                                < super::nearest_other(&centres)[assign[i]]
+                                < apart[assign[i]]
                         })
                         .count();
                 }
@@ -799,17 +808,9 @@ mod tests {
 
     #[test]
     fn the_nearest_other_centre_is_the_nearest_of_all() {
-        let mut x = 0.52f64;
-        let mut centres: Vec<Vector2<f64>> = (0..90)
-            .map(|_| {
-                x = 3.97 * x * (1.0 - x);
-                let y = x;
-                x = 3.97 * x * (1.0 - x);
-                Vector2::new(y * 10.0, x * 3.0)
-            })
-            .collect();
+        let mut centres = chaotic(90, 0.52, 10.0, 3.0);
         centres[4] = centres[9];
-        let got = super::nearest_other(&centres);
+        let got = nearest_other(&centres);
         for (i, c) in centres.iter().enumerate() {
             let want = (0..centres.len())
                 .filter(|&j| j != i)
@@ -818,7 +819,7 @@ mod tests {
             assert_eq!(got[i], want, "{i}");
         }
         assert_eq!(got[4], 0.0);
-        assert_eq!(super::nearest_other(&centres[..1]), vec![f64::INFINITY]);
+        assert_eq!(nearest_other(&centres[..1]), vec![f64::INFINITY]);
     }
 
     #[test]
@@ -829,15 +830,7 @@ mod tests {
         let points: Vec<Vector2<f64>> = (0..48)
             .flat_map(|i| (0..36).map(move |j| Vector2::new(i as f64 * 0.25, j as f64 * 0.25)))
             .collect();
-        let mut x = 0.61f64;
-        let mut centres: Vec<Vector2<f64>> = (0..150)
-            .map(|_| {
-                x = 3.97 * x * (1.0 - x);
-                let y = x;
-                x = 3.97 * x * (1.0 - x);
-                Vector2::new(y * 12.0, x * 9.0)
-            })
-            .collect();
+        let mut centres = chaotic(150, 0.61, 12.0, 9.0);
         // Two centres exactly the same distance from a grid point (binary
         // fractions), the second listed first.
         let e = 1.0 / 1024.0;
