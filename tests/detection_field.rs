@@ -243,8 +243,10 @@ fn a_scene_s_field_of_another_family_is_refused_by_name() {
 fn a_plan_by_the_noise_model_is_checked_against_the_detector_too() {
     // two_hop counts markers by the noise model's field (and its 1.1 m
     // range); the detector check replays its plan as if they counted only
-    // where the bundled field finds them, which is what the checker says
-    // of the same plan in a scene that counts by the field.
+    // where the bundled field finds them, with the jaws at the load too,
+    // which is what the checker says of the same plan in a scene that
+    // counts by the field throughout. At the working altitude alone the
+    // field sees two at more of its steps.
     let s = common::scene("two_hop.ron");
     assert!(s.detection.is_none());
     let p = tidemark::planning::plan(&s, s.cluster_radius).unwrap();
@@ -252,12 +254,25 @@ fn a_plan_by_the_noise_model_is_checked_against_the_detector_too() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/two_hop.ron");
     let text = std::fs::read_to_string(&path).unwrap();
     let by_field = Scene::parse(
-        &text.replacen("markers: (", "markers: (\n        view: Detected,", 1),
+        &text.replacen(
+            "markers: (",
+            "markers: (\n        view: Detected, counted: Throughout,",
+            1,
+        ),
         &path,
     )
     .unwrap();
     let c = tidemark::planning::check(&by_field, &p);
     assert_eq!(d.two_in_view, c.two_in_view);
+    let mut working = by_field.clone();
+    working.counted = tidemark::scene::Counted::Working;
+    let w = tidemark::planning::check(&working, &p);
+    assert!(
+        w.two_in_view > c.two_in_view,
+        "{} {}",
+        w.two_in_view,
+        c.two_in_view
+    );
     assert!(
         d.short > 0 && d.two_in_view > 0.5 && d.two_in_view < 1.0,
         "{d:?}"

@@ -241,6 +241,10 @@ fn bad_scenes_name_file_field_and_reason() {
     .unwrap();
     assert_eq!(s.detection.map(|f| f.camera), Some(s.camera));
     assert_err(
+        "(structure: Wall(length: 4, height: 1), markers: (start: [(-1, 0, 0), (0, -1, 0), (-1, -1, 0)], counted: Sometimes))",
+        &["`Sometimes`", "`Counted`", "`Working` or `Throughout`"],
+    );
+    assert_err(
         "(structure: Wall(length: 4, height: 1), markers: (start: [(-1, 0, 0), (0, -1, 0), (-1, -1, 0)], in_view: 3))",
         &["`markers.in_view`", "3: must be 2 (the paper's rule) or 1"],
     );

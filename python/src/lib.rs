@@ -463,7 +463,9 @@ fn plan(py: Python<'_>, scene: SceneArg<'_>, radius: Option<f64>) -> PyResult<Py
 /// Replays a plan on the scene, as `tidemark check --json` prints it: the
 /// certainty step by step (`step_checks`), the probability of success, the
 /// worst step and the problems, and where the scene leaves the markers'
-/// detection to the default, the detector's own field (`detector`).
+/// detection to the default, the detector's own field (`detector`); where
+/// it counts them at the working altitude, the steps counted with the jaws
+/// at the load too (`grasp`).
 #[pyfunction]
 fn check<'py>(
     py: Python<'py>,
@@ -472,10 +474,8 @@ fn check<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let scene = scene.scene()?;
     let plan = plan.plan(&scene)?;
-    let (check, detector) = py.detach(|| tidemark::planning::check_with_detector(&scene, &plan));
-    let mut summary = check.summary(&scene, None, true);
-    summary.detector = detector;
-    ser(py, &summary)
+    let (check, recounts) = py.detach(|| tidemark::planning::check_with_detector(&scene, &plan));
+    ser(py, &check.summary(&scene, None, true).with(recounts))
 }
 
 // ---------------------------------------------------------------------------

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use tidemark::io::write_atomic;
 use tidemark::planning::{
-    Check, DetectorCheck, Plan, RadiusRow, check_with_detector, plan, radius_table,
+    Check, Plan, RadiusRow, Recounts, check_with_detector, plan, radius_table,
 };
 use tidemark::plot::{Format, render, table_one_figure};
 use tidemark::scene::Scene;
@@ -83,16 +83,15 @@ pub fn run_plan(args: &PlanArgs) -> Result<ExitCode> {
     }
     let radius = args.radius.unwrap_or(scene.cluster_radius);
     let p = plan(&scene, radius).map_err(as_flag)?;
-    let (c, detector) = check_with_detector(&scene, &p);
+    let (c, recounts) = check_with_detector(&scene, &p);
     if let Some(out) = &args.out {
         write_atomic(out, p.to_json().as_bytes())?;
     }
     if args.json {
-        let mut summary = c.summary(&scene, Some(radius), false);
-        summary.detector = detector;
+        let summary = c.summary(&scene, Some(radius), false).with(recounts);
         say!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
-        print_check(&scene, Some(radius), &c, detector.as_ref());
+        print_check(&scene, Some(radius), &c, &recounts);
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -124,13 +123,12 @@ fn print_radius_table(scene: &Scene, radii: &[f64], json: bool) -> Result<Vec<Ra
 pub fn run_check(args: &CheckArgs) -> Result<ExitCode> {
     let scene = load_building_scene(&args.scene)?;
     let p = Plan::load(&args.plan, &scene)?;
-    let (c, detector) = check_with_detector(&scene, &p);
+    let (c, recounts) = check_with_detector(&scene, &p);
     if args.json {
-        let mut summary = c.summary(&scene, None, true);
-        summary.detector = detector;
+        let summary = c.summary(&scene, None, true).with(recounts);
         say!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
-        print_check(&scene, None, &c, detector.as_ref());
+        print_check(&scene, None, &c, &recounts);
     }
     Ok(if c.feasible() {
         ExitCode::SUCCESS
@@ -139,7 +137,7 @@ pub fn run_check(args: &CheckArgs) -> Result<ExitCode> {
     })
 }
 
-fn print_check(scene: &Scene, radius: Option<f64>, c: &Check, detector: Option<&DetectorCheck>) {
+fn print_check(scene: &Scene, radius: Option<f64>, c: &Check, recounts: &Recounts) {
     say!(
         "scene            {} ({}): {} slots in {} layers, {} markers",
         scene.name,
@@ -195,9 +193,19 @@ fn print_check(scene: &Scene, radius: Option<f64>, c: &Check, detector: Option<&
             c.marker_moves + c.block_moves
         );
     }
-    if let Some(d) = detector {
+    if let Some(d) = &recounts.grasp {
         say!(
-            "detector         two markers where the detector finds them (the {} field, lamp alone) at {:.1}% of steps; {} step(s) short",
+            "grasp            two markers in view with the jaws at the load too at {:.1}% of steps; {} step(s) short",
+            100.0 * d.two_in_view,
+            d.short
+        );
+        if let Some(first) = &d.first_short {
+            say!("                 first: {first}");
+        }
+    }
+    if let Some(d) = &recounts.detector {
+        say!(
+            "detector         two markers where the detector finds them (the {} field, lamp alone), jaws at the load included, at {:.1}% of steps; {} step(s) short",
             scene.family.name(),
             100.0 * d.two_in_view,
             d.short

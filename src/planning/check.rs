@@ -6,7 +6,7 @@
 
 use super::world::{Unseen, View, World};
 use super::{Action, Plan};
-use crate::scene::{Cell, Scene};
+use crate::scene::{Cell, Counted, Scene};
 use serde::Serialize;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -29,7 +29,9 @@ pub struct StepCheck {
     pub kind: StepKind,
     /// The cell worked on.
     pub cell: Cell,
-    /// The camera position the step is executed from (world, m).
+    /// The camera position of the step's worst view (world, m): at the
+    /// working altitude over the cell, or lower, with the jaws on the load
+    /// (`World::worst_view`).
     pub camera: [f64; 3],
     /// Markers in view (scene indices).
     pub visible: Vec<usize>,
@@ -96,6 +98,7 @@ impl Check {
             problems: &self.problems,
             step_checks: steps.then_some(&self.steps),
             detector: None,
+            grasp: None,
         }
     }
 }
@@ -126,6 +129,19 @@ pub struct CheckSummary<'a> {
     /// for a scene that counts them by the noise model's field.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub detector: Option<DetectorCheck>,
+    /// The plan counted through the grasp (`grasp_check`), for a scene
+    /// that counts at the working altitude.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub grasp: Option<DetectorCheck>,
+}
+
+impl CheckSummary<'_> {
+    /// The summary with a plan's recounts beside it.
+    pub fn with(mut self, recounts: Recounts) -> Self {
+        self.detector = recounts.detector;
+        self.grasp = recounts.grasp;
+        self
+    }
 }
 
 /// A plan checked as if markers counted in view only where the detector
@@ -143,8 +159,10 @@ pub struct DetectorCheck {
 }
 
 /// `scene`'s plan checked against the bundled detection field of its
-/// family; `None` where the scene already counts markers by a field, or
-/// where its camera is not the one the bundled field was measured with.
+/// family, through the grasp (`Counted::Throughout`: the rendered loop
+/// localizes all the way down to the load); `None` where the scene already
+/// counts markers by a field, or where its camera is not the one the
+/// bundled field was measured with.
 pub fn detector_check(scene: &Scene, plan: &Plan) -> Option<DetectorCheck> {
     if scene.detection.is_some() {
         return None;
@@ -155,9 +173,25 @@ pub fn detector_check(scene: &Scene, plan: &Plan) -> Option<DetectorCheck> {
     }
     let mut detected = scene.clone();
     detected.detection = Some(field);
-    // The steps alone: what the field changes is which markers count in
+    detected.counted = Counted::Throughout;
+    Some(recount(&detected, plan))
+}
+
+/// `scene`'s plan with its markers counted through the grasp too, by its
+/// own field (`Counted::Throughout`): what a scene that counts them at
+/// the working altitude leaves to a single marker while the jaws work.
+pub fn grasp_check(scene: &Scene, plan: &Plan) -> DetectorCheck {
+    let mut through = scene.clone();
+    through.counted = Counted::Throughout;
+    recount(&through, plan)
+}
+
+/// The steps of `plan` replayed on `scene` (counted as it says), for the
+/// share with two markers in view and those short of what they need.
+fn recount(scene: &Scene, plan: &Plan) -> DetectorCheck {
+    // The steps alone: what a recount changes is which markers count in
     // view; the crossings are the main check's.
-    let c = replay(&detected, plan, false);
+    let c = replay(scene, plan, false);
     let short: Vec<&StepCheck> = c
         .steps
         .iter()
@@ -167,7 +201,7 @@ pub fn detector_check(scene: &Scene, plan: &Plan) -> Option<DetectorCheck> {
                 .is_some_and(|w| w.contains("in view"))
         })
         .collect();
-    Some(DetectorCheck {
+    DetectorCheck {
         two_in_view: c.two_in_view,
         short: short.len(),
         first_short: short.first().and_then(|s| {
@@ -178,12 +212,31 @@ pub fn detector_check(scene: &Scene, plan: &Plan) -> Option<DetectorCheck> {
                 )
             })
         }),
-    })
+    }
 }
 
-/// `check` and `detector_check` of one plan, side by side.
-pub fn check_with_detector(scene: &Scene, plan: &Plan) -> (Check, Option<DetectorCheck>) {
-    rayon::join(|| check(scene, plan), || detector_check(scene, plan))
+/// What a plan's check adds beside it: the steps recounted where the
+/// detector finds the markers, and through the grasp.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Recounts {
+    /// `detector_check`.
+    pub detector: Option<DetectorCheck>,
+    /// `grasp_check`, for a scene that counts at the working altitude.
+    pub grasp: Option<DetectorCheck>,
+}
+
+/// `check`, `detector_check` and `grasp_check` of one plan, side by side.
+pub fn check_with_detector(scene: &Scene, plan: &Plan) -> (Check, Recounts) {
+    let (c, (detector, grasp)) = rayon::join(
+        || check(scene, plan),
+        || {
+            rayon::join(
+                || detector_check(scene, plan),
+                || (scene.counted == Counted::Working).then(|| grasp_check(scene, plan)),
+            )
+        },
+    );
+    (c, Recounts { detector, grasp })
 }
 
 /// One row of the paper's Table I: the plan at cluster radius `radius`.
@@ -240,18 +293,21 @@ struct Seen {
     unseen: Vec<(usize, Unseen)>,
 }
 
+/// What a step worked from `cameras` sees at its worst height, and from
+/// where (`World::worst_view`).
 fn seen(
     world: &World<'_>,
-    camera: &nalgebra::Vector3<f64>,
+    cameras: &[nalgebra::Vector3<f64>],
     exclude: Option<usize>,
     hang: Option<f64>,
-) -> Seen {
-    let view = world.view_holding(camera, exclude, hang);
+) -> (Seen, nalgebra::Vector3<f64>) {
+    let (view, camera) = world.worst_view(cameras, exclude, hang);
+    let camera = &camera;
     let unseen = (0..world.markers.len())
         .filter(|&m| Some(m) != exclude && !view.visible.contains(&m))
         .filter_map(|m| world.look(camera, m, hang).err().map(|why| (m, why)))
         .collect();
-    Seen { view, unseen }
+    (Seen { view, unseen }, *camera)
 }
 
 fn step(
@@ -397,8 +453,12 @@ impl Replay<'_> {
     /// Action `n`, PLACEBLOCK at `slot`.
     fn place(&mut self, n: usize, slot: &Cell) {
         let world = &self.world;
-        let camera = world.camera_for_slot(slot);
-        let view = seen(world, &camera, None, Some(world.block_hang()));
+        let (view, camera) = seen(
+            world,
+            &world.block_cameras(slot),
+            None,
+            Some(world.block_hang()),
+        );
         let problem = if !world.is_slot(slot) {
             Some("not a slot of the structure".to_string())
         } else if world.placed.contains(slot) {
@@ -432,8 +492,7 @@ impl Replay<'_> {
         self.world.heading = yaw[0];
         let world = &self.world;
         let at = world.markers.get(mk).copied().flatten();
-        let camera = world.camera_for_marker(from);
-        let view = seen(world, &camera, Some(mk), None);
+        let (view, camera) = seen(world, &world.marker_cameras(from), Some(mk), None);
         let problem = (at != Some(*from)).then(|| match at {
             Some(c) => format!(
                 "marker {mk} is at ({}, {}, {}), not at `from`",
@@ -458,11 +517,19 @@ impl Replay<'_> {
         self.world.lift(mk);
         self.world.heading = yaw[1];
         let world = &self.world;
-        let camera = world.camera_for_marker(to);
-        let crossed = self
-            .fly
-            .then(|| world.can_cross(&world.camera_for_marker(from), &camera, world.plate_hang()));
-        let view = seen(world, &camera, Some(mk), Some(world.plate_hang()));
+        let crossed = self.fly.then(|| {
+            world.can_cross(
+                &world.camera_for_marker(from),
+                &world.camera_for_marker(to),
+                world.plate_hang(),
+            )
+        });
+        let (view, camera) = seen(
+            world,
+            &world.marker_cameras(to),
+            Some(mk),
+            Some(world.plate_hang()),
+        );
         let problem = if let Some(why) = occupied(self.scene, world, to) {
             Some(why)
         } else if let Some(why) = off_square(yaw) {
@@ -490,8 +557,7 @@ impl Replay<'_> {
     fn move_block(&mut self, n: usize, from: &Cell, to: &Cell, yaw: [f64; 2]) {
         self.world.heading = yaw[0];
         let world = &self.world;
-        let camera = world.camera_for_slot(from);
-        let view = seen(world, &camera, None, None);
+        let (view, camera) = seen(world, &world.block_cameras(from), None, None);
         let above = [from[0], from[1], from[2] + 1];
         let problem = if !world.placed.contains(from) {
             Some("no block stands there".to_string())
@@ -519,12 +585,15 @@ impl Replay<'_> {
         self.world.unplace(*from);
         self.world.heading = yaw[1];
         let world = &self.world;
-        let camera = world.camera_for_slot(to);
         let hang = world.block_hang();
-        let crossed = self
-            .fly
-            .then(|| world.can_cross(&world.camera_for_slot(from), &camera, hang));
-        let view = seen(world, &camera, None, Some(hang));
+        let crossed = self.fly.then(|| {
+            world.can_cross(
+                &world.camera_for_slot(from),
+                &world.camera_for_slot(to),
+                hang,
+            )
+        });
+        let (view, camera) = seen(world, &world.block_cameras(to), None, Some(hang));
         let problem = if to[2] < 0 {
             Some("below the foundation (layer < 0)".to_string())
         } else if let Some(why) = occupied(self.scene, world, to) {
@@ -634,13 +703,7 @@ fn end_problems(scene: &Scene, world: &World<'_>, steps: &[StepCheck]) -> (Vec<S
             let walled = [(1, 0), (-1, 0), (0, 1), (0, -1)]
                 .iter()
                 .all(|(di, dj)| world.height(c[0] + di, c[1] + dj) > c[2]);
-            if walled
-                && world
-                    .view(&world.camera_for_marker(c), Some(mk))
-                    .visible
-                    .len()
-                    < 2.min(scene.markers.len() - 1)
-            {
+            if walled && world.pickup_view(c, mk).visible.len() < 2.min(scene.markers.len() - 1) {
                 problems.push(format!("marker {mk} is left stranded at ({}, {}, {}): walled in, with no coverage to lift it out", c[0], c[1], c[2]));
             }
         }

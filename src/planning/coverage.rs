@@ -65,7 +65,8 @@ impl Planner<'_> {
     }
 
     /// Whether marker `exclude` can be picked up from `c`: the others in
-    /// view and certain enough.
+    /// view and certain enough, at the working altitude and with the jaws
+    /// on the plate (`World::worst_view`).
     pub(super) fn covered(&self, c: &Cell, exclude: usize) -> bool {
         self.covered_holding(c, exclude, None, self.scene.certainty)
     }
@@ -89,11 +90,7 @@ impl Planner<'_> {
     /// Whether a block can be placed in slot `s`: two markers in view past
     /// the block in the jaws, C* at least the scene's certainty.
     pub(super) fn place_covered(&self, s: &Cell) -> bool {
-        let view = self.world.view_holding(
-            &self.world.camera_for_slot(s),
-            None,
-            Some(self.world.block_hang()),
-        );
+        let view = self.world.place_view(s);
         view.visible.len() >= 2.min(self.scene.markers.len())
             && view.certainty >= self.scene.certainty
     }
@@ -105,9 +102,9 @@ impl Planner<'_> {
         hang: Option<f64>,
         need: f64,
     ) -> bool {
-        let view = self
+        let (view, _) = self
             .world
-            .view_holding(&self.world.camera_for_marker(c), Some(exclude), hang);
+            .worst_view(&self.world.marker_cameras(c), Some(exclude), hang);
         view.visible.len() >= 2.min(self.scene.markers.len() - 1) && view.certainty >= need
     }
 }

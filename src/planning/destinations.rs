@@ -14,7 +14,8 @@
 //!
 //! The judgement is the planner's own model ([`World::view_holding`]'s
 //! fusion and attitude term) on readings taken once per cluster: each
-//! slot's placement camera, a block in the jaws, looking at one marker
+//! slot's placement cameras (at the working altitude and with the jaws on
+//! the pin, the worse of the two counting), a block in the jaws, looking at one marker
 //! alone in each slot of the cluster, in the world as it stands when the
 //! markers set off. What that leaves out (the other markers' plates, and
 //! the blocks the cluster itself gains as it is filled) only steers the
@@ -56,25 +57,27 @@ impl Planner<'_> {
         if m == 0 || n <= m + 1 {
             return start;
         }
-        // readings[s][d]: a marker standing in member d, seen from the
-        // camera placing a block in member s (`None`: not in view).
+        // readings[h][s][d]: a marker standing in member d, seen from the
+        // camera placing a block in member s, at the working altitude
+        // (h = 0) and with the jaws on the pin (h = 1; `None`: not in
+        // view).
         let saved = self.world.markers.clone();
         for k in 0..saved.len() {
             self.world.lift(k);
         }
         let hang = Some(self.world.block_hang());
-        let mut readings: Vec<Vec<Option<Reading>>> = vec![vec![None; n]; n];
+        let mut readings: [Vec<Vec<Option<Reading>>>; 2] =
+            [vec![vec![None; n]; n], vec![vec![None; n]; n]];
         for d in 0..n {
             self.world.drop_marker(0, cells[members[d]]);
-            for (s, row) in readings.iter_mut().enumerate() {
-                if s == d {
-                    continue;
+            for s in (0..n).filter(|&s| s != d) {
+                let cameras = self.world.block_cameras(&cells[members[s]]);
+                for (h, camera) in cameras.iter().enumerate() {
+                    readings[h][s][d] = self
+                        .world
+                        .sees_holding(camera, 0, hang)
+                        .map(|r| (self.world.reading_covariance(&r), r));
                 }
-                let camera = self.world.camera_for_slot(&cells[members[s]]);
-                row[d] = self
-                    .world
-                    .sees_holding(&camera, 0, hang)
-                    .map(|r| (self.world.reading_covariance(&r), r));
             }
             self.world.lift(0);
         }
@@ -92,20 +95,25 @@ impl Planner<'_> {
                 risk: 0.0,
             };
             let (mut covs, mut arms) = (Vec::with_capacity(m), Vec::with_capacity(m));
-            for (s, row) in readings.iter().enumerate() {
-                if set.contains(&s) {
-                    continue;
-                }
-                covs.clear();
-                arms.clear();
-                for &d in set {
-                    if let Some((c, r)) = row[d] {
-                        covs.push(c);
-                        arms.push(r);
+            for s in (0..n).filter(|s| !set.contains(s)) {
+                // The placement's worst height (`World::worst_view`).
+                let mut worst = (usize::MAX, f64::INFINITY);
+                for at in &readings {
+                    covs.clear();
+                    arms.clear();
+                    for &d in set {
+                        if let Some((c, r)) = at[s][d] {
+                            covs.push(c);
+                            arms.push(r);
+                        }
+                    }
+                    let (_, certainty) = self.world.fused_certainty(&covs, &arms);
+                    if (covs.len(), certainty) < worst {
+                        worst = (covs.len(), certainty);
                     }
                 }
-                let (_, certainty) = self.world.fused_certainty(&covs, &arms);
-                if covs.len() < two || certainty < need {
+                let (seen, certainty) = worst;
+                if seen < two || certainty < need {
                     out.uncovered += 1;
                 } else {
                     out.risk -= certainty.ln();
@@ -167,10 +175,7 @@ mod tests {
         }
         let (mut uncovered, mut risk) = (0, 0.0);
         for s in cells.iter().filter(|s| !set.contains(s)) {
-            let hang = Some(p.world.block_hang());
-            let view = p
-                .world
-                .view_holding(&p.world.camera_for_slot(s), None, hang);
+            let view = p.world.place_view(s);
             if view.visible.len() < 2 || view.certainty < p.scene.certainty {
                 uncovered += 1;
             } else {

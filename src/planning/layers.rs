@@ -144,7 +144,7 @@ fn supply_trips(scene: &Scene, actions: Vec<Action>) -> Result<Vec<Action>, Erro
                         continue;
                     }
                     let camera = world.camera_for_slot(c);
-                    let view = world.view(&camera, None);
+                    let (view, _) = world.worst_view(&world.block_cameras(c), None, None);
                     if view.visible.len() < scene.markers_needed || view.certainty < scene.certainty
                     {
                         continue;
@@ -224,6 +224,21 @@ pub(super) struct Finished {
     dest: Vec<Cell>,
     /// The cells on top of the cluster's blocks.
     on_top: HashSet<Cell>,
+}
+
+/// The best spots `lift_search` tries for each marker it lifts.
+const LIFT_TRIES: usize = 6;
+
+/// A lift spot's tier (lower is preferred): the top of a block of the
+/// finished cluster, of any other block, the foundation.
+fn lift_tier(in_cluster: &HashSet<Cell>, c: &Cell) -> u8 {
+    if in_cluster.contains(c) {
+        0
+    } else if c[2] > 0 {
+        1
+    } else {
+        2
+    }
 }
 
 impl Planner<'_> {
@@ -373,44 +388,113 @@ impl Planner<'_> {
 
     /// Each marker onto a placed block of the cluster, one layer up, and a
     /// block where it stood; first a marker whose pickup the others cover.
+    /// Where that greedy order leaves a step uncovered, a search over the
+    /// orders and the best few spots of each (`lift_search`) takes its
+    /// place if it finds every step covered.
     fn lift_markers(&mut self, finished: &Finished) -> Result<(), Error> {
+        let (world, done) = (self.world.clone(), self.actions.len());
+        if self.lift_greedily(finished)? {
+            return Ok(());
+        }
+        let greedy = (self.world.clone(), self.actions.split_off(done));
+        self.world = world.clone();
+        let mut waiting = finished.dest.clone();
+        if self.lift_search(finished, &mut waiting, &mut Vec::new()) {
+            return Ok(());
+        }
+        // The greedy's, the checker says what it costs.
+        self.world = greedy.0;
+        self.actions.truncate(done);
+        self.actions.extend(greedy.1);
+        Ok(())
+    }
+
+    /// `lift_markers`' greedy order; whether every pickup, drop and
+    /// placement it made is covered.
+    fn lift_greedily(&mut self, finished: &Finished) -> Result<bool, Error> {
         let (layer, in_cluster) = (finished.layer, &finished.on_top);
         let mut waiting = finished.dest.clone();
         let mut lifted: Vec<usize> = Vec::new();
+        let mut covered = true;
         while !waiting.is_empty() {
-            let pick = (0..waiting.len())
-                .find(|&w| {
-                    let mk = self
-                        .world
-                        .marker_at(&waiting[w])
-                        .expect("a marker at its destination");
-                    self.covered(&waiting[w], mk)
-                })
-                .unwrap_or(0);
-            let d = waiting.remove(pick);
+            let pick = (0..waiting.len()).find(|&w| {
+                let mk = self
+                    .world
+                    .marker_at(&waiting[w])
+                    .expect("a marker at its destination");
+                self.covered(&waiting[w], mk)
+            });
+            covered &= pick.is_some();
+            let d = waiting.remove(pick.unwrap_or(0));
             let mk = self
                 .world
                 .marker_at(&d)
                 .expect("a marker at its destination");
-            let Some(up) = self.lift_spot(layer, &d, mk, &waiting, &lifted, in_cluster) else {
+            let Some((up, valid)) = self.lift_spot(layer, &d, mk, &waiting, &lifted, in_cluster)
+            else {
                 return Err(plan_error(
                     self.scene,
                     "foundation",
                     format!("layer {}: nowhere to set marker {mk} down", layer + 1),
                 ));
             };
+            covered &= valid;
             self.move_marker(mk, up);
             lifted.push(mk);
             self.place(d);
         }
-        Ok(())
+        Ok(covered)
+    }
+
+    /// A depth-first search for a lift of the markers still `waiting`
+    /// (`lifted` those already up) in which every pickup, drop and the
+    /// placement after it is covered: any marker whose pickup the others
+    /// cover, to any of the `LIFT_TRIES` best spots `lift_spot` would take
+    /// with the same rules. Whether it found one (its actions pushed); the
+    /// world and the actions are as they were if not.
+    fn lift_search(
+        &mut self,
+        finished: &Finished,
+        waiting: &mut Vec<Cell>,
+        lifted: &mut Vec<usize>,
+    ) -> bool {
+        if waiting.is_empty() {
+            return true;
+        }
+        for w in 0..waiting.len() {
+            let d = waiting[w];
+            let mk = self
+                .world
+                .marker_at(&d)
+                .expect("a marker at its destination");
+            if !self.covered(&d, mk) {
+                continue;
+            }
+            waiting.remove(w);
+            let spots =
+                self.lift_options(finished.layer, &d, mk, waiting, lifted, &finished.on_top);
+            for up in spots.into_iter().take(LIFT_TRIES) {
+                let (world, done) = (self.world.clone(), self.actions.len());
+                self.move_marker(mk, up);
+                self.place(d);
+                lifted.push(mk);
+                if self.lift_search(finished, waiting, lifted) {
+                    return true;
+                }
+                lifted.pop();
+                self.world = world;
+                self.actions.truncate(done);
+            }
+            waiting.insert(w, d);
+        }
+        false
     }
 
     /// Where marker `mk`, at its destination `d`, goes up to: the top of a
     /// block of this cluster, then of any block placed so far, then any
     /// spot that is not an empty slot of this layer; of those, the best
     /// covered that leaves the markers still `waiting` covered and the
-    /// block then placed at `d` covered.
+    /// block then placed at `d` covered. With whether it is such a spot.
     fn lift_spot(
         &mut self,
         layer: i32,
@@ -419,31 +503,96 @@ impl Planner<'_> {
         waiting: &[Cell],
         lifted: &[usize],
         in_cluster: &HashSet<Cell>,
-    ) -> Option<Cell> {
+    ) -> Option<(Cell, bool)> {
+        let (spots, valid) = self.lift_candidates(layer, d, mk, waiting, in_cluster);
+        let tier = |c: &Cell| lift_tier(in_cluster, c);
+        let best_tier = valid.first().map(tier);
+        let scored = self.score_lifts(&valid, best_tier, &tier, mk, lifted);
+        // The first the plate can be flown to with two markers in view,
+        // failing that a valid spot of a lower tier it can be flown to,
+        // failing that the best of the best tier; failing any, the first
+        // covered spot, failing that the first at all (the checker will say
+        // what it costs).
+        let mut up = scored
+            .iter()
+            .map(|&(_, c)| c)
+            .find(|c| self.crossable(mk, c));
+        if up.is_none() {
+            up = valid
+                .iter()
+                .copied()
+                .filter(|c| Some(tier(c)) != best_tier)
+                .find(|c| self.crossable(mk, c))
+                .or(scored.first().map(|&(_, c)| c));
+        }
+        if let Some(c) = up {
+            return Some((c, true));
+        }
+        spots
+            .iter()
+            .copied()
+            .find(|c| self.drop_covered(c, mk))
+            .or(spots.first().copied())
+            .map(|c| (c, false))
+    }
+
+    /// Every spot `lift_spot` chooses with its rules kept, in its order of
+    /// preference: the scored best tier's, then the other tiers', those
+    /// the plate can be flown to in view first.
+    fn lift_options(
+        &mut self,
+        layer: i32,
+        d: &Cell,
+        mk: usize,
+        waiting: &[Cell],
+        lifted: &[usize],
+        in_cluster: &HashSet<Cell>,
+    ) -> Vec<Cell> {
+        let (_, valid) = self.lift_candidates(layer, d, mk, waiting, in_cluster);
+        let tier = |c: &Cell| lift_tier(in_cluster, c);
+        let best_tier = valid.first().map(tier);
+        let scored = self.score_lifts(&valid, best_tier, &tier, mk, lifted);
+        let order: Vec<Cell> = scored
+            .into_iter()
+            .map(|(_, c)| c)
+            .chain(valid.iter().copied().filter(|c| Some(tier(c)) != best_tier))
+            .collect();
+        let (mut flown, mut blind) = (Vec::new(), Vec::new());
+        for c in order {
+            if self.crossable(mk, &c) {
+                flown.push(c);
+            } else {
+                blind.push(c);
+            }
+        }
+        flown.extend(blind);
+        flown
+    }
+
+    /// The spots marker `mk` at `d` could go up to, by tier then distance,
+    /// and those of them whose drop is covered, that leave the markers
+    /// still `waiting` covered for their pickups and the block then placed
+    /// at `d` covered.
+    fn lift_candidates(
+        &mut self,
+        layer: i32,
+        d: &Cell,
+        mk: usize,
+        waiting: &[Cell],
+        in_cluster: &HashSet<Cell>,
+    ) -> (Vec<Cell>, Vec<Cell>) {
         let scene = self.scene;
         let mut spots: Vec<Cell> = self
             .rest_spots(d)
             .into_iter()
             .filter(|c| !(c[2] == layer && unfilled(&self.world, c)) && c != d)
             .collect();
-        let tier = |c: &Cell| {
-            if in_cluster.contains(c) {
-                0
-            } else if c[2] > 0 {
-                1
-            } else {
-                2
-            }
-        };
+        let tier = |c: &Cell| lift_tier(in_cluster, c);
         spots.sort_by(|a, b| {
             let da = (xy(scene, a) - xy(scene, d)).norm();
             let db = (xy(scene, b) - xy(scene, d)).norm();
             tier(a).cmp(&tier(b)).then(da.total_cmp(&db)).then(a.cmp(b))
         });
-        // The first such spot whose drop is covered and that leaves the
-        // markers still to be lifted covered for their pickup; failing that
-        // the first covered one, failing that the first at all (the checker
-        // will say what it costs).
         let keeps_waiting = |planner: &mut Planner<'_>, c: &Cell| {
             planner.as_if(mk, *c, |p| {
                 waiting
@@ -460,25 +609,7 @@ impl Planner<'_> {
                     && self.as_if(mk, *c, |p| p.place_covered(d))
             })
             .collect();
-        let best_tier = valid.first().map(tier);
-        let scored = self.score_lifts(&valid, best_tier, &tier, mk, lifted);
-        // The first the plate can be flown to with two markers in view,
-        // failing that a valid spot of a lower tier it can be flown to,
-        // failing that the best of the best tier.
-        let mut up = scored
-            .iter()
-            .map(|&(_, c)| c)
-            .find(|c| self.crossable(mk, c));
-        if up.is_none() {
-            up = valid
-                .iter()
-                .copied()
-                .filter(|c| Some(tier(c)) != best_tier)
-                .find(|c| self.crossable(mk, c))
-                .or(scored.first().map(|&(_, c)| c));
-        }
-        up.or_else(|| spots.iter().copied().find(|c| self.drop_covered(c, mk)))
-            .or(spots.first().copied())
+        (spots, valid)
     }
 
     /// The valid spots of the best tier, best first (a stable sort: ties
@@ -496,23 +627,14 @@ impl Planner<'_> {
     ) -> Vec<(f64, Cell)> {
         let mut scored: Vec<(f64, Cell)> = Vec::new();
         for c in valid.iter().filter(|c| Some(tier(c)) == best_tier) {
-            let drop = self
-                .world
-                .view_holding(
-                    &self.world.camera_for_marker(c),
-                    Some(mk),
-                    Some(self.world.plate_hang()),
-                )
-                .certainty;
+            let drop = self.world.drop_view(c, mk).certainty;
             let score = drop.min(self.as_if(mk, *c, |p| {
                 lifted
                     .iter()
                     .chain(std::iter::once(&mk))
                     .map(|&q| {
                         let at = p.world.markers[q].expect("resting");
-                        p.world
-                            .view(&p.world.camera_for_marker(&at), Some(q))
-                            .certainty
+                        p.world.pickup_view(&at, q).certainty
                     })
                     .fold(f64::INFINITY, f64::min)
             }));

@@ -18,8 +18,8 @@ mod tour;
 mod world;
 
 pub use check::{
-    Check, CheckSummary, DetectorCheck, RadiusRow, StepCheck, StepKind, check, check_with_detector,
-    detector_check, radius_table,
+    Check, CheckSummary, DetectorCheck, RadiusRow, Recounts, StepCheck, StepKind, check,
+    check_with_detector, detector_check, grasp_check, radius_table,
 };
 pub use cluster::{cluster_until_radius, farthest_members, kmeans, spread};
 pub use layers::plan;

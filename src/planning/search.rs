@@ -226,9 +226,7 @@ impl Planner<'_> {
         let mut out = Vec::new();
         for k in 0..cells.len() {
             let from = cells[k];
-            let pickup = self
-                .world
-                .view(&self.world.camera_for_marker(&from), Some(k));
+            let pickup = self.world.pickup_view(&from, k);
             if pickup.visible.len() < two || pickup.certainty < need {
                 continue;
             }
@@ -266,19 +264,11 @@ impl Planner<'_> {
         let two = 2.min(self.world.markers.len() - 1);
         let from = self.world.markers[k].expect("a resting marker");
         self.world.lift(k);
-        let drop = self.world.view_holding(
-            &self.world.camera_for_marker(&c),
-            Some(k),
-            Some(self.world.plate_hang()),
-        );
+        let drop = self.world.drop_view(&c, k);
         let covered = drop.visible.len() >= two && drop.certainty >= need;
         let place = (covered && vacates).then(|| {
             self.world.drop_marker(k, c);
-            let view = self.world.view_holding(
-                &self.world.camera_for_slot(&from),
-                None,
-                Some(self.world.block_hang()),
-            );
+            let view = self.world.place_view(&from);
             self.world.lift(k);
             view
         });

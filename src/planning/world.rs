@@ -6,7 +6,7 @@
 
 use crate::physics::BlockGeometry;
 use crate::physics::{Occluder, Occluders};
-use crate::scene::{Cell, Scene};
+use crate::scene::{Cell, Counted, Scene};
 use crate::uncertainty::{
     Reading, ScaledNoise, certainty_from_lambda, fuse_covariances, fuse_with_attitude,
     largest_eigenvalue,
@@ -401,6 +401,29 @@ impl<'a> World<'a> {
         self.camera_above(&self.scene.marker_face(c))
     }
 
+    /// The camera position while the jaws hold a marker plate resting in
+    /// cell `c` by its top, as the executor takes and sets down a plate:
+    /// `gripper_reach` below the camera, lower than the working altitude
+    /// (where neighbouring blocks hide more of the field).
+    pub fn camera_at_plate(&self, c: &Cell) -> Vector3<f64> {
+        let s = self.scene;
+        let g = BlockGeometry::for_grid(&s.grid);
+        let face = s.marker_face(c);
+        let jaws = c[2] as f64 * s.grid.layer + g.plate_top(s.plate_height);
+        Vector3::new(face.x, face.y, jaws + s.vehicle.gripper_reach)
+    }
+
+    /// The camera position while the jaws hold a block standing in cell
+    /// `c` by the pin on its top, as the executor takes a block and sets
+    /// one down.
+    pub fn camera_at_block(&self, c: &Cell) -> Vector3<f64> {
+        let s = self.scene;
+        let g = BlockGeometry::for_grid(&s.grid);
+        let centre = s.slot_center(c);
+        let jaws = c[2] as f64 * s.grid.layer + g.height + g.pin_height;
+        Vector3::new(centre.x, centre.y, jaws + s.vehicle.gripper_reach)
+    }
+
     /// How far a held block hangs below the jaws: its body and the pin on
     /// top, where the gripper takes it (m).
     pub fn block_hang(&self) -> f64 {
@@ -662,6 +685,70 @@ impl<'a> World<'a> {
     /// covariance and its certainty.
     pub fn view(&self, camera: &Vector3<f64>, exclude: Option<usize>) -> View {
         self.view_holding(camera, exclude, None)
+    }
+
+    /// The view through a step worked from `cameras` (the working
+    /// altitude, then the jaws' height at the load), a body hanging `hang`
+    /// m deep from the jaws: where the scene counts markers `Throughout`,
+    /// the worst of them (fewest markers in view, then least certain),
+    /// since the vehicle localizes all the way down and up; else the
+    /// first's. With the camera it was seen from.
+    pub fn worst_view(
+        &self,
+        cameras: &[Vector3<f64>],
+        exclude: Option<usize>,
+        hang: Option<f64>,
+    ) -> (View, Vector3<f64>) {
+        let heights = match self.scene.counted {
+            Counted::Working => 1,
+            Counted::Throughout => cameras.len(),
+        };
+        let mut worst: Option<(View, Vector3<f64>)> = None;
+        for camera in &cameras[..heights] {
+            let view = self.view_holding(camera, exclude, hang);
+            let worse = worst.as_ref().is_none_or(|(w, _)| {
+                (view.visible.len(), view.certainty) < (w.visible.len(), w.certainty)
+            });
+            if worse {
+                worst = Some((view, *camera));
+            }
+        }
+        worst.expect("a step is worked from at least one camera")
+    }
+
+    /// The cameras a marker's pickup from, or drop in, cell `c` is worked
+    /// from: the working altitude and the jaws on the plate.
+    pub fn marker_cameras(&self, c: &Cell) -> [Vector3<f64>; 2] {
+        [self.camera_for_marker(c), self.camera_at_plate(c)]
+    }
+
+    /// The cameras a block's placement in, or taking from, slot `c` is
+    /// worked from: the working altitude and the jaws on its pin.
+    pub fn block_cameras(&self, c: &Cell) -> [Vector3<f64>; 2] {
+        [self.camera_for_slot(c), self.camera_at_block(c)]
+    }
+
+    /// Marker `exclude`'s pickup from `c`: the others as seen at its worst
+    /// height.
+    pub fn pickup_view(&self, c: &Cell, exclude: usize) -> View {
+        self.worst_view(&self.marker_cameras(c), Some(exclude), None)
+            .0
+    }
+
+    /// Marker `exclude`'s drop in `c`, seen past the plate in the jaws.
+    pub fn drop_view(&self, c: &Cell, exclude: usize) -> View {
+        self.worst_view(
+            &self.marker_cameras(c),
+            Some(exclude),
+            Some(self.plate_hang()),
+        )
+        .0
+    }
+
+    /// A block's placement in slot `c`, seen past the block in the jaws.
+    pub fn place_view(&self, c: &Cell) -> View {
+        self.worst_view(&self.block_cameras(c), None, Some(self.block_hang()))
+            .0
     }
 
     /// As `view`, with a body hanging `hang` m deep from the jaws.

@@ -93,6 +93,8 @@ pub struct MarkerSpec {
     /// occlusion): the noise model's calibrated field (the default), or
     /// where the detector finds it.
     pub view: MarkerView,
+    /// The heights a step's markers are counted at (`Counted`).
+    pub counted: Counted,
     /// A cap on top of the field: the farthest the camera uses a marker
     /// from (camera to face centre), m. `None`: no cap.
     pub range: Option<f64>,
@@ -103,6 +105,22 @@ pub struct MarkerSpec {
     /// reading's C* (lower, which the plan's P(success) shows). The
     /// planner plans for two either way.
     pub in_view: usize,
+}
+
+/// The heights at which the planner and the checker count a step's
+/// markers in view.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Counted {
+    /// From the camera at the working altitude over the step's cell, the
+    /// paper's rule (§V: coverage asked where the vehicle works from).
+    #[default]
+    Working,
+    /// There and with the jaws at the load, as the vehicle takes or sets
+    /// down a plate or a block (`gripper_reach` below the camera: lower
+    /// than the working altitude, where the reach is the shorter): the vehicle
+    /// localizes all the way down and up, and lower down the neighbouring
+    /// blocks hide more and the detector reaches less far to the side.
+    Throughout,
 }
 
 /// How the planner walks the markers from one cluster to the next.
@@ -133,8 +151,8 @@ pub enum Destinations {
     /// the set whose placements are surest: the fewest of the cluster's
     /// other slots left without two markers in view at the scene's
     /// certainty, then the least total risk (−ln C*) of placing them
-    /// (`planning::destinations`). `table1_200` is planned so
-    /// (`pyramid_1800`'s clusters plan the same either way).
+    /// (`planning::destinations`). `table1_200` and `dave_slab` are planned
+    /// so (`pyramid_1800`'s clusters plan the same either way).
     Surest,
 }
 
@@ -169,6 +187,7 @@ impl Default for MarkerSpec {
             // layer (0.230 m), so its neighbours do not hide it.
             plate_height: 0.25,
             view: MarkerView::NoiseModel,
+            counted: Counted::Working,
             range: None,
             in_view: 2,
         }
@@ -314,6 +333,8 @@ pub struct Scene {
     pub marker_range: Option<f64>,
     /// See `MarkerSpec::in_view`.
     pub markers_needed: usize,
+    /// See `MarkerSpec::counted`.
+    pub counted: Counted,
     /// Where the detector finds the markers (`MarkerSpec::view`); `None`:
     /// the noise model's field alone decides.
     pub detection: Option<DetectionField>,
@@ -538,6 +559,7 @@ impl Scene {
             marker_size: file.markers.size,
             marker_range: file.markers.range,
             markers_needed: file.markers.in_view,
+            counted: file.markers.counted,
             detection,
             plate_height: file.markers.plate_height,
             camera,
