@@ -402,6 +402,70 @@ fn a_depth_freeze_while_a_load_comes_on_is_flown_open_loop_in_heave() {
     }
 }
 
+/// An angle wrapped to [−π, π).
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+/// The attitude sensor freezing at `at` in scene `s`, the mission run
+/// with `seed`: through the freeze, how far the believed heading's error
+/// moved from what it was when the sensor froze (the AHRS's own offset,
+/// which the belief keeps), the largest turn of the true heading from where
+/// it was then (rad), and the largest distance of the believed position
+/// from the truth (m), with the report. Headings, not the whole attitude:
+/// the belief is a control step's, the truth the moment's, and the hull's
+/// fast roll wobble under a contact turns it by tenths of a degree within
+/// a step.
+fn attitude_freeze(s: &Scene, at: f64, seed: u64) -> (f64, f64, f64, Report) {
+    use tidemark::mission::{Every, Mission};
+    let mut c = config(
+        &[&format!("freeze,sensor=attitude,at={at},for=30")],
+        all_on(),
+    );
+    c.seed = seed;
+    let mut m = Mission::new(s, None, &c).unwrap();
+    let (mut start, mut off, mut turned, mut strayed) = (None, 0.0f64, 0.0f64, 0.0f64);
+    let mut off0 = None;
+    let mut watch = Every::new(0.1, |m: &Mission| {
+        let t = m.time();
+        if t < at || t > at + 30.0 {
+            return;
+        }
+        let (p, q) = m.twin().pose();
+        let yaw = q.euler_angles().2;
+        let yaw0 = *start.get_or_insert(yaw);
+        turned = turned.max(wrap(yaw - yaw0).abs());
+        let error = wrap(m.nav().yaw() - yaw);
+        off = off.max(wrap(error - *off0.get_or_insert(error)).abs());
+        strayed = strayed.max((m.nav().position.xy() - p.xy()).norm());
+    });
+    let r = m.run_with(&mut [&mut watch]).unwrap();
+    (off, turned, strayed, r)
+}
+
+/// The attitude sensor freezes as action 5 takes its block from the hand.
+/// The gyros go on: the believed attitude is the last fresh reading
+/// carried on by their turn since (the mission's control step). Measured:
+/// the believed heading's error moves by 0.019° and 0.017° through the
+/// freeze, the true heading by 0.19° and 0.17°, the belief within 18 and
+/// 21 mm of the truth. Before, the belief kept the sensor's
+/// last attitude and the gyros' last rates alike, and the yaw controller's
+/// rate term, fed a rate the vehicle no longer had, turned it: seed 1
+/// lost its fix for 60 s, seed 3's gripper closed on nothing three times
+/// (six of eight seeds failed).
+#[test]
+fn an_attitude_freeze_is_flown_on_the_gyros() {
+    let s = scene("two_hop.ron");
+    for seed in [1, 3] {
+        let (off, turned, strayed, r) = attitude_freeze(&s, 300.0, seed);
+        eprintln!("seed {seed}: off {off} turned {turned} strayed {strayed}");
+        built_within_alpha(&r, &s);
+        assert!(off < 0.1f64.to_radians(), "seed {seed}: {off} rad");
+        assert!(turned < 0.05, "seed {seed}: {turned} rad");
+        assert!(strayed < 0.05, "seed {seed}: {strayed} m");
+    }
+}
+
 /// A short sweep with a seeded fault (the phantoms' places are drawn from
 /// the mission's seed): the same result on one rayon thread as on two.
 #[test]

@@ -181,6 +181,12 @@ struct Sensors {
     /// The last control step's readings.
     depth_reading: f64,
     attitude_reading: UnitQuaternion<f64>,
+    /// The true attitude at the last control step, from which the gyros'
+    /// turn over the step is taken (`None` before the first).
+    gyro_last: Option<UnitQuaternion<f64>>,
+    /// The gyros' turn since the attitude sensor's reading last changed
+    /// (body frame).
+    turn_since_fresh: UnitQuaternion<f64>,
 }
 
 impl Sensors {
@@ -198,6 +204,8 @@ impl Sensors {
             thrusters: ThrusterMonitor::new(thrusters),
             depth_reading: 0.0,
             attitude_reading: UnitQuaternion::identity(),
+            gyro_last: None,
+            turn_since_fresh: UnitQuaternion::identity(),
         }
     }
 }
@@ -708,6 +716,7 @@ impl Mission {
         s.nav.predict(now);
         let depth = self.injector.depth(s.depth.read(p.z), now);
         let attitude = self.injector.attitude(s.attitude.read(&q), now);
+        let repeated = attitude == s.attitude_reading;
         s.depth_reading = depth;
         s.attitude_reading = attitude;
         let depth_frozen = s.watch.depth(depth, s.depth.sigma > 0.0);
@@ -715,9 +724,30 @@ impl Mission {
         if !depth_frozen {
             s.nav.depth(depth, period);
         }
-        if !attitude_frozen {
-            s.nav.attitude(&attitude, &rates);
-        }
+        // The attitude believed: the sensor's reading carried on by the
+        // gyros' turn since it last changed (body frame, q·Δq): nothing
+        // while it reads afresh, and the whole turn while its output
+        // repeats, as an AHRS's own filter carries it between corrections,
+        // from the first repeat on (the freeze is found three repeats in).
+        // The freeze is the AHRS's fused output repeating (a filter or a
+        // driver fault); the IMU's gyro stream goes on. The turn is what a
+        // rate-integrating IMU gives as its delta angle, sampled at a
+        // kilohertz and integrated inside it (the rates at the control
+        // step alone would alias the hull's fast wobble under a contact):
+        // the twin's, exact. The Navigator's ICM-20602 (4 mdps/√Hz,
+        // `ControlNoise::realistic`) would walk it by 4 mdps·√30 s ≈ 0.02°
+        // over a 30 s freeze, a tenth of the AHRS's own 0.2° offset, which
+        // the belief keeps from the last reading.
+        let turn = s
+            .gyro_last
+            .map_or_else(UnitQuaternion::identity, |last| last.inverse() * q);
+        s.gyro_last = Some(q);
+        s.turn_since_fresh = if repeated {
+            s.turn_since_fresh * turn
+        } else {
+            UnitQuaternion::identity()
+        };
+        s.nav.attitude(&(attitude * s.turn_since_fresh), &rates);
         let fault = match (depth_frozen, attitude_frozen) {
             (true, _) => Some("depth"),
             (_, true) => Some("attitude"),
