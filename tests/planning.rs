@@ -418,15 +418,6 @@ fn with_gait(path: &std::path::Path) -> Scene {
     Scene::parse(&gait, path).unwrap()
 }
 
-/// The scene at `path` counting markers in view where the bundled
-/// detection field finds them.
-fn with_detected(path: &std::path::Path) -> Scene {
-    let text = std::fs::read_to_string(path).unwrap();
-    let detected = text.replace("markers: (", "markers: (view: Detected, ");
-    assert_ne!(detected, text);
-    Scene::parse(&detected, path).unwrap()
-}
-
 #[test]
 fn the_planned_walk_builds_table_one_in_fewer_steps_than_the_paper_and_the_gait() {
     // Table I's structure as the scene plans it: the paper's steps at
@@ -503,26 +494,46 @@ fn the_planned_walk_builds_the_pyramid_in_fewer_steps_and_surer() {
 #[test]
 fn dave_slab_plans_its_build_in_no_more_steps_than_the_paper_with_two_markers_in_view() {
     // The DAVE build (paper §VI.D: 74 steps, two markers in view all the
-    // time). `dave_slab` by the noise model's field: no more steps than
-    // the paper's (65), every block once, two markers in view at every
-    // step and past the plate on every move, at P ≥ 0.97 (0.973). And
-    // planned where the bundled detection field says the detector finds
-    // the markers (`view: Detected`), stricter: feasible too (69 steps at
-    // P 0.975), two in view at every step by that field.
+    // time). `dave_slab` counts a marker in view where the bundled
+    // detection field says the detector finds it, and at the jaws' height
+    // too (`counted: Throughout`): no more steps than the paper's (70),
+    // every block once, two markers in view at every step and past the
+    // plate on every move, at P ≥ 0.97 (0.992). Its last lift needs the
+    // search over lift orders: the greedy order leaves the last plate's
+    // pickup with one marker in view.
     let path = root().join("scenes/dave_slab.ron");
-    let by_model = Scene::load(&path).unwrap();
-    let detected = with_detected(&path);
-    assert!(by_model.detection.is_none() && detected.detection.is_some());
-    for scene in [&by_model, &detected] {
-        let p = plan(scene, scene.cluster_radius).unwrap();
-        let c = check(scene, &p);
-        assert!(c.feasible(), "{:?}", c.problems);
-        assert!(p.actions.len() <= 74, "{} steps", p.actions.len());
-        assert_eq!(c.blocks, 48);
-        assert_eq!(c.two_in_view, 1.0);
-        assert!(c.blind_crossings.is_empty(), "{:?}", c.blind_crossings);
-        assert!(c.p_success >= 0.97, "{}", c.p_success);
-    }
+    let scene = Scene::load(&path).unwrap();
+    assert!(scene.detection.is_some());
+    assert_eq!(scene.counted, tidemark::scene::Counted::Throughout);
+    let p = plan(&scene, scene.cluster_radius).unwrap();
+    let c = check(&scene, &p);
+    assert!(c.feasible(), "{:?}", c.problems);
+    assert!(p.actions.len() <= 74, "{} steps", p.actions.len());
+    assert_eq!(c.blocks, 48);
+    assert_eq!(c.two_in_view, 1.0);
+    assert!(c.blind_crossings.is_empty(), "{:?}", c.blind_crossings);
+    assert!(c.p_success >= 0.97, "{}", c.p_success);
+    // Counted at the working altitude alone, by the same field, with the
+    // farthest destinations (69 steps), it plans a build whose grasps the
+    // recount finds short: first the pickup of marker 0 at (4, 0, 0), the
+    // move in which the rendered run of that plan (2026-12-24, seed 1) saw
+    // one marker on 267 camera ticks while the jaws closed on the plate.
+    let text = std::fs::read_to_string(&path).unwrap();
+    let working = text
+        .replace("counted: Throughout", "counted: Working")
+        .replace("destinations: Surest,", "");
+    assert!(text.contains("counted: Throughout,") && text.contains("destinations: Surest,"));
+    let working = Scene::parse(&working, &path).unwrap();
+    let p = plan(&working, working.cluster_radius).unwrap();
+    let c = check(&working, &p);
+    assert!(c.feasible() && c.two_in_view == 1.0, "{:?}", c.problems);
+    let grasp = tidemark::planning::grasp_check(&working, &p);
+    assert!(grasp.short > 0 && grasp.two_in_view < 1.0, "{grasp:?}");
+    let first = grasp.first_short.unwrap();
+    assert!(
+        first.starts_with("action 32 (Pickup at (4, 0, 0))"),
+        "{first}"
+    );
 }
 
 #[test]
@@ -659,6 +670,97 @@ fn a_marker_face_behind_a_neighbours_pin_is_not_in_view() {
     // And it is well inside the lens: the face 45–67° off the axis.
     let angle = first.hypot(0.15).atan2(0.6).to_degrees();
     assert!((45.0..67.0).contains(&angle), "{angle}°");
+}
+
+#[test]
+fn a_marker_seen_over_a_neighbour_from_the_working_altitude_is_hidden_with_the_jaws_down() {
+    // The faces 0.25 m up; marker 0 at (-1, 0), two blocks stacked at
+    // (0, 0), 0.21 m over the face and a pin on top; the camera slides
+    // away over them as in the pin test, at the working
+    // altitude (0.6 m over the face) and where the jaws take a plate
+    // (`gripper_reach`, 0.5 m, over the plate's top, the face). Lower, the
+    // line of sight grazes the block sooner: where the lower camera first
+    // loses the marker, the working altitude still sees it, and a step
+    // counted `Throughout` is as blind as its lower camera, one counted at
+    // the `Working` altitude (the default) is not.
+    let text = |counted: &str| {
+        format!(
+            "(structure: Wall(length: 4, height: 2), \
+             markers: (start: [(-1, 0, 0), (-1, -1, 0), (-1, 1, 0)], counted: {counted}), altitude: 0.6)"
+        )
+    };
+    let working = Scene::parse(&text("Working"), Path::new("w.ron")).unwrap();
+    let throughout = Scene::parse(&text("Throughout"), Path::new("t.ron")).unwrap();
+    assert_eq!(working.counted, tidemark::scene::Counted::Working);
+    assert_eq!(
+        Scene::parse(
+            &text("Working").replace(", counted: Working", ""),
+            Path::new("d.ron")
+        )
+        .unwrap()
+        .counted,
+        working.counted
+    );
+    let (p, l) = (working.grid.pitch, working.grid.layer);
+    let mut by_working = tidemark::planning::World::new(&working);
+    let mut by_throughout = tidemark::planning::World::new(&throughout);
+    for c in [[0, 0, 0], [0, 0, 1]] {
+        by_working.place(c);
+        by_throughout.place(c);
+    }
+    // The jaws' cameras: `gripper_reach` over the plate's top, or over the
+    // tip of the pin a block is held by.
+    let reach = working.vehicle.gripper_reach;
+    let grasp = by_working.camera_at_plate(&[2, 0, 0]);
+    assert!((grasp.z - (0.25 + reach)).abs() < 1e-12, "{grasp}");
+    let set_down = by_working.camera_at_block(&[2, 0, 1]);
+    assert!(
+        (set_down.z - (2.0 * l + 0.22 * p + reach)).abs() < 1e-12,
+        "{set_down}"
+    );
+    assert_eq!((grasp.x, grasp.y), (2.0 * p, 0.0));
+
+    let face = working.marker_face(&[-1, 0, 0]);
+    let camera = |d: f64, up: f64| face + Vector3::new(d, -0.15, up);
+    let low = grasp.z - face.z;
+    assert!((low - 0.5).abs() < 1e-12);
+    let first = (0..400)
+        .map(|c| c as f64 * 0.005)
+        .find(|&d| by_working.look(&camera(d, low), 0, None).is_err())
+        .expect("hidden within 2 m");
+    let (high_at, low_at) = (camera(first, 0.6), camera(first, low));
+    match by_working.look(&low_at, 0, None) {
+        Err(tidemark::planning::Unseen::Hidden { at, .. }) => assert_eq!(at[..2], [0, 0]),
+        other => panic!("{first} m: {other:?}"),
+    }
+    assert!(by_working.look(&high_at, 0, None).is_ok(), "{first} m");
+    let (w, _) = by_working.worst_view(&[high_at, low_at], None, None);
+    assert!(w.visible.contains(&0), "{w:?}");
+    let (t, from) = by_throughout.worst_view(&[high_at, low_at], None, None);
+    assert!(!t.visible.contains(&0), "{t:?}");
+    assert_eq!(from, low_at);
+    // Independently: from the lower camera some corner's line of sight
+    // crosses the blocks' bodies or the pin, from the higher none does.
+    let half = 0.5 * working.marker_size;
+    let corners: Vec<Vector3<f64>> = [(-half, half), (half, half), (half, -half), (-half, -half)]
+        .iter()
+        .map(|&(dx, dy)| face + Vector3::new(dx, dy, 0.0))
+        .collect();
+    let (b, pin) = (0.5 * 0.98 * p, 0.22 * p);
+    let boxes = [
+        (Vector3::new(-b, -b, 0.0), Vector3::new(b, b, 2.0 * l)),
+        (
+            Vector3::new(-pin, -pin, 2.0 * l),
+            Vector3::new(pin, pin, 2.0 * l + 0.22 * p),
+        ),
+    ];
+    let hits = |at: &Vector3<f64>| {
+        corners
+            .iter()
+            .any(|c| boxes.iter().any(|(lo, hi)| segment_hits_box(c, at, lo, hi)))
+    };
+    assert!(hits(&low_at), "{first} m");
+    assert!(!hits(&high_at), "{first} m");
 }
 
 /// `pallet_unload_plan.json`'s quarter turn, as its digits give it.
