@@ -226,6 +226,19 @@ pub(super) struct Finished {
     on_top: HashSet<Cell>,
 }
 
+/// One marker's lift from a finished cluster of `layer` (the cells on its
+/// blocks `in_cluster`): marker `mk` at its destination `d`, the markers
+/// still `waiting` there and those already `lifted`.
+#[derive(Clone, Copy)]
+struct Lift<'a> {
+    layer: i32,
+    d: Cell,
+    mk: usize,
+    waiting: &'a [Cell],
+    lifted: &'a [usize],
+    in_cluster: &'a HashSet<Cell>,
+}
+
 /// The best spots `lift_search` tries for each marker it lifts.
 const LIFT_TRIES: usize = 6;
 
@@ -430,8 +443,15 @@ impl Planner<'_> {
                 .world
                 .marker_at(&d)
                 .expect("a marker at its destination");
-            let Some((up, valid)) = self.lift_spot(layer, &d, mk, &waiting, &lifted, in_cluster)
-            else {
+            let lift = Lift {
+                layer,
+                d,
+                mk,
+                waiting: &waiting,
+                lifted: &lifted,
+                in_cluster,
+            };
+            let Some((up, valid)) = self.lift_spot(&lift) else {
                 return Err(plan_error(
                     self.scene,
                     "foundation",
@@ -471,8 +491,14 @@ impl Planner<'_> {
                 continue;
             }
             waiting.remove(w);
-            let spots =
-                self.lift_options(finished.layer, &d, mk, waiting, lifted, &finished.on_top);
+            let spots = self.lift_options(&Lift {
+                layer: finished.layer,
+                d,
+                mk,
+                waiting,
+                lifted,
+                in_cluster: &finished.on_top,
+            });
             for up in spots.into_iter().take(LIFT_TRIES) {
                 let (world, done) = (self.world.clone(), self.actions.len());
                 self.move_marker(mk, up);
@@ -494,37 +520,18 @@ impl Planner<'_> {
     /// block of this cluster, then of any block placed so far, then any
     /// spot that is not an empty slot of this layer; of those, the best
     /// covered that leaves the markers still `waiting` covered and the
-    /// block then placed at `d` covered. With whether it is such a spot.
-    fn lift_spot(
-        &mut self,
-        layer: i32,
-        d: &Cell,
-        mk: usize,
-        waiting: &[Cell],
-        lifted: &[usize],
-        in_cluster: &HashSet<Cell>,
-    ) -> Option<(Cell, bool)> {
-        let (spots, valid) = self.lift_candidates(layer, d, mk, waiting, in_cluster);
-        let tier = |c: &Cell| lift_tier(in_cluster, c);
-        let best_tier = valid.first().map(tier);
-        let scored = self.score_lifts(&valid, best_tier, &tier, mk, lifted);
-        // The first the plate can be flown to with two markers in view,
-        // failing that a valid spot of a lower tier it can be flown to,
-        // failing that the best of the best tier; failing any, the first
-        // covered spot, failing that the first at all (the checker will say
-        // what it costs).
-        let mut up = scored
+    /// block then placed at `d` covered (`lift_options`' first), with
+    /// whether it is such a spot: failing any, the first covered spot,
+    /// failing that the first at all (the checker will say what it costs).
+    fn lift_spot(&mut self, lift: &Lift<'_>) -> Option<(Cell, bool)> {
+        let (spots, order) = self.lift_order(lift);
+        let mk = lift.mk;
+        // Asked lazily: whether a plate can be flown somewhere is a search.
+        let up = order
             .iter()
-            .map(|&(_, c)| c)
-            .find(|c| self.crossable(mk, c));
-        if up.is_none() {
-            up = valid
-                .iter()
-                .copied()
-                .filter(|c| Some(tier(c)) != best_tier)
-                .find(|c| self.crossable(mk, c))
-                .or(scored.first().map(|&(_, c)| c));
-        }
+            .copied()
+            .find(|c| self.crossable(mk, c))
+            .or(order.first().copied());
         if let Some(c) = up {
             return Some((c, true));
         }
@@ -536,27 +543,12 @@ impl Planner<'_> {
             .map(|c| (c, false))
     }
 
-    /// Every spot `lift_spot` chooses with its rules kept, in its order of
-    /// preference: the scored best tier's, then the other tiers', those
-    /// the plate can be flown to in view first.
-    fn lift_options(
-        &mut self,
-        layer: i32,
-        d: &Cell,
-        mk: usize,
-        waiting: &[Cell],
-        lifted: &[usize],
-        in_cluster: &HashSet<Cell>,
-    ) -> Vec<Cell> {
-        let (_, valid) = self.lift_candidates(layer, d, mk, waiting, in_cluster);
-        let tier = |c: &Cell| lift_tier(in_cluster, c);
-        let best_tier = valid.first().map(tier);
-        let scored = self.score_lifts(&valid, best_tier, &tier, mk, lifted);
-        let order: Vec<Cell> = scored
-            .into_iter()
-            .map(|(_, c)| c)
-            .chain(valid.iter().copied().filter(|c| Some(tier(c)) != best_tier))
-            .collect();
+    /// The spots that keep `lift_spot`'s rules in its order of preference:
+    /// those the plate can be flown to with two markers in view first,
+    /// each part in `lift_order`'s order.
+    fn lift_options(&mut self, lift: &Lift<'_>) -> Vec<Cell> {
+        let (_, order) = self.lift_order(lift);
+        let mk = lift.mk;
         let (mut flown, mut blind) = (Vec::new(), Vec::new());
         for c in order {
             if self.crossable(mk, &c) {
@@ -569,19 +561,38 @@ impl Planner<'_> {
         flown
     }
 
+    /// The spots marker `mk` at `d` could go up to (`lift_candidates`), and
+    /// those that keep the rules: the best tier's as `score_lifts` scores
+    /// them, then the other tiers'.
+    fn lift_order(&mut self, lift: &Lift<'_>) -> (Vec<Cell>, Vec<Cell>) {
+        let (spots, valid) = self.lift_candidates(lift);
+        let (mk, in_cluster) = (lift.mk, lift.in_cluster);
+        let tier = |c: &Cell| lift_tier(in_cluster, c);
+        let best_tier = valid.first().map(tier);
+        let scored = self.score_lifts(&valid, best_tier, &tier, mk, lift.lifted);
+        let order = scored
+            .into_iter()
+            .map(|(_, c)| c)
+            .chain(valid.iter().copied().filter(|c| Some(tier(c)) != best_tier))
+            .collect();
+        (spots, order)
+    }
+
     /// The spots marker `mk` at `d` could go up to, by tier then distance,
     /// and those of them whose drop is covered, that leave the markers
     /// still `waiting` covered for their pickups and the block then placed
     /// at `d` covered.
-    fn lift_candidates(
-        &mut self,
-        layer: i32,
-        d: &Cell,
-        mk: usize,
-        waiting: &[Cell],
-        in_cluster: &HashSet<Cell>,
-    ) -> (Vec<Cell>, Vec<Cell>) {
+    fn lift_candidates(&mut self, lift: &Lift<'_>) -> (Vec<Cell>, Vec<Cell>) {
         let scene = self.scene;
+        let Lift {
+            layer,
+            d,
+            mk,
+            waiting,
+            in_cluster,
+            ..
+        } = *lift;
+        let d = &d;
         let mut spots: Vec<Cell> = self
             .rest_spots(d)
             .into_iter()
