@@ -14,9 +14,10 @@
 //!
 //! The judgement is the planner's own model ([`World::view_holding`]'s
 //! fusion and attitude term) on readings taken once per cluster: each
-//! slot's placement cameras (at the working altitude and with the jaws on
-//! the pin, the worse of the two counting), a block in the jaws, looking at one marker
-//! alone in each slot of the cluster, in the world as it stands when the
+//! slot's placement camera at the working altitude (and, where the scene
+//! counts markers `Throughout`, with the jaws on the pin, the worse of the
+//! two counting), a block in the jaws, looking at one marker alone in each
+//! slot of the cluster, in the world as it stands when the
 //! markers set off. What that leaves out (the other markers' plates, and
 //! the blocks the cluster itself gains as it is filled) only steers the
 //! choice: the walk to the chosen slots and every placement are then
@@ -57,6 +58,11 @@ impl Planner<'_> {
         if m == 0 || n <= m + 1 {
             return start;
         }
+        // The heights the scene counts a placement's markers at.
+        let heights = match self.scene.counted {
+            crate::scene::Counted::Working => 1,
+            crate::scene::Counted::Throughout => 2,
+        };
         // readings[h][s][d]: a marker standing in member d, seen from the
         // camera placing a block in member s, at the working altitude
         // (h = 0) and with the jaws on the pin (h = 1; `None`: not in
@@ -72,7 +78,7 @@ impl Planner<'_> {
             self.world.drop_marker(0, cells[members[d]]);
             for s in (0..n).filter(|&s| s != d) {
                 let cameras = self.world.block_cameras(&cells[members[s]]);
-                for (h, camera) in cameras.iter().enumerate() {
+                for (h, camera) in cameras.iter().enumerate().take(heights) {
                     readings[h][s][d] = self
                         .world
                         .sees_holding(camera, 0, hang)
@@ -98,7 +104,7 @@ impl Planner<'_> {
             for s in (0..n).filter(|s| !set.contains(s)) {
                 // The placement's worst height (`World::worst_view`).
                 let mut worst = (usize::MAX, f64::INFINITY);
-                for at in &readings {
+                for at in &readings[..heights] {
                     covs.clear();
                     arms.clear();
                     for &d in set {
