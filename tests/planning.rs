@@ -590,6 +590,15 @@ fn a_hop_whose_plate_would_hide_a_marker_on_the_way_is_a_blind_crossing() {
     assert_eq!(c.crossings, c.marker_moves, "{:?}", c.blind_crossings);
 }
 
+/// The outer corners of a marker face centred at `face`.
+fn face_corners(scene: &Scene, face: &Vector3<f64>) -> Vec<Vector3<f64>> {
+    let half = 0.5 * scene.marker_size;
+    [(-half, half), (half, half), (half, -half), (-half, -half)]
+        .iter()
+        .map(|&(dx, dy)| face + Vector3::new(dx, dy, 0.0))
+        .collect()
+}
+
 /// Whether the segment `a`–`b` passes through the box `lo`–`hi` (slabs).
 fn segment_hits_box(
     a: &Vector3<f64>,
@@ -646,11 +655,7 @@ fn a_marker_face_behind_a_neighbours_pin_is_not_in_view() {
     assert!(clear.look(&at, 0, None).is_ok());
     // Independently: some corner's line of sight crosses the pin's column
     // and none crosses the block's body (its footprint 0.98 of the pitch).
-    let half = 0.5 * scene.marker_size;
-    let corners: Vec<Vector3<f64>> = [(-half, half), (half, half), (half, -half), (-half, -half)]
-        .iter()
-        .map(|&(dx, dy)| face + Vector3::new(dx, dy, 0.0))
-        .collect();
+    let corners = face_corners(&scene, &face);
     let (b, pin) = (0.5 * 0.98 * p, 0.22 * p);
     let body = (Vector3::new(-b, -b, 0.0), Vector3::new(b, b, l));
     let column = (
@@ -741,11 +746,7 @@ fn a_marker_seen_over_a_neighbour_from_the_working_altitude_is_hidden_with_the_j
     assert_eq!(from, low_at);
     // Independently: from the lower camera some corner's line of sight
     // crosses the blocks' bodies or the pin, from the higher none does.
-    let half = 0.5 * working.marker_size;
-    let corners: Vec<Vector3<f64>> = [(-half, half), (half, half), (half, -half), (-half, -half)]
-        .iter()
-        .map(|&(dx, dy)| face + Vector3::new(dx, dy, 0.0))
-        .collect();
+    let corners = face_corners(&working, &face);
     let (b, pin) = (0.5 * 0.98 * p, 0.22 * p);
     let boxes = [
         (Vector3::new(-b, -b, 0.0), Vector3::new(b, b, 2.0 * l)),

@@ -302,12 +302,11 @@ fn seen(
     hang: Option<f64>,
 ) -> (Seen, nalgebra::Vector3<f64>) {
     let (view, camera) = world.worst_view(cameras, exclude, hang);
-    let camera = &camera;
     let unseen = (0..world.markers.len())
         .filter(|&m| Some(m) != exclude && !view.visible.contains(&m))
-        .filter_map(|m| world.look(camera, m, hang).err().map(|why| (m, why)))
+        .filter_map(|m| world.look(&camera, m, hang).err().map(|why| (m, why)))
         .collect();
-    (Seen { view, unseen }, *camera)
+    (Seen { view, unseen }, camera)
 }
 
 fn step(

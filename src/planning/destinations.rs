@@ -59,10 +59,7 @@ impl Planner<'_> {
             return start;
         }
         // The heights the scene counts a placement's markers at.
-        let heights = match self.scene.counted {
-            crate::scene::Counted::Working => 1,
-            crate::scene::Counted::Throughout => 2,
-        };
+        let heights = self.scene.counted.heights();
         // readings[h][s][d]: a marker standing in member d, seen from the
         // camera placing a block in member s, at the working altitude
         // (h = 0) and with the jaws on the pin (h = 1; `None`: not in

@@ -409,8 +409,10 @@ impl Planner<'_> {
         if self.lift_greedily(finished)? {
             return Ok(());
         }
-        let greedy = (self.world.clone(), self.actions.split_off(done));
-        self.world = world.clone();
+        let greedy = (
+            std::mem::replace(&mut self.world, world),
+            self.actions.split_off(done),
+        );
         let mut waiting = finished.dest.clone();
         if self.lift_search(finished, &mut waiting, &mut Vec::new()) {
             return Ok(());

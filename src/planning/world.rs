@@ -6,7 +6,7 @@
 
 use crate::physics::BlockGeometry;
 use crate::physics::{Occluder, Occluders};
-use crate::scene::{Cell, Counted, Scene};
+use crate::scene::{Cell, Scene};
 use crate::uncertainty::{
     Reading, ScaledNoise, certainty_from_lambda, fuse_covariances, fuse_with_attitude,
     largest_eigenvalue,
@@ -402,25 +402,27 @@ impl<'a> World<'a> {
     }
 
     /// The camera position while the jaws hold a marker plate resting in
-    /// cell `c` by its top, as the executor takes and sets down a plate:
-    /// `gripper_reach` below the camera, lower than the working altitude
-    /// (where neighbouring blocks hide more of the field).
+    /// cell `c` by its top (its hang above what it rests on), as the
+    /// executor takes and sets down a plate: `gripper_reach` below the
+    /// camera, lower than the working altitude (where neighbouring blocks
+    /// hide more of the field).
     pub fn camera_at_plate(&self, c: &Cell) -> Vector3<f64> {
-        let s = self.scene;
-        let g = BlockGeometry::for_grid(&s.grid);
-        let face = s.marker_face(c);
-        let jaws = c[2] as f64 * s.grid.layer + g.plate_top(s.plate_height);
-        Vector3::new(face.x, face.y, jaws + s.vehicle.gripper_reach)
+        self.camera_at_jaws(c, self.plate_hang())
     }
 
     /// The camera position while the jaws hold a block standing in cell
     /// `c` by the pin on its top, as the executor takes a block and sets
     /// one down.
     pub fn camera_at_block(&self, c: &Cell) -> Vector3<f64> {
+        self.camera_at_jaws(c, self.block_hang())
+    }
+
+    /// The camera over column `c` with the jaws `hang` m above the bottom
+    /// of its layer.
+    fn camera_at_jaws(&self, c: &Cell, hang: f64) -> Vector3<f64> {
         let s = self.scene;
-        let g = BlockGeometry::for_grid(&s.grid);
         let centre = s.slot_center(c);
-        let jaws = c[2] as f64 * s.grid.layer + g.height + g.pin_height;
+        let jaws = c[2] as f64 * s.grid.layer + hang;
         Vector3::new(centre.x, centre.y, jaws + s.vehicle.gripper_reach)
     }
 
@@ -699,10 +701,7 @@ impl<'a> World<'a> {
         exclude: Option<usize>,
         hang: Option<f64>,
     ) -> (View, Vector3<f64>) {
-        let heights = match self.scene.counted {
-            Counted::Working => 1,
-            Counted::Throughout => cameras.len(),
-        };
+        let heights = self.scene.counted.heights().min(cameras.len());
         let mut worst: Option<(View, Vector3<f64>)> = None;
         for camera in &cameras[..heights] {
             let view = self.view_holding(camera, exclude, hang);

@@ -123,6 +123,17 @@ pub enum Counted {
     Throughout,
 }
 
+impl Counted {
+    /// How many of a step's cameras count, the working altitude's first,
+    /// then the jaws' at the load.
+    pub fn heights(self) -> usize {
+        match self {
+            Counted::Working => 1,
+            Counted::Throughout => 2,
+        }
+    }
+}
+
 /// How the planner walks the markers from one cluster to the next.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Walk {
