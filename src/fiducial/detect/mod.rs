@@ -1,6 +1,8 @@
-//! The marker detector, on mono 8-bit frames: a local-contrast threshold,
-//! connected dark regions (labelled on runs, so a textured seabed's many
-//! dark blobs cost little), a quadrilateral from each region's convex hull,
+//! The marker detector, on mono 8-bit frames: a local-contrast threshold
+//! (at two scales, `threshold.rs`: the fine map's quadrilaterals read only
+//! where they differ from the coarse map's), connected dark regions
+//! (labelled on runs, so a textured seabed's many dark blobs cost little),
+//! a quadrilateral from each region's convex hull,
 //! bits sampled through the quadrilateral's homography and decoded in all
 //! four rotations against the dictionary (a quadrilateral whose border reads
 //! black but whose quiet zone or codeword reads off is read again on
@@ -23,7 +25,7 @@ use nalgebra::{Vector2, Vector3};
 use quad::quad;
 use refine::refine;
 use regions::regions;
-use threshold::threshold;
+use threshold::{Threshold, threshold};
 
 /// A mono image borrowed from its owner: row-major, one byte a pixel.
 #[derive(Clone, Copy, Debug)]
@@ -178,55 +180,88 @@ impl Detector {
         if w < 8 || h < 8 || image.pixels.len() < w * h {
             return Vec::new();
         }
-        let dark = threshold(image, self.config.min_contrast);
+        let Threshold { coarse, mixed } = threshold(image, self.config.min_contrast);
         let mut out: Vec<Detection> = Vec::new();
-        for region in regions(&dark, w, h) {
-            let Some(quad) = quad(&region, self.config.min_side) else {
-                continue;
-            };
-            // A small or blurred marker: its region's outline lies inside
-            // the edge and rounds the corners, so the cells and the quiet
-            // zone read off; the corners found on its edges read true.
-            let decoded = match self.decode(image, &quad, camera) {
-                Err(Miss::Near) => refine(
+        // The coarse pass's quadrilaterals: the mixed pass reads only those
+        // it outlines otherwise, away from the markers already found.
+        let mut seen: Vec<[Vector2<f64>; 4]> = Vec::new();
+        for (pass, dark) in std::iter::once(coarse).chain(mixed).enumerate() {
+            let found = out.len();
+            for region in regions(&dark, w, h) {
+                let Some(quad) = quad(&region, self.config.min_side) else {
+                    continue;
+                };
+                if pass == 0 {
+                    seen.push(quad);
+                } else {
+                    let centre = quad.iter().sum::<Vector2<f64>>() / 4.0;
+                    if out[..found].iter().any(|d| inside(&d.corners, &centre))
+                        || seen.iter().any(|c| same_quad(c, &quad))
+                    {
+                        continue;
+                    }
+                }
+                // A small or blurred marker: its region's outline lies inside
+                // the edge and rounds the corners, so the cells and the quiet
+                // zone read off; the corners found on its edges read true.
+                let decoded = match self.decode(image, &quad, camera) {
+                    Err(Miss::Near) => refine(
+                        image,
+                        &quad,
+                        self.dict.marker_cells(),
+                        camera,
+                        self.config.min_contrast,
+                    )
+                    .and_then(|q| self.decode(image, &q, camera).ok()),
+                    read => read.ok(),
+                };
+                let Some((mut d, contrast)) = decoded else {
+                    continue;
+                };
+                let Some(corners) = refine(
                     image,
-                    &quad,
+                    &d.corners,
                     self.dict.marker_cells(),
                     camera,
-                    self.config.min_contrast,
-                )
-                .and_then(|q| self.decode(image, &q, camera).ok()),
-                read => read.ok(),
-            };
-            let Some((mut d, contrast)) = decoded else {
-                continue;
-            };
-            let Some(corners) = refine(
-                image,
-                &d.corners,
-                self.dict.marker_cells(),
-                camera,
-                contrast,
-            ) else {
-                continue;
-            };
-            // With a camera, the corners must be the image of a square: a
-            // corner found in the wrong place (part of the marker hidden
-            // behind something with a straight edge) leaves a residual.
-            if let Some(cam) = camera
-                && square_residual(cam, &corners).is_none_or(|r| r > MAX_SQUARE_RESIDUAL)
-            {
-                continue;
+                    contrast,
+                ) else {
+                    continue;
+                };
+                // With a camera, the corners must be the image of a square: a
+                // corner found in the wrong place (part of the marker hidden
+                // behind something with a straight edge) leaves a residual.
+                if let Some(cam) = camera
+                    && square_residual(cam, &corners).is_none_or(|r| r > MAX_SQUARE_RESIDUAL)
+                {
+                    continue;
+                }
+                d.corners = corners;
+                out.push(d);
             }
-            d.corners = corners;
-            out.push(d);
         }
-        // The same marker found twice (a region split by noise): keep the
-        // clearer reading.
+        // The same marker found twice (by both thresholds, or in a region
+        // split by noise): keep the clearer reading.
         out.sort_by(|a, b| a.id.cmp(&b.id).then(b.margin.total_cmp(&a.margin)));
         out.dedup_by(|b, a| a.id == b.id && (a.corners[0] - b.corners[0]).norm() < 2.0);
         out
     }
+}
+
+/// Whether `p` lies inside the convex quadrilateral `q` (either winding).
+fn inside(q: &[Vector2<f64>; 4], p: &Vector2<f64>) -> bool {
+    let side = |i: usize| {
+        let (a, b) = (q[i], q[(i + 1) % 4]);
+        (b - a).perp(&(p - a))
+    };
+    let s = [side(0), side(1), side(2), side(3)];
+    s.iter().all(|&v| v > 0.0) || s.iter().all(|&v| v < 0.0)
+}
+
+/// Whether two quadrilaterals have their corners within a pixel of each
+/// other's (in any order).
+fn same_quad(a: &[Vector2<f64>; 4], b: &[Vector2<f64>; 4]) -> bool {
+    b.iter()
+        .all(|q| a.iter().any(|p| (p - q).norm_squared() <= 1.0))
 }
 
 /// Rotates a row-major n×n grid of bits (most significant first) a quarter
@@ -365,6 +400,43 @@ mod tests {
                 let e = (d.corners[i] - corners[(i + turns) % 4]).norm();
                 assert!(e < 0.05, "turns {turns}, corner {i}: {e} px");
             }
+        }
+    }
+
+    #[test]
+    fn a_dim_marker_beside_a_saturated_plate_is_found() {
+        // A far marker dim under the lamp (white 100, black 20) on dark
+        // water (10), and a plate nearer the lamp saturated (255) from the
+        // left edge to 6 px short of the marker's quiet zone: within the
+        // coarse window (8 to 16 px each way) of the whole left side of the
+        // zone, not within the fine one (4 to 8 px).
+        let (size, cell, origin) = (140, 8, 32);
+        let (px, corners) = drawn_marker(42, 0, cell, origin, size);
+        let px: Vec<u8> = px
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| match v {
+                _ if k % size < origin - 6 => 255,
+                220 => 100,
+                25 => 20,
+                _ => 10,
+            })
+            .collect();
+        let image = Gray {
+            width: size as u32,
+            height: size as u32,
+            pixels: &px,
+        };
+        let det = Detector::new(
+            Dictionary::of(super::super::Family::ArucoOriginal),
+            DetectorConfig::default(),
+        );
+        let found = det.detect(&image, None);
+        assert_eq!(found.len(), 1, "{found:?}");
+        assert_eq!((found[0].id, found[0].hamming), (42, 0));
+        for (i, (c, t)) in found[0].corners.iter().zip(&corners).enumerate() {
+            let e = (c - t).norm();
+            assert!(e < 0.05, "corner {i}: {e} px");
         }
     }
 }
