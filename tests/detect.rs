@@ -456,3 +456,81 @@ fn corrupted_and_random_files_never_panic_the_reader_or_the_detector() {
     }
     eprintln!("{decoded} of 150 damaged files still decoded; none panicked");
 }
+
+#[test]
+fn markers_beside_a_plate_carried_under_the_lamp_are_found() {
+    // dave_slab's drop of a marker hop as the twin flew it (seed 1, the
+    // vehicle settled over the drop with the plate in its jaws): two
+    // markers a cell aside and 0.85 m down, 59 px a side and 14° off
+    // axis, and the carried plate 0.5 m under the camera, 101 px, its
+    // white saturated under the lamp a few pixels from theirs.
+    let scene = common::scene("dave_slab.ron");
+    let grid = GridSpec::default();
+    let mut twin = Twin::new(
+        &scene.vehicle,
+        &scene.water,
+        200.0,
+        Vector3::new(0.0, 0.0, 5.0),
+    );
+    let (depth, carried) = (0.848, 0.51);
+    twin.spawn_marker(&grid, Vector3::new(-grid.pitch, 0.0, 0.0), FACE, 0);
+    twin.spawn_marker(&grid, Vector3::new(0.0, -grid.pitch, 0.0), FACE, 1);
+    twin.spawn_marker(&grid, Vector3::new(0.0, 0.0, depth - carried), FACE, 2);
+    let ids = vec![
+        scene.markers[0].id,
+        scene.markers[1].id,
+        scene.markers[2].id,
+    ];
+    let set = tidemark::render::MarkerSet {
+        family: scene.family,
+        ids: ids.clone(),
+        side: scene.marker_size,
+    };
+    let settings = RenderSettings::for_scene(&scene);
+    let mut r = Renderer::new(gpu(), &scene.camera, settings, &twin, set, 8).unwrap();
+    let p = Vector3::new(0.0, 0.0, FACE + depth);
+    let q = common::looking_down();
+    let frame = r.render(&twin, &p, &q, 0, 0.0).unwrap();
+    let truth = frame_truth(&twin, r.markers(), &scene.camera, &p, &q, 0, 0.0);
+    // The truth: all three in view, none hidden, the carried one the
+    // largest by far and the others where the flight saw them.
+    assert_eq!(truth.markers.len(), 3);
+    assert!(truth.markers.iter().all(|m| !m.occluded));
+    let near = &truth.markers[2];
+    assert!(near.side_px > 95.0 && near.off_axis_deg < 1.0, "{near:?}");
+    for m in &truth.markers[..2] {
+        assert!((55.0..65.0).contains(&m.side_px), "{m:?}");
+        assert!((12.0..16.0).contains(&m.off_axis_deg), "{m:?}");
+    }
+    // The carried plate's quiet zone saturates; the far ones' is dim.
+    let zone = |m: &tidemark::render::MarkerTruth| {
+        let c: Vec<Vector2<f64>> = m.corners_px.iter().map(|c| Vector2::from(*c)).collect();
+        let centre = c.iter().sum::<Vector2<f64>>() / 4.0;
+        // The zone's midline: a cell outside the 7-cell marker's border.
+        let mid: Vec<Vector2<f64>> = c
+            .iter()
+            .map(|k| centre + (k - centre) * 8.0 / 7.0)
+            .collect();
+        let mut v: Vec<u8> = (0..4)
+            .flat_map(|i| {
+                let (a, b) = (mid[i], mid[(i + 1) % 4]);
+                (1..20).map(move |t| a + (b - a) * (t as f64 / 20.0))
+            })
+            .map(|p| {
+                frame.pixels[p.y.round() as usize * frame.width as usize + p.x.round() as usize]
+            })
+            .collect();
+        v.sort();
+        v[v.len() / 2]
+    };
+    assert!(zone(near) >= 250, "carried: {}", zone(near));
+    for m in &truth.markers[..2] {
+        assert!(zone(m) < 130, "marker {}: {}", m.id, zone(m));
+    }
+    let det = Detector::new(Dictionary::of(scene.family), DetectorConfig::default());
+    let found = det.detect(&gray(&frame), Some(&scene.camera));
+    let (hits, _) = score(&found, &truth, 0.5, "beside the carried plate");
+    for id in ids {
+        assert!(hits.contains(&id), "marker {id} missed: found {hits:?}");
+    }
+}

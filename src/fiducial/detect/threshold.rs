@@ -81,24 +81,48 @@ impl Extremes {
         }
     }
 
-    /// The extremes over the 3×3 tiles around each tile.
+    /// The extremes over the 3×3 tiles around each tile (three across,
+    /// then three down).
     fn windows(&self) -> Extremes {
         let (tw, th) = (self.tw, self.th);
-        let mut lo = vec![255u8; tw * th];
-        let mut hi = vec![0u8; tw * th];
-        for ty in 0..th {
-            for tx in 0..tw {
-                let (mut a, mut b) = (255u8, 0u8);
-                for yy in ty.saturating_sub(1)..(ty + 2).min(th) {
-                    for xx in tx.saturating_sub(1)..(tx + 2).min(tw) {
-                        a = a.min(self.lo[yy * tw + xx]);
-                        b = b.max(self.hi[yy * tw + xx]);
+        let across = |v: &[u8], f: fn(u8, u8) -> u8| -> Vec<u8> {
+            let mut out = vec![0u8; tw * th];
+            for (row, o) in v.chunks_exact(tw).zip(out.chunks_exact_mut(tw)) {
+                for x in 0..tw {
+                    let mut m = row[x];
+                    if x > 0 {
+                        m = f(m, row[x - 1]);
+                    }
+                    if x + 1 < tw {
+                        m = f(m, row[x + 1]);
+                    }
+                    o[x] = m;
+                }
+            }
+            out
+        };
+        let down = |v: &[u8], f: fn(u8, u8) -> u8| -> Vec<u8> {
+            let mut out = v.to_vec();
+            for y in 0..th {
+                let o = &mut out[y * tw..][..tw];
+                if y > 0 {
+                    for (m, &u) in o.iter_mut().zip(&v[(y - 1) * tw..][..tw]) {
+                        *m = f(*m, u);
                     }
                 }
-                (lo[ty * tw + tx], hi[ty * tw + tx]) = (a, b);
+                if y + 1 < th {
+                    for (m, &u) in o.iter_mut().zip(&v[(y + 1) * tw..][..tw]) {
+                        *m = f(*m, u);
+                    }
+                }
             }
+            out
+        };
+        Extremes {
+            lo: down(&across(&self.lo, u8::min), u8::min),
+            hi: down(&across(&self.hi, u8::max), u8::max),
+            ..*self
         }
-        Extremes { lo, hi, ..*self }
     }
 
     /// Each window's midpoint, or -1 (nothing dark) where its black and
@@ -234,7 +258,8 @@ mod tests {
     }
 
     #[test]
-    fn tiles_of_twice_the_side_from_the_fine_ones_are_those_read_off_the_pixels() {
+    fn tiles_of_twice_the_side_from_the_fine_ones_are_those_read_off_the_pixels_and_so_are_their_windows()
+     {
         // Sides that no tile divides, so the last tiles are short.
         let (w, h) = (37, 29);
         let mut x = 12345u32;
@@ -247,7 +272,22 @@ mod tests {
         let g = gray(&px, w);
         let (a, b) = (Extremes::of(&g, 4).coarsened(), Extremes::of(&g, 8));
         assert_eq!((a.tile, a.tw, a.th), (b.tile, b.tw, b.th));
-        assert_eq!((a.lo, a.hi), (b.lo, b.hi));
+        assert_eq!((&a.lo, &a.hi), (&b.lo, &b.hi));
+        // And the windows, three by three tiles (fewer at the edges).
+        let win = a.windows();
+        for ty in 0..a.th {
+            for tx in 0..a.tw {
+                let (mut lo, mut hi) = (255u8, 0u8);
+                for y in ty.saturating_sub(1)..(ty + 2).min(a.th) {
+                    for x in tx.saturating_sub(1)..(tx + 2).min(a.tw) {
+                        lo = lo.min(a.lo[y * a.tw + x]);
+                        hi = hi.max(a.hi[y * a.tw + x]);
+                    }
+                }
+                let k = ty * a.tw + tx;
+                assert_eq!((win.lo[k], win.hi[k]), (lo, hi), "tile ({tx}, {ty})");
+            }
+        }
     }
 
     #[test]
