@@ -201,42 +201,9 @@ impl Detector {
                         continue;
                     }
                 }
-                // A small or blurred marker: its region's outline lies inside
-                // the edge and rounds the corners, so the cells and the quiet
-                // zone read off; the corners found on its edges read true.
-                let decoded = match self.decode(image, &quad, camera) {
-                    Err(Miss::Near) => refine(
-                        image,
-                        &quad,
-                        self.dict.marker_cells(),
-                        camera,
-                        self.config.min_contrast,
-                    )
-                    .and_then(|q| self.decode(image, &q, camera).ok()),
-                    read => read.ok(),
-                };
-                let Some((mut d, contrast)) = decoded else {
-                    continue;
-                };
-                let Some(corners) = refine(
-                    image,
-                    &d.corners,
-                    self.dict.marker_cells(),
-                    camera,
-                    contrast,
-                ) else {
-                    continue;
-                };
-                // With a camera, the corners must be the image of a square: a
-                // corner found in the wrong place (part of the marker hidden
-                // behind something with a straight edge) leaves a residual.
-                if let Some(cam) = camera
-                    && square_residual(cam, &corners).is_none_or(|r| r > MAX_SQUARE_RESIDUAL)
-                {
-                    continue;
+                if let Some(d) = self.read(image, &quad, camera) {
+                    out.push(d);
                 }
-                d.corners = corners;
-                out.push(d);
             }
         }
         // The same marker found twice (by both thresholds, or in a region
@@ -244,6 +211,49 @@ impl Detector {
         out.sort_by(|a, b| a.id.cmp(&b.id).then(b.margin.total_cmp(&a.margin)));
         out.dedup_by(|b, a| a.id == b.id && (a.corners[0] - b.corners[0]).norm() < 2.0);
         out
+    }
+
+    /// The marker a quadrilateral outlines, if it reads as one: decoded
+    /// (again on refined corners where it is `Miss::Near`), its corners
+    /// refined on the edges and, with a camera, the image of a square.
+    fn read(
+        &self,
+        image: &Gray,
+        quad: &[Vector2<f64>; 4],
+        camera: Option<&KannalaBrandt>,
+    ) -> Option<Detection> {
+        // A small or blurred marker: its region's outline lies inside
+        // the edge and rounds the corners, so the cells and the quiet
+        // zone read off; the corners found on its edges read true.
+        let decoded = match self.decode(image, quad, camera) {
+            Err(Miss::Near) => refine(
+                image,
+                quad,
+                self.dict.marker_cells(),
+                camera,
+                self.config.min_contrast,
+            )
+            .and_then(|q| self.decode(image, &q, camera).ok()),
+            read => read.ok(),
+        };
+        let (mut d, contrast) = decoded?;
+        let corners = refine(
+            image,
+            &d.corners,
+            self.dict.marker_cells(),
+            camera,
+            contrast,
+        )?;
+        // With a camera, the corners must be the image of a square: a
+        // corner found in the wrong place (part of the marker hidden
+        // behind something with a straight edge) leaves a residual.
+        if let Some(cam) = camera
+            && square_residual(cam, &corners).is_none_or(|r| r > MAX_SQUARE_RESIDUAL)
+        {
+            return None;
+        }
+        d.corners = corners;
+        Some(d)
     }
 }
 
