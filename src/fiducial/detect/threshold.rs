@@ -12,13 +12,11 @@ use super::Gray;
 /// Side (pixels) of the fine tiles; the coarse ones are twice this.
 const FINE_TILE: usize = 4;
 
-/// Side (pixels) of the coarse tiles.
-const COARSE_TILE: usize = 8;
-
 /// How many times the least contrast the fine window's own black and white
-/// must differ by for it to decide: a real edge (a marker's border against
-/// its quiet zone), not the sensor's noise in flat water, whose range over
-/// a fine window's 144 pixels can pass the least contrast alone.
+/// must differ by for it to decide (at least once, so its midpoint is a
+/// threshold): a real edge (a marker's border against its quiet zone), not
+/// the sensor's noise in flat water, whose range over a fine window's 144
+/// pixels can pass the least contrast alone.
 const EDGE: f64 = 2.0;
 
 /// The darkest and brightest pixel of each tile of side `tile` pixels
@@ -184,25 +182,19 @@ pub(super) struct Threshold {
 /// `min_contrast` (see `Threshold`).
 pub(super) fn threshold(image: &Gray, min_contrast: f64) -> Threshold {
     let fine = Extremes::of(image, FINE_TILE);
-    let mut coarse = fine.coarsened();
-    while coarse.tile < COARSE_TILE {
-        coarse = coarse.coarsened();
-    }
-    let coarse = coarse.windows();
-    let r = COARSE_TILE / FINE_TILE;
+    let coarse = fine.coarsened().windows();
     let fine = fine.windows();
     let coarse_mids = coarse.mids(min_contrast);
-    let fine_mids = fine.mids(min_contrast);
-    let mut mixed = Vec::with_capacity(fine_mids.len());
+    let mut mixed = Vec::with_capacity(fine.lo.len());
     let mut any = false;
     for ty in 0..fine.th {
         for tx in 0..fine.tw {
-            let (k, c) = (ty * fine.tw + tx, (ty / r) * coarse.tw + tx / r);
+            let (k, c) = (ty * fine.tw + tx, (ty / 2) * coarse.tw + tx / 2);
             let (lo, hi) = (fine.lo[k] as i16, fine.hi[k] as i16);
             let edge = (hi - lo) as f64 >= EDGE * min_contrast;
             if edge && coarse.hi[c] as i16 - hi > hi - lo {
                 any = true;
-                mixed.push(fine_mids[k]);
+                mixed.push((lo + hi) / 2);
             } else {
                 mixed.push(coarse_mids[c]);
             }
