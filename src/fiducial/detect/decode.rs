@@ -89,7 +89,7 @@ impl Detector {
         // border.
         let stray = black.iter().filter(|&&v| v > threshold).count();
         let grey = white.iter().filter(|&&v| v < threshold).count();
-        if stray > 2 || grey * 6 > white.len() || dark_side(&ring, wv - b) {
+        if stray > 2 || grey * 6 > white.len() || dark_side(&ring, wv, wv - b) {
             // A border that reads black but for a third of its cells: a
             // small marker whose corners are off by a pixel reads so, and
             // its cells read true on corners found on its edges.
@@ -203,13 +203,31 @@ fn cell_to_pixel<'a>(
 /// fitted in cell coordinates, and a side darker than it by 15% of the
 /// contrast (a block face standing in for a hidden strip of the marker)
 /// fails. (8% rejected far, foreshortened markers on plates with a narrow
-/// rim.)
-fn dark_side(ring: &[(usize, f64, f64, f64)], contrast: f64) -> bool {
-    let Some(plane) = fit_plane(ring) else {
+/// rim.) Samples brighter than the zone's median `white` by half the
+/// contrast are another, brighter surface in front of the zone (a plate a
+/// layer up whose lit side hides the rim): they hide nothing of the marker
+/// (a hidden border cell reads white and fails the border), so they take no
+/// part, neither in the plane, which they would tilt until a true side
+/// read dark, nor as a side's samples; unless they leave a side fewer than
+/// two samples (a whole side so bright is the light or a wrong square, and
+/// all samples count).
+fn dark_side(ring: &[(usize, f64, f64, f64)], white: f64, contrast: f64) -> bool {
+    let zone: Vec<_> = ring
+        .iter()
+        .copied()
+        .filter(|s| s.3 <= white + 0.5 * contrast)
+        .collect();
+    let kept = |side| zone.iter().filter(|s| s.0 == side).count();
+    let zone = if (0..4).all(|side| kept(side) >= 2) {
+        zone
+    } else {
+        ring.to_vec()
+    };
+    let Some(plane) = fit_plane(&zone) else {
         return false;
     };
     (0..4).any(|side| {
-        let r: Vec<f64> = ring
+        let r: Vec<f64> = zone
             .iter()
             .filter(|s| s.0 == side)
             .map(|&(_, u, v, value)| value - (plane[0] + plane[1] * u + plane[2] * v))
@@ -359,5 +377,47 @@ mod tests {
             pixels: &px,
         };
         assert_eq!(det.decode(&image, &quad, None).err(), Some(Miss::Near));
+    }
+
+    #[test]
+    fn a_brighter_surface_over_part_of_a_side_of_the_quiet_zone_is_no_dark_side() {
+        // A zone of 100 with a contrast of 80, seven samples a side of a
+        // marker seven cells wide (top, bottom, left, right).
+        let ring = |value: &dyn Fn(usize, usize) -> f64| -> Vec<(usize, f64, f64, f64)> {
+            let m = 7.0;
+            let mut ring = Vec::new();
+            for k in 0..7 {
+                let t = k as f64 + 0.5;
+                for (side, (u, v)) in [(t, -0.5), (t, m + 0.5), (-0.5, t), (m + 0.5, t)]
+                    .into_iter()
+                    .enumerate()
+                {
+                    ring.push((side, u, v, value(side, k)));
+                }
+            }
+            ring
+        };
+        let flat = ring(&|_, _| 100.0);
+        assert!(!dark_side(&flat, 100.0, 80.0));
+        // A side darker by 50 (the plane takes up a third of that as the
+        // light's fall): something stands in.
+        let darker = ring(&|side, _| if side == 0 { 50.0 } else { 100.0 });
+        assert!(dark_side(&darker, 100.0, 80.0));
+        // A lit face in front of four of the top's seven samples: with them
+        // in the plane, the plane tilts and the left and right sides read
+        // dark; without them the zone is flat.
+        let face = |side, k| if side == 0 && k >= 3 { 200.0 } else { 100.0 };
+        assert!(!dark_side(&ring(&face), 100.0, 80.0));
+        assert!(
+            dark_side(&ring(&face), 1000.0, 80.0),
+            "all samples in the plane"
+        );
+        // And a darker side still reads dark beside the face.
+        let both = ring(&|side, k| if side == 1 { 50.0 } else { face(side, k) });
+        assert!(dark_side(&both, 100.0, 80.0));
+        // The whole top that bright: every sample counts (the plane tilts
+        // and the sides read 25 below it).
+        let top = ring(&|side, _| if side == 0 { 200.0 } else { 100.0 });
+        assert!(dark_side(&top, 100.0, 80.0));
     }
 }

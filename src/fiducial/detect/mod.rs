@@ -449,4 +449,48 @@ mod tests {
             assert!(e < 0.05, "corner {i}: {e} px");
         }
     }
+
+    #[test]
+    fn a_dim_marker_whose_quiet_zone_a_lit_face_abuts_and_partly_hides_is_found() {
+        // The same dim marker (white 100, black 20, on water 10) under a
+        // plate a layer up: its lit side (200) runs along the top of the
+        // quiet zone from the third cell on, with no dark gap, and from the
+        // sixth cell on stands in front of the zone itself down to the
+        // border (a strip of the rim hidden, not of the border). Every
+        // window over the top of the zone holds the face's white; only the
+        // zone's own tiles hold its white.
+        let (size, cell, origin) = (140, 8, 32);
+        let (px, corners) = drawn_marker(42, 0, cell, origin, size);
+        let px: Vec<u8> = px
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| {
+                let (x, y) = (k % size, k / size);
+                let face = (y < origin && x >= origin + 3 * cell)
+                    || (y < origin + cell && x >= origin + 6 * cell && x < origin + 9 * cell);
+                match v {
+                    _ if face => 200,
+                    220 => 100,
+                    25 => 20,
+                    _ => 10,
+                }
+            })
+            .collect();
+        let image = Gray {
+            width: size as u32,
+            height: size as u32,
+            pixels: &px,
+        };
+        let det = Detector::new(
+            Dictionary::of(super::super::Family::ArucoOriginal),
+            DetectorConfig::default(),
+        );
+        let found = det.detect(&image, None);
+        assert_eq!(found.len(), 1, "{found:?}");
+        assert_eq!((found[0].id, found[0].hamming), (42, 0));
+        for (i, (c, t)) in found[0].corners.iter().zip(&corners).enumerate() {
+            let e = (c - t).norm();
+            assert!(e < 0.05, "corner {i}: {e} px");
+        }
+    }
 }

@@ -4,8 +4,10 @@
 //! much brighter surface lies within it (a plate carried in the jaws, 0.3 m
 //! under the lamp, saturates a few pixels from markers 0.9 m down), it
 //! takes that surface's light for the local white and reads a far marker's
-//! quiet zone dark; there the fine window (3×3 tiles of 4 px), whose black
-//! and white are the marker's own, decides instead.
+//! quiet zone dark; there the fine window (3×3 tiles of 4 px) decides
+//! instead, by its black and the dimmest of its tiles' whites: the marker's
+//! own, also where the brighter surface reaches into the fine window (a
+//! plate a layer up whose lit side abuts the quiet zone, with no dark gap).
 
 use super::Gray;
 
@@ -174,27 +176,46 @@ pub(super) struct Threshold {
     /// By the fine windows where the coarse window's white is another,
     /// brighter surface than the fine window's (brighter by more than the
     /// fine window's own contrast, itself at least `EDGE` times the least),
-    /// and as `coarse` elsewhere; `None` where no tile is so.
+    /// and as `coarse` elsewhere; `None` where no tile is so. A fine
+    /// window's white is the dimmest of its nine tiles' whites that stand
+    /// an edge above its black: a marker's quiet zone fills tiles of its
+    /// own beside the border, while a brighter surface abutting it shares
+    /// the window and would be the window's brightest.
     pub mixed: Option<Vec<u8>>,
 }
 
 /// Dark pixels where the local black and white differ by at least
 /// `min_contrast` (see `Threshold`).
 pub(super) fn threshold(image: &Gray, min_contrast: f64) -> Threshold {
-    let fine = Extremes::of(image, FINE_TILE);
-    let coarse = fine.coarsened().windows();
-    let fine = fine.windows();
+    let tiles = Extremes::of(image, FINE_TILE);
+    let coarse = tiles.coarsened().windows();
+    let fine = tiles.windows();
     let coarse_mids = coarse.mids(min_contrast);
     let mut mixed = Vec::with_capacity(fine.lo.len());
     let mut any = false;
+    let edge = EDGE * min_contrast;
     for ty in 0..fine.th {
         for tx in 0..fine.tw {
             let (k, c) = (ty * fine.tw + tx, (ty / 2) * coarse.tw + tx / 2);
-            let (lo, hi) = (fine.lo[k] as i16, fine.hi[k] as i16);
-            let edge = (hi - lo) as f64 >= EDGE * min_contrast;
-            if edge && coarse.hi[c] as i16 - hi > hi - lo {
+            let lo = fine.lo[k] as i16;
+            // The window's white: the dimmest of its tiles' whites that
+            // stand an edge above its black (none brighter than the
+            // window's, so none where the window has no edge).
+            let floor = lo + edge.ceil() as i16;
+            let mut white = i16::MAX;
+            if fine.hi[k] as i16 >= floor {
+                for y in ty.saturating_sub(1)..(ty + 2).min(fine.th) {
+                    for &v in &tiles.hi[y * fine.tw..][tx.saturating_sub(1)..(tx + 2).min(fine.tw)]
+                    {
+                        if v as i16 >= floor {
+                            white = white.min(v as i16);
+                        }
+                    }
+                }
+            }
+            if white < i16::MAX && coarse.hi[c] as i16 - white > white - lo {
                 any = true;
-                mixed.push((lo + hi) / 2);
+                mixed.push((lo + white) / 2);
             } else {
                 mixed.push(coarse_mids[c]);
             }
@@ -314,5 +335,34 @@ mod tests {
         for x in (0..28).chain(56..64) {
             assert_eq!(mixed[y * w + x], t.coarse[y * w + x], "column {x}");
         }
+    }
+
+    #[test]
+    fn a_dim_quiet_zone_that_a_brighter_surface_abuts_reads_white_beside_the_border() {
+        // No dark gap this time: a lit face (200) in columns 0..26, the
+        // zone (100) in 26..32, the border (20) in 32..48, the zone again.
+        // Every fine window over the zone holds the face's white too (the
+        // tile of columns 24..28 has both); the dimmest white of the one
+        // beside the border is the zone's own.
+        let (w, h) = (64, 64);
+        let value = |x: usize| match x {
+            0..26 => 200,
+            26..32 => 100,
+            32..48 => 20,
+            _ => 100,
+        };
+        let px: Vec<u8> = (0..w * h).map(|k| value(k % w)).collect();
+        let t = threshold(&gray(&px, w), 12.0);
+        let mixed = t.mixed.expect("the face is brighter than the zone");
+        let y = 30;
+        // By the coarse window (its white the face's) the zone reads dark
+        // and joins the border.
+        assert!((26..32).all(|x| t.coarse[y * w + x] == 1));
+        // By the fine one the zone's tile next to the border reads white
+        // (the tile next to the face, whose window holds no black, reads as
+        // the coarse window has it), and the border dark.
+        assert!((28..32).all(|x| mixed[y * w + x] == 0));
+        assert!((32..48).all(|x| mixed[y * w + x] == 1));
+        assert!((0..26).all(|x| mixed[y * w + x] == 0));
     }
 }
