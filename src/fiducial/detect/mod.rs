@@ -413,6 +413,27 @@ mod tests {
         }
     }
 
+    /// Marker 42 of the drawn image (`size` px square) found, alone, with
+    /// no bit corrected and its corners within 0.05 px of `corners`.
+    fn found_alone_and_true(px: &[u8], size: usize, corners: &[Vector2<f64>; 4]) {
+        let image = Gray {
+            width: size as u32,
+            height: size as u32,
+            pixels: px,
+        };
+        let det = Detector::new(
+            Dictionary::of(super::super::Family::ArucoOriginal),
+            DetectorConfig::default(),
+        );
+        let found = det.detect(&image, None);
+        assert_eq!(found.len(), 1, "{found:?}");
+        assert_eq!((found[0].id, found[0].hamming), (42, 0));
+        for (i, (c, t)) in found[0].corners.iter().zip(corners).enumerate() {
+            let e = (c - t).norm();
+            assert!(e < 0.05, "corner {i}: {e} px");
+        }
+    }
+
     #[test]
     fn a_dim_marker_beside_a_saturated_plate_is_found() {
         // A far marker dim under the lamp (white 100, black 20) on dark
@@ -432,22 +453,7 @@ mod tests {
                 _ => 10,
             })
             .collect();
-        let image = Gray {
-            width: size as u32,
-            height: size as u32,
-            pixels: &px,
-        };
-        let det = Detector::new(
-            Dictionary::of(super::super::Family::ArucoOriginal),
-            DetectorConfig::default(),
-        );
-        let found = det.detect(&image, None);
-        assert_eq!(found.len(), 1, "{found:?}");
-        assert_eq!((found[0].id, found[0].hamming), (42, 0));
-        for (i, (c, t)) in found[0].corners.iter().zip(&corners).enumerate() {
-            let e = (c - t).norm();
-            assert!(e < 0.05, "corner {i}: {e} px");
-        }
+        found_alone_and_true(&px, size, &corners);
     }
 
     #[test]
@@ -476,21 +482,6 @@ mod tests {
                 }
             })
             .collect();
-        let image = Gray {
-            width: size as u32,
-            height: size as u32,
-            pixels: &px,
-        };
-        let det = Detector::new(
-            Dictionary::of(super::super::Family::ArucoOriginal),
-            DetectorConfig::default(),
-        );
-        let found = det.detect(&image, None);
-        assert_eq!(found.len(), 1, "{found:?}");
-        assert_eq!((found[0].id, found[0].hamming), (42, 0));
-        for (i, (c, t)) in found[0].corners.iter().zip(&corners).enumerate() {
-            let e = (c - t).norm();
-            assert!(e < 0.05, "corner {i}: {e} px");
-        }
+        found_alone_and_true(&px, size, &corners);
     }
 }
