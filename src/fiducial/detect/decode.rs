@@ -218,12 +218,12 @@ fn dark_side(ring: &[(usize, f64, f64, f64)], white: f64, contrast: f64) -> bool
         .filter(|s| s.3 <= white + 0.5 * contrast)
         .collect();
     let kept = |side| zone.iter().filter(|s| s.0 == side).count();
-    let zone = if (0..4).all(|side| kept(side) >= 2) {
-        zone
+    let zone: &[_] = if (0..4).all(|side| kept(side) >= 2) {
+        &zone
     } else {
-        ring.to_vec()
+        ring
     };
-    let Some(plane) = fit_plane(&zone) else {
+    let Some(plane) = fit_plane(zone) else {
         return false;
     };
     (0..4).any(|side| {

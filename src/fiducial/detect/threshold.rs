@@ -200,10 +200,11 @@ pub(super) fn threshold(image: &Gray, min_contrast: f64) -> Threshold {
             let lo = fine.lo[k] as i16;
             // The window's white: the dimmest of its tiles' whites that
             // stand an edge above its black (none brighter than the
-            // window's, so none where the window has no edge).
+            // window's, so none where the window has no edge). Sought only
+            // where the least it can be, `floor`, would pass the test below.
             let floor = lo + edge.ceil() as i16;
             let mut white = i16::MAX;
-            if fine.hi[k] as i16 >= floor {
+            if fine.hi[k] as i16 >= floor && 2 * floor < coarse.hi[c] as i16 + lo {
                 for y in ty.saturating_sub(1)..(ty + 2).min(fine.th) {
                     for &v in &tiles.hi[y * fine.tw..][tx.saturating_sub(1)..(tx + 2).min(fine.tw)]
                     {
