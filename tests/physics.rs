@@ -475,3 +475,56 @@ fn a_plate_let_go_beside_the_foundation_comes_to_rest_on_the_seabed() {
         (after - before).norm()
     );
 }
+
+#[test]
+fn every_shipped_scene_backs_its_markers_printed_squares_with_their_plates() {
+    // The renderer prints each marker's whole square, quiet zone included
+    // (the dictionary's printed cells, one white cell beyond the black
+    // border on each side), on its plate's face. A print wider than the
+    // plate would stand out past the plate's collider: an occluder of the
+    // lower markers that neither the planner's nor the truth's shapes
+    // have. So a vertical line down through each corner of every printed
+    // square, just inside it, meets the plate it rests on.
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let mut scenes = 0;
+    for entry in std::fs::read_dir(&root).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().and_then(|e| e.to_str()) != Some("ron") {
+            continue;
+        }
+        let scene = tidemark::scene::Scene::load(&path).unwrap();
+        let dict = tidemark::fiducial::Dictionary::of(scene.family);
+        let half = 0.5 * scene.marker_size * dict.printed_cells() as f64
+            / dict.marker_cells() as f64
+            - 5e-4;
+        let mut t = Twin::from_scene(&scene, Vector3::new(0.0, 0.0, 5.0));
+        let mut plates = Vec::new();
+        for (i, m) in scene.markers.iter().enumerate() {
+            let base = scene.marker_face(&m.start) - Vector3::new(0.0, 0.0, scene.plate_height);
+            plates.push((
+                t.spawn_marker(&scene.grid, base, scene.plate_height, i),
+                base,
+            ));
+        }
+        t.step();
+        for (k, (plate, base)) in plates.iter().enumerate() {
+            let others: Vec<_> = plates
+                .iter()
+                .filter(|(p, _)| p != plate)
+                .map(|(p, _)| *p)
+                .collect();
+            for (sx, sy) in [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)] {
+                let corner = base + Vector3::new(sx * half, sy * half, 0.0);
+                let above = corner + Vector3::new(0.0, 0.0, 0.5);
+                let under = corner + Vector3::new(0.0, 0.0, 0.002);
+                assert!(
+                    t.line_blocked(&above, &under, &others),
+                    "{}: marker {k}'s printed corner ({sx}, {sy}) overhangs its plate",
+                    path.display()
+                );
+            }
+        }
+        scenes += 1;
+    }
+    assert!(scenes >= 7, "{scenes} scenes");
+}

@@ -31,6 +31,21 @@ impl Family {
         }
     }
 
+    /// Data cells along a side.
+    pub fn bits(self) -> usize {
+        match self {
+            Family::ArucoOriginal => 5,
+            Family::AprilTag36h11 => 6,
+        }
+    }
+
+    /// Side of the whole printed square (the quiet zone included) of a
+    /// marker whose black square is `side` m: one white cell beyond each
+    /// border cell, `bits + 4` cells where the marker proper has `bits + 2`.
+    pub fn printed_side(self, side: f64) -> f64 {
+        side * (self.bits() + 4) as f64 / (self.bits() + 2) as f64
+    }
+
     pub fn id_count(self) -> u32 {
         match self {
             Family::ArucoOriginal => 1024,
@@ -56,10 +71,11 @@ pub struct Dictionary {
 impl Dictionary {
     /// The dictionary of a family.
     pub fn of(family: Family) -> Dictionary {
-        let (text, bits) = match family {
-            Family::ArucoOriginal => (ARUCO_ORIGINAL, 5),
-            Family::AprilTag36h11 => (APRILTAG_36H11, 6),
+        let text = match family {
+            Family::ArucoOriginal => ARUCO_ORIGINAL,
+            Family::AprilTag36h11 => APRILTAG_36H11,
         };
+        let bits = family.bits();
         let codes: Vec<u64> = text
             .lines()
             .map(str::trim)

@@ -127,14 +127,18 @@ impl BlockGeometry {
         self.socketed_body(self.plate_top(face_height), half_side)
     }
 
-    /// Half the side of a plate carrying a marker of side `marker` (m):
-    /// the printed square with its white border and a rim of 3 mm, but
-    /// never thinner round the socket than a tenth of the pitch allows and
-    /// never wider than a block. Narrower than a block, so that a carried
-    /// plate hides less of the camera's view.
-    pub fn plate_half_side(&self, marker: f64) -> f64 {
+    /// Half the side of a plate carrying a printed square of side
+    /// `printed` (m, the marker with its white quiet zone,
+    /// `Family::printed_side`): the whole sheet and a rim of 3 mm beyond
+    /// it, so that no part of the print overhangs the plate's body (an
+    /// overhang would hide a lower marker from the camera with nothing in
+    /// the planner's or the truth's shapes to say so), but never thinner
+    /// round the socket than a tenth of the pitch allows and never wider
+    /// than a block. Narrower than a block, so that a carried plate hides
+    /// less of the camera's view.
+    pub fn plate_half_side(&self, printed: f64) -> f64 {
         let pitch = self.half_side / BLOCK_HALF_SIDE;
-        (0.575 * marker + 0.003)
+        (0.5 * printed + 0.003)
             .max(self.socket_mouth + 0.05 * pitch)
             .min(self.half_side)
     }

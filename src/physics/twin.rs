@@ -185,8 +185,9 @@ pub struct Twin {
     foundations: Vec<(GridSpec, Vec<[i32; 2]>)>,
     /// The seabed's top, if one was added (m).
     seabed: Option<f64>,
-    /// Side of the markers the plates carry, m (sizes the plates).
-    pub marker_size: f64,
+    /// Side of the printed squares the plates carry, quiet zone included,
+    /// m (`Family::printed_side`; sizes the plates).
+    pub marker_printed: f64,
 }
 
 impl Twin {
@@ -266,7 +267,7 @@ impl Twin {
             bodies: Vec::new(),
             foundations: Vec::new(),
             seabed: None,
-            marker_size: 0.1143,
+            marker_printed: crate::fiducial::Family::ArucoOriginal.printed_side(0.1143),
         }
     }
 
@@ -278,7 +279,7 @@ impl Twin {
     pub fn from_scene(scene: &crate::scene::Scene, position: Vector3<f64>) -> Twin {
         let mut twin = Twin::new(&scene.vehicle, &scene.water, scene.physics_rate, position);
         twin.seed(scene.seed);
-        twin.marker_size = scene.marker_size;
+        twin.marker_printed = scene.family.printed_side(scene.marker_size);
         let trim = twin.hydro.neutral_volume() - twin.volume;
         twin.ballast = trim.clamp(0.0, scene.vehicle.ballast_capacity);
         twin.set_ballast(trim);
@@ -677,7 +678,7 @@ impl Twin {
             .angular_damping(2.0)
             .build();
         let handle = self.world.bodies.insert(body);
-        let half_side = geometry.plate_half_side(self.marker_size);
+        let half_side = geometry.plate_half_side(self.marker_printed);
         let mut c = compound(&geometry.plate_pieces(face_height, half_side), density);
         c.set_mass(PLATE_MASS as f32);
         self.world

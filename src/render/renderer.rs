@@ -891,9 +891,9 @@ fn world_parts(
         })
         .unwrap_or((
             geometry.plate_top(0.0),
-            geometry.plate_half_side(twin.marker_size),
+            geometry.plate_half_side(twin.marker_printed),
         ));
-    let printed = markers.side * dict.printed_cells() as f64 / dict.marker_cells() as f64;
+    let printed = dict.family.printed_side(markers.side);
     let mut foundation = Mesh::default();
     let (mut lo, mut hi) = (
         Vector3::repeat(f64::INFINITY),
