@@ -498,9 +498,11 @@ fn dave_slab_plans_its_build_in_no_more_steps_than_the_paper_with_two_markers_in
     // detection field says the detector finds it, and at the jaws' height
     // too (`counted: Throughout`): no more steps than the paper's (70),
     // every block once, two markers in view at every step and past the
-    // plate on every move, at P ≥ 0.97 (0.992). Its last lift needs the
+    // plate on every move, at P ≥ 0.97 (0.988). Its last lift needs the
     // search over lift orders: the greedy order leaves the last plate's
-    // pickup with one marker in view.
+    // pickup with one marker in view, and with the plates as wide as their
+    // print no order but the search's, asked for plates flown up in view,
+    // lifts the last plate past two markers.
     let path = root().join("scenes/dave_slab.ron");
     let scene = Scene::load(&path).unwrap();
     assert!(scene.detection.is_some());
@@ -515,9 +517,11 @@ fn dave_slab_plans_its_build_in_no_more_steps_than_the_paper_with_two_markers_in
     assert!(c.p_success >= 0.97, "{}", c.p_success);
     // Counted at the working altitude alone, by the same field, with the
     // farthest destinations (69 steps), it plans a build whose grasps the
-    // recount finds short: first the pickup of marker 0 at (4, 0, 0), the
-    // move in which the rendered run of that plan (2026-12-24, seed 1) saw
-    // one marker on 267 camera ticks while the jaws closed on the plate.
+    // recount finds short: first a pickup, as in the rendered run of that
+    // plan (2026-12-24, seed 1, plates then narrower than their print),
+    // which saw one marker on 267 camera ticks while the jaws closed on the
+    // plate of marker 0 at (4, 0, 0); with the plates as wide as their
+    // print, the plate at (6, 0, 0).
     let text = std::fs::read_to_string(&path).unwrap();
     let working = text
         .replace("counted: Throughout", "counted: Working")
@@ -531,7 +535,7 @@ fn dave_slab_plans_its_build_in_no_more_steps_than_the_paper_with_two_markers_in
     assert!(grasp.short > 0 && grasp.two_in_view < 1.0, "{grasp:?}");
     let first = grasp.first_short.unwrap();
     assert!(
-        first.starts_with("action 32 (Pickup at (4, 0, 0))"),
+        first.starts_with("action 30 (Pickup at (6, 0, 0))"),
         "{first}"
     );
 }

@@ -401,21 +401,28 @@ impl Planner<'_> {
 
     /// Each marker onto a placed block of the cluster, one layer up, and a
     /// block where it stood; first a marker whose pickup the others cover.
-    /// Where that greedy order leaves a step uncovered, a search over the
-    /// orders and the best few spots of each (`lift_search`) takes its
-    /// place if it finds every step covered.
+    /// Where that greedy order leaves a step uncovered, or a plate that
+    /// cannot be flown up with two markers in view past it, a search over
+    /// the orders and the best few spots of each (`lift_search`) takes its
+    /// place if it finds every step covered and every plate flown in view;
+    /// failing that, the greedy order if its steps are covered, else a
+    /// search for covered steps alone.
     fn lift_markers(&mut self, finished: &Finished) -> Result<(), Error> {
         let (world, done) = (self.world.clone(), self.actions.len());
-        if self.lift_greedily(finished)? {
+        let (covered, flown) = self.lift_greedily(finished)?;
+        if covered && flown {
             return Ok(());
         }
         let greedy = (
             std::mem::replace(&mut self.world, world),
             self.actions.split_off(done),
         );
-        let mut waiting = finished.dest.clone();
-        if self.lift_search(finished, &mut waiting, &mut Vec::new()) {
-            return Ok(());
+        let tries: &[bool] = if covered { &[true] } else { &[true, false] };
+        for &cross in tries {
+            let mut waiting = finished.dest.clone();
+            if self.lift_search(finished, &mut waiting, &mut Vec::new(), cross) {
+                return Ok(());
+            }
         }
         // The greedy's, the checker says what it costs.
         self.world = greedy.0;
@@ -425,12 +432,13 @@ impl Planner<'_> {
     }
 
     /// `lift_markers`' greedy order; whether every pickup, drop and
-    /// placement it made is covered.
-    fn lift_greedily(&mut self, finished: &Finished) -> Result<bool, Error> {
+    /// placement it made is covered, and whether every plate can be flown
+    /// up with two markers in view past it.
+    fn lift_greedily(&mut self, finished: &Finished) -> Result<(bool, bool), Error> {
         let (layer, in_cluster) = (finished.layer, &finished.on_top);
         let mut waiting = finished.dest.clone();
         let mut lifted: Vec<usize> = Vec::new();
-        let mut covered = true;
+        let (mut covered, mut flown) = (true, true);
         while !waiting.is_empty() {
             let pick = (0..waiting.len()).find(|&w| {
                 let mk = self
@@ -453,7 +461,7 @@ impl Planner<'_> {
                 lifted: &lifted,
                 in_cluster,
             };
-            let Some((up, valid)) = self.lift_spot(&lift) else {
+            let Some((up, valid, crossed)) = self.lift_spot(&lift) else {
                 return Err(plan_error(
                     self.scene,
                     "foundation",
@@ -461,24 +469,27 @@ impl Planner<'_> {
                 ));
             };
             covered &= valid;
+            flown &= crossed;
             self.move_marker(mk, up);
             lifted.push(mk);
             self.place(d);
         }
-        Ok(covered)
+        Ok((covered, flown))
     }
 
     /// A depth-first search for a lift of the markers still `waiting`
     /// (`lifted` those already up) in which every pickup, drop and the
-    /// placement after it is covered: any marker whose pickup the others
-    /// cover, to any of the `LIFT_TRIES` best spots `lift_spot` would take
-    /// with the same rules. Whether it found one (its actions pushed); the
-    /// world and the actions are as they were if not.
+    /// placement after it is covered (and, with `cross`, every plate flown
+    /// up with two markers in view past it): any marker whose pickup the
+    /// others cover, to any of the `LIFT_TRIES` best spots `lift_spot`
+    /// would take with the same rules. Whether it found one (its actions
+    /// pushed); the world and the actions are as they were if not.
     fn lift_search(
         &mut self,
         finished: &Finished,
         waiting: &mut Vec<Cell>,
         lifted: &mut Vec<usize>,
+        cross: bool,
     ) -> bool {
         if waiting.is_empty() {
             return true;
@@ -493,20 +504,37 @@ impl Planner<'_> {
                 continue;
             }
             waiting.remove(w);
-            let spots = self.lift_options(&Lift {
+            let lift = Lift {
                 layer: finished.layer,
                 d,
                 mk,
                 waiting,
                 lifted,
                 in_cluster: &finished.on_top,
-            });
+            };
+            let spots = if cross {
+                // Asked lazily, as in `lift_spot`: the first that can be
+                // flown to.
+                let (_, order) = self.lift_order(&lift);
+                let mut spots = Vec::with_capacity(LIFT_TRIES);
+                for c in order {
+                    if spots.len() == LIFT_TRIES {
+                        break;
+                    }
+                    if self.crossable(mk, &c) {
+                        spots.push(c);
+                    }
+                }
+                spots
+            } else {
+                self.lift_options(&lift)
+            };
             for up in spots.into_iter().take(LIFT_TRIES) {
                 let (world, done) = (self.world.clone(), self.actions.len());
                 self.move_marker(mk, up);
                 self.place(d);
                 lifted.push(mk);
-                if self.lift_search(finished, waiting, lifted) {
+                if self.lift_search(finished, waiting, lifted, cross) {
                     return true;
                 }
                 lifted.pop();
@@ -523,26 +551,26 @@ impl Planner<'_> {
     /// spot that is not an empty slot of this layer; of those, the best
     /// covered that leaves the markers still `waiting` covered and the
     /// block then placed at `d` covered (`lift_options`' first), with
-    /// whether it is such a spot: failing any, the first covered spot,
-    /// failing that the first at all (the checker will say what it costs).
-    fn lift_spot(&mut self, lift: &Lift<'_>) -> Option<(Cell, bool)> {
+    /// whether it is such a spot and whether the plate can be flown there
+    /// in view: the first such spot it can, else the first such spot,
+    /// failing any, the first covered spot, failing that the first at all
+    /// (the checker will say what it costs).
+    fn lift_spot(&mut self, lift: &Lift<'_>) -> Option<(Cell, bool, bool)> {
         let (spots, order) = self.lift_order(lift);
         let mk = lift.mk;
         // Asked lazily: whether a plate can be flown somewhere is a search.
-        let up = order
-            .iter()
-            .copied()
-            .find(|c| self.crossable(mk, c))
-            .or(order.first().copied());
-        if let Some(c) = up {
-            return Some((c, true));
+        if let Some(c) = order.iter().copied().find(|c| self.crossable(mk, c)) {
+            return Some((c, true, true));
+        }
+        if let Some(c) = order.first().copied() {
+            return Some((c, true, false));
         }
         spots
             .iter()
             .copied()
             .find(|c| self.drop_covered(c, mk))
             .or(spots.first().copied())
-            .map(|c| (c, false))
+            .map(|c| (c, false, false))
     }
 
     /// The spots that keep `lift_spot`'s rules in its order of preference:
@@ -551,14 +579,8 @@ impl Planner<'_> {
     fn lift_options(&mut self, lift: &Lift<'_>) -> Vec<Cell> {
         let (_, order) = self.lift_order(lift);
         let mk = lift.mk;
-        let (mut flown, mut blind) = (Vec::new(), Vec::new());
-        for c in order {
-            if self.crossable(mk, &c) {
-                flown.push(c);
-            } else {
-                blind.push(c);
-            }
-        }
+        let (mut flown, blind): (Vec<Cell>, Vec<Cell>) =
+            order.into_iter().partition(|c| self.crossable(mk, c));
         flown.extend(blind);
         flown
     }

@@ -74,8 +74,11 @@ pub(super) struct Try {
 /// `BUDGET_SLOTS` slots, as many again for each `BUDGET_SLOTS` more (a
 /// wider layer has longer walks between its clusters: Table I's 100-slot
 /// layers at r = 2.0 need twice the budget for their walk of 237 steps).
-const EXPANSIONS: usize = 500;
-const CHECKS: usize = 2000;
+/// Half these found no walk in view off `dave_slab`'s first cluster of
+/// its second layer once its plates were as wide as their print (a
+/// carried plate hides more), and it flew that hop blind.
+const EXPANSIONS: usize = 1000;
+const CHECKS: usize = 4000;
 const BUDGET_SLOTS: usize = 64;
 
 /// What a hop costs extra, in steps, whose plate must side-step to be
