@@ -355,12 +355,12 @@ fn retried(seed: u64, index: usize, limit: f64) -> tidemark::control::ActionOutc
     a
 }
 
-/// Seed 44, action 6 (marker 0 from [0, 0, 0] to [0, −1, 0]): the grasp
+/// Seed 61, action 0 (marker 1 from [2, 1, 0] to [3, 0, 0]): the grasp
 /// closes on nothing; the vehicle opens, goes back up, settles and comes
 /// down again, and takes the plate.
 #[test]
 fn a_grasp_that_missed_is_tried_again_and_the_action_succeeds() {
-    let a = retried(44, 6, 470.0);
+    let a = retried(61, 0, 150.0);
     assert_eq!(a.retries[0].cause, RetryCause::GraspMissed);
     assert_eq!(a.retries[0].reason, "the gripper closed on nothing");
     // Open, up, settle, down, close: about half a minute.
@@ -383,13 +383,13 @@ fn a_plate_that_binds_on_its_pin_is_let_go_and_taken_again() {
     );
 }
 
-/// Seed 5, action 0: the drop is judged by the depth sensor before the
+/// Seed 35, action 0: the drop is judged by the depth sensor before the
 /// jaws open. Brought down, the plate stood more than the seat margin
 /// above its seat (caught on the pin's side); the vehicle goes up with
 /// it, settles, comes down again, and the plate seats.
 #[test]
 fn a_drop_that_stood_above_its_seat_is_tried_again_before_the_jaws_open() {
-    let a = retried(5, 0, 70.0);
+    let a = retried(35, 0, 150.0);
     assert_eq!(a.retries[0].cause, RetryCause::NotSeated);
     assert!(
         a.retries[0]
@@ -400,14 +400,14 @@ fn a_drop_that_stood_above_its_seat_is_tried_again_before_the_jaws_open() {
     );
 }
 
-/// Seed 40, action 20 (the block for [6, 0, 0]): let go and felt for, the
+/// Seed 185, action 7 (the block for [0, 0, 0]): let go and felt for, the
 /// block was under the jaws neither where it was let go nor a pin's
 /// height up (the vehicle had drifted off it); the vehicle opens, goes
 /// up, settles over the slot, comes down and feels again, and finds it
 /// seated.
 #[test]
 fn a_block_not_felt_after_it_was_let_go_is_felt_for_again_from_over_its_slot() {
-    let a = retried(40, 20, 1410.0);
+    let a = retried(185, 7, 800.0);
     assert_eq!(a.retries[0].cause, RetryCause::NotFelt);
     assert_eq!(
         a.retries[0].reason,
@@ -421,7 +421,7 @@ fn a_block_not_felt_after_it_was_let_go_is_felt_for_again_from_over_its_slot() {
 fn two_hop_with_the_rendered_source_succeeds() {
     // The real loop for the whole mission: wgpu frames at the camera's
     // 1440×1080 through the detector, square-marker PnP and fusion, each
-    // fix a camera period after its frame, all 40 actions of the two-hop
+    // fix a camera period after its frame, all 44 actions of the two-hop
     // plan. Lavapipe, the remap on the host's cores as `RemapAt::Auto` puts
     // it there, takes 17–25 minutes on two cores (1002 s alone, 1459 s
     // sharing them with a build, on 2026-12-21; each block set down, let
@@ -433,7 +433,8 @@ fn two_hop_with_the_rendered_source_succeeds() {
     let config = MissionConfig::new(SourceKind::Rendered, level("realistic"), 1);
     let r = run(&s, None, &config, &mut |_| {}).unwrap();
     assert!(r.success, "{:?}", r.failure);
-    assert_eq!((r.actions_done, r.blocks_seated), (40, 14));
+    let planned = plan(&s, s.cluster_radius).unwrap().actions.len();
+    assert_eq!((r.actions_done, r.blocks_seated), (planned, 14));
     for o in &r.actions {
         let e = o.placement_error.unwrap();
         assert!(e.seated && e.lateral < 0.002, "{o:?}");

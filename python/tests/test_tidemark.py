@@ -35,7 +35,8 @@ def test_a_mission_stepped_from_python_reports_what_the_cli_reports(cli, scenes,
         ticks += 100
     report = mission.report()
 
-    assert report["success"] and report["actions_done"] == 40
+    planned = len(tidemark.plan(tidemark.Scene.load(scene)))
+    assert report["success"] and report["actions_done"] == planned
     assert without_timing(report) == without_timing(expected)
     # The JSON text too, but for the wall time.
     assert without_timing(json.loads(mission.report_json())) == without_timing(expected)
