@@ -279,7 +279,7 @@ impl Twin {
     pub fn from_scene(scene: &crate::scene::Scene, position: Vector3<f64>) -> Twin {
         let mut twin = Twin::new(&scene.vehicle, &scene.water, scene.physics_rate, position);
         twin.seed(scene.seed);
-        twin.marker_printed = scene.family.printed_side(scene.marker_size);
+        twin.marker_printed = scene.printed_side();
         let trim = twin.hydro.neutral_volume() - twin.volume;
         twin.ballast = trim.clamp(0.0, scene.vehicle.ballast_capacity);
         twin.set_ballast(trim);

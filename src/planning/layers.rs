@@ -516,16 +516,11 @@ impl Planner<'_> {
                 // Asked lazily, as in `lift_spot`: the first that can be
                 // flown to.
                 let (_, order) = self.lift_order(&lift);
-                let mut spots = Vec::with_capacity(LIFT_TRIES);
-                for c in order {
-                    if spots.len() == LIFT_TRIES {
-                        break;
-                    }
-                    if self.crossable(mk, &c) {
-                        spots.push(c);
-                    }
-                }
-                spots
+                order
+                    .into_iter()
+                    .filter(|c| self.crossable(mk, c))
+                    .take(LIFT_TRIES)
+                    .collect()
             } else {
                 self.lift_options(&lift)
             };

@@ -307,7 +307,7 @@ impl<'a> World<'a> {
             scene.foundation_min,
             scene.foundation_max,
             layers,
-            2.0 * g.plate_half_side(scene.family.printed_side(scene.marker_size)),
+            2.0 * g.plate_half_side(scene.printed_side()),
             g.plate_top(scene.plate_height),
         )
         .with_pins(g.pin_base, g.pin_height);
@@ -457,7 +457,7 @@ impl<'a> World<'a> {
     pub fn load_box(&self, camera: &Vector3<f64>, hang: f64) -> (Vector3<f64>, Vector3<f64>) {
         let g = BlockGeometry::for_grid(&self.scene.grid);
         let mut half = if (hang - self.plate_hang()).abs() < 1e-12 {
-            g.plate_half_side(self.scene.family.printed_side(self.scene.marker_size))
+            g.plate_half_side(self.scene.printed_side())
         } else {
             g.half_side
         };

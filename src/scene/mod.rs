@@ -603,6 +603,12 @@ impl Scene {
         )
     }
 
+    /// Side of a marker's whole printed square, quiet zone included, m
+    /// (`Family::printed_side`): what sizes the plates.
+    pub fn printed_side(&self) -> f64 {
+        self.family.printed_side(self.marker_size)
+    }
+
     /// World position of the face centre of a marker resting in cell `c`
     /// (on the foundation for k = 0, else on top of the block below).
     pub fn marker_face(&self, c: &Cell) -> Vector3<f64> {
