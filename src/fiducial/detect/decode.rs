@@ -15,7 +15,7 @@ impl Detector {
         image: &Gray,
         quad: &[Vector2<f64>; 4],
         camera: Option<&KannalaBrandt>,
-    ) -> Result<(Detection, f64), Miss> {
+    ) -> Result<(Detection, Levels), Miss> {
         let cells = Cells {
             image,
             to_pixel: cell_to_pixel(quad, camera, self.dict.marker_cells() as f64)
@@ -34,7 +34,11 @@ impl Detector {
             hamming,
             margin,
         };
-        Ok((detection, frame.white - frame.black))
+        let levels = Levels {
+            contrast: frame.white - frame.black,
+            white: frame.white,
+        };
+        Ok((detection, levels))
     }
 
     /// The border's black and the quiet zone's white, if they read as a
@@ -116,6 +120,14 @@ impl Detector {
             .min_by_key(|&(d, _, _)| d)?;
         (best <= self.max_hamming).then_some((best, id, turns))
     }
+}
+
+/// A decoded marker's light as its frame read it: the black-to-white step
+/// and the quiet zone's white (medians over the border and the zone).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Levels {
+    pub contrast: f64,
+    pub white: f64,
 }
 
 /// Why a quadrilateral did not decode.
@@ -357,7 +369,7 @@ mod tests {
                 height: size as u32,
                 pixels: &px,
             };
-            let (d, contrast) = det.decode(&image, &quad, None).expect("it decodes");
+            let (d, Levels { contrast, .. }) = det.decode(&image, &quad, None).expect("it decodes");
             assert_eq!((d.id, d.hamming), (300, 0));
             assert_eq!(d.corners[0], quad[turns]);
             assert!((contrast - 195.0).abs() < 1.0, "{contrast}");

@@ -232,17 +232,19 @@ impl Detector {
                 self.dict.marker_cells(),
                 camera,
                 self.config.min_contrast,
+                None,
             )
             .and_then(|q| self.decode(image, &q, camera).ok()),
             read => read.ok(),
         };
-        let (mut d, contrast) = decoded?;
+        let (mut d, levels) = decoded?;
         let corners = refine(
             image,
             &d.corners,
             self.dict.marker_cells(),
             camera,
-            contrast,
+            levels.contrast,
+            Some(levels.white),
         )?;
         // With a camera, the corners must be the image of a square: a
         // corner found in the wrong place (part of the marker hidden

@@ -13,13 +13,15 @@ const MAX_EDGE_RESIDUAL: f64 = 0.6;
 /// Corners refined on the image: along each side, the half-way crossings
 /// from the black border to the quiet zone, fitted and intersected. Sides
 /// are great circles of bearings under the camera model, or image lines.
-/// `contrast` is the marker's black-to-white step as decoding read it.
+/// `contrast` is the marker's black-to-white step as decoding read it, and
+/// `white` its quiet zone's white where decoding read one.
 pub(super) fn refine(
     image: &Gray,
     corners: &[Vector2<f64>; 4],
     cells: usize,
     camera: Option<&KannalaBrandt>,
     contrast: f64,
+    white: Option<f64>,
 ) -> Option<[Vector2<f64>; 4]> {
     // A scan counts where it steps by 10 grey levels, or by 40% of the
     // marker's own contrast where that is smaller (a far marker at the
@@ -30,7 +32,8 @@ pub(super) fn refine(
         let centre = c.iter().sum::<Vector2<f64>>() / 4.0;
         let mut lines = [Vector3::zeros(); 4];
         for i in 0..4 {
-            let points = side_points(image, &c[i], &c[(i + 1) % 4], &centre, cells, min_step);
+            let scans = side_points(image, &c[i], &c[(i + 1) % 4], &centre, cells, min_step);
+            let points = edge_points(&scans, white.map(|w| w + 0.5 * contrast));
             // A side must show its edge nearly all along, and straight (a
             // great circle under the camera): a side cut by something in
             // front of it fails, and the marker is not reported.
@@ -51,8 +54,28 @@ pub(super) fn refine(
     Some(c)
 }
 
+/// The edge points of a side's scans, less those whose white is brighter
+/// than `brightest`: a brighter surface stands just beyond a quiet zone that
+/// is narrow there (or hidden), and half-way to its white lies out in the
+/// zone, not on the border's edge (decoding leaves such quiet-zone samples
+/// out by the same rule, `decode::dark_side`). Where that would leave a
+/// side under 10 points, all count.
+fn edge_points(scans: &[(Vector2<f64>, f64)], brightest: Option<f64>) -> Vec<Vector2<f64>> {
+    let kept: Vec<Vector2<f64>> = scans
+        .iter()
+        .filter(|s| brightest.is_none_or(|b| s.1 <= b))
+        .map(|s| s.0)
+        .collect();
+    if kept.len() >= 10 {
+        kept
+    } else {
+        scans.iter().map(|s| s.0).collect()
+    }
+}
+
 /// Edge points along the side from `a` to `b` (the marker's centre at
-/// `centre`): 13 scans across it, half a cell in and out.
+/// `centre`), each with the white its scan read: 13 scans across it, half
+/// a cell in and out.
 fn side_points(
     image: &Gray,
     a: &Vector2<f64>,
@@ -60,7 +83,7 @@ fn side_points(
     centre: &Vector2<f64>,
     cells: usize,
     min_step: f64,
-) -> Vec<Vector2<f64>> {
+) -> Vec<(Vector2<f64>, f64)> {
     let along = b - a;
     let len = along.norm();
     let mut normal = Vector2::new(along.y, -along.x) / len;
@@ -86,14 +109,15 @@ fn side_points(
 }
 
 /// Where a scan from `inner` (the border) to `outer` (the quiet zone)
-/// crosses half-way from black to white, nearest its middle.
+/// crosses half-way from black to white, nearest its middle, and the white
+/// it crossed to.
 fn edge_crossing(
     image: &Gray,
     inner: &Vector2<f64>,
     outer: &Vector2<f64>,
     across: &Vector2<f64>,
     min_step: f64,
-) -> Option<Vector2<f64>> {
+) -> Option<(Vector2<f64>, f64)> {
     let steps = 24;
     let profile: Option<Vec<f64>> = (0..=steps)
         .map(|j| {
@@ -125,7 +149,7 @@ fn edge_crossing(
         .filter(|&j| profile[j] < half && profile[j + 1] >= half)
         .min_by_key(|&j| (2 * j as i64 - steps as i64).abs())?;
     let s = (j as f64 + (half - profile[j]) / (profile[j + 1] - profile[j])) / steps as f64;
-    Some(inner + (outer - inner) * s)
+    Some((inner + (outer - inner) * s, hi))
 }
 
 /// A side through its edge points and their RMS residual in pixels: a great
@@ -224,7 +248,7 @@ mod tests {
         let off = [(1.0, -0.8), (-0.9, 0.7), (0.6, 1.0), (-1.0, -0.6)];
         let start: [Vector2<f64>; 4] =
             std::array::from_fn(|i| truth[i] + Vector2::new(off[i].0, off[i].1));
-        let c = refine(&image, &start, 7, None, 195.0).expect("every side has its edge");
+        let c = refine(&image, &start, 7, None, 195.0, None).expect("every side has its edge");
         for i in 0..4 {
             assert!((c[i] - truth[i]).norm() < 0.02, "corner {i}: {:?}", c[i]);
         }
@@ -241,7 +265,72 @@ mod tests {
             height: size as u32,
             pixels: &hidden,
         };
-        assert!(refine(&image, &truth, 7, None, 195.0).is_none());
+        assert!(refine(&image, &truth, 7, None, 195.0, None).is_none());
+    }
+
+    #[test]
+    fn a_brighter_surface_just_beyond_a_narrowed_quiet_zone_does_not_pull_the_edge_out() {
+        // A dim marker (white 100, black 20, on water 10) whose quiet zone a
+        // lit plate face (255) a layer up hides along the first 10 px of its
+        // 56 px top side down to 2 px from the border (the first two of the
+        // side's 13 scans), then blurred as the lens blurs (a 5-tap
+        // binomial, σ = 1 px). Half-way from the
+        // border's black to the face's white lies out in the remaining
+        // zone; the zone's own white (decoding's, 100) tells those scans
+        // apart. Refined from corners a pixel off, as decoding hands them.
+        let (size, cell, origin) = (140usize, 8, 32);
+        let (px, truth) = drawn_marker(42, 0, cell, origin, size);
+        let sharp: Vec<f64> = px
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| {
+                let (x, y) = (k % size, k / size);
+                if y + 2 < origin + cell && x < origin + 2 * cell + 2 {
+                    255.0
+                } else {
+                    match v {
+                        220 => 100.0,
+                        25 => 20.0,
+                        _ => 10.0,
+                    }
+                }
+            })
+            .collect();
+        let taps = [1.0, 4.0, 6.0, 4.0, 1.0].map(|t| t / 16.0);
+        let blur = |img: &[f64], dx: usize, dy: usize| -> Vec<f64> {
+            (0..size * size)
+                .map(|k| {
+                    let (x, y) = ((k % size) as i64, (k / size) as i64);
+                    (0..5)
+                        .map(|t| {
+                            let o = t as i64 - 2;
+                            let xs = (x + o * dx as i64).clamp(0, size as i64 - 1);
+                            let ys = (y + o * dy as i64).clamp(0, size as i64 - 1);
+                            taps[t] * img[ys as usize * size + xs as usize]
+                        })
+                        .sum()
+                })
+                .collect()
+        };
+        let blurred: Vec<u8> = blur(&blur(&sharp, 1, 0), 0, 1)
+            .iter()
+            .map(|v| v.round() as u8)
+            .collect();
+        let image = Gray {
+            width: size as u32,
+            height: size as u32,
+            pixels: &blurred,
+        };
+        let worst =
+            |c: &[Vector2<f64>; 4]| (0..4).map(|i| (c[i] - truth[i]).norm()).fold(0.0, f64::max);
+        let off = [(1.0, -0.8), (-0.9, 0.7), (0.6, 1.0), (-1.0, -0.6)];
+        let start: [Vector2<f64>; 4] =
+            std::array::from_fn(|i| truth[i] + Vector2::new(off[i].0, off[i].1));
+        let with = refine(&image, &start, 7, None, 80.0, Some(100.0)).expect("every side");
+        assert!(worst(&with) < 0.05, "{with:?}");
+        // The hazard itself: every scan counted, the top side tilts out.
+        let all = refine(&image, &start, 7, None, 80.0, None).expect("every side");
+        assert!(worst(&all) > 0.3, "{all:?}");
     }
 
     #[test]
