@@ -663,3 +663,45 @@ fn the_authors_yaws_are_flown_and_the_plate_turns_with_the_vehicle() {
         "{start:?} {end:?}"
     );
 }
+
+/// The planner's supply relays carried out: the wall of `tests/data/
+/// far_depot.ron` built from a depot out of the markers' reach, every
+/// block seated in its slot by the twin's truth and none left anywhere
+/// else (a relayed block is set down on the bare foundation on its way).
+#[test]
+fn a_wall_is_built_from_a_depot_out_of_reach() {
+    use tidemark::physics::BodyKind;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/far_depot.ron");
+    let s = tidemark::scene::Scene::load(&path).unwrap();
+    let config = MissionConfig::new(SourceKind::Projected, level("realistic"), 1);
+    let mut m = tidemark::mission::Mission::new(&s, None, &config).unwrap();
+    let r = m.run().unwrap();
+    assert!(r.success, "{:?}", r.failure);
+    assert_eq!(
+        (r.blocks_planned, r.block_moves, r.blocks_seated),
+        (8, 8, 8)
+    );
+    let blocks: Vec<nalgebra::Vector3<f64>> = m
+        .twin()
+        .bodies()
+        .iter()
+        .filter(|b| matches!(b.kind, BodyKind::Block))
+        .map(|b| m.twin().body_pose(b.id).0)
+        .collect();
+    assert_eq!(blocks.len(), 8, "no block was handed over");
+    let base = |c: &[i32; 3]| {
+        nalgebra::Vector3::new(
+            c[0] as f64 * s.grid.pitch,
+            c[1] as f64 * s.grid.pitch,
+            c[2] as f64 * s.grid.layer,
+        )
+    };
+    for b in &blocks {
+        assert!(
+            s.slots
+                .iter()
+                .any(|slot| (b - base(slot)).norm() < s.acceptance),
+            "a block off the wall at {b:?}"
+        );
+    }
+}

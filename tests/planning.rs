@@ -1197,18 +1197,151 @@ fn a_wall_is_planned_from_a_depot_by_supply_trips() {
         e.contains("field `supply`") && e.contains("5 block(s), fewer than the 8"),
         "{e}"
     );
+    // A depot beyond the markers' reach, its blocks 2 m off the wall on
+    // either side: relayed (see `a_depot_out_of_reach_is_relayed_within_it`),
+    // each side in a batch of its own.
     let far = text
         .replace("Slots([(3, -2, 0), (4, -2, 0), (5, -2, 0), (6, -2, 0), (3, 2, 0), (4, 2, 0), (5, 2, 0), (6, 2, 0)])",
             "Slots([(3, -10, 0), (4, -10, 0), (5, -10, 0), (6, -10, 0), (3, 10, 0), (4, 10, 0), (5, 10, 0), (6, 10, 0)])")
         .replace("cluster_radius: 1.0,", "cluster_radius: 1.0,\n    foundation: (min: Some((-3, -10)), max: Some((10, 10))),");
-    let e = plan(&Scene::parse(&far, &path).unwrap(), 1.0)
+    let s = Scene::parse(&far, &path).unwrap();
+    let p = plan(&s, 1.0).unwrap();
+    let c = check(&s, &p);
+    assert!(c.feasible(), "{:?}", c.problems);
+    assert_eq!(tidemark::planning::blocks_handled(&p.actions), (8, 8));
+    // The same depot on plates of its own, 2 m off across bare seabed,
+    // where no marker can stand: no relay reaches it.
+    let island = far.replace(
+        "foundation: (min: Some((-3, -10)), max: Some((10, 10))),",
+        "foundation: (plates: [((-3, -2), (10, 2)), ((3, 10), (6, 10)), ((3, -10), (6, -10))]),",
+    );
+    let e = plan(&Scene::parse(&island, &path).unwrap(), 1.0)
         .unwrap_err()
         .to_string();
     assert!(
         e.contains("field `supply`")
-            && e.contains("no block of the supply can be taken for the placement at"),
+            && e.contains("no block of the supply can be taken for the placement at")
+            && e.contains("no relay brings one"),
         "{e}"
     );
+}
+
+/// Where the supply stands out of the markers' reach of the structure
+/// (`tests/data/far_depot.ron`: a depot 2 m east of the wall's end), the
+/// planner relays it: the markers walk out as a formation, the blocks are
+/// set down nearer the wall leg by leg, and the wall is built from where
+/// they were set down. The checker, replaying the plan on its own, finds
+/// every take and set-down covered; every depot block ends in a slot, and
+/// none is left anywhere else.
+#[test]
+fn a_depot_out_of_reach_is_relayed_within_it() {
+    let path = root().join("tests/data/far_depot.ron");
+    let scene = Scene::load(&path).unwrap();
+    let p = plan(&scene, scene.cluster_radius).unwrap();
+    let c = check(&scene, &p);
+    assert!(c.feasible(), "{:?}", c.problems);
+    assert_eq!(c.two_in_view, 1.0);
+    // Follow every block from the depot: where each stands at the end.
+    let mut at: Vec<[i32; 3]> = scene.supply.clone();
+    let mut moves = 0;
+    for a in &p.actions {
+        match a {
+            Action::MoveBlock { from, to, .. } => {
+                let k = at
+                    .iter()
+                    .position(|c| c == from)
+                    .expect("a block stands there");
+                at[k] = *to;
+                moves += 1;
+            }
+            Action::MoveMarker { .. } => {}
+            Action::PlaceBlock { .. } => panic!("a block handed over: {a:?}"),
+        }
+    }
+    at.sort();
+    let mut slots = scene.slots.clone();
+    slots.sort();
+    assert_eq!(at, slots, "every depot block ends in a slot");
+    // Not one trip each: none of the depot is within reach of the wall.
+    assert!(moves > 8, "{moves} moves");
+    assert_eq!(tidemark::planning::blocks_handled(&p.actions), (8, 8));
+    // The relay's marker walks end where they started: the plan's marker
+    // moves are each from where that marker stands.
+    let mut markers: Vec<[i32; 3]> = scene.markers.iter().map(|m| m.start).collect();
+    for a in &p.actions {
+        if let Action::MoveMarker {
+            marker, from, to, ..
+        } = a
+        {
+            assert_eq!(markers[*marker], *from, "{a:?}");
+            markers[*marker] = *to;
+        }
+    }
+    // Without the relay the first placement has nothing within reach.
+    let first = p
+        .actions
+        .iter()
+        .position(|a| matches!(a, Action::MoveBlock { .. }))
+        .unwrap();
+    match &p.actions[first] {
+        Action::MoveBlock { to, .. } => assert!(!scene.slots.contains(to), "{to:?}"),
+        _ => unreachable!(),
+    }
+}
+
+/// Blocks counted once however often they are moved: a placement, a
+/// block taken from the supply and moved on twice, one restacked.
+#[test]
+fn a_block_moved_on_again_is_one_block() {
+    let mv = |from: [i32; 3], to: [i32; 3]| Action::MoveBlock {
+        from,
+        to,
+        yaw: None,
+    };
+    let actions = [
+        Action::PlaceBlock { slot: [0, 0, 0] },
+        mv([9, 0, 0], [5, 0, 0]),
+        mv([5, 0, 0], [2, 0, 0]),
+        mv([2, 0, 0], [1, 0, 0]),
+        mv([9, 1, 0], [1, 0, 1]),
+        mv([0, 0, 0], [3, 0, 0]),
+    ];
+    assert_eq!(tidemark::planning::blocks_handled(&actions), (3, 2));
+}
+
+/// A blind crossing over a plate standing on a block: the lowest height
+/// `World::clear_crossing` gives leaves the hanging block above the
+/// plate's face by the crossing's 3 cm, and a quarter pitch lower would
+/// not.
+#[test]
+fn a_blind_crossing_clears_a_plate_standing_on_a_block() {
+    let scene = Scene::load(&root().join("tests/data/restack.ron")).unwrap();
+    let mut w = tidemark::planning::World::new(&scene);
+    // Marker 0 on a block at (2, 0, 0), between the two ends.
+    w.place([2, 0, 0]);
+    w.lift(0);
+    w.drop_marker(0, [2, 0, 1]);
+    w.unplace([0, 0, 1]);
+    w.unplace([0, 0, 0]);
+    let hang = w.block_hang();
+    let (a, b) = (w.camera_for_slot(&[0, 0, 0]), w.camera_for_slot(&[4, 0, 0]));
+    let c = w
+        .clear_crossing(&a, &b, hang)
+        .expect("a height that clears");
+    // The block's bottom under the camera (the jaws `gripper_reach` below
+    // it, the block `hang` deep), against the plate's top: the block's
+    // layer and the face's height above it.
+    let bottom = |z: f64| z - scene.vehicle.gripper_reach - hang;
+    let plate_top = scene.grid.layer + scene.plate_height;
+    assert!(bottom(c.cruise) >= plate_top + 0.03 - 1e-9, "{c:?}");
+    assert!(
+        bottom(c.cruise - 0.25 * scene.grid.pitch) < plate_top + 0.03,
+        "{c:?}"
+    );
+    // Higher than the ends plus the transit rise, which the vehicle flew
+    // before: its load would have struck the plate.
+    let rise = a.z.max(b.z) + tidemark::planning::World::transit_rise(&scene);
+    assert!(bottom(rise) < plate_top, "{rise} {c:?}");
 }
 
 #[test]

@@ -1083,6 +1083,7 @@ impl Mission {
             }
         };
         let count = |f: fn(&Action) -> bool| self.actions.iter().filter(|a| f(a)).count();
+        let handled = crate::planning::blocks_handled(&self.actions);
         Report {
             scene: self.scene.name.clone(),
             localization: self.config.localization,
@@ -1093,12 +1094,10 @@ impl Mission {
             failure: self.failure.clone(),
             actions_planned: self.actions.len(),
             actions_done: t.outcomes.iter().filter(|o| o.success).count(),
-            blocks_planned: count(|a| {
-                matches!(a, Action::PlaceBlock { .. } | Action::MoveBlock { .. })
-            }),
+            blocks_planned: handled.0,
             blocks_seated: seated,
             marker_moves: count(|a| matches!(a, Action::MoveMarker { .. })),
-            block_moves: count(|a| matches!(a, Action::MoveBlock { .. })),
+            block_moves: handled.1,
             retries: t.outcomes.iter().map(|o| o.retries.len()).sum(),
             retry_time: t
                 .outcomes

@@ -189,7 +189,8 @@ pub struct Report {
     /// down in), within 5 mm and level, at the end.
     pub blocks_seated: usize,
     pub marker_moves: usize,
-    /// Of `blocks_planned`, the blocks moved from where they stood.
+    /// Of `blocks_planned`, the blocks moved from where they stood (a
+    /// block relayed counts once).
     #[serde(skip_serializing_if = "crate::planning::is_zero")]
     pub block_moves: usize,
     /// Retries taken over all actions (a missed grasp, a load that did not

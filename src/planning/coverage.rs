@@ -54,8 +54,10 @@ impl Planner<'_> {
                 ..=(near[0] + cells).min(s.foundation_max[0])
             {
                 let c = [i, j, self.world.height(i, j)];
-                // Not on a supply column: its blocks are taken away.
-                let supply = s.supply.iter().any(|b| b[0] == i && b[1] == j);
+                // Not on a supply column, nor on a block set down off the
+                // structure (a relay's): their blocks are taken away.
+                let supply = s.supply.iter().any(|b| b[0] == i && b[1] == j)
+                    || (c[2] > 0 && !self.world.is_slot(&[i, j, c[2] - 1]));
                 if s.on_foundation(i, j) && !supply && self.world.marker_at(&c).is_none() {
                     out.push(c);
                 }

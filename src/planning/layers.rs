@@ -4,6 +4,7 @@
 //! blocks, one layer up.
 
 use super::cluster::{self, cluster_until_radius, farthest_members};
+use super::relay::Keep;
 use super::search::TRIES;
 use super::tour::find_tour;
 use super::{Action, Plan, Planner, Summary, World, check_start, components, plan_error};
@@ -69,7 +70,7 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
     let actions = if scene.supply.is_empty() {
         planner.actions
     } else {
-        supply_trips(scene, planner.actions)?
+        supply_trips(scene, planner.actions, radius)?
     };
     let count = |f: fn(&Action) -> bool| actions.iter().filter(|a| f(a)).count();
     Ok(Plan {
@@ -92,11 +93,13 @@ pub fn plan(scene: &Scene, radius: f64) -> Result<Plan, Error> {
 /// the scene's markers in view there and C* at least its certainty, as
 /// the markers stand at that point of the plan) and set down in the slot,
 /// a column whose loaded crossing keeps two markers in view preferred,
-/// then the nearest, and none that a later marker drop rests on. The
-/// markers are not walked to the supply: a
-/// placement with no supply block within their coverage is the planner's
-/// refusal, naming the slot.
-fn supply_trips(scene: &Scene, actions: Vec<Action>) -> Result<Vec<Action>, Error> {
+/// then the nearest, and none that a later marker drop rests on. Where no
+/// block of the supply is within the markers' reach, a relay
+/// (`Planner::relay`) first brings as many as the structure still needs
+/// (or half as many, …) within it and walks the markers back; a
+/// placement that no relay can serve is the planner's refusal, naming the
+/// slot.
+fn supply_trips(scene: &Scene, actions: Vec<Action>, radius: f64) -> Result<Vec<Action>, Error> {
     let needed = actions
         .iter()
         .filter(|a| matches!(a, Action::PlaceBlock { .. }))
@@ -111,9 +114,15 @@ fn supply_trips(scene: &Scene, actions: Vec<Action>) -> Result<Vec<Action>, Erro
             ),
         ));
     }
-    let mut world = World::new(scene);
+    let mut p = Planner {
+        scene,
+        world: World::new(scene),
+        actions: Vec::with_capacity(actions.len()),
+        radius,
+        cross: false,
+        layer_slots: 0,
+    };
     let mut left: Vec<Cell> = scene.supply.clone();
-    let hang = world.block_hang();
     // Where the walk sets markers down, and when: a supply block that a
     // later drop rests on stays where it is.
     let drops: Vec<(usize, Cell)> = actions
@@ -124,69 +133,114 @@ fn supply_trips(scene: &Scene, actions: Vec<Action>) -> Result<Vec<Action>, Erro
             _ => None,
         })
         .collect();
-    let mut out = Vec::with_capacity(actions.len());
+    // The plan's marker k is marker `rename[k]`: a relay's walk home may
+    // leave the markers in each other's cells.
+    let mut rename: Vec<usize> = (0..scene.markers.len()).collect();
+    let mut to_place = needed;
     for (i, a) in actions.into_iter().enumerate() {
         match a {
-            Action::MoveMarker { marker, to, .. } => {
-                world.lift(marker);
-                world.drop_marker(marker, to);
-                out.push(a);
+            Action::MoveMarker {
+                marker,
+                from,
+                to,
+                yaw,
+            } => {
+                let marker = rename[marker];
+                p.world.lift(marker);
+                p.world.drop_marker(marker, to);
+                p.actions.push(Action::MoveMarker {
+                    marker,
+                    from,
+                    to,
+                    yaw,
+                });
             }
             Action::PlaceBlock { slot } => {
-                let goal = world.camera_for_slot(&slot);
-                let mut best: Option<(bool, f64, Cell)> = None;
-                for c in &left {
-                    let above = [c[0], c[1], c[2] + 1];
-                    if world.height(c[0], c[1]) != c[2] + 1
-                        || world.marker_at(&above).is_some()
-                        || drops.iter().any(|&(j, to)| j > i && to == above)
-                    {
-                        continue;
+                let later: Vec<Cell> = drops
+                    .iter()
+                    .filter(|&&(j, _)| j > i)
+                    .map(|&(_, c)| c)
+                    .collect();
+                let keep = Keep { drops: &later };
+                let from = match p.supply_block(&left, &slot, &keep) {
+                    Some(c) => c,
+                    None => {
+                        let cells: Vec<Cell> = rename
+                            .iter()
+                            .map(|&k| p.world.markers[k].expect("resting"))
+                            .collect();
+                        let relayed = p.relay(&mut left, &slot, to_place, &keep);
+                        for (k, c) in cells.iter().enumerate() {
+                            rename[k] = p.world.marker_at(c).expect("the markers walked home");
+                        }
+                        relayed
+                            .ok()
+                            .and_then(|()| p.supply_block(&left, &slot, &keep))
+                            .ok_or_else(|| {
+                                plan_error(
+                                    scene,
+                                    "supply",
+                                    format!(
+                                        "no block of the supply can be taken for the placement at \
+                                         {slot:?}: none left stands free on its column with {} \
+                                         marker(s) in view and C* ≥ {} where the markers then are, \
+                                         and no relay brings one within their reach",
+                                        scene.markers_needed, scene.certainty
+                                    ),
+                                )
+                            })?
                     }
-                    let camera = world.camera_for_slot(c);
-                    let (view, _) = world.worst_view(&world.block_cameras(c), None, None);
-                    if view.visible.len() < scene.markers_needed || view.certainty < scene.certainty
-                    {
-                        continue;
-                    }
-                    world.unplace(*c);
-                    let crossed = world.can_cross(&camera, &goal, hang);
-                    world.place(*c);
-                    let d = (xy(scene, c) - xy(scene, &slot)).norm();
-                    let better = match best {
-                        None => true,
-                        Some((bc, bd, _)) => (crossed, -d) > (bc, -bd),
-                    };
-                    if better {
-                        best = Some((crossed, d, *c));
-                    }
-                }
-                let Some((_, _, from)) = best else {
-                    return Err(plan_error(
-                        scene,
-                        "supply",
-                        format!(
-                            "no block of the supply can be taken for the placement at {slot:?}: \
-                             none left stands free on its column with {} marker(s) in view and \
-                             C* ≥ {} where the markers then are (the planner does not walk them \
-                             to the supply)",
-                            scene.markers_needed, scene.certainty
-                        ),
-                    ));
                 };
-                world.unplace(from);
-                world.place(slot);
+                p.world.unplace(from);
+                p.world.place(slot);
                 left.retain(|c| *c != from);
-                out.push(Action::MoveBlock {
+                to_place -= 1;
+                p.actions.push(Action::MoveBlock {
                     from,
                     to: slot,
                     yaw: None,
                 });
             }
-            Action::MoveBlock { .. } => out.push(a),
+            Action::MoveBlock { .. } => p.actions.push(a),
         }
     }
-    Ok(out)
+    Ok(p.actions)
+}
+
+impl Planner<'_> {
+    /// The block of `left` that the placement at `slot` takes: the top of
+    /// its column, nothing a later drop (`keep`) rests on, within the
+    /// markers' reach; one whose loaded crossing to the slot keeps two
+    /// markers in view first, then the nearest.
+    fn supply_block(&mut self, left: &[Cell], slot: &Cell, keep: &Keep<'_>) -> Option<Cell> {
+        let scene = self.scene;
+        let goal = self.world.camera_for_slot(slot);
+        let hang = self.world.block_hang();
+        let mut best: Option<(bool, f64, Cell)> = None;
+        for c in left {
+            let above = [c[0], c[1], c[2] + 1];
+            if self.world.height(c[0], c[1]) != c[2] + 1
+                || self.world.marker_at(&above).is_some()
+                || keep.holds(c)
+                || !self.block_reach(c, None)
+            {
+                continue;
+            }
+            let camera = self.world.camera_for_slot(c);
+            self.world.unplace(*c);
+            let crossed = self.world.can_cross(&camera, &goal, hang);
+            self.world.place(*c);
+            let d = (xy(scene, c) - xy(scene, slot)).norm();
+            let better = match best {
+                None => true,
+                Some((bc, bd, _)) => (crossed, -d) > (bc, -bd),
+            };
+            if better {
+                best = Some((crossed, d, *c));
+            }
+        }
+        best.map(|(_, _, c)| c)
+    }
 }
 
 /// The slots of layer `layer` and their positions.

@@ -13,6 +13,7 @@ mod gait;
 mod layers;
 pub mod one_d;
 mod plan_file;
+mod relay;
 mod search;
 mod tour;
 mod world;
@@ -23,7 +24,7 @@ pub use check::{
 };
 pub use cluster::{cluster_until_radius, farthest_members, kmeans, spread};
 pub use layers::plan;
-pub use plan_file::{Action, Plan, Summary};
+pub use plan_file::{Action, Plan, Summary, blocks_handled};
 pub use tour::find_tour;
 pub use world::{Crossing, Unseen, View, World};
 

@@ -53,6 +53,31 @@ impl Action {
     }
 }
 
+/// The blocks a list of actions handles: each placement's, and each block
+/// moved from where it stood before the plan (one moved on again from
+/// where an earlier action set it down, as a relay does, counts once);
+/// and of them, the ones moved.
+pub fn blocks_handled(actions: &[Action]) -> (usize, usize) {
+    let mut set_down = std::collections::HashSet::new();
+    let (mut placed, mut moved) = (0, 0);
+    for a in actions {
+        match a {
+            Action::PlaceBlock { slot } => {
+                placed += 1;
+                set_down.insert(*slot);
+            }
+            Action::MoveBlock { from, to, .. } => {
+                if !set_down.remove(from) {
+                    moved += 1;
+                }
+                set_down.insert(*to);
+            }
+            Action::MoveMarker { .. } => {}
+        }
+    }
+    (placed + moved, moved)
+}
+
 /// Counts that describe a plan.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
@@ -61,7 +86,8 @@ pub struct Summary {
     pub steps: usize,
     pub blocks: usize,
     pub marker_moves: usize,
-    /// MOVEBLOCKs (none in a plan the planner made).
+    /// MOVEBLOCKs (none in a plan the planner made without a supply; a
+    /// block relayed is moved more than once).
     #[serde(default, skip_serializing_if = "super::is_zero")]
     pub block_moves: usize,
     pub layers: usize,

@@ -660,6 +660,26 @@ impl<'a> World<'a> {
         })
     }
 
+    /// The lowest straight crossing from the camera at `from` to the camera
+    /// at `goal` whose load, hanging `hang` m from the jaws, stays clear of
+    /// every block, plate and pin as `crossing` keeps it, markers in view
+    /// or not: where `crossing` finds none, the vehicle flies blind, but
+    /// not into what stands between. Heights from the higher end up in
+    /// quarter-pitch steps to four times `transit_rise` above it; `None`
+    /// where none clears.
+    pub fn clear_crossing(
+        &self,
+        from: &Vector3<f64>,
+        goal: &Vector3<f64>,
+        hang: f64,
+    ) -> Option<Crossing> {
+        let wide = self.margins().next().expect("a margin");
+        let mut t = Transit::new(self, from, goal, hang, wide);
+        t.need = 0;
+        t.rises *= 4;
+        (0..=t.rises).find_map(|rise| t.straight(rise))
+    }
+
     /// `crossing` with the load taken `margin` m wider each side.
     fn crossing_with(
         &self,

@@ -31,8 +31,10 @@ impl Route {
 /// A loaded transit's cruise height and route from `from` to `goal`
 /// (vehicle positions; the camera sits `mount` from the vehicle's centre),
 /// by [`World::crossing`] in `world`, the world as the vehicle believes it;
-/// failing that, straight across `max_rise` above `base`, the higher end. A
-/// resumed transit (`max_rise` 0) keeps its height.
+/// failing that, straight across `max_rise` above `base`, the higher end,
+/// or higher where the load would not clear what stands between there
+/// ([`World::clear_crossing`]: a plate on a block under a blind crossing).
+/// A resumed transit (`max_rise` 0) keeps its height.
 pub(super) fn loaded_route(
     world: &World<'_>,
     mount: &Vector3<f64>,
@@ -54,6 +56,12 @@ pub(super) fn loaded_route(
                 land: c.land,
             },
         ),
-        None => (base + max_rise, Route::straight(from.xy())),
+        None => {
+            let clear = (max_rise > 0.0)
+                .then(|| world.clear_crossing(&(from + mount), &(goal + mount), hang))
+                .flatten()
+                .map_or(f64::NEG_INFINITY, |c| c.cruise - mount.z);
+            ((base + max_rise).max(clear), Route::straight(from.xy()))
+        }
     }
 }
