@@ -520,19 +520,24 @@ fn a_column_of_blocks_is_taken_down_and_stacked_again_elsewhere() {
     }
 }
 
-/// The planner's supply trips carried out: the wall of `tests/data/
-/// depot.ron` built from its depot (no block handed over), every block
-/// seated in its slot by the twin's truth, none left in the depot.
-#[test]
-fn a_wall_is_built_from_a_depot() {
+/// The wall of the depot scene `file` built with the projected source
+/// (seed 1): the scene, the report, and where its blocks stand in the
+/// twin's truth at the end, with their cells' bases.
+fn built_from_a_depot(
+    file: &str,
+) -> (
+    tidemark::scene::Scene,
+    Report,
+    Vec<nalgebra::Vector3<f64>>,
+    impl Fn(&[i32; 3]) -> nalgebra::Vector3<f64>,
+) {
     use tidemark::physics::BodyKind;
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/depot.ron");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
     let s = tidemark::scene::Scene::load(&path).unwrap();
     let config = MissionConfig::new(SourceKind::Projected, level("realistic"), 1);
     let mut m = tidemark::mission::Mission::new(&s, None, &config).unwrap();
     let r = m.run().unwrap();
     assert!(r.success, "{:?}", r.failure);
-    assert_eq!((r.block_moves, r.blocks_seated), (8, 8));
     let blocks: Vec<nalgebra::Vector3<f64>> = m
         .twin()
         .bodies()
@@ -541,13 +546,24 @@ fn a_wall_is_built_from_a_depot() {
         .map(|b| m.twin().body_pose(b.id).0)
         .collect();
     assert_eq!(blocks.len(), 8, "no block was handed over");
-    let base = |c: &[i32; 3]| {
+    let grid = s.grid.clone();
+    let base = move |c: &[i32; 3]| {
         nalgebra::Vector3::new(
-            c[0] as f64 * s.grid.pitch,
-            c[1] as f64 * s.grid.pitch,
-            c[2] as f64 * s.grid.layer,
+            c[0] as f64 * grid.pitch,
+            c[1] as f64 * grid.pitch,
+            c[2] as f64 * grid.layer,
         )
     };
+    (s, r, blocks, base)
+}
+
+/// The planner's supply trips carried out: the wall of `tests/data/
+/// depot.ron` built from its depot (no block handed over), every block
+/// seated in its slot by the twin's truth, none left in the depot.
+#[test]
+fn a_wall_is_built_from_a_depot() {
+    let (s, r, blocks, base) = built_from_a_depot("tests/data/depot.ron");
+    assert_eq!((r.block_moves, r.blocks_seated), (8, 8));
     for slot in &s.slots {
         assert!(
             blocks
@@ -670,32 +686,11 @@ fn the_authors_yaws_are_flown_and_the_plate_turns_with_the_vehicle() {
 /// else (a relayed block is set down on the bare foundation on its way).
 #[test]
 fn a_wall_is_built_from_a_depot_out_of_reach() {
-    use tidemark::physics::BodyKind;
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/far_depot.ron");
-    let s = tidemark::scene::Scene::load(&path).unwrap();
-    let config = MissionConfig::new(SourceKind::Projected, level("realistic"), 1);
-    let mut m = tidemark::mission::Mission::new(&s, None, &config).unwrap();
-    let r = m.run().unwrap();
-    assert!(r.success, "{:?}", r.failure);
+    let (s, r, blocks, base) = built_from_a_depot("tests/data/far_depot.ron");
     assert_eq!(
         (r.blocks_planned, r.block_moves, r.blocks_seated),
         (8, 8, 8)
     );
-    let blocks: Vec<nalgebra::Vector3<f64>> = m
-        .twin()
-        .bodies()
-        .iter()
-        .filter(|b| matches!(b.kind, BodyKind::Block))
-        .map(|b| m.twin().body_pose(b.id).0)
-        .collect();
-    assert_eq!(blocks.len(), 8, "no block was handed over");
-    let base = |c: &[i32; 3]| {
-        nalgebra::Vector3::new(
-            c[0] as f64 * s.grid.pitch,
-            c[1] as f64 * s.grid.pitch,
-            c[2] as f64 * s.grid.layer,
-        )
-    };
     for b in &blocks {
         assert!(
             s.slots
