@@ -522,15 +522,8 @@ fn a_column_of_blocks_is_taken_down_and_stacked_again_elsewhere() {
 
 /// The wall of the depot scene `file` built with the projected source
 /// (seed 1): the scene, the report, and where its blocks stand in the
-/// twin's truth at the end, with their cells' bases.
-fn built_from_a_depot(
-    file: &str,
-) -> (
-    tidemark::scene::Scene,
-    Report,
-    Vec<nalgebra::Vector3<f64>>,
-    impl Fn(&[i32; 3]) -> nalgebra::Vector3<f64>,
-) {
+/// twin's truth at the end.
+fn built_from_a_depot(file: &str) -> (tidemark::scene::Scene, Report, Vec<nalgebra::Vector3<f64>>) {
     use tidemark::physics::BodyKind;
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(file);
     let s = tidemark::scene::Scene::load(&path).unwrap();
@@ -546,15 +539,16 @@ fn built_from_a_depot(
         .map(|b| m.twin().body_pose(b.id).0)
         .collect();
     assert_eq!(blocks.len(), 8, "no block was handed over");
-    let grid = s.grid.clone();
-    let base = move |c: &[i32; 3]| {
-        nalgebra::Vector3::new(
-            c[0] as f64 * grid.pitch,
-            c[1] as f64 * grid.pitch,
-            c[2] as f64 * grid.layer,
-        )
-    };
-    (s, r, blocks, base)
+    (s, r, blocks)
+}
+
+/// The base of cell `c` of scene `s`'s grid.
+fn base(s: &tidemark::scene::Scene, c: &[i32; 3]) -> nalgebra::Vector3<f64> {
+    nalgebra::Vector3::new(
+        c[0] as f64 * s.grid.pitch,
+        c[1] as f64 * s.grid.pitch,
+        c[2] as f64 * s.grid.layer,
+    )
 }
 
 /// The planner's supply trips carried out: the wall of `tests/data/
@@ -562,19 +556,19 @@ fn built_from_a_depot(
 /// seated in its slot by the twin's truth, none left in the depot.
 #[test]
 fn a_wall_is_built_from_a_depot() {
-    let (s, r, blocks, base) = built_from_a_depot("tests/data/depot.ron");
+    let (s, r, blocks) = built_from_a_depot("tests/data/depot.ron");
     assert_eq!((r.block_moves, r.blocks_seated), (8, 8));
     for slot in &s.slots {
         assert!(
             blocks
                 .iter()
-                .any(|p| (p - base(slot)).norm() < s.acceptance),
+                .any(|p| (p - base(&s, slot)).norm() < s.acceptance),
             "nothing seated in {slot:?}: {blocks:?}"
         );
     }
     for c in &s.supply {
         assert!(
-            blocks.iter().all(|p| (p - base(c)).norm() > 0.1),
+            blocks.iter().all(|p| (p - base(&s, c)).norm() > 0.1),
             "{c:?} still holds a block"
         );
     }
@@ -686,7 +680,7 @@ fn the_authors_yaws_are_flown_and_the_plate_turns_with_the_vehicle() {
 /// else (a relayed block is set down on the bare foundation on its way).
 #[test]
 fn a_wall_is_built_from_a_depot_out_of_reach() {
-    let (s, r, blocks, base) = built_from_a_depot("tests/data/far_depot.ron");
+    let (s, r, blocks) = built_from_a_depot("tests/data/far_depot.ron");
     assert_eq!(
         (r.blocks_planned, r.block_moves, r.blocks_seated),
         (8, 8, 8)
@@ -695,7 +689,7 @@ fn a_wall_is_built_from_a_depot_out_of_reach() {
         assert!(
             s.slots
                 .iter()
-                .any(|slot| (b - base(slot)).norm() < s.acceptance),
+                .any(|slot| (b - base(&s, slot)).norm() < s.acceptance),
             "a block off the wall at {b:?}"
         );
     }
