@@ -54,16 +54,23 @@ impl Planner<'_> {
                 ..=(near[0] + cells).min(s.foundation_max[0])
             {
                 let c = [i, j, self.world.height(i, j)];
-                // Not on a supply column, nor on a block set down off the
-                // structure (a relay's): their blocks are taken away.
-                let supply = s.supply.iter().any(|b| b[0] == i && b[1] == j)
-                    || (c[2] > 0 && !self.world.is_slot(&[i, j, c[2] - 1]));
-                if s.on_foundation(i, j) && !supply && self.world.marker_at(&c).is_none() {
+                if s.on_foundation(i, j)
+                    && !self.taken_away(i, j, c[2])
+                    && self.world.marker_at(&c).is_none()
+                {
                     out.push(c);
                 }
             }
         }
         out
+    }
+
+    /// Whether column (i, j), `height` blocks high, is one whose blocks are
+    /// taken away, where no marker rests: a supply column, or one whose top
+    /// block stands off the structure (set down by a relay).
+    pub(super) fn taken_away(&self, i: i32, j: i32, height: i32) -> bool {
+        self.scene.supply.iter().any(|b| b[0] == i && b[1] == j)
+            || (height > 0 && !self.world.is_slot(&[i, j, height - 1]))
     }
 
     /// Whether marker `exclude` can be picked up from `c`: the others in

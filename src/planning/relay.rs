@@ -85,10 +85,8 @@ impl Planner<'_> {
             .map(|c| {
                 let (i, j) = (c[0] + d.0, c[1] + d.1);
                 let h = self.world.height(i, j);
-                let ok = s.on_foundation(i, j)
-                    && (h == 0 || self.world.is_slot(&[i, j, h - 1]))
-                    && !s.supply.iter().any(|b| b[0] == i && b[1] == j)
-                    && columns.insert((i, j));
+                let ok =
+                    s.on_foundation(i, j) && !self.taken_away(i, j, h) && columns.insert((i, j));
                 ok.then_some([i, j, h])
             })
             .collect()
@@ -97,8 +95,7 @@ impl Planner<'_> {
     /// Brings up to `want` blocks of `left` (the supply's, as it stands)
     /// within reach of the markers where they stand, for the placement at
     /// `slot`: the column nearest it and those nearest that, each from its
-    /// top. A
-    /// batch that cannot be brought is tried again at half its size. On
+    /// top. A batch that cannot be brought is tried again at half its size. On
     /// success `left` holds the blocks where they were set down and the
     /// markers stand in the cells they started from (not necessarily each
     /// in its own); on failure the world and the plan are as they were.
@@ -253,7 +250,7 @@ impl Planner<'_> {
                             || self.world.height(i, j) != 0
                             || self.world.marker_at(&c).is_some()
                             || slots.contains(&(i, j))
-                            || s.supply.iter().any(|b| b[0] == i && b[1] == j)
+                            || self.taken_away(i, j, 0)
                             || keep.column(i, j)
                             || home.iter().any(|h| h[0] == i && h[1] == j)
                             || !self.block_reach(&c, Some(hang))
