@@ -594,6 +594,86 @@ fn run_writes_the_cameras_frames_and_a_trace_when_asked() {
     }
 }
 
+/// `--frames-actions`: only the frames of the actions asked for, the
+/// actions numbered as the report numbers them; a range the plan does not
+/// have is refused before anything is written.
+#[test]
+fn run_writes_only_the_frames_of_the_actions_asked_for() {
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron");
+    let dir = scratch("run-frames-actions");
+    let frames = dir.join("frames");
+    let report = dir.join("r.json");
+    let o = tidemark(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--localization",
+        "projected",
+        "--time-limit",
+        "90",
+        "--size",
+        "160x120",
+        "--frames",
+        frames.to_str().unwrap(),
+        "--frames-actions",
+        "1",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let actions = r["actions"].as_array().unwrap();
+    assert!(!actions.is_empty(), "action 0 finished within 90 s");
+    let before = actions[0]["ticks"].as_u64().unwrap();
+    let ticks = r["camera_ticks"].as_u64().unwrap();
+    let mut numbers: Vec<u64> = std::fs::read_dir(&frames)
+        .unwrap()
+        .map(|e| {
+            let name = e.unwrap().file_name().to_string_lossy().into_owned();
+            name.trim_start_matches("frame_")
+                .trim_end_matches(".png")
+                .parse()
+                .unwrap()
+        })
+        .collect();
+    numbers.sort();
+    // Action 1 ran from the end of action 0 to the time limit: its frames,
+    // consecutive, none of action 0's (a frame or two either way where an
+    // exposure falls between the actions or its fix is still to come).
+    assert!(!numbers.is_empty());
+    let first = numbers[0];
+    assert!(
+        first + 2 >= before && first <= before + 2,
+        "{first} vs {before}"
+    );
+    assert_eq!(numbers.last().unwrap() - first + 1, numbers.len() as u64);
+    let n = numbers.len() as u64;
+    assert!(
+        n + before + 3 >= ticks && n + before <= ticks + 3,
+        "{n} + {before} vs {ticks}"
+    );
+
+    let refused = dir.join("refused");
+    for range in ["5-2", "0-9999", "first"] {
+        let o = tidemark(&[
+            "run",
+            scene.to_str().unwrap(),
+            "--localization",
+            "projected",
+            "--frames",
+            refused.to_str().unwrap(),
+            "--frames-actions",
+            range,
+        ]);
+        assert_refused(&o, &["--frames-actions", range]);
+        assert!(!refused.exists(), "{range}");
+    }
+    // Without --frames there is nothing to choose from.
+    let o = tidemark(&["run", scene.to_str().unwrap(), "--frames-actions", "1"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--frames"), "{}", stderr(&o));
+}
+
 #[test]
 fn run_and_sweep_refuse_bad_input() {
     let dir = scratch("run-bad");

@@ -42,6 +42,10 @@ pub struct RunArgs {
     /// Write every camera frame here as PNG.
     #[arg(long)]
     frames: Option<PathBuf>,
+    /// With --frames: only the frames of these actions, by index from 0
+    /// as the report and the messages number them: "64" or "62-66".
+    #[arg(long, value_name = "A[-B]", requires = "frames")]
+    frames_actions: Option<String>,
     /// Record the mission to this MCAP file for Foxglove: camera images
     /// (rendered source), transforms, the 3-D scene, detections, the
     /// mission's numbers and its log. Ctrl-C stops the mission and closes
@@ -112,6 +116,27 @@ pub fn load_plan(path: &Option<PathBuf>, scene: &Scene) -> Result<Plan> {
     })
 }
 
+/// `--frames-actions`: "A" or "A-B", within the plan's `n` actions.
+fn parse_actions(text: &str, n: usize) -> Result<std::ops::RangeInclusive<usize>, Error> {
+    let bad = |reason: String| Error::value("--frames-actions", text, reason);
+    let number = |t: &str| {
+        t.trim()
+            .parse::<usize>()
+            .map_err(|_| bad("expected an action number or A-B, e.g. 62-66".into()))
+    };
+    let (a, b) = match text.split_once('-') {
+        Some((a, b)) => (number(a)?, number(b)?),
+        None => (number(text)?, number(text)?),
+    };
+    if a > b || b >= n {
+        return Err(bad(format!(
+            "the plan's actions are numbered 0 to {}, the first of the range no later than the last",
+            n.saturating_sub(1)
+        )));
+    }
+    Ok(a..=b)
+}
+
 /// The mission's settings from the flags, each checked.
 fn config(args: &RunArgs, scene: &Scene) -> Result<MissionConfig> {
     let noise = ControlNoise::parse(&args.control_noise).map_err(flag("--control-noise"))?;
@@ -163,7 +188,16 @@ pub fn run(args: &RunArgs) -> Result<ExitCode> {
     };
     let mut mission = Mission::new(&scene, plan.as_ref(), &config).map_err(mission_flags)?;
     let mut frames = match &args.frames {
-        Some(dir) => Some(FrameWriter::new(&mission, dir).map_err(mission_flags)?),
+        Some(dir) => {
+            let only = (args.frames_actions.as_deref())
+                .map(|a| parse_actions(a, mission.actions().len()))
+                .transpose()?;
+            let writer = FrameWriter::new(&mission, dir).map_err(mission_flags)?;
+            Some(match only {
+                Some(a) => writer.during(a),
+                None => writer,
+            })
+        }
         None => None,
     };
     let mut recorder = match (&args.record, live) {

@@ -7,6 +7,7 @@ use crate::control::Phase;
 use crate::error::Error;
 use crate::localization::SourceKind;
 use crate::render::{Frame, Renderer, frame_stem};
+use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
 
 /// Watches a mission. Every method has a default that does nothing; an
@@ -92,10 +93,12 @@ impl<F: FnMut(&Mission)> Observer for Every<F> {
 
 /// Writes every camera frame as `DIR/frame_NNNNNN.png`: the rendered
 /// source's own frames when its fix arrives, or for another source a frame
-/// rendered at each exposure.
+/// rendered at each exposure. `during` keeps only the frames of some
+/// actions (by index, from 0, as the report and the messages number them).
 pub struct FrameWriter {
     dir: PathBuf,
     video: Option<Renderer>,
+    actions: Option<RangeInclusive<usize>>,
 }
 
 impl FrameWriter {
@@ -110,7 +113,19 @@ impl FrameWriter {
         Ok(FrameWriter {
             dir: dir.to_path_buf(),
             video,
+            actions: None,
         })
+    }
+
+    /// Only the frames taken while one of `actions` runs (indices from 0).
+    pub fn during(mut self, actions: RangeInclusive<usize>) -> FrameWriter {
+        self.actions = Some(actions);
+        self
+    }
+
+    fn wanted(&self, mission: &Mission) -> bool {
+        let running = mission.actions_finished();
+        self.actions.as_ref().is_none_or(|a| a.contains(&running))
     }
 }
 
@@ -122,6 +137,9 @@ fn write_frame(dir: &Path, frame: u64, image: &Frame) -> Result<(), MissionError
 
 impl Observer for FrameWriter {
     fn exposed(&mut self, mission: &Mission, frame: u64) -> Result<(), MissionError> {
+        if !self.wanted(mission) {
+            return Ok(());
+        }
         let Some(video) = &mut self.video else {
             return Ok(());
         };
@@ -133,12 +151,12 @@ impl Observer for FrameWriter {
 
     fn fixed(
         &mut self,
-        _mission: &Mission,
+        mission: &Mission,
         frame: u64,
         image: Option<&Frame>,
     ) -> Result<(), MissionError> {
         match (&self.video, image) {
-            (None, Some(image)) => write_frame(&self.dir, frame, image),
+            (None, Some(image)) if self.wanted(mission) => write_frame(&self.dir, frame, image),
             _ => Ok(()),
         }
     }
