@@ -1287,6 +1287,24 @@ fn a_depot_out_of_reach_is_relayed_within_it() {
         Action::MoveBlock { to, .. } => assert!(!scene.slots.contains(to), "{to:?}"),
         _ => unreachable!(),
     }
+    // Counted in view only where the detector finds the markers, no relay
+    // leg can walk the markers back where they stood: refused, the field
+    // named (it panicked once, a relay that brought its blocks taken for
+    // one whose markers were home).
+    let detected = std::fs::read_to_string(&path)
+        .unwrap()
+        .replace("range: 1.1", "view: Detected");
+    assert_ne!(detected, std::fs::read_to_string(&path).unwrap());
+    let e = plan(
+        &Scene::parse(&detected, &path).unwrap(),
+        scene.cluster_radius,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("field `supply`") && e.contains("no relay brings one"),
+        "{e}"
+    );
 }
 
 /// Blocks counted once however often they are moved: a placement, a

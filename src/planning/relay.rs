@@ -112,9 +112,22 @@ impl Planner<'_> {
         }
         let mut n = batch.len();
         let mut why = String::new();
+        let home: Vec<Option<Cell>> = self.world.markers.clone();
         while n > 0 {
             let (world, done) = (self.world.clone(), self.actions.len());
-            match self.ferry(&batch[..n], keep) {
+            let ferried = self.ferry(&batch[..n], keep).and_then(|set| {
+                // Home again, each marker in one of the cells they left.
+                let back = home
+                    .iter()
+                    .flatten()
+                    .all(|c| self.world.marker_at(c).is_some());
+                if back {
+                    Ok(set)
+                } else {
+                    Err("the markers could not walk back to where they stood".into())
+                }
+            });
+            match ferried {
                 Ok(set) => {
                     left.retain(|c| !batch[..n].contains(c));
                     left.extend(set);
