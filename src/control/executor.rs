@@ -1101,4 +1101,46 @@ mod tests {
         let why = outcome.reason.unwrap();
         assert!(why.contains("certainty never reached"), "{why}");
     }
+
+    /// A loaded crossing's way down (`funnel`): the load stays a layer over
+    /// the hover point, where it clears the slot's neighbours, until the
+    /// belief is over the goal within half the 20.5 mm gap between
+    /// neighbouring blocks; no higher than the crossing itself.
+    #[test]
+    fn a_load_comes_down_among_the_neighbours_only_once_over_its_goal() {
+        let scene =
+            Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron"))
+                .expect("the bundled scene loads");
+        let goal = Vector3::new(1.23, 0.41, 0.957);
+        let cruise = goal.z + 0.3;
+        let at = |dx: f64, dy: f64, cruise: f64| {
+            let mut nav = Nav::new();
+            nav.mean_position = goal + Vector3::new(dx, dy, 0.25);
+            nav.position = nav.mean_position;
+            let c = Period {
+                now: 0.0,
+                elapsed: 0.0,
+                nav: &nav,
+                estimate: None,
+                scene: &scene,
+            };
+            steps::funnel(&c, &goal, cruise)
+        };
+        let gap = 0.1 * scene.grid.pitch;
+        assert!((gap - 0.0205).abs() < 1e-9);
+        // 5 cm off (the goal tolerance that ends a crossing): held a layer up.
+        let held = at(0.0, 0.05, cruise);
+        assert_eq!(held.xy(), goal.xy());
+        assert!(
+            (held.z - (goal.z + scene.grid.layer)).abs() < 1e-12,
+            "{held}"
+        );
+        // Off diagonally by more than half the gap: still held.
+        assert!(at(0.008, 0.008, cruise).z > goal.z);
+        // Within half the gap: down onto the goal.
+        assert_eq!(at(0.007, -0.006, cruise), goal);
+        // A crossing lower than a layer up holds at its own height.
+        let low = goal.z + 0.1;
+        assert!((at(0.05, 0.0, low).z - low).abs() < 1e-12);
+    }
 }

@@ -123,6 +123,25 @@ pub(super) const REACQUIRE_STEP: f64 = 0.01;
 pub(super) const REACQUIRE_DEPTH: f64 = 0.1;
 pub(super) const REACQUIRE_CLEAR: f64 = 0.015;
 
+/// Down from a loaded crossing onto the hover point `goal`, where what
+/// hangs from the jaws is lower than the tops of the slot's neighbours: the
+/// load comes below a layer over the hover point only once the vehicle's
+/// (half-second) belief is over the goal within half the gap between
+/// neighbouring blocks (a tenth of a pitch, `BLOCK_HALF_SIDE`). A crossing
+/// ends within the goal tolerance (5 cm), and straight down from there the
+/// load's edge lands on a neighbour's top and rests on it; until then the
+/// vehicle closes sideways at that height (and climbs back to it if it
+/// drifts off lower down).
+pub(super) fn funnel(c: &Period, goal: &Vector3<f64>, cruise: f64) -> Vector3<f64> {
+    let g = BlockGeometry::for_grid(&c.scene.grid);
+    let gap = c.scene.grid.pitch - 2.0 * g.half_side;
+    if (goal.xy() - c.nav.mean_position.xy()).norm() <= 0.5 * gap {
+        return *goal;
+    }
+    let above = (goal.z + c.scene.grid.layer).min(cruise.max(goal.z));
+    Vector3::new(goal.x, goal.y, above)
+}
+
 /// An ascent with a load that has not risen `STUCK_RISE` m in `STUCK_TIME`
 /// s (at the plunge speed it takes a second) binds on its pin.
 pub(super) const STUCK_RISE: f64 = 0.02;
@@ -320,6 +339,7 @@ impl Executor {
                 cruise,
             ),
             1 => Vector3::new(goal.x + route.land.x, goal.y + route.land.y, cruise),
+            _ if self.holding.is_some() => funnel(c, &goal, cruise),
             _ => goal,
         };
         if leg == 0 && (goal.xy() - c.nav.position.xy()).norm() < 0.05 && route.is_straight() {
@@ -342,7 +362,10 @@ impl Executor {
             && (self.goal.position - target).norm() < 1e-9
         {
             if leg >= 2 {
-                self.next_step(c.now);
+                // Held over the funnel, not yet down: not there yet.
+                if target == goal {
+                    self.next_step(c.now);
+                }
             } else {
                 self.set_leg(leg + 1);
             }
@@ -771,6 +794,16 @@ impl Executor {
     fn trim(&mut self, c: &Period, twin: &mut Twin, until: Option<f64>) -> Status {
         self.phase = Phase::Trim;
         self.resting = false;
+        if self.holding.is_some() {
+            // The jaws hold a load still on its pin: the vehicle is moored
+            // to the foundation through it. It keeps station where it
+            // stands, not where it believes the cell is: pulled towards a
+            // belief a centimetre off, the integrators building up while
+            // the trim fills, the socket is dragged against its pin's cone
+            // and jams (friction the lift cannot break).
+            self.goal.position.x = c.nav.mean_position.x;
+            self.goal.position.y = c.nav.mean_position.y;
+        }
         let target = twin.neutral_ballast() + twin.load_air();
         match until {
             None => {
