@@ -221,6 +221,9 @@ pub struct Executor {
     /// What the gripper let go of last (to verify) and what it holds.
     released: Option<BlockId>,
     holding: Option<BlockId>,
+    /// The jaws took what they hold by its handle where it stood on its
+    /// pin, and the vehicle has not yet risen with it.
+    moored: bool,
     hold_since: Option<f64>,
     hold_origin: Option<Vector3<f64>>,
     markers_sum: u64,
@@ -302,6 +305,7 @@ impl Executor {
             outcome: None,
             released: None,
             holding: None,
+            moored: false,
             hold_since: None,
             hold_origin: None,
             markers_sum: 0,
@@ -468,6 +472,7 @@ impl Executor {
         self.step_started = now;
         self.step_begun = false;
         self.resting = false;
+        self.moored = false;
         self.released = None;
         self.hold_since = None;
         self.markers_sum = 0;

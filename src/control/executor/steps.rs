@@ -339,7 +339,11 @@ impl Executor {
                 cruise,
             ),
             1 => Vector3::new(goal.x + route.land.x, goal.y + route.land.y, cruise),
-            _ if self.holding.is_some() => funnel(c, &goal, cruise),
+            // Straight down onto the goal with a block; a route that lands
+            // beside it comes across and down as it was planned to.
+            _ if self.held_plate(twin) == Some(false) && route.land.norm() < 1e-9 => {
+                funnel(c, &goal, cruise)
+            }
             _ => goal,
         };
         if leg == 0 && (goal.xy() - c.nav.position.xy()).norm() < 0.05 && route.is_straight() {
@@ -466,6 +470,7 @@ impl Executor {
             self.goal.position.x = c.nav.mean_position.x;
             self.goal.position.y = c.nav.mean_position.y;
             self.ascent_from = c.nav.position.z;
+            self.moored = false;
         }
         // Lifting a plate off its pin, and not rising: it binds.
         if z > self.ascent_from + STUCK_RISE
@@ -522,7 +527,10 @@ impl Executor {
             Some(t) if c.now >= t => {
                 if close {
                     match twin.held() {
-                        Some(b) => self.holding = Some(b),
+                        Some(b) => {
+                            self.holding = Some(b);
+                            self.moored = true;
+                        }
                         None => {
                             let again = self.regrasp.clone();
                             return self.retry(
@@ -535,6 +543,7 @@ impl Executor {
                     }
                 } else {
                     self.released = self.holding.take();
+                    self.moored = false;
                 }
                 self.next_step(c.now);
             }
@@ -558,7 +567,10 @@ impl Executor {
             }
             Some(t) if c.now >= t => {
                 match twin.held() {
-                    Some(b) => self.holding = Some(b),
+                    Some(b) => {
+                        self.holding = Some(b);
+                        self.moored = false;
+                    }
                     None => {
                         let again = self.regrasp.clone();
                         return self.retry(
@@ -794,8 +806,8 @@ impl Executor {
     fn trim(&mut self, c: &Period, twin: &mut Twin, until: Option<f64>) -> Status {
         self.phase = Phase::Trim;
         self.resting = false;
-        if self.holding.is_some() {
-            // The jaws hold a load still on its pin: the vehicle is moored
+        if self.moored && self.held_plate(twin) == Some(false) {
+            // The jaws hold a block still on its pin: the vehicle is moored
             // to the foundation through it. It keeps station where it
             // stands, not where it believes the cell is: pulled towards a
             // belief a centimetre off, the integrators building up while
