@@ -538,33 +538,47 @@ fn run_writes_a_report_and_require_success_sets_the_exit_code() {
     assert!(out.contains("FAILED") && out.contains("real time"), "{out}");
 }
 
+/// `tidemark run wall.ron` with `source`, cut at `limit` s, its frames of
+/// `size` written to a scratch folder `name` (and `more` flags): the
+/// output (the run succeeded), the frames' folder and the report.
+fn run_wall_frames(
+    name: &str,
+    source: &str,
+    limit: &str,
+    size: &str,
+    more: &[&str],
+) -> (Output, PathBuf, serde_json::Value) {
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron");
+    let dir = scratch(name);
+    let (frames, report) = (dir.join("frames"), dir.join("r.json"));
+    let mut args = vec![
+        "run",
+        scene.to_str().unwrap(),
+        "--localization",
+        source,
+        "--time-limit",
+        limit,
+        "--size",
+        size,
+        "--frames",
+        frames.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ];
+    args.extend(more);
+    let o = tidemark(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    (o, frames, r)
+}
+
 #[test]
 fn run_writes_the_cameras_frames_and_a_trace_when_asked() {
     // The frames are observers of the mission: with the projected source a
     // renderer draws each exposure; with the rendered one its own frames.
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron");
     for source in ["projected", "rendered"] {
-        let dir = scratch(&format!("run-frames-{source}"));
-        let frames = dir.join("frames");
-        let report = dir.join("r.json");
-        let o = tidemark(&[
-            "run",
-            scene.to_str().unwrap(),
-            "--localization",
-            source,
-            "--time-limit",
-            "3",
-            "--size",
-            "360x270",
-            "--frames",
-            frames.to_str().unwrap(),
-            "--report",
-            report.to_str().unwrap(),
-            "--trace",
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let r: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+        let name = format!("run-frames-{source}");
+        let (o, frames, r) = run_wall_frames(&name, source, "3", "360x270", &["--trace"]);
         let ticks = r["camera_ticks"].as_u64().unwrap();
         let mut names: Vec<String> = std::fs::read_dir(&frames)
             .unwrap()
@@ -600,28 +614,14 @@ fn run_writes_the_cameras_frames_and_a_trace_when_asked() {
 #[test]
 fn run_writes_only_the_frames_of_the_actions_asked_for() {
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron");
-    let dir = scratch("run-frames-actions");
-    let frames = dir.join("frames");
-    let report = dir.join("r.json");
-    let o = tidemark(&[
-        "run",
-        scene.to_str().unwrap(),
-        "--localization",
+    let (_, frames, r) = run_wall_frames(
+        "run-frames-actions",
         "projected",
-        "--time-limit",
         "90",
-        "--size",
         "160x120",
-        "--frames",
-        frames.to_str().unwrap(),
-        "--frames-actions",
-        "1",
-        "--report",
-        report.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+        &["--frames-actions", "1"],
+    );
+    let dir = frames.parent().unwrap().to_path_buf();
     let actions = r["actions"].as_array().unwrap();
     assert!(!actions.is_empty(), "action 0 finished within 90 s");
     let before = actions[0]["ticks"].as_u64().unwrap();
