@@ -128,6 +128,9 @@ fn parse_actions(text: &str, n: usize) -> Result<std::ops::RangeInclusive<usize>
         Some((a, b)) => (number(a)?, number(b)?),
         None => (number(text)?, number(text)?),
     };
+    if n == 0 {
+        return Err(bad("the mission has no actions (a hover)".into()));
+    }
     if a > b || b >= n {
         return Err(bad(format!(
             "the plan's actions are numbered 0 to {}, the first of the range no later than the last",
