@@ -134,7 +134,7 @@ fn parse_actions(text: &str, n: usize) -> Result<std::ops::RangeInclusive<usize>
     if a > b || b >= n {
         return Err(bad(format!(
             "the plan's actions are numbered 0 to {}, the first of the range no later than the last",
-            n.saturating_sub(1)
+            n - 1
         )));
     }
     Ok(a..=b)

@@ -170,15 +170,15 @@ fn supply_trips(scene: &Scene, actions: Vec<Action>, radius: f64) -> Result<Vec<
                             .map(|&k| p.world.markers[k].expect("resting"))
                             .collect();
                         // A relay that brought its blocks walked the
-                        // markers home; one that failed may not have.
-                        let home = p.relay(&mut left, &slot, to_place, &keep).is_ok()
-                            && cells.iter().all(|c| p.world.marker_at(c).is_some());
-                        if home {
+                        // markers back to these cells (`relay` sees to it).
+                        let relayed = p.relay(&mut left, &slot, to_place, &keep).is_ok();
+                        if relayed {
                             for (k, c) in cells.iter().enumerate() {
                                 rename[k] = p.world.marker_at(c).unwrap_or(rename[k]);
                             }
                         }
-                        home.then_some(())
+                        relayed
+                            .then_some(())
                             .and_then(|()| p.supply_block(&left, &slot, &keep))
                             .ok_or_else(|| {
                                 plan_error(

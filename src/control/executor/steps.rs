@@ -809,10 +809,10 @@ impl Executor {
         if self.moored && self.held_plate(twin) == Some(false) {
             // The jaws hold a block still on its pin: the vehicle is moored
             // to the foundation through it. It keeps station where it
-            // stands, not where it believes the cell is: pulled towards a
-            // belief a centimetre off, the integrators building up while
-            // the trim fills, the socket is dragged against its pin's cone
-            // and jams (friction the lift cannot break).
+            // stands, not where it believes the cell is: held to the cell
+            // while the belief moves by a centimetre over the trim's 19 s,
+            // it dragged the socket against its pin's cone until it jammed
+            // (friction the lift cannot break).
             self.goal.position.x = c.nav.mean_position.x;
             self.goal.position.y = c.nav.mean_position.y;
         }
