@@ -32,8 +32,20 @@ pub(super) fn refine(
         let centre = c.iter().sum::<Vector2<f64>>() / 4.0;
         let mut lines = [Vector3::zeros(); 4];
         for i in 0..4 {
-            let scans = side_points(image, &c[i], &c[(i + 1) % 4], &centre, cells, min_step);
-            let points = edge_points(&scans, white.map(|w| w + 0.5 * contrast));
+            let zone = white.map(|w| Zone {
+                white: w,
+                brightest: w + 0.5 * contrast,
+            });
+            let scans = side_points(
+                image,
+                &c[i],
+                &c[(i + 1) % 4],
+                &centre,
+                cells,
+                min_step,
+                zone.as_ref(),
+            );
+            let points = edge_points(&scans, zone.as_ref());
             // A side must show its edge nearly all along, and straight (a
             // great circle under the camera): a side cut by something in
             // front of it fails, and the marker is not reported.
@@ -54,28 +66,47 @@ pub(super) fn refine(
     Some(c)
 }
 
+/// The quiet zone's light as decoding read it: its white (the median round
+/// the marker) and the brightest white a scan may cross to and still be
+/// taken for the zone's.
+struct Zone {
+    white: f64,
+    brightest: f64,
+}
+
+/// One scan across a side: where it crosses half-way to the brightest of
+/// its outer half, that white, and, where that white is brighter than the
+/// zone's (`Zone::brightest`), where it crosses half-way to the zone's own
+/// white instead.
+struct Scan {
+    at: Vector2<f64>,
+    white: f64,
+    to_zone: Option<Vector2<f64>>,
+}
+
 /// The edge points of a side's scans, less those whose white is brighter
-/// than `brightest`: a brighter surface stands just beyond a quiet zone that
+/// than the zone's: a brighter surface stands just beyond a quiet zone that
 /// is narrow there (or hidden), and half-way to its white lies out in the
 /// zone, not on the border's edge (decoding leaves such quiet-zone samples
 /// out by the same rule, `decode::dark_side`). Where that would leave a
-/// side under 10 points, all count.
-fn edge_points(scans: &[(Vector2<f64>, f64)], brightest: Option<f64>) -> Vec<Vector2<f64>> {
+/// side under 10 points (the surface stands beyond the whole side: a plate
+/// carried a layer up, its lit face against the zone), those scans count
+/// where they cross half-way to the zone's own white.
+fn edge_points(scans: &[Scan], zone: Option<&Zone>) -> Vec<Vector2<f64>> {
     let kept: Vec<Vector2<f64>> = scans
         .iter()
-        .filter(|s| brightest.is_none_or(|b| s.1 <= b))
-        .map(|s| s.0)
+        .filter(|s| zone.is_none_or(|z| s.white <= z.brightest))
+        .map(|s| s.at)
         .collect();
     if kept.len() >= 10 {
         kept
     } else {
-        scans.iter().map(|s| s.0).collect()
+        scans.iter().map(|s| s.to_zone.unwrap_or(s.at)).collect()
     }
 }
 
 /// Edge points along the side from `a` to `b` (the marker's centre at
-/// `centre`), each with the white its scan read: 13 scans across it, half
-/// a cell in and out.
+/// `centre`): 13 scans across it, half a cell in and out.
 fn side_points(
     image: &Gray,
     a: &Vector2<f64>,
@@ -83,7 +114,8 @@ fn side_points(
     centre: &Vector2<f64>,
     cells: usize,
     min_step: f64,
-) -> Vec<(Vector2<f64>, f64)> {
+    zone: Option<&Zone>,
+) -> Vec<Scan> {
     let along = b - a;
     let len = along.norm();
     let mut normal = Vector2::new(along.y, -along.x) / len;
@@ -103,6 +135,7 @@ fn side_points(
                 &(p + normal * reach),
                 &across,
                 min_step,
+                zone,
             )
         })
         .collect()
@@ -110,14 +143,16 @@ fn side_points(
 
 /// Where a scan from `inner` (the border) to `outer` (the quiet zone)
 /// crosses half-way from black to white, nearest its middle, and the white
-/// it crossed to.
+/// it crossed to; and, where that white is brighter than `zone`'s, where
+/// it crosses half-way to the zone's white.
 fn edge_crossing(
     image: &Gray,
     inner: &Vector2<f64>,
     outer: &Vector2<f64>,
     across: &Vector2<f64>,
     min_step: f64,
-) -> Option<(Vector2<f64>, f64)> {
+    zone: Option<&Zone>,
+) -> Option<Scan> {
     let steps = 24;
     let profile: Option<Vec<f64>> = (0..=steps)
         .map(|j| {
@@ -144,12 +179,35 @@ fn edge_crossing(
     if hi - lo < min_step {
         return None;
     }
-    let half = 0.5 * (lo + hi);
-    let j = (0..steps)
-        .filter(|&j| profile[j] < half && profile[j + 1] >= half)
-        .min_by_key(|&j| (2 * j as i64 - steps as i64).abs())?;
-    let s = (j as f64 + (half - profile[j]) / (profile[j + 1] - profile[j])) / steps as f64;
-    Some((inner + (outer - inner) * s, hi))
+    // The crossing of `half` nearest the scan's middle, as a fraction of it.
+    let crossing = |half: f64| {
+        let j = (0..steps)
+            .filter(|&j| profile[j] < half && profile[j + 1] >= half)
+            .min_by_key(|&j| (2 * j as i64 - steps as i64).abs())?;
+        Some((j as f64 + (half - profile[j]) / (profile[j + 1] - profile[j])) / steps as f64)
+    };
+    // Half-way to the zone's white counts only where the scan shows the
+    // zone: a pixel or more beyond that crossing reads within a quarter of
+    // the step of the zone's white. An edge where something brighter hides
+    // the zone (a block's lit face over part of the marker) shows none, and
+    // its side stays broken.
+    let pixel = (outer - inner).norm() / steps as f64;
+    let to_zone = zone
+        .filter(|z| hi > z.brightest && z.white - lo >= min_step)
+        .and_then(|z| {
+            let s = crossing(0.5 * (lo + z.white))?;
+            let near = 0.25 * (z.white - lo);
+            let shown = (0..=steps)
+                .filter(|&j| j as f64 > s * steps as f64 && (profile[j] - z.white).abs() <= near)
+                .count();
+            (shown as f64 * pixel >= 1.0).then_some(s)
+        })
+        .map(|s| inner + (outer - inner) * s);
+    Some(Scan {
+        at: inner + (outer - inner) * crossing(0.5 * (lo + hi))?,
+        white: hi,
+        to_zone,
+    })
 }
 
 /// A side through its edge points and their RMS residual in pixels: a great
@@ -296,6 +354,27 @@ mod tests {
                 }
             })
             .collect();
+        let blurred = lens_blur(&sharp, size);
+        let image = Gray {
+            width: size as u32,
+            height: size as u32,
+            pixels: &blurred,
+        };
+        let worst =
+            |c: &[Vector2<f64>; 4]| (0..4).map(|i| (c[i] - truth[i]).norm()).fold(0.0, f64::max);
+        let off = [(1.0, -0.8), (-0.9, 0.7), (0.6, 1.0), (-1.0, -0.6)];
+        let start: [Vector2<f64>; 4] =
+            std::array::from_fn(|i| truth[i] + Vector2::new(off[i].0, off[i].1));
+        let with = refine(&image, &start, 7, None, 80.0, Some(100.0)).expect("every side");
+        assert!(worst(&with) < 0.05, "{with:?}");
+        // The hazard itself: every scan counted, the top side tilts out.
+        let all = refine(&image, &start, 7, None, 80.0, None).expect("every side");
+        assert!(worst(&all) > 0.3, "{all:?}");
+    }
+
+    /// A square image blurred as the lens blurs: a 5-tap binomial across
+    /// and down (σ = 1 px), rounded to bytes.
+    fn lens_blur(sharp: &[f64], size: usize) -> Vec<u8> {
         let taps = [1.0, 4.0, 6.0, 4.0, 1.0].map(|t| t / 16.0);
         let blur = |img: &[f64], dx: usize, dy: usize| -> Vec<f64> {
             (0..size * size)
@@ -312,10 +391,38 @@ mod tests {
                 })
                 .collect()
         };
-        let blurred: Vec<u8> = blur(&blur(&sharp, 1, 0), 0, 1)
+        blur(&blur(sharp, 1, 0), 0, 1)
             .iter()
             .map(|v| v.round() as u8)
+            .collect()
+    }
+
+    #[test]
+    fn a_lit_plate_against_the_whole_quiet_zone_of_a_side_does_not_pull_it_out() {
+        // dave_slab, action 64: a marker 0.83 m down (white 100, black 20)
+        // whose quiet zone a plate carried a layer up (its face lit to 255)
+        // meets along the whole top side, 4 px from the border (half the
+        // zone). Every scan of that side crosses to the face's white, so
+        // none can be left out; each counts where it crosses half-way to the
+        // zone's own white, which it shows for 4 px.
+        let (size, cell, origin) = (140usize, 8, 32);
+        let (px, truth) = drawn_marker(7, 0, cell, origin, size);
+        let sharp: Vec<f64> = px
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| {
+                if k / size + 4 < origin + cell {
+                    255.0
+                } else {
+                    match v {
+                        220 => 100.0,
+                        25 => 20.0,
+                        _ => 10.0,
+                    }
+                }
+            })
             .collect();
+        let blurred = lens_blur(&sharp, size);
         let image = Gray {
             width: size as u32,
             height: size as u32,
@@ -323,14 +430,66 @@ mod tests {
         };
         let worst =
             |c: &[Vector2<f64>; 4]| (0..4).map(|i| (c[i] - truth[i]).norm()).fold(0.0, f64::max);
-        let off = [(1.0, -0.8), (-0.9, 0.7), (0.6, 1.0), (-1.0, -0.6)];
+        let off = [(0.8, 1.0), (-1.0, -0.7), (0.7, -1.0), (-0.6, 0.9)];
         let start: [Vector2<f64>; 4] =
             std::array::from_fn(|i| truth[i] + Vector2::new(off[i].0, off[i].1));
         let with = refine(&image, &start, 7, None, 80.0, Some(100.0)).expect("every side");
         assert!(worst(&with) < 0.05, "{with:?}");
-        // The hazard itself: every scan counted, the top side tilts out.
+        // Half-way to the face's white lies out in the zone: the top side
+        // drawn 2 px out.
         let all = refine(&image, &start, 7, None, 80.0, None).expect("every side");
-        assert!(worst(&all) > 0.3, "{all:?}");
+        assert!(worst(&all) > 1.0, "{all:?}");
+    }
+
+    #[test]
+    fn a_scan_counts_half_way_to_the_zone_only_where_it_shows_the_zone() {
+        // One row, read from the border (x = 0, black 20) outwards: a zone of
+        // `zone` px (white 100) and then a lit face (255), blurred.
+        let scan = |zone: usize| {
+            let size = 40;
+            let sharp: Vec<f64> = (0..size * size)
+                .map(|k| match k % size {
+                    x if x < 20 => 20.0,
+                    x if x < 20 + zone => 100.0,
+                    _ => 255.0,
+                })
+                .collect();
+            let blurred = lens_blur(&sharp, size);
+            let image = Gray {
+                width: size as u32,
+                height: size as u32,
+                pixels: &blurred,
+            };
+            let z = Zone {
+                white: 100.0,
+                brightest: 140.0,
+            };
+            let (inner, outer) = (Vector2::new(15.5, 20.0), Vector2::new(25.5, 20.0));
+            let s = edge_crossing(
+                &image,
+                &inner,
+                &outer,
+                &Vector2::new(0.0, 0.75),
+                10.0,
+                Some(&z),
+            )
+            .expect("an edge");
+            (s.at.x, s.to_zone.map(|p| p.x))
+        };
+        // The border's edge is at x = 19.5. With a 4 px zone shown, the
+        // crossing half-way to the zone's white is on it; half-way to the
+        // face's lies in the zone.
+        let (at, to_zone) = scan(4);
+        assert!(at > 20.5, "{at}");
+        assert!(
+            (to_zone.expect("the zone shows") - 19.5).abs() < 0.1,
+            "{to_zone:?}"
+        );
+        // No zone: the face meets the border (something in front of the
+        // marker); the edge is the face's, and no second crossing is taken.
+        let (at, to_zone) = scan(0);
+        assert!((at - 19.5).abs() < 0.1, "{at}");
+        assert_eq!(to_zone, None);
     }
 
     #[test]
