@@ -528,3 +528,45 @@ fn every_shipped_scene_backs_its_markers_printed_squares_with_their_plates() {
     }
     assert!(scenes >= 7, "{scenes} scenes");
 }
+
+/// A block set down against its pin's side, its socket's rim pressed onto
+/// the pin's foot (0.3–1.2 mm beyond the clearance, towards each of the
+/// pin's 16 corners, 0.05–0.4 mm into the seat, tilted up to 0.9°): its
+/// weight and the contacts never drive it into the foundation. Before pins
+/// stopped pushing down (the twin's `PinsPushUp`), 2 of these 1024 sank
+/// 1.2 mm in 0.2 s, pushed under the pin's flat foot; the same contact held
+/// plates and blocks on their pins under 35 N of lift in missions.
+#[test]
+fn a_socket_pressed_onto_a_pins_foot_is_never_pushed_into_its_seat() {
+    let grid = GridSpec::default();
+    let g = BlockGeometry::for_grid(&grid);
+    let mut lowest = f64::INFINITY;
+    for k in 0..16 {
+        let a = std::f64::consts::TAU * k as f64 / 16.0 + std::f64::consts::FRAC_PI_4;
+        let towards = Vector3::new(a.cos(), a.sin(), 0.0);
+        for beyond in [0.0003, 0.0006, 0.0009, 0.0012] {
+            for sink in [0.00005, 0.0001, 0.0002, 0.0004] {
+                for tilt in [0.0, 0.005, 0.01, 0.015] {
+                    let mut t = Twin::new(
+                        &VehicleParams::default(),
+                        &WaterParams::default(),
+                        RATE,
+                        Vector3::new(5.0, 5.0, 2.0),
+                    );
+                    t.add_foundation(&grid, &[[0, 0]]);
+                    let b = t.spawn_block(&grid, Vector3::zeros());
+                    // Moved away from `towards`: the rim on that side comes
+                    // in over the pin's foot.
+                    let at = -towards * (g.play() + beyond) - Vector3::new(0.0, 0.0, sink);
+                    let axis =
+                        nalgebra::Unit::new_normalize(Vector3::new(-towards.y, towards.x, 0.0));
+                    t.set_body_pose(b, &at, &UnitQuaternion::from_axis_angle(&axis, tilt));
+                    run(&mut t, 0.2);
+                    lowest = lowest.min(t.body_pose(b).0.z);
+                }
+            }
+        }
+    }
+    // The contacts' own slop (a tenth of a millimetre), never more.
+    assert!(lowest > -1e-4, "a block sank {:.2} mm", -1e3 * lowest);
+}

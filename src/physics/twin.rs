@@ -18,6 +18,52 @@ fn to_glam(v: &Vector3<f64>) -> rapier3d::math::Vector {
     rapier3d::math::Vector::new(v.x as f32, v.y as f32, v.z as f32)
 }
 
+/// A pin stands on what carries it and has no underside to push with:
+/// its cone and tip push what touches them outwards and up. A convex
+/// piece's contacts do not know that: the pin's flat foot lies in the
+/// plane of the surface it stands on, and a socket's rim corner pressed a
+/// fraction of a millimetre into that surface beside the pin's base finds
+/// the shortest way out of the pin down through its foot, so the contact
+/// pushes the load under the pin. Seen in the twin as a plate or block that
+/// would not come up under 35 N of lift, held by one contact of normal
+/// (0.24, −0.16, −0.96) a fifth of a millimetre deep, at a few percent of
+/// takes. (Sinking the pin's foot into the surface, its cone carried on
+/// down, moved the fault: the contacts of the sunk part with a rim pressed
+/// into the seat pushed the load down through the whole pin; a socket rim
+/// flared 2 mm wider made it more frequent.) So a pin's
+/// contacts that would push the other body down are dropped, as a one-way
+/// platform's are.
+struct PinsPushUp;
+
+/// A collider's `user_data`: a foundation's pin…
+const PIN_COLLIDER: u128 = 1;
+/// …or a block, whose pin is its piece number `user_data >> 8`.
+const BLOCK_WITH_PIN: u128 = 2;
+
+impl PhysicsHooks for PinsPushUp {
+    fn modify_solver_contacts(&self, context: &mut ContactModificationContext) {
+        let Some(m) = context.rigid() else {
+            return;
+        };
+        let pin = |c: ColliderHandle, piece: u32| {
+            let data = context.colliders.get(c).map_or(0, |c| c.user_data);
+            match data & 0xff {
+                PIN_COLLIDER => true,
+                BLOCK_WITH_PIN => u128::from(piece) == data >> 8,
+                _ => false,
+            }
+        };
+        // The normal points from the first collider to the second, the
+        // way the first pushes the second.
+        let n = *m.normal;
+        let down = (pin(context.collider1, m.manifold.subshape1) && n.z < 0.0)
+            || (pin(context.collider2, m.manifold.subshape2) && n.z > 0.0);
+        if down && let Some(m) = context.rigid_mut() {
+            m.solver_contacts.clear();
+        }
+    }
+}
+
 fn from_glam(v: rapier3d::math::Vector) -> Vector3<f64> {
     Vector3::new(v.x as f64, v.y as f64, v.z as f64)
 }
@@ -623,9 +669,12 @@ impl Twin {
         for c in columns {
             let offset = Vector3::new(c[0] as f64 * p, c[1] as f64 * p, 0.0);
             let pin: Vec<Vector3<f64>> = geometry.pin(0.0).iter().map(|v| v + offset).collect();
+            let mut pin = hull(&pin);
+            pin.user_data = PIN_COLLIDER;
+            pin.set_active_hooks(ActiveHooks::MODIFY_SOLVER_CONTACTS);
             self.world
                 .colliders
-                .insert_with_parent(hull(&pin), body, &mut self.world.bodies);
+                .insert_with_parent(pin, body, &mut self.world.bodies);
         }
     }
 
@@ -641,7 +690,11 @@ impl Twin {
             .angular_damping(2.0)
             .build();
         let handle = self.world.bodies.insert(body);
-        let c = compound(&geometry.block_pieces(), geometry.density);
+        let pieces = geometry.block_pieces();
+        let mut c = compound(&pieces, geometry.density);
+        // Its pin is its last piece.
+        c.user_data = BLOCK_WITH_PIN | ((pieces.len() as u128 - 1) << 8);
+        c.set_active_hooks(ActiveHooks::MODIFY_SOLVER_CONTACTS);
         self.world
             .colliders
             .insert_with_parent(c, handle, &mut self.world.bodies);
@@ -970,7 +1023,7 @@ impl Twin {
         b.reset_torques(true);
         b.add_force(to_glam(&f), true);
         b.add_torque(to_glam(&t), true);
-        self.world.step();
+        self.world.step_with_events(&PinsPushUp, &());
         self.time += self.dt;
     }
 }
