@@ -927,16 +927,23 @@ impl Executor {
     }
 
     /// The goal moved towards `target` no faster than the cruise speed
-    /// allows (a carrot ahead of the believed position), so long transits
-    /// do not saturate into overshoot.
+    /// allows, across and in height each (a carrot ahead of the believed
+    /// position), so long transits do not saturate into overshoot, and a
+    /// level crossing holds its height: one carrot along the whole
+    /// difference asks for only the share of a height error that the way
+    /// across has left (5 mm for a vehicle 5 cm low a metre out), and a
+    /// loaded vehicle that sagged stayed low (seen: a block carried 5 cm
+    /// under its cruise swept a plate off the wall).
     fn approach(&self, target: &Vector3<f64>, nav: &Nav) -> Vector3<f64> {
-        let d = target - nav.position;
         let reach = 0.1;
-        if d.norm() <= reach {
-            *target
+        let across = target.xy() - nav.position.xy();
+        let xy = if across.norm() <= reach {
+            target.xy()
         } else {
-            nav.position + d * (reach / d.norm())
-        }
+            nav.position.xy() + across * (reach / across.norm())
+        };
+        let z = nav.position.z + (target.z - nav.position.z).clamp(-reach, reach);
+        Vector3::new(xy.x, xy.y, z)
     }
 }
 
@@ -945,7 +952,7 @@ mod tests {
     use super::steps::{REACQUIRE_CLEAR, REACQUIRE_STEP, REACQUIRE_WAIT};
     use super::*;
     use crate::control::ControllerConfig;
-    use nalgebra::Matrix3;
+    use nalgebra::{Matrix3, UnitQuaternion};
 
     /// A marker's pickup on the wall scene driven tick by tick, the belief
     /// on the goal and still, every fix of C* `certainty`: the goal's height
@@ -1075,6 +1082,100 @@ mod tests {
         );
     }
 
+    /// A plate that will not come up, whatever binds it: the pickup on
+    /// the wall scene with the twin's gripper really closing on the plate
+    /// (the vehicle put where the belief is, the twin stepped), and the
+    /// belief never rising above where the jaws closed. The vehicle lets
+    /// go, goes back up, settles and takes it again, three times, then
+    /// gives up saying why.
+    #[test]
+    fn a_load_that_will_not_come_up_is_let_go_and_taken_again_a_bounded_number_of_times() {
+        let scene =
+            Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron"))
+                .expect("the bundled scene loads");
+        let from = scene.markers[0].start;
+        let mut twin = Twin::from_scene(&scene, Vector3::zeros());
+        let face = scene.marker_face(&from);
+        let base = face - Vector3::new(0.0, 0.0, scene.plate_height);
+        twin.spawn_marker(&scene.grid, base, scene.plate_height, 0);
+        let start = hover(&twin, &face, scene.altitude);
+        twin.place_vehicle(&start, &UnitQuaternion::identity());
+        let controller = Controller::new(ControllerConfig::default(), &twin.thrusters);
+        let mut ex = Executor::new(ExecutorConfig::for_scene(&scene), controller, start);
+        let action = Action::MoveMarker {
+            marker: 0,
+            from,
+            to: [from[0], from[1] + 1, from[2]],
+            yaw: None,
+        };
+        let mut map = MarkerMap::new(&scene);
+        ex.start(0, &action, &scene, &twin, &map, 0.0);
+        let period = ex.controller.config.period;
+        let steps = (period / twin.dt).round() as usize;
+        let (mut nav, mut t) = (Nav::new(), 0.0);
+        let mut bound_at: Option<f64> = None;
+        let mut phases = Vec::new();
+        let outcome = loop {
+            assert!(t < 600.0, "the action never ended: {phases:?}");
+            nav.position = ex.goal().position;
+            if let Some(z) = bound_at {
+                nav.position.z = nav.position.z.min(z);
+            }
+            nav.mean_position = nav.position;
+            nav.time = t;
+            nav.last_fix = t;
+            twin.place_vehicle(&nav.position, &UnitQuaternion::identity());
+            twin.set_vehicle_velocity(&Vector3::zeros(), &Vector3::zeros());
+            for _ in 0..steps {
+                twin.step();
+            }
+            bound_at = match (twin.held(), bound_at) {
+                (Some(_), None) => Some(nav.position.z),
+                (None, _) => None,
+                (Some(_), held) => held,
+            };
+            let fix = Estimate {
+                time: t,
+                position: nav.position,
+                covariance: Matrix3::identity() * 1e-6,
+                certainty: 0.99,
+                markers: vec![1],
+            };
+            let (_, status) = ex.tick(t, &nav, Some(&fix), &scene, &mut twin, &mut map);
+            if phases.last() != Some(&ex.phase()) {
+                phases.push(ex.phase());
+            }
+            if let Status::Done(outcome) = status {
+                break *outcome;
+            }
+            t += period;
+        };
+        assert!(!outcome.success);
+        let why = outcome.reason.clone().unwrap();
+        assert!(
+            why.starts_with("the load would not come up: ") && why.ends_with("(after 3 retries)"),
+            "{why}"
+        );
+        assert_eq!(outcome.retries.len(), 3);
+        assert!(outcome.retries.iter().all(|r| r.cause == RetryCause::Stuck));
+        // Four takes: each time the jaws close on the plate and the ascent
+        // stalls; after each of the first three the jaws open and the
+        // vehicle settles over it again.
+        let attempt = [
+            Phase::Settle,
+            Phase::Plunge,
+            Phase::Grasp,
+            Phase::Trim,
+            Phase::Ascend,
+        ];
+        let takes: Vec<&[Phase]> = phases.split(|p| *p == Phase::Release).collect();
+        assert_eq!(takes.len(), 4, "{phases:?}");
+        let (last, first) = takes.split_last().expect("four takes");
+        assert!(first.iter().all(|t| t.ends_with(&attempt)), "{phases:?}");
+        assert_eq!(last.last(), Some(&Phase::Idle), "{phases:?}");
+        assert!(last[..last.len() - 1].ends_with(&attempt), "{phases:?}");
+    }
+
     #[test]
     fn short_of_certainty_over_its_goal_the_vehicle_comes_down_a_little_then_gives_up() {
         let (trace, outcome, floor) = pickup(0.5, 400.0);
@@ -1110,6 +1211,43 @@ mod tests {
     /// A loaded crossing's way down (`funnel`): the load stays a layer over
     /// the hover point, where it clears the slot's neighbours, until the
     /// belief is over the goal within half the 20.5 mm gap between
+    /// A crossing's carrot runs ahead no faster across than in height,
+    /// each on its own: a vehicle 5 cm under its cruise a metre from the end
+    /// of the leg is asked for the whole 5 cm at once (one carrot along the
+    /// whole difference asked for 5 mm), and more than a carrot's reach
+    /// low, for the reach.
+    #[test]
+    fn a_crossing_that_sagged_is_asked_for_its_whole_height_back() {
+        let scene =
+            Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron"))
+                .expect("the bundled scene loads");
+        let twin = Twin::from_scene(&scene, Vector3::zeros());
+        let controller = Controller::new(ControllerConfig::default(), &twin.thrusters);
+        let ex = Executor::new(
+            ExecutorConfig::for_scene(&scene),
+            controller,
+            Vector3::zeros(),
+        );
+        let mut nav = Nav::new();
+        nav.position = Vector3::new(0.4, -0.4, 1.37);
+        let target = Vector3::new(1.4, 0.0, 1.42);
+        let carrot = ex.approach(&target, &nav);
+        assert!((carrot.z - target.z).abs() < 1e-12, "{carrot}");
+        let across = (carrot - nav.position).xy();
+        assert!((across.norm() - 0.1).abs() < 1e-12, "{carrot}");
+        assert!(
+            across
+                .normalize()
+                .dot(&(target - nav.position).xy().normalize())
+                > 1.0 - 1e-12
+        );
+        nav.position.z = 1.2;
+        assert!((ex.approach(&target, &nav).z - 1.3).abs() < 1e-12);
+        // Within reach each way: the target itself.
+        nav.position = target + Vector3::new(0.06, -0.05, 0.08);
+        assert_eq!(ex.approach(&target, &nav), target);
+    }
+
     /// neighbouring blocks; no higher than the crossing itself.
     #[test]
     fn a_load_comes_down_among_the_neighbours_only_once_over_its_goal() {
