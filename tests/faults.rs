@@ -169,17 +169,17 @@ fn a_misread_marker_is_left_out_by_the_gate_and_without_it_the_drop_misses() {
     );
     let r = mission(&s, &[MISREAD], with(|r| r.gate = false));
     // The estimate decimetres off while C* stood above the requirement:
-    // the block, brought down beside its pin, stood on it.
+    // the block is brought down beside its pin and stands on it, or the
+    // vehicle, chasing a belief that jumps with each misread fix, never
+    // holds still over the drop.
     assert!(!r.success);
     assert!(r.localization_error.max > 0.1, "{:?}", r.localization_error);
     let failed = r.actions.last().unwrap();
     assert!(failed.certainty.unwrap() >= s.certainty, "{failed:?}");
+    let why = failed.reason.as_deref().unwrap();
     assert!(
-        failed
-            .reason
-            .as_deref()
-            .unwrap()
-            .starts_with("brought down onto its seat, the load stood "),
+        why.starts_with("brought down onto its seat, the load stood ")
+            || why.starts_with("the vehicle never settled over its goal"),
         "{failed:?}"
     );
 }
@@ -252,8 +252,8 @@ fn a_dead_thruster_is_found_and_allocated_around_and_without_that_the_mission_fa
     assert!(f.detected.unwrap() - 100.0 < 40.0, "{f:?}");
     // Without it the vehicle cannot hold itself where it means to be: a
     // transit runs out of time, it never settles over a goal, off where
-    // it meant to be it never sees the markers it needs, or it closes its
-    // jaws beside the load, try after try.
+    // it meant to be it never sees the markers it needs (or none for a
+    // minute), or it closes its jaws beside the load, try after try.
     let r = mission(&s, &dead, with(|r| r.reallocate = false));
     assert!(!r.success);
     let why = r.failure.as_deref().unwrap();
@@ -261,6 +261,7 @@ fn a_dead_thruster_is_found_and_allocated_around_and_without_that_the_mission_fa
         why.ends_with("transit timed out")
             || why.contains("the vehicle never settled over its goal")
             || why.contains("the certainty never reached")
+            || why.contains("lost: no marker fix for 60 s")
             || why.contains("the gripper closed on nothing (after 3 retries)"),
         "{why}"
     );

@@ -367,29 +367,13 @@ fn a_grasp_that_missed_is_tried_again_and_the_action_succeeds() {
     assert!((15.0..60.0).contains(&a.retries[0].cost), "{:?}", a.retries);
 }
 
-/// Seed 30, action 2 (marker 2 from [1, 1, 0] to [2, 0, 0]): the plate,
-/// taken off centre, binds on its pin and will not come up; the vehicle
-/// lets go, trims back and takes it again.
-#[test]
-fn a_plate_that_binds_on_its_pin_is_let_go_and_taken_again() {
-    let a = retried(30, 2, 210.0);
-    assert_eq!(a.retries[0].cause, RetryCause::Stuck);
-    assert!(
-        a.retries[0]
-            .reason
-            .starts_with("the load would not come up: "),
-        "{:?}",
-        a.retries
-    );
-}
-
-/// Seed 35, action 0: the drop is judged by the depth sensor before the
-/// jaws open. Brought down, the plate stood more than the seat margin
+/// Seed 5, action 0 (marker 1 from [2, 1, 0] to [3, 0, 0]): the drop is
+/// judged by the depth sensor before the jaws open. Brought down, the plate stood more than the seat margin
 /// above its seat (caught on the pin's side); the vehicle goes up with
 /// it, settles, comes down again, and the plate seats.
 #[test]
 fn a_drop_that_stood_above_its_seat_is_tried_again_before_the_jaws_open() {
-    let a = retried(35, 0, 150.0);
+    let a = retried(5, 0, 150.0);
     assert_eq!(a.retries[0].cause, RetryCause::NotSeated);
     assert!(
         a.retries[0]
@@ -400,14 +384,14 @@ fn a_drop_that_stood_above_its_seat_is_tried_again_before_the_jaws_open() {
     );
 }
 
-/// Seed 185, action 7 (the block for [0, 0, 0]): let go and felt for, the
+/// Seed 64, action 4 (the block for [1, 0, 0]): let go and felt for, the
 /// block was under the jaws neither where it was let go nor a pin's
 /// height up (the vehicle had drifted off it); the vehicle opens, goes
 /// up, settles over the slot, comes down and feels again, and finds it
 /// seated.
 #[test]
 fn a_block_not_felt_after_it_was_let_go_is_felt_for_again_from_over_its_slot() {
-    let a = retried(185, 7, 800.0);
+    let a = retried(64, 4, 500.0);
     assert_eq!(a.retries[0].cause, RetryCause::NotFelt);
     assert_eq!(
         a.retries[0].reason,
@@ -681,12 +665,13 @@ fn the_authors_yaws_are_flown_and_the_plate_turns_with_the_vehicle() {
 /// far_depot.ron` built from a depot out of the markers' reach, every
 /// block seated in its slot by the twin's truth and none left anywhere
 /// else (a relayed block is set down on the bare foundation on its way).
-/// Seed 3 (seed 2 succeeds too, after three takes that would not come up
-/// at first; seed 1 fails where a plate binds on its pin three times:
-/// issue 24's note).
+/// Seed 1: before pins stopped pushing loads down (`PinsPushUp` in the
+/// twin), this flight failed at action 74, marker 0's plate held on the
+/// foundation's pin under 35 N of lift three times running (issue 24's
+/// note has seeds 1–10 before and after).
 #[test]
 fn a_wall_is_built_from_a_depot_out_of_reach() {
-    let (s, r, blocks) = built_from_a_depot("tests/data/far_depot.ron", 3);
+    let (s, r, blocks) = built_from_a_depot("tests/data/far_depot.ron", 1);
     assert_eq!(
         (r.blocks_planned, r.block_moves, r.blocks_seated),
         (8, 8, 8)
