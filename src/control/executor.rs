@@ -954,6 +954,35 @@ mod tests {
     use crate::control::ControllerConfig;
     use nalgebra::{Matrix3, UnitQuaternion};
 
+    /// Marker 0's move one cell on in the wall scene, begun with the
+    /// vehicle hovering over it: the scene, the twin (with marker 0's plate
+    /// where it starts if `plate`), the executor and the marker map.
+    fn marker_pickup(plate: bool) -> (Scene, Twin, Executor, MarkerMap) {
+        let scene =
+            Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron"))
+                .expect("the bundled scene loads");
+        let from = scene.markers[0].start;
+        let mut twin = Twin::from_scene(&scene, Vector3::zeros());
+        let face = scene.marker_face(&from);
+        if plate {
+            let base = face - Vector3::new(0.0, 0.0, scene.plate_height);
+            twin.spawn_marker(&scene.grid, base, scene.plate_height, 0);
+        }
+        let start = hover(&twin, &face, scene.altitude);
+        twin.place_vehicle(&start, &UnitQuaternion::identity());
+        let controller = Controller::new(ControllerConfig::default(), &twin.thrusters);
+        let mut ex = Executor::new(ExecutorConfig::for_scene(&scene), controller, start);
+        let action = Action::MoveMarker {
+            marker: 0,
+            from,
+            to: [from[0], from[1] + 1, from[2]],
+            yaw: None,
+        };
+        let map = MarkerMap::new(&scene);
+        ex.start(0, &action, &scene, &twin, &map, 0.0);
+        (scene, twin, ex, map)
+    }
+
     /// A marker's pickup on the wall scene driven tick by tick, the belief
     /// on the goal and still, every fix of C* `certainty`: the goal's height
     /// and the phase over time, and how the action ended (within `seconds`).
@@ -964,22 +993,8 @@ mod tests {
         certainty: f64,
         seconds: f64,
     ) -> (Vec<(f64, f64, Phase)>, Option<ActionOutcome>, f64) {
-        let scene =
-            Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron"))
-                .expect("the bundled scene loads");
-        let mut twin = Twin::from_scene(&scene, Vector3::zeros());
-        let controller = Controller::new(ControllerConfig::default(), &twin.thrusters);
+        let (scene, mut twin, mut ex, mut map) = marker_pickup(false);
         let from = scene.markers[0].start;
-        let start = hover(&twin, &scene.marker_face(&from), scene.altitude);
-        let mut ex = Executor::new(ExecutorConfig::for_scene(&scene), controller, start);
-        let action = Action::MoveMarker {
-            marker: 0,
-            from,
-            to: [from[0], from[1] + 1, from[2]],
-            yaw: None,
-        };
-        let mut map = MarkerMap::new(&scene);
-        ex.start(0, &action, &scene, &twin, &map, 0.0);
         let floor = jaws_at(&twin, scene.marker_face(&from).z)
             + BlockGeometry::for_grid(&scene.grid).pin_height
             + REACQUIRE_CLEAR;
@@ -1090,26 +1105,7 @@ mod tests {
     /// gives up saying why.
     #[test]
     fn a_load_that_will_not_come_up_is_let_go_and_taken_again_a_bounded_number_of_times() {
-        let scene =
-            Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron"))
-                .expect("the bundled scene loads");
-        let from = scene.markers[0].start;
-        let mut twin = Twin::from_scene(&scene, Vector3::zeros());
-        let face = scene.marker_face(&from);
-        let base = face - Vector3::new(0.0, 0.0, scene.plate_height);
-        twin.spawn_marker(&scene.grid, base, scene.plate_height, 0);
-        let start = hover(&twin, &face, scene.altitude);
-        twin.place_vehicle(&start, &UnitQuaternion::identity());
-        let controller = Controller::new(ControllerConfig::default(), &twin.thrusters);
-        let mut ex = Executor::new(ExecutorConfig::for_scene(&scene), controller, start);
-        let action = Action::MoveMarker {
-            marker: 0,
-            from,
-            to: [from[0], from[1] + 1, from[2]],
-            yaw: None,
-        };
-        let mut map = MarkerMap::new(&scene);
-        ex.start(0, &action, &scene, &twin, &map, 0.0);
+        let (scene, mut twin, mut ex, mut map) = marker_pickup(true);
         let period = ex.controller.config.period;
         let steps = (period / twin.dt).round() as usize;
         let (mut nav, mut t) = (Nav::new(), 0.0);

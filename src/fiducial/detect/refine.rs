@@ -336,14 +336,40 @@ mod tests {
         // border's black to the face's white lies out in the remaining
         // zone; the zone's own white (decoding's, 100) tells those scans
         // apart. Refined from corners a pixel off, as decoding hands them.
-        let (size, cell, origin) = (140usize, 8, 32);
-        let (px, truth) = drawn_marker(42, 0, cell, origin, size);
+        let (cell, origin) = (DIM_CELL, DIM_ORIGIN);
+        let off = [(1.0, -0.8), (-0.9, 0.7), (0.6, 1.0), (-1.0, -0.6)];
+        let (with, all) = dim_marker_refined(
+            42,
+            |x, y| y + 2 < origin + cell && x < origin + 2 * cell + 2,
+            off,
+        );
+        assert!(with.expect("every side") < 0.05, "{with:?}");
+        // The hazard itself: every scan counted, the top side tilts out.
+        assert!(all.expect("every side") > 0.3, "{all:?}");
+    }
+
+    /// The layout of `dim_marker_refined`'s image: its cells' side and
+    /// where the printed square begins, px.
+    const DIM_CELL: usize = 8;
+    const DIM_ORIGIN: usize = 32;
+
+    /// Marker `id` drawn dim (white 100, black 20, on water 10, 140 px
+    /// square, `DIM_CELL` px cells) with a lit face (255) where `lit(x, y)`,
+    /// blurred as the lens blurs, and refined from its true corners moved by
+    /// `off`: the worst corner error with the zone's white known (100, as
+    /// decoding reads it) and without, each where the refinement succeeds.
+    fn dim_marker_refined(
+        id: u32,
+        lit: impl Fn(usize, usize) -> bool,
+        off: [(f64, f64); 4],
+    ) -> (Option<f64>, Option<f64>) {
+        let size = 140;
+        let (px, truth) = drawn_marker(id, 0, DIM_CELL, DIM_ORIGIN, size);
         let sharp: Vec<f64> = px
             .iter()
             .enumerate()
             .map(|(k, &v)| {
-                let (x, y) = (k % size, k / size);
-                if y + 2 < origin + cell && x < origin + 2 * cell + 2 {
+                if lit(k % size, k / size) {
                     255.0
                 } else {
                     match v {
@@ -362,14 +388,11 @@ mod tests {
         };
         let worst =
             |c: &[Vector2<f64>; 4]| (0..4).map(|i| (c[i] - truth[i]).norm()).fold(0.0, f64::max);
-        let off = [(1.0, -0.8), (-0.9, 0.7), (0.6, 1.0), (-1.0, -0.6)];
         let start: [Vector2<f64>; 4] =
             std::array::from_fn(|i| truth[i] + Vector2::new(off[i].0, off[i].1));
-        let with = refine(&image, &start, 7, None, 80.0, Some(100.0)).expect("every side");
-        assert!(worst(&with) < 0.05, "{with:?}");
-        // The hazard itself: every scan counted, the top side tilts out.
-        let all = refine(&image, &start, 7, None, 80.0, None).expect("every side");
-        assert!(worst(&all) > 0.3, "{all:?}");
+        let with = refine(&image, &start, 7, None, 80.0, Some(100.0)).map(|c| worst(&c));
+        let all = refine(&image, &start, 7, None, 80.0, None).map(|c| worst(&c));
+        (with, all)
     }
 
     /// A square image blurred as the lens blurs: a 5-tap binomial across
@@ -405,40 +428,12 @@ mod tests {
         // zone). Every scan of that side crosses to the face's white, so
         // none can be left out; each counts where it crosses half-way to the
         // zone's own white, which it shows for 4 px.
-        let (size, cell, origin) = (140usize, 8, 32);
-        let (px, truth) = drawn_marker(7, 0, cell, origin, size);
-        let sharp: Vec<f64> = px
-            .iter()
-            .enumerate()
-            .map(|(k, &v)| {
-                if k / size + 4 < origin + cell {
-                    255.0
-                } else {
-                    match v {
-                        220 => 100.0,
-                        25 => 20.0,
-                        _ => 10.0,
-                    }
-                }
-            })
-            .collect();
-        let blurred = lens_blur(&sharp, size);
-        let image = Gray {
-            width: size as u32,
-            height: size as u32,
-            pixels: &blurred,
-        };
-        let worst =
-            |c: &[Vector2<f64>; 4]| (0..4).map(|i| (c[i] - truth[i]).norm()).fold(0.0, f64::max);
         let off = [(0.8, 1.0), (-1.0, -0.7), (0.7, -1.0), (-0.6, 0.9)];
-        let start: [Vector2<f64>; 4] =
-            std::array::from_fn(|i| truth[i] + Vector2::new(off[i].0, off[i].1));
-        let with = refine(&image, &start, 7, None, 80.0, Some(100.0)).expect("every side");
-        assert!(worst(&with) < 0.05, "{with:?}");
+        let (with, all) = dim_marker_refined(7, |_, y| y + 4 < DIM_ORIGIN + DIM_CELL, off);
+        assert!(with.expect("every side") < 0.05, "{with:?}");
         // Half-way to the face's white lies out in the zone: the top side
         // drawn 2 px out.
-        let all = refine(&image, &start, 7, None, 80.0, None).expect("every side");
-        assert!(worst(&all) > 1.0, "{all:?}");
+        assert!(all.expect("every side") > 1.0, "{all:?}");
     }
 
     #[test]
