@@ -294,15 +294,20 @@ mod tests {
     use super::super::drawn_marker;
     use super::*;
 
+    /// A square test image of `size` px a side.
+    fn square(pixels: &[u8], size: usize) -> Gray<'_> {
+        Gray {
+            width: size as u32,
+            height: size as u32,
+            pixels,
+        }
+    }
+
     #[test]
     fn corners_a_pixel_off_come_back_to_the_drawn_edges() {
         let size = 120;
         let (px, truth) = drawn_marker(7, 0, 10, 10, size);
-        let image = Gray {
-            width: size as u32,
-            height: size as u32,
-            pixels: &px,
-        };
+        let image = square(&px, size);
         let off = [(1.0, -0.8), (-0.9, 0.7), (0.6, 1.0), (-1.0, -0.6)];
         let start: [Vector2<f64>; 4] =
             std::array::from_fn(|i| truth[i] + Vector2::new(off[i].0, off[i].1));
@@ -318,11 +323,7 @@ mod tests {
                 hidden[y * size + x] = 25;
             }
         }
-        let image = Gray {
-            width: size as u32,
-            height: size as u32,
-            pixels: &hidden,
-        };
+        let image = square(&hidden, size);
         assert!(refine(&image, &truth, 7, None, 195.0, None).is_none());
     }
 
@@ -381,11 +382,7 @@ mod tests {
             })
             .collect();
         let blurred = lens_blur(&sharp, size);
-        let image = Gray {
-            width: size as u32,
-            height: size as u32,
-            pixels: &blurred,
-        };
+        let image = square(&blurred, size);
         let worst =
             |c: &[Vector2<f64>; 4]| (0..4).map(|i| (c[i] - truth[i]).norm()).fold(0.0, f64::max);
         let start: [Vector2<f64>; 4] =
@@ -450,11 +447,7 @@ mod tests {
                 })
                 .collect();
             let blurred = lens_blur(&sharp, size);
-            let image = Gray {
-                width: size as u32,
-                height: size as u32,
-                pixels: &blurred,
-            };
+            let image = square(&blurred, size);
             let z = Zone {
                 white: 100.0,
                 brightest: 140.0,
