@@ -220,11 +220,9 @@ fn cell_to_pixel<'a>(
 /// layer up whose lit side hides the rim): they hide nothing of the marker
 /// (a hidden border cell reads white and fails the border), so they take no
 /// part, neither in the plane, which they would tilt until a true side
-/// read dark, nor as a side's samples. One side may lose all its samples so
-/// (a plate carried just above the marker, its lit face in front of that
-/// side's whole zone: dave_slab, action 29), and the other three judge; where
-/// two sides are left fewer than two samples each, so much bright is the
-/// light or a wrong square, and all samples count.
+/// read dark, nor as a side's samples; unless they leave a side fewer than
+/// two samples (a whole side so bright is the light or a wrong square, and
+/// all samples count).
 fn dark_side(ring: &[(usize, f64, f64, f64)], white: f64, contrast: f64) -> bool {
     let zone: Vec<_> = ring
         .iter()
@@ -232,7 +230,7 @@ fn dark_side(ring: &[(usize, f64, f64, f64)], white: f64, contrast: f64) -> bool
         .filter(|s| s.3 <= white + 0.5 * contrast)
         .collect();
     let kept = |side| zone.iter().filter(|s| s.0 == side).count();
-    let zone: &[_] = if (0..4).filter(|&side| kept(side) < 2).count() <= 1 {
+    let zone: &[_] = if (0..4).all(|side| kept(side) >= 2) {
         &zone
     } else {
         ring
@@ -429,22 +427,9 @@ mod tests {
         // And a darker side still reads dark beside the face.
         let both = ring(&|side, k| if side == 1 { 50.0 } else { face(side, k) });
         assert!(dark_side(&both, 100.0, 80.0));
-        // The whole top that bright (a carried plate's face in front of it):
-        // the other three sides judge, and read flat.
+        // The whole top that bright: every sample counts (the plane tilts
+        // and the sides read 25 below it).
         let top = ring(&|side, _| if side == 0 { 200.0 } else { 100.0 });
-        assert!(!dark_side(&top, 100.0, 80.0));
-        assert!(dark_side(&top, 1000.0, 80.0), "all samples in the plane");
-        // And a darker side still reads dark beside it.
-        let top_and_dark = ring(&|side, _| match side {
-            0 => 200.0,
-            1 => 50.0,
-            _ => 100.0,
-        });
-        assert!(dark_side(&top_and_dark, 100.0, 80.0));
-        // Top and left bright (300): every sample counts, the plane tilts
-        // and the bottom and right read 20 below it (by the two flat sides
-        // alone they would not).
-        let corner = ring(&|side, _| if side == 0 || side == 2 { 300.0 } else { 100.0 });
-        assert!(dark_side(&corner, 100.0, 80.0));
+        assert!(dark_side(&top, 100.0, 80.0));
     }
 }
