@@ -954,13 +954,17 @@ mod tests {
     use crate::control::ControllerConfig;
     use nalgebra::{Matrix3, UnitQuaternion};
 
+    /// The bundled wall scene.
+    fn wall_scene() -> Scene {
+        Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron"))
+            .expect("the bundled scene loads")
+    }
+
     /// Marker 0's move one cell on in the wall scene, begun with the
     /// vehicle hovering over it: the scene, the twin (with marker 0's plate
     /// where it starts if `plate`), the executor and the marker map.
     fn marker_pickup(plate: bool) -> (Scene, Twin, Executor, MarkerMap) {
-        let scene =
-            Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron"))
-                .expect("the bundled scene loads");
+        let scene = wall_scene();
         let from = scene.markers[0].start;
         let mut twin = Twin::from_scene(&scene, Vector3::zeros());
         let face = scene.marker_face(&from);
@@ -1204,9 +1208,6 @@ mod tests {
         assert!(why.contains("certainty never reached"), "{why}");
     }
 
-    /// A loaded crossing's way down (`funnel`): the load stays a layer over
-    /// the hover point, where it clears the slot's neighbours, until the
-    /// belief is over the goal within half the 20.5 mm gap between
     /// A crossing's carrot runs ahead no faster across than in height,
     /// each on its own: a vehicle 5 cm under its cruise a metre from the end
     /// of the leg is asked for the whole 5 cm at once (one carrot along the
@@ -1214,9 +1215,7 @@ mod tests {
     /// low, for the reach.
     #[test]
     fn a_crossing_that_sagged_is_asked_for_its_whole_height_back() {
-        let scene =
-            Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron"))
-                .expect("the bundled scene loads");
+        let scene = wall_scene();
         let twin = Twin::from_scene(&scene, Vector3::zeros());
         let controller = Controller::new(ControllerConfig::default(), &twin.thrusters);
         let ex = Executor::new(
@@ -1244,12 +1243,13 @@ mod tests {
         assert_eq!(ex.approach(&target, &nav), target);
     }
 
+    /// A loaded crossing's way down (`funnel`): the load stays a layer over
+    /// the hover point, where it clears the slot's neighbours, until the
+    /// belief is over the goal within half the 20.5 mm gap between
     /// neighbouring blocks; no higher than the crossing itself.
     #[test]
     fn a_load_comes_down_among_the_neighbours_only_once_over_its_goal() {
-        let scene =
-            Scene::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/wall.ron"))
-                .expect("the bundled scene loads");
+        let scene = wall_scene();
         let goal = Vector3::new(1.23, 0.41, 0.957);
         let cruise = goal.z + 0.3;
         let at = |dx: f64, dy: f64, cruise: f64| {

@@ -18,6 +18,10 @@ fn to_glam(v: &Vector3<f64>) -> rapier3d::math::Vector {
     rapier3d::math::Vector::new(v.x as f32, v.y as f32, v.z as f32)
 }
 
+fn from_glam(v: rapier3d::math::Vector) -> Vector3<f64> {
+    Vector3::new(v.x as f64, v.y as f64, v.z as f64)
+}
+
 /// A pin stands on what carries it and has no underside to push with:
 /// its cone and tip push what touches them outwards and up. A convex
 /// piece's contacts do not know that: the pin's flat foot lies in the
@@ -62,10 +66,6 @@ impl PhysicsHooks for PinsPushUp {
             m.solver_contacts.clear();
         }
     }
-}
-
-fn from_glam(v: rapier3d::math::Vector) -> Vector3<f64> {
-    Vector3::new(v.x as f64, v.y as f64, v.z as f64)
 }
 
 fn hull(points: &[Vector3<f64>]) -> Collider {

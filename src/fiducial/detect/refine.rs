@@ -27,15 +27,15 @@ pub(super) fn refine(
     // marker's own contrast where that is smaller (a far marker at the
     // lamp's edge reads white at 25 DN), never under 4.
     let min_step = (0.4 * contrast).clamp(4.0, 10.0);
+    let zone = white.map(|w| Zone {
+        white: w,
+        brightest: w + 0.5 * contrast,
+    });
     let mut c = *corners;
     for _ in 0..2 {
         let centre = c.iter().sum::<Vector2<f64>>() / 4.0;
         let mut lines = [Vector3::zeros(); 4];
         for i in 0..4 {
-            let zone = white.map(|w| Zone {
-                white: w,
-                brightest: w + 0.5 * contrast,
-            });
             let scans = side_points(
                 image,
                 &c[i],
