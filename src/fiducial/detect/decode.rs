@@ -24,6 +24,14 @@ impl Detector {
         let frame = self.read_frame(&cells)?;
         let (code, margin) = read_bits(&cells, self.dict.bits, &frame).ok_or(Miss::Unreadable)?;
         let (hamming, id, turns) = self.best_match(code).ok_or(Miss::Near)?;
+        // With one side of the quiet zone behind a brighter surface, nothing
+        // shows that the border ends where the quad does on that side: the
+        // codeword must read whole and the grid must hold.
+        if frame.hidden.is_some()
+            && (hamming > 0 || !grid_holds(&cells, self.dict.marker_cells(), frame.threshold))
+        {
+            return Err(Miss::Near);
+        }
         // The read grid equals the codeword turned `turns` quarter turns
         // clockwise: the marker's top-left corner is quad[turns].
         let k = turns as usize;
@@ -93,7 +101,8 @@ impl Detector {
         // border.
         let stray = black.iter().filter(|&&v| v > threshold).count();
         let grey = white.iter().filter(|&&v| v < threshold).count();
-        if stray > 2 || grey * 6 > white.len() || dark_side(&ring, wv, wv - b) {
+        let quiet = quiet_zone(&ring, wv, wv - b);
+        if stray > 2 || grey * 6 > white.len() || quiet == Quiet::Dark {
             // A border that reads black but for a third of its cells: a
             // small marker whose corners are off by a pixel reads so, and
             // its cells read true on corners found on its edges.
@@ -107,6 +116,10 @@ impl Detector {
             black: b,
             white: wv,
             threshold,
+            hidden: match quiet {
+                Quiet::Behind(side) => Some(side),
+                _ => None,
+            },
         })
     }
 
@@ -143,11 +156,14 @@ pub(super) enum Miss {
     Near,
 }
 
-/// A marker's black, white and the threshold between, as its frame reads.
+/// A marker's black, white and the threshold between, as its frame reads,
+/// and the side of its quiet zone wholly behind a brighter surface, if one is
+/// (`Quiet::Behind`).
 struct Frame {
     black: f64,
     white: f64,
     threshold: f64,
+    hidden: Option<usize>,
 }
 
 /// The image read in marker cells.
@@ -157,6 +173,11 @@ struct Cells<'a> {
 }
 
 impl Cells<'_> {
+    /// The image at the point (u, v) in cells.
+    fn point(&self, u: f64, v: f64) -> Option<f64> {
+        self.image.sample(&(self.to_pixel)(&Vector2::new(u, v))?)
+    }
+
     /// A cell's value at (u, v): the mean of 3×3 points around it.
     fn value(&self, u: f64, v: f64) -> Option<f64> {
         let mut sum = 0.0;
@@ -209,42 +230,99 @@ fn cell_to_pixel<'a>(
     }))
 }
 
-/// Whether a side of the quiet zone is darker than the light's fall across
-/// the marker allows. The zone's brightness follows the light smoothly (the
-/// lamp falls off across a marker by a third at working range): a plane is
-/// fitted in cell coordinates, and a side darker than it by 15% of the
-/// contrast (a block face standing in for a hidden strip of the marker)
-/// fails. (8% rejected far, foreshortened markers on plates with a narrow
-/// rim.) Samples brighter than the zone's median `white` by half the
-/// contrast are another, brighter surface in front of the zone (a plate a
-/// layer up whose lit side hides the rim): they hide nothing of the marker
-/// (a hidden border cell reads white and fails the border), so they take no
-/// part, neither in the plane, which they would tilt until a true side
-/// read dark, nor as a side's samples; unless they leave a side fewer than
-/// two samples (a whole side so bright is the light or a wrong square, and
-/// all samples count).
-fn dark_side(ring: &[(usize, f64, f64, f64)], white: f64, contrast: f64) -> bool {
+/// How the quiet zone reads against the light's fall across the marker.
+/// The zone's brightness follows the light smoothly (the lamp falls off
+/// across a marker by a third at working range): a plane is fitted in cell
+/// coordinates, and a side darker than it by 15% of the contrast (a block
+/// face standing in for a hidden strip of the marker) fails. (8% rejected
+/// far, foreshortened markers on plates with a narrow rim.) Samples brighter
+/// than the zone's median `white` by half the contrast are another, brighter
+/// surface in front of the zone (a plate a layer up whose lit side hides the
+/// rim): they hide nothing of the marker (a hidden border cell reads white
+/// and fails the border), so they take no part, neither in the plane, which
+/// they would tilt until a true side read dark, nor as a side's samples.
+/// Where they leave a side fewer than two samples, all samples count; and
+/// where the plane through them all reads a side dark but only one side was
+/// so left (a plate carried just above the marker, its lit face before that
+/// side's whole zone: dave_slab, action 29), the other three judge, and the
+/// decoder asks more of the marker (`Quiet::Behind`). Where two sides are
+/// so left, so much bright is the light or a wrong square.
+fn quiet_zone(ring: &[(usize, f64, f64, f64)], white: f64, contrast: f64) -> Quiet {
     let zone: Vec<_> = ring
         .iter()
         .copied()
         .filter(|s| s.3 <= white + 0.5 * contrast)
         .collect();
-    let kept = |side| zone.iter().filter(|s| s.0 == side).count();
-    let zone: &[_] = if (0..4).all(|side| kept(side) >= 2) {
-        &zone
-    } else {
-        ring
+    let short: Vec<usize> = (0..4)
+        .filter(|&side| zone.iter().filter(|s| s.0 == side).count() < 2)
+        .collect();
+    let judge = |samples: &[(usize, f64, f64, f64)]| {
+        if dark_side(samples, contrast) {
+            Quiet::Dark
+        } else {
+            Quiet::Clear
+        }
     };
-    let Some(plane) = fit_plane(zone) else {
+    match short[..] {
+        [] => judge(&zone),
+        _ if judge(ring) == Quiet::Clear => Quiet::Clear,
+        [side] if judge(&zone) == Quiet::Clear => Quiet::Behind(side),
+        _ => Quiet::Dark,
+    }
+}
+
+/// How the quiet zone reads (`quiet_zone`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Quiet {
+    /// No side darker than the light's fall.
+    Clear,
+    /// A side darker than the light's fall: something stands in for it.
+    Dark,
+    /// This side (top, bottom, left, right) wholly behind a brighter surface
+    /// and the other three clear: nothing shows that the border ends where
+    /// the quad does on that side.
+    Behind(usize),
+}
+
+/// Whether a side of the samples is darker than the plane fitted through
+/// them all by 15% of the contrast.
+fn dark_side(samples: &[(usize, f64, f64, f64)], contrast: f64) -> bool {
+    let Some(plane) = fit_plane(samples) else {
         return false;
     };
     (0..4).any(|side| {
-        let r: Vec<f64> = zone
+        let r: Vec<f64> = samples
             .iter()
             .filter(|s| s.0 == side)
             .map(|&(_, u, v, value)| value - (plane[0] + plane[1] * u + plane[2] * v))
             .collect();
         !r.is_empty() && r.iter().sum::<f64>() / (r.len() as f64) < -0.15 * contrast
+    })
+}
+
+/// Whether every cell of the marker (`m` cells a side, border and bits)
+/// reads on its centre's side of the threshold at four points 0.3 of a cell
+/// from its centre along both axes. A face in front of a marker that hides a
+/// side's quiet zone and border leaves a dark square a cell narrower, which a
+/// quad takes for the whole marker: its grid is squeezed across the cells,
+/// and the points of a squeezed cell fall on both sides of a true cell's edge
+/// wherever two neighbours differ (tests/detect.rs
+/// `no_false_positives_over_a_thousand_frames`, frame 431: marker 2 cut so
+/// read marker 0's bits). On a true grid the points are a fifth of a cell
+/// inside the cell's edges.
+fn grid_holds(cells: &Cells, m: usize, threshold: f64) -> bool {
+    (0..m * m).all(|k| {
+        let (u, v) = ((k % m) as f64 + 0.5, (k / m) as f64 + 0.5);
+        let Some(centre) = cells.value(u, v) else {
+            return false;
+        };
+        [(-0.3, -0.3), (0.3, -0.3), (-0.3, 0.3), (0.3, 0.3)]
+            .iter()
+            .all(|&(du, dv)| {
+                cells
+                    .point(u + du, v + dv)
+                    .is_some_and(|p| (p > threshold) == (centre > threshold))
+            })
     })
 }
 
@@ -410,26 +488,114 @@ mod tests {
             ring
         };
         let flat = ring(&|_, _| 100.0);
-        assert!(!dark_side(&flat, 100.0, 80.0));
+        assert_eq!(quiet_zone(&flat, 100.0, 80.0), Quiet::Clear);
         // A side darker by 50 (the plane takes up a third of that as the
         // light's fall): something stands in.
         let darker = ring(&|side, _| if side == 0 { 50.0 } else { 100.0 });
-        assert!(dark_side(&darker, 100.0, 80.0));
+        assert_eq!(quiet_zone(&darker, 100.0, 80.0), Quiet::Dark);
         // A lit face in front of four of the top's seven samples: with them
         // in the plane, the plane tilts and the left and right sides read
         // dark; without them the zone is flat.
         let face = |side, k| if side == 0 && k >= 3 { 200.0 } else { 100.0 };
-        assert!(!dark_side(&ring(&face), 100.0, 80.0));
-        assert!(
-            dark_side(&ring(&face), 1000.0, 80.0),
+        assert_eq!(quiet_zone(&ring(&face), 100.0, 80.0), Quiet::Clear);
+        assert_eq!(
+            quiet_zone(&ring(&face), 1000.0, 80.0),
+            Quiet::Dark,
             "all samples in the plane"
         );
         // And a darker side still reads dark beside the face.
         let both = ring(&|side, k| if side == 1 { 50.0 } else { face(side, k) });
-        assert!(dark_side(&both, 100.0, 80.0));
-        // The whole top that bright: every sample counts (the plane tilts
-        // and the sides read 25 below it).
+        assert_eq!(quiet_zone(&both, 100.0, 80.0), Quiet::Dark);
+        // The whole top that bright (a carried plate's face in front of it):
+        // all samples in the plane read the sides 25 below it; the other
+        // three sides judge, read flat, and the top is behind the face.
         let top = ring(&|side, _| if side == 0 { 200.0 } else { 100.0 });
-        assert!(dark_side(&top, 100.0, 80.0));
+        assert!(dark_side(&top, 80.0));
+        assert_eq!(quiet_zone(&top, 100.0, 80.0), Quiet::Behind(0));
+        assert_eq!(quiet_zone(&top, 1000.0, 80.0), Quiet::Dark);
+        // A top only a little brighter (126, with a contrast of 50) tilts
+        // the plane through all samples too little to read a side dark:
+        // clear, as it read before a side could drop out.
+        let faint = ring(&|side, _| if side == 0 { 126.0 } else { 100.0 });
+        assert!(!dark_side(&faint, 50.0));
+        assert_eq!(quiet_zone(&faint, 100.0, 50.0), Quiet::Clear);
+        // And a darker side still reads dark beside a face before the top.
+        let top_and_dark = ring(&|side, _| match side {
+            0 => 200.0,
+            1 => 50.0,
+            _ => 100.0,
+        });
+        assert_eq!(quiet_zone(&top_and_dark, 100.0, 80.0), Quiet::Dark);
+        // Top and left bright (300): every sample counts, the plane tilts
+        // and the bottom and right read 20 below it (by the two flat sides
+        // alone they would not).
+        let corner = ring(&|side, _| if side == 0 || side == 2 { 300.0 } else { 100.0 });
+        assert_eq!(quiet_zone(&corner, 100.0, 80.0), Quiet::Dark);
+    }
+
+    #[test]
+    fn a_marker_whose_whole_side_of_zone_is_behind_a_lit_face_reads_only_on_a_grid_that_holds() {
+        let det = Detector::new(
+            Dictionary::of(Family::ArucoOriginal),
+            DetectorConfig::default(),
+        );
+        // A dim marker (white 110, black 12) printed in cells of 10 px from
+        // (10, 10): the zone is printed cells 0 and 8, the border 1 and 7.
+        let (size, cell) = (120, 10);
+        let (px, quad) = drawn_marker(300, 0, cell, 10, size);
+        let dim: Vec<u8> = px.iter().map(|&v| v / 2).collect();
+        let lit = |px: &mut Vec<u8>, xs: std::ops::Range<usize>, ys: std::ops::Range<usize>| {
+            for y in ys {
+                for x in xs.clone() {
+                    px[y * size + x] = 255;
+                }
+            }
+        };
+        // A plate's lit face before the whole top of the zone (255, far above
+        // the zone's 110): the marker reads, on its own corners.
+        let mut plate = dim.clone();
+        lit(&mut plate, 0..size, 0..20);
+        let image = Gray {
+            width: size as u32,
+            height: size as u32,
+            pixels: &plate,
+        };
+        let (d, _) = det.decode(&image, &quad, None).expect("the marker reads");
+        assert_eq!((d.id, d.corners), (300, quad));
+        let cells = Cells {
+            image: &image,
+            to_pixel: cell_to_pixel(&quad, None, 7.0).unwrap(),
+        };
+        let frame = det.read_frame(&cells).expect("the frame reads");
+        assert_eq!(frame.hidden, Some(0));
+        assert!(grid_holds(&cells, 7, frame.threshold));
+        // A block's face before the right zone and border too: the dark
+        // left is a cell narrower, and the quad on it reads a squeezed grid.
+        let mut block = dim;
+        lit(&mut block, 80..size, 0..size);
+        let image = Gray {
+            width: size as u32,
+            height: size as u32,
+            pixels: &block,
+        };
+        let mut cut = quad;
+        cut[1].x -= cell as f64;
+        cut[2].x -= cell as f64;
+        let cells = Cells {
+            image: &image,
+            to_pixel: cell_to_pixel(&cut, None, 7.0).unwrap(),
+        };
+        assert!(!grid_holds(&cells, 7, 0.5 * (12.0 + 110.0)));
+        assert!(det.decode(&image, &cut, None).is_err());
+        // The same block a cell further right hides only the zone: the
+        // marker's own quad reads.
+        let mut zone_only = px.iter().map(|&v| v / 2).collect::<Vec<u8>>();
+        lit(&mut zone_only, 90..size, 0..size);
+        let image = Gray {
+            width: size as u32,
+            height: size as u32,
+            pixels: &zone_only,
+        };
+        assert_eq!(det.decode(&image, &quad, None).map(|(d, _)| d.id), Ok(300));
     }
 }
