@@ -1293,7 +1293,7 @@ fn a_depot_out_of_reach_is_relayed_within_it() {
     // one whose markers were home).
     let detected = std::fs::read_to_string(&path)
         .unwrap()
-        .replace("range: 1.1", "view: Detected");
+        .replace("range: 0.95", "view: Detected");
     assert_ne!(detected, std::fs::read_to_string(&path).unwrap());
     let e = plan(
         &Scene::parse(&detected, &path).unwrap(),
