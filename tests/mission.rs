@@ -526,6 +526,23 @@ fn built_from_a_depot(
         .map(|b| m.twin().body_pose(b.id).0)
         .collect();
     assert_eq!(blocks.len(), 8, "no block was handed over");
+    // The report's largest placement error is the worst of the blocks
+    // moved onto the wall, as the twin's truth has them at the end (the
+    // blocks do not move once seated).
+    let worst = blocks
+        .iter()
+        .map(|b| {
+            s.slots
+                .iter()
+                .map(|c| (b - base(&s, c)).xy().norm())
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(0.0, f64::max);
+    assert!(
+        r.max_placement_error > 0.0 && (r.max_placement_error - worst).abs() < 1e-3,
+        "report {} m against the truth's {worst} m",
+        r.max_placement_error
+    );
     (s, r, blocks)
 }
 

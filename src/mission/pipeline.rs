@@ -1108,7 +1108,16 @@ impl Mission {
             max_placement_error: t
                 .outcomes
                 .iter()
-                .filter(|o| matches!(o.action, Action::PlaceBlock { .. }))
+                // Each block where it stands at the end, placed or moved
+                // there (a relayed block's set-down on the way counts
+                // only as a step).
+                .filter(|o| match (&o.action, o.body) {
+                    (Action::PlaceBlock { slot }, Some(id))
+                    | (Action::MoveBlock { to: slot, .. }, Some(id)) => {
+                        t.blocks.contains(&(id, *slot))
+                    }
+                    _ => false,
+                })
                 .filter_map(|o| o.placement_error)
                 .filter(|e| e.seated)
                 .map(|e| e.lateral)

@@ -198,7 +198,9 @@ pub struct Report {
     pub retries: usize,
     pub retry_time: f64,
     /// The largest true lateral error of a block seated by an action
-    /// against its slot, m (0 without one).
+    /// against its slot, m (0 without one): each block judged where the
+    /// mission left it, whether placed there or moved there from the
+    /// supply.
     pub max_placement_error: f64,
     pub camera_ticks: u64,
     /// Share of camera ticks with two markers or more in view (found by the
