@@ -10,7 +10,7 @@ pub mod render;
 pub mod sweep;
 
 use clap::ValueEnum;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::{HumanDuration, ProgressBar, ProgressState, ProgressStyle};
 use std::io::IsTerminal;
 use std::path::Path;
 use tidemark::error::Error;
@@ -216,19 +216,44 @@ pub fn check_output(path: &Path, flag: &str) -> Result<(), Error> {
 }
 
 /// A progress bar of `total` items on a terminal; hidden when standard
-/// error is not one (pipes, CI).
+/// error is not one (pipes, CI). Its `{eta}` is the time left at the
+/// mean rate since the start (`eta_at_mean_rate`), not indicatif's own,
+/// which weighs the last 15 s: a mission's action or a sweep's seed
+/// takes a minute or more, and between two of them that rate decays
+/// towards nothing and the ETA to days.
 pub fn bar(total: u64, template: &str) -> ProgressBar {
     let bar = ProgressBar::new(total);
     if std::io::stderr().is_terminal() {
         bar.set_style(
             ProgressStyle::with_template(template)
                 .expect("valid template")
+                .with_key("eta", |s: &ProgressState, w: &mut dyn std::fmt::Write| {
+                    let _ = match eta_at_mean_rate(s.elapsed(), s.pos(), s.len()) {
+                        Some(left) => write!(w, "{:#}", HumanDuration(left)),
+                        None => write!(w, "?"),
+                    };
+                })
                 .progress_chars("=> "),
         );
     } else {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
     bar
+}
+
+/// The time left to `len` items when `done` took `elapsed`, at their mean
+/// rate; `None` before the first is done or without a length.
+fn eta_at_mean_rate(
+    elapsed: std::time::Duration,
+    done: u64,
+    len: Option<u64>,
+) -> Option<std::time::Duration> {
+    let len = len?;
+    if done == 0 {
+        return None;
+    }
+    let left = len.saturating_sub(done) as f64;
+    Some(elapsed.mul_f64(left / done as f64))
 }
 
 /// Parses `WxH`.
@@ -249,4 +274,23 @@ pub fn parse_size(text: &str) -> Result<(u32, u32), Error> {
         return Err(bad("a frame needs at least one pixel each way"));
     }
     Ok((w, h))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::eta_at_mean_rate;
+    use std::time::Duration;
+
+    #[test]
+    fn the_eta_is_the_time_left_at_the_mean_rate() {
+        // 8 of 70 actions in 540 s: 62 more at 67.5 s each.
+        let left = eta_at_mean_rate(Duration::from_secs(540), 8, Some(70)).unwrap();
+        assert!((left.as_secs_f64() - 62.0 * 67.5).abs() < 1e-6, "{left:?}");
+        assert_eq!(
+            eta_at_mean_rate(Duration::from_secs(9), 3, Some(3)),
+            Some(Duration::ZERO)
+        );
+        assert_eq!(eta_at_mean_rate(Duration::from_secs(9), 0, Some(3)), None);
+        assert_eq!(eta_at_mean_rate(Duration::from_secs(9), 2, None), None);
+    }
 }
