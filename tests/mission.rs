@@ -683,9 +683,10 @@ fn the_authors_yaws_are_flown_and_the_plate_turns_with_the_vehicle() {
 /// block seated in its slot by the twin's truth and none left anywhere
 /// else (a relayed block is set down on the bare foundation on its way).
 /// Seed 1: before pins stopped pushing loads down (`PinsPushUp` in the
-/// twin), this flight failed at action 74, marker 0's plate held on the
-/// foundation's pin under 35 N of lift three times running (issue 24's
-/// note has seeds 1–10 before and after).
+/// twin), this flight (of the 92-step plan then, markers in view out to
+/// 1.1 m) failed at action 74, marker 0's plate held on the foundation's
+/// pin under 35 N of lift three times running (issue 24's note has seeds
+/// 1–10 before and after).
 #[test]
 fn a_wall_is_built_from_a_depot_out_of_reach() {
     let (s, r, blocks) = built_from_a_depot("tests/data/far_depot.ron", 1);
